@@ -1,0 +1,438 @@
+//! Tables: typed columns, read from and written to Parquet or CSV (the extension decides).
+
+use crate::atomic::write_atomic;
+use crate::provenance::Provenance;
+use crate::{IoError, Result};
+use polars::prelude as pl;
+use polars::prelude::{NamedFrom, SerReader};
+use std::path::Path;
+
+/// A column of a table.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Column {
+    /// numbers, none missing
+    F64(Vec<f64>),
+    /// numbers with empty cells
+    OptF64(Vec<Option<f64>>),
+    /// integers
+    I64(Vec<i64>),
+    /// text
+    Str(Vec<String>),
+    /// text with empty cells
+    OptStr(Vec<Option<String>>),
+    /// booleans
+    Bool(Vec<bool>),
+    /// cells as read from a CSV file, not yet typed (empty = absent)
+    Raw(Vec<String>),
+}
+
+impl Column {
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        match self {
+            Column::F64(v) => v.len(),
+            Column::OptF64(v) => v.len(),
+            Column::I64(v) => v.len(),
+            Column::Str(v) => v.len(),
+            Column::OptStr(v) => v.len(),
+            Column::Bool(v) => v.len(),
+            Column::Raw(v) => v.len(),
+        }
+    }
+    /// Whether the column has no rows.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    fn cell(&self, i: usize) -> String {
+        match self {
+            Column::F64(v) => v[i].to_string(),
+            Column::OptF64(v) => v[i].map(|x| x.to_string()).unwrap_or_default(),
+            Column::I64(v) => v[i].to_string(),
+            Column::Str(v) => v[i].clone(),
+            Column::OptStr(v) => v[i].clone().unwrap_or_default(),
+            Column::Bool(v) => v[i].to_string(),
+            Column::Raw(v) => v[i].clone(),
+        }
+    }
+}
+
+/// Where a table came from (for error messages).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// Apache Parquet
+    Parquet,
+    /// comma-separated values with a header line
+    Csv,
+}
+
+impl Format {
+    /// The format of a path, by extension.
+    pub fn of(path: &Path) -> Result<Self> {
+        match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+            Some("parquet") => Ok(Format::Parquet),
+            Some("csv") => Ok(Format::Csv),
+            _ => Err(IoError::content(path, "unsupported file type (the extension must be .parquet or .csv)")),
+        }
+    }
+}
+
+/// A table: named, equally long columns.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Table {
+    /// column names
+    pub names: Vec<String>,
+    /// columns
+    pub columns: Vec<Column>,
+    /// the file it was read from
+    pub source: Option<(String, Format)>,
+    /// key-value metadata read from a Parquet file
+    pub metadata: Vec<(String, String)>,
+}
+
+impl Table {
+    /// An empty table.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Add a column (builder style).
+    pub fn with(mut self, name: &str, col: Column) -> Self {
+        self.push(name, col);
+        self
+    }
+
+    /// Add a column.
+    pub fn push(&mut self, name: &str, col: Column) {
+        assert!(self.columns.is_empty() || self.columns[0].len() == col.len(), "column `{name}` has {} rows, the table {}", col.len(), self.nrows());
+        self.names.push(name.to_string());
+        self.columns.push(col);
+    }
+
+    /// Number of rows.
+    pub fn nrows(&self) -> usize {
+        self.columns.first().map(|c| c.len()).unwrap_or(0)
+    }
+
+    /// Whether a column exists.
+    pub fn has(&self, name: &str) -> bool {
+        self.names.iter().any(|n| n == name)
+    }
+
+    /// A column by name.
+    pub fn column(&self, name: &str) -> Result<&Column> {
+        match self.names.iter().position(|n| n == name) {
+            Some(i) => Ok(&self.columns[i]),
+            None => Err(self.err(format!("missing column `{name}` (columns: {})", self.names.join(", ")))),
+        }
+    }
+
+    fn path_str(&self) -> String {
+        self.source.as_ref().map(|s| s.0.clone()).unwrap_or_else(|| "<table>".into())
+    }
+
+    fn err(&self, message: String) -> IoError {
+        IoError::Content { path: self.path_str(), message }
+    }
+
+    /// "row N (line L)" for CSV, "row N" for Parquet; N is 1-based over the data rows.
+    fn row_ref(&self, i: usize) -> String {
+        match self.source {
+            Some((_, Format::Csv)) => format!("row {} (line {})", i + 1, i + 2),
+            _ => format!("row {}", i + 1),
+        }
+    }
+
+    fn cell_err(&self, i: usize, name: &str, what: String) -> IoError {
+        self.err(format!("{}, column `{name}`: {what}", self.row_ref(i)))
+    }
+
+    /// Optional numbers: empty cells are `None`; NaN, infinities and text are errors.
+    pub fn opt_f64s(&self, name: &str) -> Result<Vec<Option<f64>>> {
+        let check = |i: usize, x: f64| -> Result<f64> {
+            if x.is_finite() {
+                Ok(x)
+            } else {
+                Err(self.cell_err(i, name, format!("{x} is not a finite number")))
+            }
+        };
+        match self.column(name)? {
+            Column::F64(v) => v.iter().enumerate().map(|(i, &x)| check(i, x).map(Some)).collect(),
+            Column::OptF64(v) => v.iter().enumerate().map(|(i, x)| x.map(|x| check(i, x)).transpose()).collect(),
+            Column::I64(v) => Ok(v.iter().map(|&x| Some(x as f64)).collect()),
+            Column::Raw(v) => v
+                .iter()
+                .enumerate()
+                .map(|(i, s)| {
+                    let s = s.trim();
+                    if s.is_empty() {
+                        return Ok(None);
+                    }
+                    match s.parse::<f64>() {
+                        Ok(x) => check(i, x).map(Some),
+                        Err(_) => Err(self.cell_err(i, name, format!("`{s}` is not a number"))),
+                    }
+                })
+                .collect(),
+            _ => Err(self.err(format!("column `{name}` holds text, not numbers"))),
+        }
+    }
+
+    /// Numbers, every cell present and finite.
+    pub fn f64s(&self, name: &str) -> Result<Vec<f64>> {
+        let v = self.opt_f64s(name)?;
+        v.iter().enumerate().map(|(i, x)| x.ok_or_else(|| self.cell_err(i, name, "empty cell".into()))).collect()
+    }
+
+    /// Integers, every cell present.
+    pub fn i64s(&self, name: &str) -> Result<Vec<i64>> {
+        match self.column(name)? {
+            Column::I64(v) => Ok(v.clone()),
+            Column::Raw(v) => v
+                .iter()
+                .enumerate()
+                .map(|(i, s)| {
+                    let s = s.trim();
+                    if s.is_empty() {
+                        return Err(self.cell_err(i, name, "empty cell".into()));
+                    }
+                    s.parse::<i64>().map_err(|_| self.cell_err(i, name, format!("`{s}` is not an integer")))
+                })
+                .collect(),
+            Column::F64(v) => v
+                .iter()
+                .enumerate()
+                .map(|(i, &x)| if x.fract() == 0.0 && x.is_finite() { Ok(x as i64) } else { Err(self.cell_err(i, name, format!("{x} is not an integer"))) })
+                .collect(),
+            _ => Err(self.err(format!("column `{name}` does not hold integers"))),
+        }
+    }
+
+    /// Optional text: empty cells are `None`.
+    pub fn opt_strs(&self, name: &str) -> Result<Vec<Option<String>>> {
+        Ok(match self.column(name)? {
+            Column::Str(v) => v.iter().map(|s| Some(s.clone())).collect(),
+            Column::OptStr(v) => v.clone(),
+            Column::Raw(v) => v.iter().map(|s| if s.is_empty() { None } else { Some(s.clone()) }).collect(),
+            c => (0..c.len()).map(|i| Some(c.cell(i))).collect(),
+        })
+    }
+
+    /// Text, every cell present.
+    pub fn strs(&self, name: &str) -> Result<Vec<String>> {
+        let v = self.opt_strs(name)?;
+        v.into_iter().enumerate().map(|(i, x)| x.ok_or_else(|| self.cell_err(i, name, "empty cell".into()))).collect()
+    }
+
+    /// Read a table; the extension decides the format.
+    pub fn read(path: &Path) -> Result<Table> {
+        let fmt = Format::of(path)?;
+        if !path.exists() {
+            return Err(IoError::content(path, "no such file"));
+        }
+        let mut t = match fmt {
+            Format::Csv => read_csv(path)?,
+            Format::Parquet => read_parquet(path)?,
+        };
+        t.source = Some((path.display().to_string(), fmt));
+        Ok(t)
+    }
+
+    /// Write the table atomically; the extension decides the format. Parquet files carry the
+    /// provenance as key-value metadata.
+    pub fn write(&self, path: &Path, prov: &Provenance) -> Result<()> {
+        let fmt = Format::of(path)?;
+        write_atomic(path, |tmp| match fmt {
+            Format::Csv => write_csv(self, tmp),
+            Format::Parquet => write_parquet(self, tmp, prov),
+        })
+    }
+}
+
+fn read_csv(path: &Path) -> Result<Table> {
+    let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_path(path).map_err(|e| IoError::content(path, e.to_string()))?;
+    let headers: Vec<String> = rdr.headers().map_err(|e| IoError::content(path, e.to_string()))?.iter().map(|s| s.trim().to_string()).collect();
+    if headers.is_empty() || (headers.len() == 1 && headers[0].is_empty()) {
+        return Err(IoError::content(path, "empty file (no header line)"));
+    }
+    let mut seen = std::collections::HashSet::new();
+    for h in &headers {
+        if !seen.insert(h) {
+            return Err(IoError::content(path, format!("line 1: column `{h}` appears twice")));
+        }
+    }
+    let mut cols: Vec<Vec<String>> = vec![Vec::new(); headers.len()];
+    for (i, rec) in rdr.records().enumerate() {
+        let rec = rec.map_err(|e| {
+            let msg = match e.kind() {
+                csv::ErrorKind::UnequalLengths { expected_len, len, .. } => format!("row {} (line {}): {len} fields, but the header has {expected_len}", i + 1, i + 2),
+                _ => format!("row {} (line {}): {e}", i + 1, i + 2),
+            };
+            IoError::content(path, msg)
+        })?;
+        for (c, f) in rec.iter().enumerate() {
+            cols[c].push(f.to_string());
+        }
+    }
+    let mut t = Table::new();
+    for (h, c) in headers.iter().zip(cols) {
+        t.push(h, Column::Raw(c));
+    }
+    Ok(t)
+}
+
+fn write_csv(t: &Table, path: &Path) -> Result<()> {
+    let mut w = csv::WriterBuilder::new().from_path(path).map_err(|e| IoError::content(path, e.to_string()))?;
+    w.write_record(&t.names).map_err(|e| IoError::content(path, e.to_string()))?;
+    let mut row: Vec<String> = vec![String::new(); t.columns.len()];
+    for i in 0..t.nrows() {
+        for (c, col) in t.columns.iter().enumerate() {
+            row[c] = col.cell(i);
+        }
+        w.write_record(&row).map_err(|e| IoError::content(path, e.to_string()))?;
+    }
+    w.flush().map_err(|e| IoError::os(path, e))?;
+    Ok(())
+}
+
+fn to_polars(name: &str, c: &Column) -> pl::Column {
+    let n: pl::PlSmallStr = name.into();
+    let s = match c {
+        Column::F64(v) => pl::Series::new(n, v.as_slice()),
+        Column::OptF64(v) => pl::Series::new(n, v.as_slice()),
+        Column::I64(v) => pl::Series::new(n, v.as_slice()),
+        Column::Str(v) => pl::Series::new(n, v.as_slice()),
+        Column::OptStr(v) => pl::Series::new(n, v.as_slice()),
+        Column::Bool(v) => pl::Series::new(n, v.as_slice()),
+        Column::Raw(v) => pl::Series::new(n, v.as_slice()),
+    };
+    s.into()
+}
+
+fn write_parquet(t: &Table, path: &Path, prov: &Provenance) -> Result<()> {
+    let cols: Vec<pl::Column> = t.names.iter().zip(&t.columns).map(|(n, c)| to_polars(n, c)).collect();
+    let mut df = pl::DataFrame::new(t.nrows(), cols).map_err(|e| IoError::content(path, e.to_string()))?;
+    let file = std::fs::File::create(path).map_err(|e| IoError::os(path, e))?;
+    pl::ParquetWriter::new(file)
+        .with_key_value_metadata(Some(pl::KeyValueMetadata::from_static(prov.pairs())))
+        .finish(&mut df)
+        .map_err(|e| IoError::content(path, e.to_string()))?;
+    Ok(())
+}
+
+fn read_parquet(path: &Path) -> Result<Table> {
+    let bad = |e: pl::PolarsError| IoError::content(path, format!("not a readable Parquet file: {e}"));
+    let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
+    let mut reader = pl::ParquetReader::new(file);
+    let metadata = reader
+        .get_metadata()
+        .ok()
+        .and_then(|m| m.key_value_metadata().clone())
+        .map(|kv| kv.into_iter().map(|k| (k.key, k.value.unwrap_or_default())).collect())
+        .unwrap_or_default();
+    let df = reader.finish().map_err(bad)?;
+    let mut t = Table::new();
+    for col in df.columns() {
+        let name = col.name().to_string();
+        let c = match col.dtype() {
+            pl::DataType::Float64 | pl::DataType::Float32 => {
+                let s = col.cast(&pl::DataType::Float64).map_err(bad)?;
+                let ca = s.f64().map_err(bad)?;
+                if ca.null_count() == 0 {
+                    Column::F64(ca.into_no_null_iter().collect())
+                } else {
+                    Column::OptF64(ca.downcast_iter().flat_map(|a| a.iter().map(|x| x.copied())).collect())
+                }
+            }
+            pl::DataType::Int64 | pl::DataType::Int32 | pl::DataType::Int16 | pl::DataType::Int8 | pl::DataType::UInt32 | pl::DataType::UInt16 | pl::DataType::UInt8 => {
+                let s = col.cast(&pl::DataType::Int64).map_err(bad)?;
+                let ca = s.i64().map_err(bad)?;
+                if ca.null_count() == 0 {
+                    Column::I64(ca.into_no_null_iter().collect())
+                } else {
+                    Column::OptF64(ca.downcast_iter().flat_map(|a| a.iter().map(|x| x.map(|v| *v as f64))).collect())
+                }
+            }
+            pl::DataType::Boolean => {
+                let ca = col.bool().map_err(bad)?;
+                Column::Bool(ca.downcast_iter().flat_map(|a| a.iter().map(|x| x.unwrap_or(false))).collect())
+            }
+            pl::DataType::String => {
+                let ca = col.str().map_err(bad)?;
+                if ca.null_count() == 0 {
+                    Column::Str(ca.downcast_iter().flat_map(|a| a.iter().map(|x| x.unwrap_or_default().to_string())).collect())
+                } else {
+                    Column::OptStr(ca.downcast_iter().flat_map(|a| a.iter().map(|x| x.map(|s| s.to_string()))).collect())
+                }
+            }
+            other => return Err(IoError::content(path, format!("column `{name}` has unsupported type {other}"))),
+        };
+        t.push(&name, c);
+    }
+    t.metadata = metadata;
+    Ok(t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Table {
+        Table::new()
+            .with("t", Column::F64(vec![0.0, 0.005, 1.0 / 3.0]))
+            .with("slot", Column::I64(vec![1_234_567, 1_234_568, -3]))
+            .with("tag", Column::Str(vec!["t1".into(), "t2".into(), "t3".into()]))
+            .with("tdoa", Column::OptF64(vec![None, Some(0.125), Some(-1e-12)]))
+            .with("ref", Column::OptStr(vec![None, Some("u1".into()), Some("u2".into())]))
+    }
+
+    #[test]
+    fn round_trip_csv_and_parquet_exactly() {
+        let d = tempfile::tempdir().unwrap();
+        let prov = Provenance::now("test", "0", vec!["x".into()]);
+        for ext in ["csv", "parquet"] {
+            let p = d.path().join(format!("a.{ext}"));
+            sample().write(&p, &prov).unwrap();
+            let back = Table::read(&p).unwrap();
+            assert_eq!(back.f64s("t").unwrap(), vec![0.0, 0.005, 1.0 / 3.0], "{ext}");
+            assert_eq!(back.i64s("slot").unwrap(), vec![1_234_567, 1_234_568, -3]);
+            assert_eq!(back.strs("tag").unwrap(), vec!["t1", "t2", "t3"]);
+            assert_eq!(back.opt_f64s("tdoa").unwrap(), vec![None, Some(0.125), Some(-1e-12)]);
+            assert_eq!(back.opt_strs("ref").unwrap(), vec![None, Some("u1".to_string()), Some("u2".to_string())]);
+            if ext == "parquet" {
+                assert!(back.metadata.iter().any(|(k, v)| k == "nlos.tool" && v == "test"));
+                assert!(back.metadata.iter().any(|(k, _)| k == "nlos.created"));
+            }
+        }
+    }
+
+    #[test]
+    fn bad_cells_name_file_row_and_column() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("bad.csv");
+        std::fs::write(&p, "t,x\n0,1\n0.1,abc\n0.2,NaN\n0.3,\n").unwrap();
+        let t = Table::read(&p).unwrap();
+        let e = t.f64s("x").unwrap_err().to_string();
+        assert!(e.contains("bad.csv") && e.contains("row 2 (line 3)") && e.contains("column `x`") && e.contains("abc"), "{e}");
+        let e = t.f64s("y").unwrap_err().to_string();
+        assert!(e.contains("missing column `y`"), "{e}");
+        std::fs::write(&p, "t,x\n0,1\n0.2,NaN\n").unwrap();
+        let e = Table::read(&p).unwrap().f64s("x").unwrap_err().to_string();
+        assert!(e.contains("row 2 (line 3)") && e.contains("NaN"), "{e}");
+        std::fs::write(&p, "t,x\n0,1\n0.3,\n").unwrap();
+        let e = Table::read(&p).unwrap().f64s("x").unwrap_err().to_string();
+        assert!(e.contains("empty cell"), "{e}");
+        std::fs::write(&p, "t,x\n0,1\n0.3,2,5\n").unwrap();
+        let e = Table::read(&p).unwrap_err().to_string();
+        assert!(e.contains("row 2 (line 3)") && e.contains("3 fields"), "{e}");
+        std::fs::write(&p, "").unwrap();
+        let e = Table::read(&p).unwrap_err().to_string();
+        assert!(e.contains("empty file"), "{e}");
+        let e = Table::read(&d.path().join("nope.parquet")).unwrap_err().to_string();
+        assert!(e.contains("nope.parquet") && e.contains("no such file"), "{e}");
+        let e = Table::read(&d.path().join("x.txt")).unwrap_err().to_string();
+        assert!(e.contains(".parquet or .csv"), "{e}");
+        std::fs::write(d.path().join("junk.parquet"), "not parquet").unwrap();
+        let e = Table::read(&d.path().join("junk.parquet")).unwrap_err().to_string();
+        assert!(e.contains("junk.parquet"), "{e}");
+    }
+}

@@ -1,0 +1,573 @@
+//! The sensor models and the top-level [`simulate`].
+
+use nlos_core::campaign::{CampaignConfig, ClockModel, Imu, PositiveHalf};
+use crate::noise::{GaussMarkov, Resonance};
+use crate::path::{build_path, CurveParams, Graph, PathError};
+use crate::terrain::Terrain;
+use crate::vehicle::{Kinematics, Motion};
+use nalgebra::{Matrix3, Vector3};
+use nlos_core::baro::{kelvin, pressure_at_height};
+use nlos_core::coil::coil_field;
+use nlos_core::obs::{aoa_azimuth, aoa_elevation, range};
+use nlos_core::rng::Rng;
+use nlos_core::rotation::{quat_from_euler, rot_matrix, wrap_pi, Quat};
+use nlos_core::testfield::TestField;
+use nlos_core::G0;
+
+/// An IMU stream (columns of CONTRACT.md's `raw/imu_mobile`; the reference IMU uses t, mag,
+/// pressure and temperature only). Times on the sensor's own clock.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ImuStream {
+    /// sample times, s (sensor clock)
+    pub t: Vec<f64>,
+    /// specific force, body frame, m/s²
+    pub acc: [Vec<f64>; 3],
+    /// angular rate, body frame, rad/s
+    pub gyr: [Vec<f64>; 3],
+    /// magnetic flux density, body frame, mGs
+    pub mag: [Vec<f64>; 3],
+    /// pressure, mbar
+    pub pressure: Vec<f64>,
+    /// temperature, °C
+    pub temperature: Vec<f64>,
+}
+
+/// One UWB reading: one tag seen by one sensor in one slot (CONTRACT.md `raw/uwb.csv`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct UwbRow {
+    /// Ubisense slot number (27 ms each, UWB clock)
+    pub slot: i64,
+    /// tag id
+    pub tag: String,
+    /// sensor id
+    pub sensor: String,
+    /// AoA azimuth relative to the boresight (2.1), rad
+    pub azimuth: f64,
+    /// AoA elevation relative to the boresight (2.2), rad
+    pub elevation: f64,
+    /// the TDoA reference sensor (None on the reference sensor's own row)
+    pub tdoa_ref: Option<String>,
+    /// |p − s_sensor| − |p − s_tdoa_ref|, m
+    pub tdoa: Option<f64>,
+}
+
+/// A camera event (CONTRACT.md `raw/camera_events.csv`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraEvent {
+    /// frame number
+    pub frame: i64,
+    /// frame time, s (camera = reference clock)
+    pub t: f64,
+    /// uwb_screen, motion_start, motion_stop, control_point
+    pub kind: String,
+    /// slot number shown on the screen, or the control point id
+    pub value: String,
+}
+
+/// A truth sample (reference clock).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthSample {
+    /// reference time, s
+    pub t: f64,
+    /// IMU position, m
+    pub pos: Vector3<f64>,
+    /// velocity, m/s
+    pub vel: Vector3<f64>,
+    /// orientation
+    pub q: Quat,
+}
+
+/// The noise-free field of one coil at one switching cycle (`truth/milps.parquet`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MilpsTruth {
+    /// centre of the cycle (the polarity flip), reference clock, s
+    pub t: f64,
+    /// coil id
+    pub coil: String,
+    /// field at positive polarity, body frame, mGs
+    pub b: [f64; 3],
+}
+
+/// A control-point crossing (truth).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Crossing {
+    /// reference time, s
+    pub t: f64,
+    /// control point id
+    pub point: String,
+    /// lap number (1-based)
+    pub lap: usize,
+    /// running index of the visit in the route
+    pub visit: usize,
+}
+
+/// A whole simulated campaign.
+#[derive(Debug, Clone)]
+pub struct Campaign {
+    /// mobile IMU (sensor clock)
+    pub imu_mobile: ImuStream,
+    /// reference IMU (sensor clock; acc and gyr empty)
+    pub imu_ref: ImuStream,
+    /// UWB readings
+    pub uwb: Vec<UwbRow>,
+    /// camera events
+    pub camera: Vec<CameraEvent>,
+    /// truth trajectory at the IMU rate, reference clock
+    pub truth: Vec<TruthSample>,
+    /// noise-free coil fields per cycle
+    pub milps: Vec<MilpsTruth>,
+    /// control-point crossings
+    pub crossings: Vec<Crossing>,
+    /// clock models (name, model), CONTRACT.md names
+    pub clocks: Vec<(String, ClockModel)>,
+    /// length of the recording on the reference clock, s
+    pub duration_s: f64,
+    /// length of the driven path, m
+    pub path_length_m: f64,
+}
+
+/// Simulation errors.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// Invalid configuration.
+    #[error(transparent)]
+    Config(#[from] nlos_core::campaign::ConfigError),
+    /// The route cannot be driven on the floor plan.
+    #[error("route: {0}")]
+    Path(#[from] PathError),
+}
+
+/// Merge radius of control points into centre-line junctions, m.
+const MERGE_RADIUS: f64 = 1.1;
+
+/// The coil currents (−1 … 1 of the nominal) at reference time `t`, per coil of `coil_order`.
+pub fn coil_currents(cfg: &CampaignConfig, t: f64) -> Vec<f64> {
+    let m = &cfg.milps;
+    let n = m.coil_order.len();
+    let h = m.half_period_s;
+    let cmd = |j: i64, coil: usize| -> f64 {
+        if j < 0 {
+            return 0.0;
+        }
+        let slot = (j / 2) as usize;
+        if slot % n != coil {
+            return 0.0;
+        }
+        let first = j % 2 == 0;
+        match (m.positive_half, first) {
+            (PositiveHalf::First, true) | (PositiveHalf::Second, false) => 1.0,
+            _ => -1.0,
+        }
+    };
+    let x = (t - m.first_slot_start_s) / h;
+    let j = x.floor() as i64;
+    let since = (x - j as f64) * h;
+    (0..n)
+        .map(|c| {
+            let now = cmd(j, c);
+            let before = cmd(j - 1, c);
+            if m.rise_time_s > 0.0 && now != before {
+                now + (before - now) * (-since / m.rise_time_s).exp()
+            } else {
+                now
+            }
+        })
+        .collect()
+}
+
+struct ImuNoise {
+    rng: Rng,
+    acc_bias: [f64; 3],
+    gyr_bias: [f64; 3],
+    acc_gm: Vec<GaussMarkov>,
+    gyr_gm: Vec<GaussMarkov>,
+}
+
+impl ImuNoise {
+    fn new(imu: &Imu, seed: u64, name: &str) -> Self {
+        let mut rng = Rng::stream(seed, name);
+        let dt = 1.0 / imu.rate_hz;
+        let acc_bias = [rng.gauss(imu.acc_bias_mps2), rng.gauss(imu.acc_bias_mps2), rng.gauss(imu.acc_bias_mps2)];
+        let g = imu.gyr_bias_dps.to_radians();
+        let gyr_bias = [rng.gauss(g), rng.gauss(g), rng.gauss(g) + imu.gyr_z_extra_bias_dps.to_radians()];
+        let acc_gm = (0..3).map(|_| GaussMarkov::new(imu.acc_bias_instability_mps2, imu.bias_correlation_s, dt, &mut rng)).collect();
+        let gyr_gm = (0..3).map(|_| GaussMarkov::new(imu.gyr_bias_instability_dps.to_radians(), imu.bias_correlation_s, dt, &mut rng)).collect();
+        Self { rng, acc_bias, gyr_bias, acc_gm, gyr_gm }
+    }
+}
+
+fn quantise(x: f64, res: f64) -> f64 {
+    if res > 0.0 {
+        (x / res).round() * res
+    } else {
+        x
+    }
+}
+
+/// Sample times of a sensor clock covering the reference interval [0, t_end].
+fn clock_samples(clock: &ClockModel, rate: f64, t_end: f64) -> Vec<(f64, f64)> {
+    let k0 = (clock.from_ref(0.0) * rate).ceil() as i64;
+    let k1 = (clock.from_ref(t_end) * rate).floor() as i64;
+    (k0..=k1)
+        .map(|k| {
+            let tc = k as f64 / rate;
+            (tc, clock.to_ref(tc))
+        })
+        .collect()
+}
+
+struct Shock {
+    t: f64,
+    amp: f64,
+}
+
+/// Simulate a campaign. `progress(stage, fraction)` is called along the way.
+pub fn simulate(cfg: &CampaignConfig, tf: &TestField, seed: u64, progress: &mut dyn FnMut(&str, f64)) -> Result<Campaign, SimError> {
+    cfg.validate(tf)?;
+    let route = tf.route(&cfg.route).map_err(|e| nlos_core::campaign::ConfigError { key: "route".into(), message: e.to_string() })?;
+    let two_d = route.two_d;
+    let mut lap: Vec<String> = route.lap_points.clone();
+    if cfg.reverse {
+        lap.reverse();
+    }
+    // the visit sequence over all laps (lap k ends where lap k + 1 starts)
+    let mut seq: Vec<(String, usize)> = vec![(lap[0].clone(), 1)];
+    for l in 1..=cfg.laps {
+        for id in &lap[1..] {
+            seq.push((id.clone(), l));
+        }
+    }
+    let xy = |id: &str| -> [f64; 2] {
+        let p = tf.point(id, two_d).expect("validated");
+        [p.x, p.y]
+    };
+    let mut unique: Vec<(String, [f64; 2])> = Vec::new();
+    for (id, _) in &seq {
+        if !unique.iter().any(|u| &u.0 == id) {
+            unique.push((id.clone(), xy(id)));
+        }
+    }
+    let graph = Graph::build(&tf.floor_plan, &unique, MERGE_RADIUS)?;
+    let mut vertices: Vec<(String, [f64; 2])> = vec![(seq[0].0.clone(), xy(&seq[0].0))];
+    for w in seq.windows(2) {
+        let nodes = graph.shortest(&w[0].0, &w[1].0)?;
+        for (i, &n) in nodes.iter().enumerate().skip(1) {
+            let label = if i == nodes.len() - 1 { w[1].0.clone() } else { String::new() };
+            vertices.push((label, graph.nodes[n]));
+        }
+    }
+    let path = build_path(&vertices, CurveParams { corner_radius: cfg.motion.corner_radius_m, uturn_radius: cfg.motion.uturn_radius_m });
+    let marks: Vec<f64> = path.marks.iter().filter(|(l, _)| !l.is_empty()).map(|(_, s)| *s).collect();
+    assert_eq!(marks.len(), seq.len(), "every route visit is a path vertex");
+    let lap_ends: Vec<f64> = if cfg.motion.stop_after_lap_s > 0.0 {
+        seq.iter().zip(&marks).enumerate().filter(|(i, ((_, l), _))| *i + 1 < seq.len() && seq[i + 1].1 != *l).map(|(_, (_, s))| *s).collect()
+    } else {
+        Vec::new()
+    };
+    let terrain = Terrain::new(tf, two_d, cfg.vehicle.wheelbase_m);
+    progress("motion", 0.0);
+    let path_length_m = path.len();
+    let motion = Motion::simulate(cfg, path, terrain, &lap_ends);
+    let t_end = motion.t_end;
+    let crossings: Vec<Crossing> = seq
+        .iter()
+        .zip(&marks)
+        .enumerate()
+        .map(|(i, ((id, l), s))| Crossing { t: motion.time_at(*s), point: id.clone(), lap: *l, visit: i + 1 })
+        .collect();
+
+    // truth at the IMU rate on the reference clock
+    let rate = cfg.imu.rate_hz;
+    let n_truth = (t_end * rate).floor() as usize + 1;
+    let truth: Vec<TruthSample> = (0..n_truth)
+        .map(|k| {
+            let t = k as f64 / rate;
+            let kin = motion.at(t);
+            TruthSample { t, pos: kin.pos, vel: kin.vel, q: kin.q }
+        })
+        .collect();
+    progress("truth", 0.1);
+
+    let coils: Vec<(Vector3<f64>, f64)> = cfg
+        .milps
+        .coil_order
+        .iter()
+        .map(|id| {
+            let c = tf.coils.iter().find(|c| &c.id == id).expect("validated");
+            (c.pos(), c.kappa())
+        })
+        .collect();
+    let env = &cfg.environment;
+    let earth = Vector3::from(env.earth_field_mgs);
+    let mains = Vector3::from(env.mains_mgs);
+    let mut env_rng = Rng::stream(seed, "environment");
+    let mains_phase = env_rng.range(0.0, std::f64::consts::TAU);
+    let press_phase = env_rng.range(0.0, std::f64::consts::TAU);
+    let ambient = |t: f64| env.temperature_c + env.temperature_drift_c * t / t_end.max(1.0);
+    let floor_pressure = |t: f64| env.pressure_mbar + env.pressure_drift_mbar * (std::f64::consts::TAU * t / env.pressure_drift_period_s + press_phase).sin();
+    let field_local = |p: &Vector3<f64>, t: f64| -> Vector3<f64> {
+        let cur = coil_currents(cfg, t);
+        let mut b = earth + mains * (std::f64::consts::TAU * env.mains_hz * t + mains_phase).sin();
+        for (i, (s, k)) in coils.iter().enumerate() {
+            if cur[i] != 0.0 {
+                b += coil_field(p, s, *k) * cur[i];
+            }
+        }
+        b
+    };
+
+    // shocks: floor joints and ramp edges
+    let mut shock_s: Vec<f64> = Vec::new();
+    if cfg.motion.joint_spacing_m > 0.0 {
+        let mut s = cfg.motion.joint_spacing_m;
+        while s < path_length_m {
+            shock_s.push(s);
+            s += cfg.motion.joint_spacing_m;
+        }
+    }
+    {
+        let n = (path_length_m / 0.02) as usize;
+        for hump in &motion.terrain.humps {
+            let mut prev: Option<f64> = None;
+            for i in 0..=n {
+                let s = i as f64 * 0.02;
+                let (p, _, _) = motion.path.at(s);
+                let u = hump.along(p);
+                if let (Some(a), Some(b)) = (prev, u) {
+                    for e in hump.edges() {
+                        if (a - e) * (b - e) < 0.0 {
+                            shock_s.push(s);
+                        }
+                    }
+                }
+                prev = u;
+            }
+        }
+    }
+    let shocks: Vec<Shock> = motion
+        .times_at(&shock_s)
+        .into_iter()
+        .map(|t| Shock { t, amp: (motion.at(t).speed / cfg.motion.speed_mps).min(3.0) })
+        .collect();
+
+    // mobile IMU
+    let imu = &cfg.imu;
+    let vib = &cfg.vibration;
+    let mut noise = ImuNoise::new(imu, seed, "imu_mobile");
+    let mut vib_rng = Rng::stream(seed, "vibration");
+    let mut res: Vec<Resonance> = (0..6).map(|_| Resonance::new(vib.resonance_hz, vib.bandwidth_hz, imu.rate_hz)).collect();
+    let samples = clock_samples(&cfg.clocks.imu_mobile, imu.rate_hz, t_end);
+    let mut mobile = ImuStream::default();
+    let n = samples.len();
+    let gyr_sigma = imu.gyr_noise_dps.to_radians();
+    let gz_extra = imu.gyr_z_extra_noise_dps.to_radians();
+    let mut shock_i = 0usize;
+    let shock_win = 6.0 * vib.shock_decay_s;
+    for (k, &(tc, tr)) in samples.iter().enumerate() {
+        let kin: Kinematics = motion.at(tr);
+        let r: Matrix3<f64> = rot_matrix(&kin.q);
+        let rt = r.transpose();
+        let f = rt * (kin.acc + Vector3::new(0.0, 0.0, G0));
+        let scale = (kin.speed / cfg.motion.speed_mps).min(3.0);
+        let mut vib_a = [0.0; 3];
+        let mut vib_g = [0.0; 3];
+        for i in 0..3 {
+            vib_a[i] = res[i].next(&mut vib_rng) * vib.acc_rms_mps2[i] * scale;
+            vib_g[i] = res[3 + i].next(&mut vib_rng) * vib.gyr_rms_dps[i].to_radians() * scale;
+        }
+        while shock_i < shocks.len() && shocks[shock_i].t + shock_win < tr {
+            shock_i += 1;
+        }
+        let mut j = shock_i;
+        while j < shocks.len() && shocks[j].t <= tr {
+            let dt = tr - shocks[j].t;
+            if dt < shock_win {
+                let osc = (-dt / vib.shock_decay_s).exp() * (std::f64::consts::TAU * vib.shock_hz * dt).sin() * shocks[j].amp;
+                vib_a[2] += vib.shock_mps2 * osc;
+                vib_a[0] += 0.4 * vib.shock_mps2 * osc;
+                vib_g[1] += vib.shock_dps.to_radians() * osc;
+            }
+            j += 1;
+        }
+        let b = rt * field_local(&kin.pos, tr);
+        mobile.t.push(tc);
+        for i in 0..3 {
+            let an = noise.rng.gauss(imu.acc_noise_mps2);
+            let ab = noise.acc_bias[i] + noise.acc_gm[i].next(&mut noise.rng);
+            mobile.acc[i].push(f[i] + vib_a[i] + ab + an);
+            let mut gn = noise.rng.gauss(gyr_sigma);
+            if i == 2 && gz_extra > 0.0 {
+                gn += noise.rng.gauss(gz_extra);
+            }
+            let gb = noise.gyr_bias[i] + noise.gyr_gm[i].next(&mut noise.rng);
+            mobile.gyr[i].push(kin.omega_body[i] + vib_g[i] + gb + gn);
+            let mn = noise.rng.gauss(imu.mag_noise_mgs);
+            mobile.mag[i].push(quantise(b[i] + imu.mag_offset_mgs[i] + mn, imu.mag_resolution_mgs));
+        }
+        let temp = ambient(tr) + imu.temp_offset_c;
+        mobile.pressure.push(pressure_at_height(kin.pos[2], floor_pressure(tr), kelvin(ambient(tr)), 0.0) + imu.baro_offset_mbar + noise.rng.gauss(imu.baro_noise_mbar));
+        mobile.temperature.push(temp + noise.rng.gauss(imu.temp_noise_c));
+        if k % 20_000 == 0 {
+            progress("imu_mobile", 0.1 + 0.5 * k as f64 / n as f64);
+        }
+    }
+
+    // reference IMU: static at its control point, level, heading yaw_deg
+    let imu_r = &cfg.imu_ref;
+    let ref_pos = tf.reference_position().map_err(|e| nlos_core::campaign::ConfigError { key: "testfield.reference_imu".into(), message: e.to_string() })?;
+    let ref_q = quat_from_euler(0.0, 0.0, tf.reference_imu.yaw_deg.to_radians());
+    let ref_rt = rot_matrix(&ref_q).transpose();
+    let mut rnoise = ImuNoise::new(imu_r, seed, "imu_ref");
+    let rsamples = clock_samples(&cfg.clocks.imu_ref, imu_r.rate_hz, t_end);
+    let mut reference = ImuStream::default();
+    for &(tc, tr) in &rsamples {
+        let b = ref_rt * field_local(&ref_pos, tr);
+        reference.t.push(tc);
+        for i in 0..3 {
+            let mn = rnoise.rng.gauss(imu_r.mag_noise_mgs);
+            reference.mag[i].push(quantise(b[i] + imu_r.mag_offset_mgs[i] + mn, imu_r.mag_resolution_mgs));
+        }
+        reference.pressure.push(pressure_at_height(ref_pos[2], floor_pressure(tr), kelvin(ambient(tr)), 0.0) + imu_r.baro_offset_mbar + rnoise.rng.gauss(imu_r.baro_noise_mbar));
+        reference.temperature.push(ambient(tr) + imu_r.temp_offset_c + rnoise.rng.gauss(imu_r.temp_noise_c));
+    }
+    progress("imu_ref", 0.8);
+
+    // UWB
+    let uwb = simulate_uwb(cfg, tf, &motion, seed, t_end);
+    progress("uwb", 0.9);
+
+    // camera
+    let camera = simulate_camera(cfg, &motion, &crossings, t_end);
+
+    // truth coil fields per cycle (positive polarity, body frame, at the cycle centre)
+    let h = cfg.milps.half_period_s;
+    let mut milps = Vec::new();
+    let mut k = 0usize;
+    loop {
+        let start = cfg.milps.first_slot_start_s + k as f64 * 2.0 * h;
+        if start + 2.0 * h > t_end {
+            break;
+        }
+        if start >= 0.0 {
+            let tcen = start + h;
+            let kin = motion.at(tcen);
+            let ci = k % coils.len();
+            let b = rot_matrix(&kin.q).transpose() * coil_field(&kin.pos, &coils[ci].0, coils[ci].1);
+            milps.push(MilpsTruth { t: tcen, coil: cfg.milps.coil_order[ci].clone(), b: [b[0], b[1], b[2]] });
+        }
+        k += 1;
+    }
+    progress("done", 1.0);
+    let clocks = vec![
+        ("imu_mobile".to_string(), cfg.clocks.imu_mobile),
+        ("imu_ref".to_string(), cfg.clocks.imu_ref),
+        ("uwb".to_string(), cfg.clocks.uwb),
+        ("camera".to_string(), ClockModel { offset_s: 0.0, drift_ppm: 0.0 }),
+    ];
+    Ok(Campaign { imu_mobile: mobile, imu_ref: reference, uwb, camera, truth, milps, crossings, clocks, duration_s: t_end, path_length_m })
+}
+
+/// Position of a tag at a kinematic state.
+pub fn tag_position(kin: &Kinematics, lever: &[f64; 3]) -> Vector3<f64> {
+    kin.pos + rot_matrix(&kin.q) * Vector3::from(*lever)
+}
+
+fn simulate_uwb(cfg: &CampaignConfig, tf: &TestField, motion: &Motion, seed: u64, t_end: f64) -> Vec<UwbRow> {
+    let u = &cfg.uwb;
+    let clock = &cfg.clocks.uwb;
+    let mut rng = Rng::stream(seed, "uwb");
+    let sig_a = u.sigma_aoa_deg.to_radians();
+    let n0 = (clock.from_ref(0.0) / u.slot_s).ceil() as i64;
+    let mut rows = Vec::new();
+    let mut k: i64 = 0;
+    loop {
+        let base = n0 + k * u.slots_per_update as i64;
+        if clock.to_ref(base as f64 * u.slot_s) > t_end {
+            break;
+        }
+        for (j, tag) in cfg.platform.tags.iter().enumerate() {
+            let slot = base + j as i64;
+            let tr = clock.to_ref(slot as f64 * u.slot_s);
+            if tr > t_end {
+                break;
+            }
+            let p = tag_position(&motion.at(tr), &tag.lever_m);
+            // sensors that see the tag
+            let mut seen: Vec<(usize, f64, f64, f64)> = Vec::new();
+            for (i, s) in tf.uwb_sensors.iter().enumerate() {
+                let sp = s.pos();
+                let az = aoa_azimuth(&p, &sp, s.yaw());
+                let el = aoa_elevation(&p, &sp, s.pitch());
+                let d = range(&p, &sp);
+                let visible = s.in_fov(az, el) && d <= u.max_range_m && tf.floor_plan.line_of_sight(&p, &sp);
+                // draw the detection for every sensor, so the stream does not depend on geometry order
+                let detected = rng.chance(u.detection_prob);
+                if visible && detected {
+                    seen.push((i, az, el, d));
+                }
+            }
+            if seen.is_empty() {
+                continue;
+            }
+            let r = seen.iter().min_by(|a, b| a.3.partial_cmp(&b.3).unwrap()).unwrap();
+            let (ref_i, ref_d) = (r.0, r.3);
+            for &(i, az, el, d) in &seen {
+                let gross = |rng: &mut Rng, lo: f64, hi: f64| -> f64 {
+                    if rng.chance(u.gross_error_rate) {
+                        let sign = if rng.chance(0.5) { 1.0 } else { -1.0 };
+                        sign * rng.range(lo, hi)
+                    } else {
+                        0.0
+                    }
+                };
+                let ga = gross(&mut rng, u.gross_aoa_deg[0], u.gross_aoa_deg[1]).to_radians();
+                let ge = gross(&mut rng, u.gross_aoa_deg[0], u.gross_aoa_deg[1]).to_radians();
+                let azimuth = wrap_pi(az + rng.gauss(sig_a) + ga);
+                let elevation = el + rng.gauss(sig_a) + ge;
+                let (tdoa_ref, tdoa) = if i == ref_i {
+                    (None, None)
+                } else {
+                    let gt = gross(&mut rng, u.gross_tdoa_m[0], u.gross_tdoa_m[1]).abs();
+                    (Some(tf.uwb_sensors[ref_i].id.clone()), Some(d - ref_d + rng.gauss(u.sigma_tdoa_m) + gt))
+                };
+                rows.push(UwbRow { slot, tag: tag.id.clone(), sensor: tf.uwb_sensors[i].id.clone(), azimuth, elevation, tdoa_ref, tdoa });
+            }
+        }
+        k += 1;
+    }
+    rows
+}
+
+fn simulate_camera(cfg: &CampaignConfig, motion: &Motion, crossings: &[Crossing], t_end: f64) -> Vec<CameraEvent> {
+    let fps = cfg.camera.fps;
+    let frame_t = |f: i64| f as f64 / fps;
+    let mut ev = Vec::new();
+    let screen = |t: f64, ev: &mut Vec<CameraEvent>| {
+        let f = (t * fps).round() as i64;
+        let tf = frame_t(f);
+        if tf < 0.0 || tf > t_end {
+            return;
+        }
+        let slot = (cfg.clocks.uwb.from_ref(tf) / cfg.uwb.slot_s).floor() as i64;
+        ev.push(CameraEvent { frame: f, t: tf, kind: "uwb_screen".into(), value: slot.to_string() });
+    };
+    for &t in &cfg.camera.screen_before_s {
+        screen(t, &mut ev);
+    }
+    let last_stop = motion.stops.last().copied().unwrap_or(t_end);
+    for &t in &cfg.camera.screen_after_s {
+        screen(last_stop + t, &mut ev);
+    }
+    for (kind, times) in [("motion_start", &motion.starts), ("motion_stop", &motion.stops)] {
+        for &t in times {
+            let f = (t * fps - 1e-9).ceil() as i64;
+            ev.push(CameraEvent { frame: f, t: frame_t(f), kind: kind.into(), value: String::new() });
+        }
+    }
+    for c in crossings {
+        let f = (c.t * fps).round() as i64;
+        ev.push(CameraEvent { frame: f, t: frame_t(f), kind: "control_point".into(), value: c.point.clone() });
+    }
+    ev.sort_by(|a, b| a.frame.cmp(&b.frame));
+    ev
+}

@@ -1,0 +1,90 @@
+//! `simulate`: write a ground-truth campaign (raw streams and truth) for a campaign config.
+
+use anyhow::Context;
+use clap::Parser;
+use nlos_io::atomic::OutputDir;
+use nlos_io::config::{load_campaign, to_toml};
+use nlos_tools::campaign_files::{campaign_tables, write_tables};
+use nlos_tools::{main_with, progress, provenance};
+use std::path::PathBuf;
+use std::time::Instant;
+
+const EXAMPLE: &str = "\
+Example:
+  simulate --config configs/campaigns/t1.toml --out out/t1
+      writes out/t1/campaign.toml, out/t1/raw/{imu_mobile.parquet, imu_ref.parquet, uwb.csv,
+      camera_events.csv} and out/t1/truth/{trajectory.parquet, clocks.csv, milps.parquet,
+      crossings.csv}; the same config and seed give the same files.
+  simulate --config configs/campaigns/t2.toml --out out/t2 --seed 7 --force
+
+Every parameter has the seed's value as its default (docs/campaign-config.md). The output folder is
+assembled aside and moved into place only when complete; an existing folder is replaced only with
+--force.";
+
+/// Simulate a measurement campaign of the seed's test field: mobile IMU (200 Hz), reference IMU,
+/// UWB AoA/TDoA, camera events and the truth, in the files of CONTRACT.md.
+#[derive(Parser, Debug)]
+#[command(name = "simulate", version, after_help = EXAMPLE)]
+struct Args {
+    /// campaign configuration (TOML), e.g. configs/campaigns/t1.toml
+    #[arg(long)]
+    config: PathBuf,
+    /// output campaign folder
+    #[arg(long)]
+    out: PathBuf,
+    /// random seed (default: the config's `seed`)
+    #[arg(long)]
+    seed: Option<u64>,
+    /// replace an existing output folder
+    #[arg(long)]
+    force: bool,
+    /// no progress bar
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+fn run() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let campaign = load_campaign(&args.config)?;
+    let seed = args.seed.unwrap_or(campaign.config.seed);
+    let out = OutputDir::create(&args.out, args.force)?;
+    let pb = progress(1000, "simulate", args.quiet);
+    let t0 = Instant::now();
+    let sim = nlos_sim::simulate(&campaign.config, &campaign.testfield, seed, &mut |stage, f| {
+        pb.set_message(stage.to_string());
+        pb.set_position((f * 800.0) as u64);
+    })
+    .with_context(|| format!("{}", args.config.display()))?;
+    let t_sim = t0.elapsed();
+    pb.set_message("writing");
+    let inputs = vec![args.config.display().to_string(), campaign.testfield_source.display().to_string(), format!("seed={seed}")];
+    let prov = provenance("simulate", inputs);
+    let tables = campaign_tables(&sim);
+    write_tables(&out, &tables, &prov)?;
+    let resolved = campaign.resolved(seed);
+    let header = format!(
+        "# Written by simulate {} from {} (seed {seed}); the test field is inline so the folder stands alone.\n",
+        nlos_tools::VERSION,
+        args.config.display()
+    );
+    let text = to_toml(&resolved, "campaign.toml")?;
+    std::fs::write(out.path("campaign.toml")?, header + &text).context("campaign.toml")?;
+    let dir = out.commit()?;
+    pb.finish_and_clear();
+    eprintln!(
+        "simulate: {} — {:.1} s on the reference clock, {:.1} m driven, {} IMU samples, {} UWB readings, {} crossings; simulated in {:.2} s, written in {:.2} s",
+        dir.display(),
+        sim.duration_s,
+        sim.path_length_m,
+        sim.imu_mobile.t.len(),
+        sim.uwb.len(),
+        sim.crossings.len(),
+        t_sim.as_secs_f64(),
+        (t0.elapsed() - t_sim).as_secs_f64()
+    );
+    Ok(())
+}
+
+fn main() -> std::process::ExitCode {
+    main_with("simulate", run)
+}

@@ -1,0 +1,90 @@
+//! The simulated campaign as the files of CONTRACT.md.
+
+use nlos_io::atomic::OutputDir;
+use nlos_io::provenance::Provenance;
+use nlos_io::{Column, Table};
+use nlos_sim::sensors::{Campaign, ImuStream};
+
+/// Columns of `raw/imu_mobile` (CONTRACT.md).
+pub const IMU_MOBILE_COLUMNS: [&str; 12] = ["t", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z", "mag_x", "mag_y", "mag_z", "pressure", "temperature"];
+/// Columns of `raw/imu_ref` (CONTRACT.md).
+pub const IMU_REF_COLUMNS: [&str; 6] = ["t", "mag_x", "mag_y", "mag_z", "pressure", "temperature"];
+
+fn imu_table(s: &ImuStream, with_inertial: bool) -> Table {
+    let mut t = Table::new().with("t", Column::F64(s.t.clone()));
+    if with_inertial {
+        for (i, a) in ["x", "y", "z"].iter().enumerate() {
+            t.push(&format!("acc_{a}"), Column::F64(s.acc[i].clone()));
+        }
+        for (i, a) in ["x", "y", "z"].iter().enumerate() {
+            t.push(&format!("gyr_{a}"), Column::F64(s.gyr[i].clone()));
+        }
+    }
+    for (i, a) in ["x", "y", "z"].iter().enumerate() {
+        t.push(&format!("mag_{a}"), Column::F64(s.mag[i].clone()));
+    }
+    t.push("pressure", Column::F64(s.pressure.clone()));
+    t.push("temperature", Column::F64(s.temperature.clone()));
+    t
+}
+
+/// All tables of a simulated campaign, by relative path.
+pub fn campaign_tables(c: &Campaign) -> Vec<(&'static str, Table)> {
+    let uwb = Table::new()
+        .with("slot", Column::I64(c.uwb.iter().map(|r| r.slot).collect()))
+        .with("tag", Column::Str(c.uwb.iter().map(|r| r.tag.clone()).collect()))
+        .with("sensor", Column::Str(c.uwb.iter().map(|r| r.sensor.clone()).collect()))
+        .with("azimuth", Column::F64(c.uwb.iter().map(|r| r.azimuth).collect()))
+        .with("elevation", Column::F64(c.uwb.iter().map(|r| r.elevation).collect()))
+        .with("tdoa_ref", Column::OptStr(c.uwb.iter().map(|r| r.tdoa_ref.clone()).collect()))
+        .with("tdoa", Column::OptF64(c.uwb.iter().map(|r| r.tdoa).collect()));
+    let cam = Table::new()
+        .with("frame", Column::I64(c.camera.iter().map(|e| e.frame).collect()))
+        .with("t", Column::F64(c.camera.iter().map(|e| e.t).collect()))
+        .with("kind", Column::Str(c.camera.iter().map(|e| e.kind.clone()).collect()))
+        .with("value", Column::OptStr(c.camera.iter().map(|e| if e.value.is_empty() { None } else { Some(e.value.clone()) }).collect()));
+    let tr = &c.truth;
+    let mut traj = Table::new().with("t", Column::F64(tr.iter().map(|s| s.t).collect()));
+    for (i, n) in ["x", "y", "z"].iter().enumerate() {
+        traj.push(n, Column::F64(tr.iter().map(|s| s.pos[i]).collect()));
+    }
+    for (i, n) in ["vx", "vy", "vz"].iter().enumerate() {
+        traj.push(n, Column::F64(tr.iter().map(|s| s.vel[i]).collect()));
+    }
+    for (i, n) in ["q0", "q1", "q2", "q3"].iter().enumerate() {
+        traj.push(n, Column::F64(tr.iter().map(|s| s.q[i]).collect()));
+    }
+    let clocks = Table::new()
+        .with("clock", Column::Str(c.clocks.iter().map(|(n, _)| n.clone()).collect()))
+        .with("offset_s", Column::F64(c.clocks.iter().map(|(_, m)| m.offset_s).collect()))
+        .with("drift_ppm", Column::F64(c.clocks.iter().map(|(_, m)| m.drift_ppm).collect()));
+    let mut milps = Table::new()
+        .with("t", Column::F64(c.milps.iter().map(|m| m.t).collect()))
+        .with("coil", Column::Str(c.milps.iter().map(|m| m.coil.clone()).collect()));
+    for (i, n) in ["bx", "by", "bz"].iter().enumerate() {
+        milps.push(n, Column::F64(c.milps.iter().map(|m| m.b[i]).collect()));
+    }
+    let crossings = Table::new()
+        .with("t", Column::F64(c.crossings.iter().map(|x| x.t).collect()))
+        .with("point", Column::Str(c.crossings.iter().map(|x| x.point.clone()).collect()))
+        .with("lap", Column::I64(c.crossings.iter().map(|x| x.lap as i64).collect()))
+        .with("visit", Column::I64(c.crossings.iter().map(|x| x.visit as i64).collect()));
+    vec![
+        ("raw/imu_mobile.parquet", imu_table(&c.imu_mobile, true)),
+        ("raw/imu_ref.parquet", imu_table(&c.imu_ref, false)),
+        ("raw/uwb.csv", uwb),
+        ("raw/camera_events.csv", cam),
+        ("truth/trajectory.parquet", traj),
+        ("truth/clocks.csv", clocks),
+        ("truth/milps.parquet", milps),
+        ("truth/crossings.csv", crossings),
+    ]
+}
+
+/// Write the tables into an output folder being assembled.
+pub fn write_tables(out: &OutputDir, tables: &[(&'static str, Table)], prov: &Provenance) -> nlos_io::Result<()> {
+    for (rel, t) in tables {
+        t.write(&out.path(rel)?, prov)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,44 @@
+//! # nlos-tools: the command-line glue
+//!
+//! One thin binary per tool (`src/bin/*.rs`); this library holds what they share: the exit-code
+//! convention, progress bars on stderr, provenance, and the conversion of in-memory results into
+//! the tables of CONTRACT.md.
+//!
+//! **Architecture invariant:** binaries parse flags into a low-level clap struct, convert them to
+//! validated domain parameters, call the libraries, and map `run()`'s result to an exit code.
+//! Nothing but errors, progress and logs goes to stderr; stdout carries only what a tool is asked
+//! to print.
+#![deny(missing_docs)]
+
+pub mod campaign_files;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use nlos_io::provenance::Provenance;
+
+/// Version of the toolkit (all tools share it).
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Run a tool's body; on error print `tool: error: …` as one line on stderr and exit with 1.
+pub fn main_with(tool: &str, run: impl FnOnce() -> anyhow::Result<()>) -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            let msg = format!("{e:#}").replace('\n', " ");
+            eprintln!("{tool}: error: {msg}");
+            std::process::ExitCode::from(1)
+        }
+    }
+}
+
+/// A progress bar on stderr (drawn only when stderr is a terminal, unless `quiet`).
+pub fn progress(len: u64, msg: &str, quiet: bool) -> ProgressBar {
+    let pb = if quiet { ProgressBar::hidden() } else { ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr()) };
+    pb.set_style(ProgressStyle::with_template("{prefix:>12} [{bar:30}] {percent:>3}% {msg} ({elapsed})").unwrap().progress_chars("=> "));
+    pb.set_prefix(msg.to_string());
+    pb
+}
+
+/// Provenance of an output of `tool` made from `inputs`.
+pub fn provenance(tool: &str, inputs: Vec<String>) -> Provenance {
+    Provenance::now(tool, VERSION, inputs)
+}
