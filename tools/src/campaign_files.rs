@@ -6,7 +6,20 @@ use nlos_io::{Column, Table};
 use nlos_sim::sensors::{Campaign, ImuStream};
 
 /// Columns of `raw/imu_mobile` (CONTRACT.md).
-pub const IMU_MOBILE_COLUMNS: [&str; 12] = ["t", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z", "mag_x", "mag_y", "mag_z", "pressure", "temperature"];
+pub const IMU_MOBILE_COLUMNS: [&str; 12] = [
+    "t",
+    "acc_x",
+    "acc_y",
+    "acc_z",
+    "gyr_x",
+    "gyr_y",
+    "gyr_z",
+    "mag_x",
+    "mag_y",
+    "mag_z",
+    "pressure",
+    "temperature",
+];
 /// Columns of `raw/imu_ref` (CONTRACT.md).
 pub const IMU_REF_COLUMNS: [&str; 6] = ["t", "mag_x", "mag_y", "mag_z", "pressure", "temperature"];
 
@@ -32,17 +45,55 @@ fn imu_table(s: &ImuStream, with_inertial: bool) -> Table {
 pub fn campaign_tables(c: &Campaign) -> Vec<(&'static str, Table)> {
     let uwb = Table::new()
         .with("slot", Column::I64(c.uwb.iter().map(|r| r.slot).collect()))
-        .with("tag", Column::Str(c.uwb.iter().map(|r| r.tag.clone()).collect()))
-        .with("sensor", Column::Str(c.uwb.iter().map(|r| r.sensor.clone()).collect()))
-        .with("azimuth", Column::F64(c.uwb.iter().map(|r| r.azimuth).collect()))
-        .with("elevation", Column::F64(c.uwb.iter().map(|r| r.elevation).collect()))
-        .with("tdoa_ref", Column::OptStr(c.uwb.iter().map(|r| r.tdoa_ref.clone()).collect()))
-        .with("tdoa", Column::OptF64(c.uwb.iter().map(|r| r.tdoa).collect()));
+        .with(
+            "tag",
+            Column::Str(c.uwb.iter().map(|r| r.tag.clone()).collect()),
+        )
+        .with(
+            "sensor",
+            Column::Str(c.uwb.iter().map(|r| r.sensor.clone()).collect()),
+        )
+        .with(
+            "azimuth",
+            Column::F64(c.uwb.iter().map(|r| r.azimuth).collect()),
+        )
+        .with(
+            "elevation",
+            Column::F64(c.uwb.iter().map(|r| r.elevation).collect()),
+        )
+        .with(
+            "tdoa_ref",
+            Column::OptStr(c.uwb.iter().map(|r| r.tdoa_ref.clone()).collect()),
+        )
+        .with(
+            "tdoa",
+            Column::OptF64(c.uwb.iter().map(|r| r.tdoa).collect()),
+        );
     let cam = Table::new()
-        .with("frame", Column::I64(c.camera.iter().map(|e| e.frame).collect()))
+        .with(
+            "frame",
+            Column::I64(c.camera.iter().map(|e| e.frame).collect()),
+        )
         .with("t", Column::F64(c.camera.iter().map(|e| e.t).collect()))
-        .with("kind", Column::Str(c.camera.iter().map(|e| e.kind.clone()).collect()))
-        .with("value", Column::OptStr(c.camera.iter().map(|e| if e.value.is_empty() { None } else { Some(e.value.clone()) }).collect()));
+        .with(
+            "kind",
+            Column::Str(c.camera.iter().map(|e| e.kind.clone()).collect()),
+        )
+        .with(
+            "value",
+            Column::OptStr(
+                c.camera
+                    .iter()
+                    .map(|e| {
+                        if e.value.is_empty() {
+                            None
+                        } else {
+                            Some(e.value.clone())
+                        }
+                    })
+                    .collect(),
+            ),
+        );
     let tr = &c.truth;
     let mut traj = Table::new().with("t", Column::F64(tr.iter().map(|s| s.t).collect()));
     for (i, n) in ["x", "y", "z"].iter().enumerate() {
@@ -55,20 +106,41 @@ pub fn campaign_tables(c: &Campaign) -> Vec<(&'static str, Table)> {
         traj.push(n, Column::F64(tr.iter().map(|s| s.q[i]).collect()));
     }
     let clocks = Table::new()
-        .with("clock", Column::Str(c.clocks.iter().map(|(n, _)| n.clone()).collect()))
-        .with("offset_s", Column::F64(c.clocks.iter().map(|(_, m)| m.offset_s).collect()))
-        .with("drift_ppm", Column::F64(c.clocks.iter().map(|(_, m)| m.drift_ppm).collect()));
+        .with(
+            "clock",
+            Column::Str(c.clocks.iter().map(|(n, _)| n.clone()).collect()),
+        )
+        .with(
+            "offset_s",
+            Column::F64(c.clocks.iter().map(|(_, m)| m.offset_s).collect()),
+        )
+        .with(
+            "drift_ppm",
+            Column::F64(c.clocks.iter().map(|(_, m)| m.drift_ppm).collect()),
+        );
     let mut milps = Table::new()
         .with("t", Column::F64(c.milps.iter().map(|m| m.t).collect()))
-        .with("coil", Column::Str(c.milps.iter().map(|m| m.coil.clone()).collect()));
+        .with(
+            "coil",
+            Column::Str(c.milps.iter().map(|m| m.coil.clone()).collect()),
+        );
     for (i, n) in ["bx", "by", "bz"].iter().enumerate() {
         milps.push(n, Column::F64(c.milps.iter().map(|m| m.b[i]).collect()));
     }
     let crossings = Table::new()
         .with("t", Column::F64(c.crossings.iter().map(|x| x.t).collect()))
-        .with("point", Column::Str(c.crossings.iter().map(|x| x.point.clone()).collect()))
-        .with("lap", Column::I64(c.crossings.iter().map(|x| x.lap as i64).collect()))
-        .with("visit", Column::I64(c.crossings.iter().map(|x| x.visit as i64).collect()));
+        .with(
+            "point",
+            Column::Str(c.crossings.iter().map(|x| x.point.clone()).collect()),
+        )
+        .with(
+            "lap",
+            Column::I64(c.crossings.iter().map(|x| x.lap as i64).collect()),
+        )
+        .with(
+            "visit",
+            Column::I64(c.crossings.iter().map(|x| x.visit as i64).collect()),
+        );
     vec![
         ("raw/imu_mobile.parquet", imu_table(&c.imu_mobile, true)),
         ("raw/imu_ref.parquet", imu_table(&c.imu_ref, false)),
@@ -82,7 +154,11 @@ pub fn campaign_tables(c: &Campaign) -> Vec<(&'static str, Table)> {
 }
 
 /// Write the tables into an output folder being assembled.
-pub fn write_tables(out: &OutputDir, tables: &[(&'static str, Table)], prov: &Provenance) -> nlos_io::Result<()> {
+pub fn write_tables(
+    out: &OutputDir,
+    tables: &[(&'static str, Table)],
+    prov: &Provenance,
+) -> nlos_io::Result<()> {
     for (rel, t) in tables {
         t.write(&out.path(rel)?, prov)?;
     }

@@ -32,8 +32,16 @@ pub fn main_with(tool: &str, run: impl FnOnce() -> anyhow::Result<()>) -> std::p
 
 /// A progress bar on stderr (drawn only when stderr is a terminal, unless `quiet`).
 pub fn progress(len: u64, msg: &str, quiet: bool) -> ProgressBar {
-    let pb = if quiet { ProgressBar::hidden() } else { ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr()) };
-    pb.set_style(ProgressStyle::with_template("{prefix:>12} [{bar:30}] {percent:>3}% {msg} ({elapsed})").unwrap().progress_chars("=> "));
+    let pb = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr())
+    };
+    pb.set_style(
+        ProgressStyle::with_template("{prefix:>12} [{bar:30}] {percent:>3}% {msg} ({elapsed})")
+            .unwrap()
+            .progress_chars("=> "),
+    );
     pb.set_prefix(msg.to_string());
     pb
 }

@@ -99,7 +99,10 @@ impl Default for Platform {
     fn default() -> Self {
         Self {
             imu_height_m: 0.0,
-            tags: vec![Tag { id: "t1".into(), lever_m: [0.0, 0.0, 0.10] }],
+            tags: vec![Tag {
+                id: "t1".into(),
+                lever_m: [0.0, 0.0, 0.10],
+            }],
             camera_lever_m: [-0.20, 0.0, 0.20],
         }
     }
@@ -113,7 +116,10 @@ impl Platform {
         [[-a, b], [a, b], [a, -b], [-a, -b]]
             .iter()
             .enumerate()
-            .map(|(i, c)| Tag { id: format!("t{}", i + 1), lever_m: [c[0], c[1], height_m] })
+            .map(|(i, c)| Tag {
+                id: format!("t{}", i + 1),
+                lever_m: [c[0], c[1], height_m],
+            })
             .collect()
     }
 }
@@ -177,7 +183,12 @@ pub struct Vehicle {
 
 impl Default for Vehicle {
     fn default() -> Self {
-        Self { mass_kg: 4.8, alpha_max_deg: 13.0, c_v_s_per_kg: -(0.0185 + 0.0226 + 0.0288) / 3.0, wheelbase_m: 0.3 }
+        Self {
+            mass_kg: 4.8,
+            alpha_max_deg: 13.0,
+            c_v_s_per_kg: -(0.0185 + 0.0226 + 0.0288) / 3.0,
+            wheelbase_m: 0.3,
+        }
     }
 }
 
@@ -255,7 +266,11 @@ impl Default for Imu {
 impl Imu {
     /// Defaults of the reference IMU (the same sensor type, another unit).
     pub fn reference() -> Self {
-        Self { mag_offset_mgs: [-1.0, 2.5, -0.5], temp_offset_c: 0.5, ..Self::default() }
+        Self {
+            mag_offset_mgs: [-1.0, 2.5, -0.5],
+            temp_offset_c: 0.5,
+            ..Self::default()
+        }
     }
 }
 
@@ -427,7 +442,11 @@ pub struct Camera {
 
 impl Default for Camera {
     fn default() -> Self {
-        Self { fps: 30.0, screen_before_s: vec![3.0, 6.0, 9.0], screen_after_s: vec![3.0, 6.0, 9.0] }
+        Self {
+            fps: 30.0,
+            screen_before_s: vec![3.0, 6.0, 9.0],
+            screen_after_s: vec![3.0, 6.0, 9.0],
+        }
     }
 }
 
@@ -467,9 +486,18 @@ pub struct Clocks {
 impl Default for Clocks {
     fn default() -> Self {
         Self {
-            imu_mobile: ClockModel { offset_s: -7.3125, drift_ppm: 42.0 },
-            imu_ref: ClockModel { offset_s: 4.871, drift_ppm: -23.0 },
-            uwb: ClockModel { offset_s: -33_333.309, drift_ppm: 11.0 },
+            imu_mobile: ClockModel {
+                offset_s: -7.3125,
+                drift_ppm: 42.0,
+            },
+            imu_ref: ClockModel {
+                offset_s: 4.871,
+                drift_ppm: -23.0,
+            },
+            uwb: ClockModel {
+                offset_s: -33_333.309,
+                drift_ppm: 11.0,
+            },
         }
     }
 }
@@ -488,7 +516,10 @@ fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(ConfigError { key: key.into(), message: format!("must be a positive number (got {v})") })
+        Err(ConfigError {
+            key: key.into(),
+            message: format!("must be a positive number (got {v})"),
+        })
     }
 }
 
@@ -496,17 +527,29 @@ fn non_negative(key: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
-        Err(ConfigError { key: key.into(), message: format!("must be zero or positive (got {v})") })
+        Err(ConfigError {
+            key: key.into(),
+            message: format!("must be zero or positive (got {v})"),
+        })
     }
 }
 
 impl CampaignConfig {
     /// Check value ranges and cross references against the (resolved) test field.
     pub fn validate(&self, tf: &TestField) -> Result<(), ConfigError> {
-        tf.validate().map_err(|e| ConfigError { key: "testfield".into(), message: e.to_string() })?;
-        tf.route(&self.route).map_err(|e| ConfigError { key: "route".into(), message: e.to_string() })?;
+        tf.validate().map_err(|e| ConfigError {
+            key: "testfield".into(),
+            message: e.to_string(),
+        })?;
+        tf.route(&self.route).map_err(|e| ConfigError {
+            key: "route".into(),
+            message: e.to_string(),
+        })?;
         if self.laps == 0 {
-            return Err(ConfigError { key: "laps".into(), message: "must be at least 1".into() });
+            return Err(ConfigError {
+                key: "laps".into(),
+                message: "must be at least 1".into(),
+            });
         }
         let m = &self.motion;
         positive("motion.speed_mps", m.speed_mps)?;
@@ -522,7 +565,10 @@ impl CampaignConfig {
         positive("vehicle.mass_kg", self.vehicle.mass_kg)?;
         positive("vehicle.wheelbase_m", self.vehicle.wheelbase_m)?;
         if !(self.vehicle.alpha_max_deg > 0.0 && self.vehicle.alpha_max_deg < 90.0) {
-            return Err(ConfigError { key: "vehicle.alpha_max_deg".into(), message: format!("must lie in (0, 90) (got {})", self.vehicle.alpha_max_deg) });
+            return Err(ConfigError {
+                key: "vehicle.alpha_max_deg".into(),
+                message: format!("must lie in (0, 90) (got {})", self.vehicle.alpha_max_deg),
+            });
         }
         for (name, imu) in [("imu", &self.imu), ("imu_ref", &self.imu_ref)] {
             positive(&format!("{name}.rate_hz"), imu.rate_hz)?;
@@ -541,7 +587,10 @@ impl CampaignConfig {
             ] {
                 non_negative(&format!("{name}.{k}"), v)?;
             }
-            positive(&format!("{name}.bias_correlation_s"), imu.bias_correlation_s)?;
+            positive(
+                &format!("{name}.bias_correlation_s"),
+                imu.bias_correlation_s,
+            )?;
         }
         let v = &self.vibration;
         positive("vibration.resonance_hz", v.resonance_hz)?;
@@ -549,33 +598,60 @@ impl CampaignConfig {
         positive("vibration.shock_hz", v.shock_hz)?;
         positive("vibration.shock_decay_s", v.shock_decay_s)?;
         if v.resonance_hz >= self.imu.rate_hz / 2.0 {
-            return Err(ConfigError { key: "vibration.resonance_hz".into(), message: format!("must lie below the IMU's Nyquist frequency {} Hz", self.imu.rate_hz / 2.0) });
+            return Err(ConfigError {
+                key: "vibration.resonance_hz".into(),
+                message: format!(
+                    "must lie below the IMU's Nyquist frequency {} Hz",
+                    self.imu.rate_hz / 2.0
+                ),
+            });
         }
         positive("environment.pressure_mbar", self.environment.pressure_mbar)?;
-        positive("environment.pressure_drift_period_s", self.environment.pressure_drift_period_s)?;
+        positive(
+            "environment.pressure_drift_period_s",
+            self.environment.pressure_drift_period_s,
+        )?;
         positive("milps.half_period_s", self.milps.half_period_s)?;
         non_negative("milps.rise_time_s", self.milps.rise_time_s)?;
         for id in &self.milps.coil_order {
             if !tf.coils.iter().any(|c| &c.id == id) {
-                return Err(ConfigError { key: "milps.coil_order".into(), message: format!("unknown coil `{id}`") });
+                return Err(ConfigError {
+                    key: "milps.coil_order".into(),
+                    message: format!("unknown coil `{id}`"),
+                });
             }
         }
         let u = &self.uwb;
         positive("uwb.slot_s", u.slot_s)?;
         if u.slots_per_update < self.platform.tags.len() as u64 {
-            return Err(ConfigError { key: "uwb.slots_per_update".into(), message: format!("must be at least the number of tags ({})", self.platform.tags.len()) });
+            return Err(ConfigError {
+                key: "uwb.slots_per_update".into(),
+                message: format!(
+                    "must be at least the number of tags ({})",
+                    self.platform.tags.len()
+                ),
+            });
         }
         positive("uwb.sigma_aoa_deg", u.sigma_aoa_deg)?;
         positive("uwb.sigma_tdoa_m", u.sigma_tdoa_m)?;
         positive("uwb.max_range_m", u.max_range_m)?;
-        for (k, p) in [("uwb.detection_prob", u.detection_prob), ("uwb.gross_error_rate", u.gross_error_rate)] {
+        for (k, p) in [
+            ("uwb.detection_prob", u.detection_prob),
+            ("uwb.gross_error_rate", u.gross_error_rate),
+        ] {
             if !(0.0..=1.0).contains(&p) {
-                return Err(ConfigError { key: k.into(), message: format!("must lie in [0, 1] (got {p})") });
+                return Err(ConfigError {
+                    key: k.into(),
+                    message: format!("must lie in [0, 1] (got {p})"),
+                });
             }
         }
         positive("camera.fps", self.camera.fps)?;
         if self.platform.tags.is_empty() {
-            return Err(ConfigError { key: "platform.tags".into(), message: "needs at least one tag".into() });
+            return Err(ConfigError {
+                key: "platform.tags".into(),
+                message: "needs at least one tag".into(),
+            });
         }
         Ok(())
     }

@@ -96,7 +96,12 @@ mod tests {
     fn magnitude_matches_eq_3_9() {
         let s = Vector3::new(7.98, 4.13, 1.0);
         let k = 420.0;
-        for p in [Vector3::new(9.0, 2.0, 0.0), Vector3::new(15.54, 2.02, 1.02), Vector3::new(7.5, 6.0, 0.0), Vector3::new(2.0, 6.0, 2.5)] {
+        for p in [
+            Vector3::new(9.0, 2.0, 0.0),
+            Vector3::new(15.54, 2.02, 1.02),
+            Vector3::new(7.5, 6.0, 0.0),
+            Vector3::new(2.0, 6.0, 2.5),
+        ] {
             let b = coil_field(&p, &s, k);
             let d = p - s;
             let phi = d[2].atan2((d[0] * d[0] + d[1] * d[1]).sqrt());
@@ -120,7 +125,10 @@ mod tests {
                     let phi_abs = elevation_abs_from_angle(theta);
                     let d = p - s;
                     let phi_true = d[2].atan2((d[0] * d[0] + d[1] * d[1]).sqrt());
-                    assert!((phi_abs - phi_true.abs()).abs() < 1e-9, "{dx} {dy} {dz}: {phi_abs} vs {phi_true}");
+                    assert!(
+                        (phi_abs - phi_true.abs()).abs() < 1e-9,
+                        "{dx} {dy} {dz}: {phi_abs} vs {phi_true}"
+                    );
                     let dist = distance_from_field(b.norm(), phi_abs, k);
                     assert!((dist - d.norm()).abs() < 1e-9 * d.norm());
                     n += 1;

@@ -38,7 +38,10 @@ impl<F> Vec3<F> {
 
 impl<F> From<Vector3<f64>> for Vec3<F> {
     fn from(v: Vector3<f64>) -> Self {
-        Self { v, _frame: PhantomData }
+        Self {
+            v,
+            _frame: PhantomData,
+        }
     }
 }
 

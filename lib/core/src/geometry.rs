@@ -39,7 +39,10 @@ impl Polygon {
 
     /// Signed area (positive for counter-clockwise vertices).
     pub fn area(&self) -> f64 {
-        self.edges().map(|(a, b)| a[0] * b[1] - b[0] * a[1]).sum::<f64>() / 2.0
+        self.edges()
+            .map(|(a, b)| a[0] * b[1] - b[0] * a[1])
+            .sum::<f64>()
+            / 2.0
     }
 }
 
@@ -87,7 +90,10 @@ mod tests {
 
     #[test]
     fn l_shaped_union() {
-        let regions = vec![Polygon::rect(0.0, 0.0, 10.0, 2.0), Polygon::rect(0.0, 0.0, 2.0, 10.0)];
+        let regions = vec![
+            Polygon::rect(0.0, 0.0, 10.0, 2.0),
+            Polygon::rect(0.0, 0.0, 2.0, 10.0),
+        ];
         assert!(segment_inside_union([0.5, 1.0], [9.5, 1.0], &regions));
         assert!(segment_inside_union([1.0, 9.0], [1.0, 0.5], &regions));
         // around the inner corner (2, 2): blocked

@@ -91,7 +91,9 @@ pub fn quat_from_euler(roll: f64, pitch: f64, yaw: f64) -> Quat {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum EulerError {
     /// |pitch| = π/2: roll and yaw are not separable (gimbal lock, seed 4.1).
-    #[error("gimbal lock: |pitch| is within {margin:e} rad of pi/2, roll and yaw are not separable")]
+    #[error(
+        "gimbal lock: |pitch| is within {margin:e} rad of pi/2, roll and yaw are not separable"
+    )]
     GimbalLock {
         /// how close |sin(pitch)| came to 1
         margin: f64,
@@ -203,7 +205,11 @@ mod tests {
             let r2 = rot_from_euler(a, b, g);
             assert!((r1 - r2).abs().max() < 1e-14, "{a} {b} {g}");
             let (a2, b2, g2) = euler_from_quat(&q).unwrap();
-            assert!(wrap_pi(a2 - a).abs() < 1e-12 && (b2 - b).abs() < 1e-12 && wrap_pi(g2 - g).abs() < 1e-12);
+            assert!(
+                wrap_pi(a2 - a).abs() < 1e-12
+                    && (b2 - b).abs() < 1e-12
+                    && wrap_pi(g2 - g).abs() < 1e-12
+            );
         }
     }
 
@@ -214,8 +220,14 @@ mod tests {
             let n = UnitQuaternion::from_euler_angles(a, b, g);
             let nq = n.quaternion();
             // same rotation (q and -q are the same rotation)
-            let same = (q[0] - nq.w).abs() + (q[1] - nq.i).abs() + (q[2] - nq.j).abs() + (q[3] - nq.k).abs();
-            let opp = (q[0] + nq.w).abs() + (q[1] + nq.i).abs() + (q[2] + nq.j).abs() + (q[3] + nq.k).abs();
+            let same = (q[0] - nq.w).abs()
+                + (q[1] - nq.i).abs()
+                + (q[2] - nq.j).abs()
+                + (q[3] - nq.k).abs();
+            let opp = (q[0] + nq.w).abs()
+                + (q[1] + nq.i).abs()
+                + (q[2] + nq.j).abs()
+                + (q[3] + nq.k).abs();
             assert!(same.min(opp) < 1e-12);
             let m = n.to_rotation_matrix();
             assert!((rot_matrix(&q) - m.matrix()).abs().max() < 1e-13);
@@ -233,7 +245,10 @@ mod tests {
     #[test]
     fn gimbal_lock_is_reported() {
         let r = rot_from_euler(0.3, std::f64::consts::FRAC_PI_2, 0.2);
-        assert!(matches!(euler_from_rot(&r), Err(EulerError::GimbalLock { .. })));
+        assert!(matches!(
+            euler_from_rot(&r),
+            Err(EulerError::GimbalLock { .. })
+        ));
     }
 
     #[test]
@@ -268,7 +283,10 @@ mod tests {
                 q = quat_normalize(&(m_delta_q(&w, dt) * q));
             }
             let expect = quat_from_rotvec(&(w * 2.0));
-            assert!((rot_matrix(&q) - rot_matrix(&expect)).abs().max() < 1e-5, "axis {axis}");
+            assert!(
+                (rot_matrix(&q) - rot_matrix(&expect)).abs().max() < 1e-5,
+                "axis {axis}"
+            );
         }
     }
 
@@ -291,7 +309,10 @@ mod tests {
             let a = 0.37 * k as f64;
             let w = wrap_pi(a);
             assert!(w > -std::f64::consts::PI && w <= std::f64::consts::PI);
-            assert!(((a - w) / std::f64::consts::TAU - ((a - w) / std::f64::consts::TAU).round()).abs() < 1e-12);
+            assert!(
+                ((a - w) / std::f64::consts::TAU - ((a - w) / std::f64::consts::TAU).round()).abs()
+                    < 1e-12
+            );
         }
         assert_eq!(wrap_pi(-std::f64::consts::PI), std::f64::consts::PI);
     }

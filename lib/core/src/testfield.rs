@@ -176,11 +176,16 @@ pub struct FloorPlan {
 impl FloorPlan {
     /// The corridor polygons.
     pub fn regions(&self) -> Vec<Polygon> {
-        self.corridors.iter().map(|c| Polygon(c.polygon.clone())).collect()
+        self.corridors
+            .iter()
+            .map(|c| Polygon(c.polygon.clone()))
+            .collect()
     }
     /// Whether a point lies in a corridor.
     pub fn walkable(&self, p: P2) -> bool {
-        self.corridors.iter().any(|c| Polygon(c.polygon.clone()).contains(p))
+        self.corridors
+            .iter()
+            .any(|c| Polygon(c.polygon.clone()).contains(p))
     }
     /// Line of sight: the horizontal projection of `a→b` stays inside the corridors (walls are
     /// floor-to-ceiling concrete, SPEC §13).
@@ -261,16 +266,25 @@ impl TestField {
     /// A route by id.
     pub fn route(&self, id: &str) -> Result<&Route, TestFieldError> {
         self.routes.iter().find(|r| r.id == id).ok_or_else(|| {
-            TestFieldError::UnknownRoute(id.to_string(), self.routes.iter().map(|r| r.id.as_str()).collect::<Vec<_>>().join(", "))
+            TestFieldError::UnknownRoute(
+                id.to_string(),
+                self.routes
+                    .iter()
+                    .map(|r| r.id.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            )
         })
     }
 
     /// Position of the reference IMU.
     pub fn reference_position(&self) -> Result<Vector3<f64>, TestFieldError> {
-        self.point(&self.reference_imu.point, false).map(|p| p.pos()).ok_or_else(|| TestFieldError::UnknownPoint {
-            context: "reference_imu.point".into(),
-            id: self.reference_imu.point.clone(),
-        })
+        self.point(&self.reference_imu.point, false)
+            .map(|p| p.pos())
+            .ok_or_else(|| TestFieldError::UnknownPoint {
+                context: "reference_imu.point".into(),
+                id: self.reference_imu.point.clone(),
+            })
     }
 
     /// Check every cross reference and basic sanity (unique ids, polygons with ≥ 3 vertices,
@@ -279,28 +293,43 @@ impl TestField {
         let mut ids = std::collections::HashSet::new();
         for p in &self.control_points {
             if !ids.insert(p.id.as_str()) {
-                return Err(TestFieldError::Invalid(format!("control_points: duplicate id `{}`", p.id)));
+                return Err(TestFieldError::Invalid(format!(
+                    "control_points: duplicate id `{}`",
+                    p.id
+                )));
             }
         }
         for p in &self.control_points_2d {
             if !ids.contains(p.id.as_str()) {
-                return Err(TestFieldError::UnknownPoint { context: "control_points_2d".into(), id: p.id.clone() });
+                return Err(TestFieldError::UnknownPoint {
+                    context: "control_points_2d".into(),
+                    id: p.id.clone(),
+                });
             }
         }
         self.reference_position()?;
         for r in &self.routes {
             if r.lap_points.len() < 2 {
-                return Err(TestFieldError::Invalid(format!("routes: route `{}` needs at least two lap points", r.id)));
+                return Err(TestFieldError::Invalid(format!(
+                    "routes: route `{}` needs at least two lap points",
+                    r.id
+                )));
             }
             for id in &r.lap_points {
                 if self.point(id, r.two_d).is_none() {
-                    return Err(TestFieldError::UnknownPoint { context: format!("routes: route `{}`", r.id), id: id.clone() });
+                    return Err(TestFieldError::UnknownPoint {
+                        context: format!("routes: route `{}`", r.id),
+                        id: id.clone(),
+                    });
                 }
             }
         }
         for rp in &self.floor_plan.ramps {
             if self.point(&rp.point, false).is_none() {
-                return Err(TestFieldError::UnknownPoint { context: "floor_plan.ramps".into(), id: rp.point.clone() });
+                return Err(TestFieldError::UnknownPoint {
+                    context: "floor_plan.ramps".into(),
+                    id: rp.point.clone(),
+                });
             }
             if !(rp.length_m > rp.plateau_m && rp.plateau_m >= 0.0 && rp.half_width_m > 0.0) {
                 return Err(TestFieldError::Invalid(format!("floor_plan.ramps: ramp at `{}` needs length_m > plateau_m >= 0 and half_width_m > 0", rp.point)));
@@ -308,22 +337,34 @@ impl TestField {
         }
         for c in &self.floor_plan.corridors {
             if c.polygon.len() < 3 {
-                return Err(TestFieldError::Invalid(format!("floor_plan.corridors: `{}` needs at least 3 vertices", c.name)));
+                return Err(TestFieldError::Invalid(format!(
+                    "floor_plan.corridors: `{}` needs at least 3 vertices",
+                    c.name
+                )));
             }
         }
         for c in &self.floor_plan.centre_lines {
             if c.points.len() < 2 {
-                return Err(TestFieldError::Invalid(format!("floor_plan.centre_lines: `{}` needs at least 2 points", c.name)));
+                return Err(TestFieldError::Invalid(format!(
+                    "floor_plan.centre_lines: `{}` needs at least 2 points",
+                    c.name
+                )));
             }
         }
         for c in &self.coils {
             if !(c.kappa() > 0.0) {
-                return Err(TestFieldError::Invalid(format!("coils: `{}` needs turns, area_m2 and current_a > 0", c.id)));
+                return Err(TestFieldError::Invalid(format!(
+                    "coils: `{}` needs turns, area_m2 and current_a > 0",
+                    c.id
+                )));
             }
         }
         for s in &self.uwb_sensors {
             if !self.floor_plan.walkable([s.x, s.y]) {
-                return Err(TestFieldError::Invalid(format!("uwb_sensors: `{}` at ({}, {}) lies outside every corridor", s.id, s.x, s.y)));
+                return Err(TestFieldError::Invalid(format!(
+                    "uwb_sensors: `{}` at ({}, {}) lies outside every corridor",
+                    s.id, s.x, s.y
+                )));
             }
         }
         Ok(())

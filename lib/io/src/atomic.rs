@@ -5,8 +5,14 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 fn temp_sibling(target: &Path, tag: &str) -> PathBuf {
-    let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
-    let parent = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = target
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let parent = target
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     parent.join(format!(".{name}.{tag}-{}", std::process::id()))
 }
 
@@ -15,7 +21,10 @@ fn temp_sibling(target: &Path, tag: &str) -> PathBuf {
 pub fn write_atomic(target: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     if let Some(parent) = target.parent().filter(|p| !p.as_os_str().is_empty()) {
         if !parent.is_dir() {
-            return Err(IoError::content(target, format!("output folder {} does not exist", parent.display())));
+            return Err(IoError::content(
+                target,
+                format!("output folder {} does not exist", parent.display()),
+            ));
         }
     }
     let tmp = temp_sibling(target, "tmp");
@@ -39,16 +48,26 @@ impl OutputDir {
     /// Start assembling `target`. Fails if `target` exists and `replace` is false.
     pub fn create(target: &Path, replace: bool) -> Result<Self> {
         if target.exists() && !replace {
-            return Err(IoError::content(target, "output folder exists (pass --force to replace it)"));
+            return Err(IoError::content(
+                target,
+                "output folder exists (pass --force to replace it)",
+            ));
         }
-        let parent = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let parent = target
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
         fs::create_dir_all(parent).map_err(|e| IoError::os(parent, e))?;
         let tmp = temp_sibling(target, "partial");
         if tmp.exists() {
             fs::remove_dir_all(&tmp).map_err(|e| IoError::os(&tmp, e))?;
         }
         fs::create_dir_all(&tmp).map_err(|e| IoError::os(&tmp, e))?;
-        Ok(Self { target: target.to_path_buf(), tmp, committed: false })
+        Ok(Self {
+            target: target.to_path_buf(),
+            tmp,
+            committed: false,
+        })
     }
 
     /// Path of a file inside the folder being assembled (sub-folders are created).
@@ -98,7 +117,10 @@ mod tests {
         });
         assert!(r.is_err());
         assert_eq!(fs::read_dir(d.path()).unwrap().count(), 0);
-        write_atomic(&target, |tmp| fs::write(tmp, "x").map_err(|e| IoError::os(tmp, e))).unwrap();
+        write_atomic(&target, |tmp| {
+            fs::write(tmp, "x").map_err(|e| IoError::os(tmp, e))
+        })
+        .unwrap();
         assert_eq!(fs::read_to_string(&target).unwrap(), "x");
 
         let out = d.path().join("camp");

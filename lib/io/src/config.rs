@@ -10,7 +10,12 @@ use std::path::{Path, PathBuf};
 fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;
-    let col = before.rsplit('\n').next().map(|l| l.chars().count()).unwrap_or(0) + 1;
+    let col = before
+        .rsplit('\n')
+        .next()
+        .map(|l| l.chars().count())
+        .unwrap_or(0)
+        + 1;
     (line, col)
 }
 
@@ -21,9 +26,15 @@ pub fn parse_toml<T: DeserializeOwned>(text: &str, name: &str) -> Result<T> {
         match e.span() {
             Some(sp) => {
                 let (l, c) = line_col(text, sp.start);
-                IoError::Content { path: name.into(), message: format!("line {l}, column {c}: {msg}") }
+                IoError::Content {
+                    path: name.into(),
+                    message: format!("line {l}, column {c}: {msg}"),
+                }
             }
-            None => IoError::Content { path: name.into(), message: msg },
+            None => IoError::Content {
+                path: name.into(),
+                message: msg,
+            },
         }
     })
 }
@@ -55,15 +66,34 @@ pub fn load_campaign(path: &Path) -> Result<Campaign> {
             let base = path.parent().unwrap_or(Path::new("."));
             let p = base.join(f);
             if !p.exists() {
-                return Err(IoError::content(path, format!("testfield_file: no such file {}", p.display())));
+                return Err(IoError::content(
+                    path,
+                    format!("testfield_file: no such file {}", p.display()),
+                ));
             }
             (load_toml::<TestField>(&p)?, p)
         }
-        (Some(_), Some(_)) => return Err(IoError::content(path, "give either testfield_file or [testfield], not both")),
-        (None, None) => return Err(IoError::content(path, "missing key `testfield_file` (or an inline [testfield] table)")),
+        (Some(_), Some(_)) => {
+            return Err(IoError::content(
+                path,
+                "give either testfield_file or [testfield], not both",
+            ))
+        }
+        (None, None) => {
+            return Err(IoError::content(
+                path,
+                "missing key `testfield_file` (or an inline [testfield] table)",
+            ))
+        }
     };
-    config.validate(&testfield).map_err(|e| IoError::content(path, e.to_string()))?;
-    Ok(Campaign { config, testfield, testfield_source: src })
+    config
+        .validate(&testfield)
+        .map_err(|e| IoError::content(path, e.to_string()))?;
+    Ok(Campaign {
+        config,
+        testfield,
+        testfield_source: src,
+    })
 }
 
 impl Campaign {
@@ -94,7 +124,12 @@ mod tests {
         struct A {
             x: f64,
         }
-        let e = parse_toml::<A>("x = 1.0\nfoo = 2\n", "a.toml").unwrap_err().to_string();
-        assert!(e.starts_with("a.toml: line 2") && e.contains("foo") && !e.contains('\n'), "{e}");
+        let e = parse_toml::<A>("x = 1.0\nfoo = 2\n", "a.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("a.toml: line 2") && e.contains("foo") && !e.contains('\n'),
+            "{e}"
+        );
     }
 }

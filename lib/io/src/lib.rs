@@ -48,11 +48,17 @@ pub enum IoError {
 impl IoError {
     /// A content error.
     pub fn content(path: impl AsRef<std::path::Path>, message: impl Into<String>) -> Self {
-        IoError::Content { path: path.as_ref().display().to_string(), message: message.into() }
+        IoError::Content {
+            path: path.as_ref().display().to_string(),
+            message: message.into(),
+        }
     }
     /// An OS error.
     pub fn os(path: impl AsRef<std::path::Path>, source: std::io::Error) -> Self {
-        IoError::Os { path: path.as_ref().display().to_string(), source }
+        IoError::Os {
+            path: path.as_ref().display().to_string(),
+            source,
+        }
     }
 }
 

@@ -68,10 +68,18 @@ pub enum Format {
 impl Format {
     /// The format of a path, by extension.
     pub fn of(path: &Path) -> Result<Self> {
-        match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(|e| e.to_ascii_lowercase())
+            .as_deref()
+        {
             Some("parquet") => Ok(Format::Parquet),
             Some("csv") => Ok(Format::Csv),
-            _ => Err(IoError::content(path, "unsupported file type (the extension must be .parquet or .csv)")),
+            _ => Err(IoError::content(
+                path,
+                "unsupported file type (the extension must be .parquet or .csv)",
+            )),
         }
     }
 }
@@ -103,7 +111,12 @@ impl Table {
 
     /// Add a column.
     pub fn push(&mut self, name: &str, col: Column) {
-        assert!(self.columns.is_empty() || self.columns[0].len() == col.len(), "column `{name}` has {} rows, the table {}", col.len(), self.nrows());
+        assert!(
+            self.columns.is_empty() || self.columns[0].len() == col.len(),
+            "column `{name}` has {} rows, the table {}",
+            col.len(),
+            self.nrows()
+        );
         self.names.push(name.to_string());
         self.columns.push(col);
     }
@@ -122,16 +135,25 @@ impl Table {
     pub fn column(&self, name: &str) -> Result<&Column> {
         match self.names.iter().position(|n| n == name) {
             Some(i) => Ok(&self.columns[i]),
-            None => Err(self.err(format!("missing column `{name}` (columns: {})", self.names.join(", ")))),
+            None => Err(self.err(format!(
+                "missing column `{name}` (columns: {})",
+                self.names.join(", ")
+            ))),
         }
     }
 
     fn path_str(&self) -> String {
-        self.source.as_ref().map(|s| s.0.clone()).unwrap_or_else(|| "<table>".into())
+        self.source
+            .as_ref()
+            .map(|s| s.0.clone())
+            .unwrap_or_else(|| "<table>".into())
     }
 
     fn err(&self, message: String) -> IoError {
-        IoError::Content { path: self.path_str(), message }
+        IoError::Content {
+            path: self.path_str(),
+            message,
+        }
     }
 
     /// "row N (line L)" for CSV, "row N" for Parquet; N is 1-based over the data rows.
@@ -156,8 +178,16 @@ impl Table {
             }
         };
         match self.column(name)? {
-            Column::F64(v) => v.iter().enumerate().map(|(i, &x)| check(i, x).map(Some)).collect(),
-            Column::OptF64(v) => v.iter().enumerate().map(|(i, x)| x.map(|x| check(i, x)).transpose()).collect(),
+            Column::F64(v) => v
+                .iter()
+                .enumerate()
+                .map(|(i, &x)| check(i, x).map(Some))
+                .collect(),
+            Column::OptF64(v) => v
+                .iter()
+                .enumerate()
+                .map(|(i, x)| x.map(|x| check(i, x)).transpose())
+                .collect(),
             Column::I64(v) => Ok(v.iter().map(|&x| Some(x as f64)).collect()),
             Column::Raw(v) => v
                 .iter()
@@ -180,7 +210,10 @@ impl Table {
     /// Numbers, every cell present and finite.
     pub fn f64s(&self, name: &str) -> Result<Vec<f64>> {
         let v = self.opt_f64s(name)?;
-        v.iter().enumerate().map(|(i, x)| x.ok_or_else(|| self.cell_err(i, name, "empty cell".into()))).collect()
+        v.iter()
+            .enumerate()
+            .map(|(i, x)| x.ok_or_else(|| self.cell_err(i, name, "empty cell".into())))
+            .collect()
     }
 
     /// Integers, every cell present.
@@ -195,13 +228,20 @@ impl Table {
                     if s.is_empty() {
                         return Err(self.cell_err(i, name, "empty cell".into()));
                     }
-                    s.parse::<i64>().map_err(|_| self.cell_err(i, name, format!("`{s}` is not an integer")))
+                    s.parse::<i64>()
+                        .map_err(|_| self.cell_err(i, name, format!("`{s}` is not an integer")))
                 })
                 .collect(),
             Column::F64(v) => v
                 .iter()
                 .enumerate()
-                .map(|(i, &x)| if x.fract() == 0.0 && x.is_finite() { Ok(x as i64) } else { Err(self.cell_err(i, name, format!("{x} is not an integer"))) })
+                .map(|(i, &x)| {
+                    if x.fract() == 0.0 && x.is_finite() {
+                        Ok(x as i64)
+                    } else {
+                        Err(self.cell_err(i, name, format!("{x} is not an integer")))
+                    }
+                })
                 .collect(),
             _ => Err(self.err(format!("column `{name}` does not hold integers"))),
         }
@@ -212,7 +252,10 @@ impl Table {
         Ok(match self.column(name)? {
             Column::Str(v) => v.iter().map(|s| Some(s.clone())).collect(),
             Column::OptStr(v) => v.clone(),
-            Column::Raw(v) => v.iter().map(|s| if s.is_empty() { None } else { Some(s.clone()) }).collect(),
+            Column::Raw(v) => v
+                .iter()
+                .map(|s| if s.is_empty() { None } else { Some(s.clone()) })
+                .collect(),
             c => (0..c.len()).map(|i| Some(c.cell(i))).collect(),
         })
     }
@@ -220,7 +263,10 @@ impl Table {
     /// Text, every cell present.
     pub fn strs(&self, name: &str) -> Result<Vec<String>> {
         let v = self.opt_strs(name)?;
-        v.into_iter().enumerate().map(|(i, x)| x.ok_or_else(|| self.cell_err(i, name, "empty cell".into()))).collect()
+        v.into_iter()
+            .enumerate()
+            .map(|(i, x)| x.ok_or_else(|| self.cell_err(i, name, "empty cell".into())))
+            .collect()
     }
 
     /// Read a table; the extension decides the format.
@@ -249,22 +295,40 @@ impl Table {
 }
 
 fn read_csv(path: &Path) -> Result<Table> {
-    let mut rdr = csv::ReaderBuilder::new().has_headers(true).flexible(false).from_path(path).map_err(|e| IoError::content(path, e.to_string()))?;
-    let headers: Vec<String> = rdr.headers().map_err(|e| IoError::content(path, e.to_string()))?.iter().map(|s| s.trim().to_string()).collect();
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(false)
+        .from_path(path)
+        .map_err(|e| IoError::content(path, e.to_string()))?;
+    let headers: Vec<String> = rdr
+        .headers()
+        .map_err(|e| IoError::content(path, e.to_string()))?
+        .iter()
+        .map(|s| s.trim().to_string())
+        .collect();
     if headers.is_empty() || (headers.len() == 1 && headers[0].is_empty()) {
         return Err(IoError::content(path, "empty file (no header line)"));
     }
     let mut seen = std::collections::HashSet::new();
     for h in &headers {
         if !seen.insert(h) {
-            return Err(IoError::content(path, format!("line 1: column `{h}` appears twice")));
+            return Err(IoError::content(
+                path,
+                format!("line 1: column `{h}` appears twice"),
+            ));
         }
     }
     let mut cols: Vec<Vec<String>> = vec![Vec::new(); headers.len()];
     for (i, rec) in rdr.records().enumerate() {
         let rec = rec.map_err(|e| {
             let msg = match e.kind() {
-                csv::ErrorKind::UnequalLengths { expected_len, len, .. } => format!("row {} (line {}): {len} fields, but the header has {expected_len}", i + 1, i + 2),
+                csv::ErrorKind::UnequalLengths {
+                    expected_len, len, ..
+                } => format!(
+                    "row {} (line {}): {len} fields, but the header has {expected_len}",
+                    i + 1,
+                    i + 2
+                ),
                 _ => format!("row {} (line {}): {e}", i + 1, i + 2),
             };
             IoError::content(path, msg)
@@ -281,14 +345,18 @@ fn read_csv(path: &Path) -> Result<Table> {
 }
 
 fn write_csv(t: &Table, path: &Path) -> Result<()> {
-    let mut w = csv::WriterBuilder::new().from_path(path).map_err(|e| IoError::content(path, e.to_string()))?;
-    w.write_record(&t.names).map_err(|e| IoError::content(path, e.to_string()))?;
+    let mut w = csv::WriterBuilder::new()
+        .from_path(path)
+        .map_err(|e| IoError::content(path, e.to_string()))?;
+    w.write_record(&t.names)
+        .map_err(|e| IoError::content(path, e.to_string()))?;
     let mut row: Vec<String> = vec![String::new(); t.columns.len()];
     for i in 0..t.nrows() {
         for (c, col) in t.columns.iter().enumerate() {
             row[c] = col.cell(i);
         }
-        w.write_record(&row).map_err(|e| IoError::content(path, e.to_string()))?;
+        w.write_record(&row)
+            .map_err(|e| IoError::content(path, e.to_string()))?;
     }
     w.flush().map_err(|e| IoError::os(path, e))?;
     Ok(())
@@ -309,8 +377,14 @@ fn to_polars(name: &str, c: &Column) -> pl::Column {
 }
 
 fn write_parquet(t: &Table, path: &Path, prov: &Provenance) -> Result<()> {
-    let cols: Vec<pl::Column> = t.names.iter().zip(&t.columns).map(|(n, c)| to_polars(n, c)).collect();
-    let mut df = pl::DataFrame::new(t.nrows(), cols).map_err(|e| IoError::content(path, e.to_string()))?;
+    let cols: Vec<pl::Column> = t
+        .names
+        .iter()
+        .zip(&t.columns)
+        .map(|(n, c)| to_polars(n, c))
+        .collect();
+    let mut df =
+        pl::DataFrame::new(t.nrows(), cols).map_err(|e| IoError::content(path, e.to_string()))?;
     let file = std::fs::File::create(path).map_err(|e| IoError::os(path, e))?;
     pl::ParquetWriter::new(file)
         .with_key_value_metadata(Some(pl::KeyValueMetadata::from_static(prov.pairs())))
@@ -320,14 +394,19 @@ fn write_parquet(t: &Table, path: &Path, prov: &Provenance) -> Result<()> {
 }
 
 fn read_parquet(path: &Path) -> Result<Table> {
-    let bad = |e: pl::PolarsError| IoError::content(path, format!("not a readable Parquet file: {e}"));
+    let bad =
+        |e: pl::PolarsError| IoError::content(path, format!("not a readable Parquet file: {e}"));
     let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
     let mut reader = pl::ParquetReader::new(file);
     let metadata = reader
         .get_metadata()
         .ok()
         .and_then(|m| m.key_value_metadata().clone())
-        .map(|kv| kv.into_iter().map(|k| (k.key, k.value.unwrap_or_default())).collect())
+        .map(|kv| {
+            kv.into_iter()
+                .map(|k| (k.key, k.value.unwrap_or_default()))
+                .collect()
+        })
         .unwrap_or_default();
     let df = reader.finish().map_err(bad)?;
     let mut t = Table::new();
@@ -340,31 +419,62 @@ fn read_parquet(path: &Path) -> Result<Table> {
                 if ca.null_count() == 0 {
                     Column::F64(ca.into_no_null_iter().collect())
                 } else {
-                    Column::OptF64(ca.downcast_iter().flat_map(|a| a.iter().map(|x| x.copied())).collect())
+                    Column::OptF64(
+                        ca.downcast_iter()
+                            .flat_map(|a| a.iter().map(|x| x.copied()))
+                            .collect(),
+                    )
                 }
             }
-            pl::DataType::Int64 | pl::DataType::Int32 | pl::DataType::Int16 | pl::DataType::Int8 | pl::DataType::UInt32 | pl::DataType::UInt16 | pl::DataType::UInt8 => {
+            pl::DataType::Int64
+            | pl::DataType::Int32
+            | pl::DataType::Int16
+            | pl::DataType::Int8
+            | pl::DataType::UInt32
+            | pl::DataType::UInt16
+            | pl::DataType::UInt8 => {
                 let s = col.cast(&pl::DataType::Int64).map_err(bad)?;
                 let ca = s.i64().map_err(bad)?;
                 if ca.null_count() == 0 {
                     Column::I64(ca.into_no_null_iter().collect())
                 } else {
-                    Column::OptF64(ca.downcast_iter().flat_map(|a| a.iter().map(|x| x.map(|v| *v as f64))).collect())
+                    Column::OptF64(
+                        ca.downcast_iter()
+                            .flat_map(|a| a.iter().map(|x| x.map(|v| *v as f64)))
+                            .collect(),
+                    )
                 }
             }
             pl::DataType::Boolean => {
                 let ca = col.bool().map_err(bad)?;
-                Column::Bool(ca.downcast_iter().flat_map(|a| a.iter().map(|x| x.unwrap_or(false))).collect())
+                Column::Bool(
+                    ca.downcast_iter()
+                        .flat_map(|a| a.iter().map(|x| x.unwrap_or(false)))
+                        .collect(),
+                )
             }
             pl::DataType::String => {
                 let ca = col.str().map_err(bad)?;
                 if ca.null_count() == 0 {
-                    Column::Str(ca.downcast_iter().flat_map(|a| a.iter().map(|x| x.unwrap_or_default().to_string())).collect())
+                    Column::Str(
+                        ca.downcast_iter()
+                            .flat_map(|a| a.iter().map(|x| x.unwrap_or_default().to_string()))
+                            .collect(),
+                    )
                 } else {
-                    Column::OptStr(ca.downcast_iter().flat_map(|a| a.iter().map(|x| x.map(|s| s.to_string()))).collect())
+                    Column::OptStr(
+                        ca.downcast_iter()
+                            .flat_map(|a| a.iter().map(|x| x.map(|s| s.to_string())))
+                            .collect(),
+                    )
                 }
             }
-            other => return Err(IoError::content(path, format!("column `{name}` has unsupported type {other}"))),
+            other => {
+                return Err(IoError::content(
+                    path,
+                    format!("column `{name}` has unsupported type {other}"),
+                ))
+            }
         };
         t.push(&name, c);
     }
@@ -380,9 +490,18 @@ mod tests {
         Table::new()
             .with("t", Column::F64(vec![0.0, 0.005, 1.0 / 3.0]))
             .with("slot", Column::I64(vec![1_234_567, 1_234_568, -3]))
-            .with("tag", Column::Str(vec!["t1".into(), "t2".into(), "t3".into()]))
-            .with("tdoa", Column::OptF64(vec![None, Some(0.125), Some(-1e-12)]))
-            .with("ref", Column::OptStr(vec![None, Some("u1".into()), Some("u2".into())]))
+            .with(
+                "tag",
+                Column::Str(vec!["t1".into(), "t2".into(), "t3".into()]),
+            )
+            .with(
+                "tdoa",
+                Column::OptF64(vec![None, Some(0.125), Some(-1e-12)]),
+            )
+            .with(
+                "ref",
+                Column::OptStr(vec![None, Some("u1".into()), Some("u2".into())]),
+            )
     }
 
     #[test]
@@ -393,13 +512,26 @@ mod tests {
             let p = d.path().join(format!("a.{ext}"));
             sample().write(&p, &prov).unwrap();
             let back = Table::read(&p).unwrap();
-            assert_eq!(back.f64s("t").unwrap(), vec![0.0, 0.005, 1.0 / 3.0], "{ext}");
+            assert_eq!(
+                back.f64s("t").unwrap(),
+                vec![0.0, 0.005, 1.0 / 3.0],
+                "{ext}"
+            );
             assert_eq!(back.i64s("slot").unwrap(), vec![1_234_567, 1_234_568, -3]);
             assert_eq!(back.strs("tag").unwrap(), vec!["t1", "t2", "t3"]);
-            assert_eq!(back.opt_f64s("tdoa").unwrap(), vec![None, Some(0.125), Some(-1e-12)]);
-            assert_eq!(back.opt_strs("ref").unwrap(), vec![None, Some("u1".to_string()), Some("u2".to_string())]);
+            assert_eq!(
+                back.opt_f64s("tdoa").unwrap(),
+                vec![None, Some(0.125), Some(-1e-12)]
+            );
+            assert_eq!(
+                back.opt_strs("ref").unwrap(),
+                vec![None, Some("u1".to_string()), Some("u2".to_string())]
+            );
             if ext == "parquet" {
-                assert!(back.metadata.iter().any(|(k, v)| k == "nlos.tool" && v == "test"));
+                assert!(back
+                    .metadata
+                    .iter()
+                    .any(|(k, v)| k == "nlos.tool" && v == "test"));
                 assert!(back.metadata.iter().any(|(k, _)| k == "nlos.created"));
             }
         }
@@ -412,7 +544,13 @@ mod tests {
         std::fs::write(&p, "t,x\n0,1\n0.1,abc\n0.2,NaN\n0.3,\n").unwrap();
         let t = Table::read(&p).unwrap();
         let e = t.f64s("x").unwrap_err().to_string();
-        assert!(e.contains("bad.csv") && e.contains("row 2 (line 3)") && e.contains("column `x`") && e.contains("abc"), "{e}");
+        assert!(
+            e.contains("bad.csv")
+                && e.contains("row 2 (line 3)")
+                && e.contains("column `x`")
+                && e.contains("abc"),
+            "{e}"
+        );
         let e = t.f64s("y").unwrap_err().to_string();
         assert!(e.contains("missing column `y`"), "{e}");
         std::fs::write(&p, "t,x\n0,1\n0.2,NaN\n").unwrap();
@@ -423,16 +561,28 @@ mod tests {
         assert!(e.contains("empty cell"), "{e}");
         std::fs::write(&p, "t,x\n0,1\n0.3,2,5\n").unwrap();
         let e = Table::read(&p).unwrap_err().to_string();
-        assert!(e.contains("row 2 (line 3)") && e.contains("3 fields"), "{e}");
+        assert!(
+            e.contains("row 2 (line 3)") && e.contains("3 fields"),
+            "{e}"
+        );
         std::fs::write(&p, "").unwrap();
         let e = Table::read(&p).unwrap_err().to_string();
         assert!(e.contains("empty file"), "{e}");
-        let e = Table::read(&d.path().join("nope.parquet")).unwrap_err().to_string();
-        assert!(e.contains("nope.parquet") && e.contains("no such file"), "{e}");
-        let e = Table::read(&d.path().join("x.txt")).unwrap_err().to_string();
+        let e = Table::read(&d.path().join("nope.parquet"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("nope.parquet") && e.contains("no such file"),
+            "{e}"
+        );
+        let e = Table::read(&d.path().join("x.txt"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains(".parquet or .csv"), "{e}");
         std::fs::write(d.path().join("junk.parquet"), "not parquet").unwrap();
-        let e = Table::read(&d.path().join("junk.parquet")).unwrap_err().to_string();
+        let e = Table::read(&d.path().join("junk.parquet"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("junk.parquet"), "{e}");
     }
 }

@@ -14,7 +14,11 @@ impl GaussMarkov {
     /// Process with stationary standard deviation `sigma`, correlation time `tau`, step `dt`.
     pub fn new(sigma: f64, tau: f64, dt: f64, rng: &mut Rng) -> Self {
         let phi = (-dt / tau).exp();
-        Self { x: rng.gauss(sigma), phi, q: sigma * (1.0 - phi * phi).sqrt() }
+        Self {
+            x: rng.gauss(sigma),
+            phi,
+            q: sigma * (1.0 - phi * phi).sqrt(),
+        }
     }
     /// Next value.
     pub fn next(&mut self, rng: &mut Rng) -> f64 {
@@ -42,7 +46,13 @@ impl Resonance {
         let a2 = -rho * rho;
         // stationary variance of x_k = a1 x_{k-1} + a2 x_{k-2} + e_k with unit-variance e
         let var = (1.0 - a2) / ((1.0 + a2) * ((1.0 - a2).powi(2) - a1 * a1));
-        Self { a1, a2, gain: 1.0 / var.sqrt(), x1: 0.0, x2: 0.0 }
+        Self {
+            a1,
+            a2,
+            gain: 1.0 / var.sqrt(),
+            x1: 0.0,
+            x2: 0.0,
+        }
     }
     /// Next value (unit rms once settled).
     pub fn next(&mut self, rng: &mut Rng) -> f64 {

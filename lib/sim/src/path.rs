@@ -56,10 +56,18 @@ impl Segment {
                 let (s, c) = heading.sin_cos();
                 ([start[0] + u * c, start[1] + u * s], *heading, 0.0)
             }
-            Segment::Arc { centre, radius, phi0, sweep } => {
+            Segment::Arc {
+                centre,
+                radius,
+                phi0,
+                sweep,
+            } => {
                 let dir = sweep.signum();
                 let phi = phi0 + dir * u / radius;
-                let p = [centre[0] + radius * phi.cos(), centre[1] + radius * phi.sin()];
+                let p = [
+                    centre[0] + radius * phi.cos(),
+                    centre[1] + radius * phi.sin(),
+                ];
                 (p, phi + dir * PI / 2.0, dir / radius)
             }
         }
@@ -80,7 +88,8 @@ pub struct Path {
 impl Path {
     /// Total length, m.
     pub fn len(&self) -> f64 {
-        self.starts.last().copied().unwrap_or(0.0) + self.segments.last().map(|s| s.len()).unwrap_or(0.0)
+        self.starts.last().copied().unwrap_or(0.0)
+            + self.segments.last().map(|s| s.len()).unwrap_or(0.0)
     }
     /// Whether the path is empty.
     pub fn is_empty(&self) -> bool {
@@ -137,13 +146,18 @@ fn dist(a: P2, b: P2) -> f64 {
 }
 
 fn seg_intersection(a: P2, b: P2, c: P2, d: P2) -> Option<P2> {
-    nlos_core::geometry::segment_crossing(a, b, c, d).map(|t| [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])])
+    nlos_core::geometry::segment_crossing(a, b, c, d)
+        .map(|t| [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])])
 }
 
 impl Graph {
     /// Build the graph of the centre lines, then merge each named point into it: into a node within
     /// `merge_radius` (the node moves onto the point), else onto the nearest edge (split there).
-    pub fn build(plan: &FloorPlan, points: &[(String, P2)], merge_radius: f64) -> Result<Self, PathError> {
+    pub fn build(
+        plan: &FloorPlan,
+        points: &[(String, P2)],
+        merge_radius: f64,
+    ) -> Result<Self, PathError> {
         // raw segments
         let mut segs: Vec<(P2, P2)> = Vec::new();
         for cl in &plan.centre_lines {
@@ -172,10 +186,15 @@ impl Graph {
                 }
             }
             let len = dist(a, b);
-            cuts.sort_by(|p, q| (dist(a, *p) / len).partial_cmp(&(dist(a, *q) / len)).unwrap());
+            cuts.sort_by(|p, q| {
+                (dist(a, *p) / len)
+                    .partial_cmp(&(dist(a, *q) / len))
+                    .unwrap()
+            });
             let ids: Vec<usize> = cuts.iter().map(|p| find_or_add(&mut nodes, *p)).collect();
             for w in ids.windows(2) {
-                if w[0] != w[1] && !edges.contains(&(w[0], w[1])) && !edges.contains(&(w[1], w[0])) {
+                if w[0] != w[1] && !edges.contains(&(w[0], w[1])) && !edges.contains(&(w[1], w[0]))
+                {
                     edges.push((w[0], w[1]));
                 }
             }
@@ -221,7 +240,8 @@ impl Graph {
                     best = Some((d, e, t));
                 }
             }
-            let (d, e, _) = best.ok_or_else(|| PathError::OffTheCorridors(id.clone(), f64::INFINITY))?;
+            let (d, e, _) =
+                best.ok_or_else(|| PathError::OffTheCorridors(id.clone(), f64::INFINITY))?;
             if d > 2.0 * merge_radius {
                 return Err(PathError::OffTheCorridors(id, d));
             }
@@ -232,7 +252,11 @@ impl Graph {
             edges.push((i, n));
             edges.push((n, j));
         }
-        Ok(Graph { nodes, labels, edges })
+        Ok(Graph {
+            nodes,
+            labels,
+            edges,
+        })
     }
 
     fn node_of(&self, id: &str) -> Option<usize> {
@@ -296,6 +320,49 @@ pub struct CurveParams {
     pub uturn_radius: f64,
 }
 
+/// From `p` with `heading`, turn towards `next` on an arc of radius ≤ `radius` and drive the tangent
+/// line to it (straight on if already aimed at it).
+fn pursue(path: &mut Path, p: P2, heading: f64, next: P2, radius: f64) {
+    let want = (next[1] - p[1]).atan2(next[0] - p[0]);
+    let turn = wrap_pi(want - heading);
+    if turn.abs() <= 1e-9 {
+        path.push(Segment::Line {
+            start: p,
+            heading,
+            len: dist(p, next),
+        });
+        return;
+    }
+    let d = dist(p, next);
+    let r = radius.min(0.4 * d);
+    let dir = turn.signum();
+    let n = [-(heading.sin()) * dir, heading.cos() * dir];
+    let c = [p[0] + r * n[0], p[1] + r * n[1]];
+    // tangent point T on the circle with (T − c) ⊥ (next − T), moving in direction `dir`
+    let dc = dist(c, next);
+    let beta = (next[1] - c[1]).atan2(next[0] - c[0]);
+    let gamma = (r / dc).clamp(-1.0, 1.0).acos();
+    let phi_t = beta - dir * gamma;
+    let phi0 = (p[1] - c[1]).atan2(p[0] - c[0]);
+    let mut sweep = wrap_pi(phi_t - phi0);
+    if sweep * dir < 0.0 {
+        sweep += dir * 2.0 * PI;
+    }
+    let arc = Segment::Arc {
+        centre: c,
+        radius: r,
+        phi0,
+        sweep,
+    };
+    let (t, th, _) = arc.at(arc.len());
+    path.push(arc);
+    path.push(Segment::Line {
+        start: t,
+        heading: th,
+        len: dist(t, next),
+    });
+}
+
 /// Build the drivable path through the vertex sequence `(label, point)`; consecutive duplicates
 /// are dropped. The route's control-point visits are recorded in `Path::marks`.
 pub fn build_path(vertices: &[(String, P2)], params: CurveParams) -> Path {
@@ -317,7 +384,11 @@ pub fn build_path(vertices: &[(String, P2)], params: CurveParams) -> Path {
     }
     path.marks.push((v[0].0.clone(), 0.0));
     let h0 = (v[1].1[1] - v[0].1[1]).atan2(v[1].1[0] - v[0].1[0]);
-    path.push(Segment::Line { start: v[0].1, heading: h0, len: dist(v[0].1, v[1].1) });
+    path.push(Segment::Line {
+        start: v[0].1,
+        heading: h0,
+        len: dist(v[0].1, v[1].1),
+    });
     for k in 1..v.len() - 1 {
         path.marks.push((v[k].0.clone(), path.len()));
         let (p, heading) = path.end().unwrap();
@@ -334,37 +405,21 @@ pub fn build_path(vertices: &[(String, P2)], params: CurveParams) -> Path {
                 let n = [-(h.sin()) * dir, h.cos() * dir]; // towards the centre
                 let centre = [pos[0] + r * n[0], pos[1] + r * n[1]];
                 let phi0 = (pos[1] - centre[1]).atan2(pos[0] - centre[0]);
-                let arc = Segment::Arc { centre, radius: r, phi0, sweep: dir * sweep };
+                let arc = Segment::Arc {
+                    centre,
+                    radius: r,
+                    phi0,
+                    sweep: dir * sweep,
+                };
                 let (e, eh, _) = arc.at(arc.len());
                 path.push(arc);
                 pos = e;
                 h = eh;
             }
-            let h2 = (next[1] - pos[1]).atan2(next[0] - pos[0]);
-            path.push(Segment::Line { start: pos, heading: h2, len: dist(pos, next) });
-        } else if turn.abs() > 1e-9 {
-            // arc of radius r from the vertex, then the tangent line to the next vertex
-            let d = dist(p, next);
-            let r = params.corner_radius.min(0.4 * d);
-            let dir = turn.signum();
-            let n = [-(heading.sin()) * dir, heading.cos() * dir];
-            let c = [p[0] + r * n[0], p[1] + r * n[1]];
-            // tangent point T on the circle with (T − c) ⊥ (next − T), moving in direction `dir`
-            let dc = dist(c, next);
-            let beta = (next[1] - c[1]).atan2(next[0] - c[0]);
-            let gamma = (r / dc).clamp(-1.0, 1.0).acos();
-            let phi_t = beta - dir * gamma;
-            let phi0 = (p[1] - c[1]).atan2(p[0] - c[0]);
-            let mut sweep = wrap_pi(phi_t - phi0);
-            if sweep * dir < 0.0 {
-                sweep += dir * 2.0 * PI;
-            }
-            let arc = Segment::Arc { centre: c, radius: r, phi0, sweep };
-            let (t, th, _) = arc.at(arc.len());
-            path.push(arc);
-            path.push(Segment::Line { start: t, heading: th, len: dist(t, next) });
+            // the keyhole returns along the incoming line; steer onto the next vertex from there
+            pursue(&mut path, pos, h, next, params.corner_radius);
         } else {
-            path.push(Segment::Line { start: p, heading, len: dist(p, next) });
+            pursue(&mut path, p, heading, next, params.corner_radius);
         }
     }
     path.marks.push((v.last().unwrap().0.clone(), path.len()));
@@ -382,14 +437,28 @@ mod tests {
             let (pa, ha, _) = a.at(a.len());
             let (pb, hb, _) = b.at(0.0);
             assert!(dist(pa, pb) < 1e-9, "gap at segment {w}: {pa:?} {pb:?}");
-            assert!(wrap_pi(ha - hb).abs() < 1e-9, "kink at segment {w}: {ha} {hb}");
+            assert!(
+                wrap_pi(ha - hb).abs() < 1e-9,
+                "kink at segment {w}: {ha} {hb}"
+            );
         }
     }
 
     #[test]
     fn corner_passes_through_every_vertex_with_continuous_heading() {
-        let v = vec![("a".to_string(), [0.0, 0.0]), ("b".into(), [5.0, 0.0]), ("c".into(), [5.0, 4.0]), ("d".into(), [0.0, 4.5])];
-        let p = build_path(&v, CurveParams { corner_radius: 0.6, uturn_radius: 0.45 });
+        let v = vec![
+            ("a".to_string(), [0.0, 0.0]),
+            ("b".into(), [5.0, 0.0]),
+            ("c".into(), [5.0, 4.0]),
+            ("d".into(), [0.0, 4.5]),
+        ];
+        let p = build_path(
+            &v,
+            CurveParams {
+                corner_radius: 0.6,
+                uturn_radius: 0.45,
+            },
+        );
         check_continuous(&p);
         for (id, s) in &p.marks {
             let (pos, _, _) = p.at(*s);
@@ -402,9 +471,19 @@ mod tests {
 
     #[test]
     fn keyhole_returns_through_the_dead_end_heading_back() {
-        let v = vec![("a".to_string(), [0.0, 0.0]), ("b".into(), [5.0, 0.0]), ("a2".into(), [0.0, 0.0])];
+        let v = vec![
+            ("a".to_string(), [0.0, 0.0]),
+            ("b".into(), [5.0, 0.0]),
+            ("a2".into(), [0.0, 0.0]),
+        ];
         let r = 0.45;
-        let p = build_path(&v, CurveParams { corner_radius: 0.6, uturn_radius: r });
+        let p = build_path(
+            &v,
+            CurveParams {
+                corner_radius: 0.6,
+                uturn_radius: r,
+            },
+        );
         check_continuous(&p);
         // the keyhole reaches (1 + √3)·r beyond the vertex and ±r aside
         let mut max_x: f64 = 0.0;
@@ -415,7 +494,10 @@ mod tests {
             max_x = max_x.max(q[0]);
             max_y = max_y.max(q[1].abs());
         }
-        assert!((max_x - 5.0 - (1.0 + 3f64.sqrt()) * r).abs() < 1e-3, "{max_x}");
+        assert!(
+            (max_x - 5.0 - (1.0 + 3f64.sqrt()) * r).abs() < 1e-3,
+            "{max_x}"
+        );
         assert!((max_y - r).abs() < 1e-3, "{max_y}");
         let (e, h, _) = p.at(p.len());
         assert!(dist(e, [0.0, 0.0]) < 1e-9 && wrap_pi(h - PI).abs() < 1e-9);

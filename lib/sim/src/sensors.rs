@@ -1,12 +1,12 @@
 //! The sensor models and the top-level [`simulate`].
 
-use nlos_core::campaign::{CampaignConfig, ClockModel, Imu, PositiveHalf};
 use crate::noise::{GaussMarkov, Resonance};
 use crate::path::{build_path, CurveParams, Graph, PathError};
 use crate::terrain::Terrain;
 use crate::vehicle::{Kinematics, Motion};
 use nalgebra::{Matrix3, Vector3};
 use nlos_core::baro::{kelvin, pressure_at_height};
+use nlos_core::campaign::{CampaignConfig, ClockModel, Imu, PositiveHalf};
 use nlos_core::coil::coil_field;
 use nlos_core::obs::{aoa_azimuth, aoa_elevation, range};
 use nlos_core::rng::Rng;
@@ -187,12 +187,44 @@ impl ImuNoise {
     fn new(imu: &Imu, seed: u64, name: &str) -> Self {
         let mut rng = Rng::stream(seed, name);
         let dt = 1.0 / imu.rate_hz;
-        let acc_bias = [rng.gauss(imu.acc_bias_mps2), rng.gauss(imu.acc_bias_mps2), rng.gauss(imu.acc_bias_mps2)];
+        let acc_bias = [
+            rng.gauss(imu.acc_bias_mps2),
+            rng.gauss(imu.acc_bias_mps2),
+            rng.gauss(imu.acc_bias_mps2),
+        ];
         let g = imu.gyr_bias_dps.to_radians();
-        let gyr_bias = [rng.gauss(g), rng.gauss(g), rng.gauss(g) + imu.gyr_z_extra_bias_dps.to_radians()];
-        let acc_gm = (0..3).map(|_| GaussMarkov::new(imu.acc_bias_instability_mps2, imu.bias_correlation_s, dt, &mut rng)).collect();
-        let gyr_gm = (0..3).map(|_| GaussMarkov::new(imu.gyr_bias_instability_dps.to_radians(), imu.bias_correlation_s, dt, &mut rng)).collect();
-        Self { rng, acc_bias, gyr_bias, acc_gm, gyr_gm }
+        let gyr_bias = [
+            rng.gauss(g),
+            rng.gauss(g),
+            rng.gauss(g) + imu.gyr_z_extra_bias_dps.to_radians(),
+        ];
+        let acc_gm = (0..3)
+            .map(|_| {
+                GaussMarkov::new(
+                    imu.acc_bias_instability_mps2,
+                    imu.bias_correlation_s,
+                    dt,
+                    &mut rng,
+                )
+            })
+            .collect();
+        let gyr_gm = (0..3)
+            .map(|_| {
+                GaussMarkov::new(
+                    imu.gyr_bias_instability_dps.to_radians(),
+                    imu.bias_correlation_s,
+                    dt,
+                    &mut rng,
+                )
+            })
+            .collect();
+        Self {
+            rng,
+            acc_bias,
+            gyr_bias,
+            acc_gm,
+            gyr_gm,
+        }
     }
 }
 
@@ -221,10 +253,19 @@ struct Shock {
     amp: f64,
 }
 
-/// Simulate a campaign. `progress(stage, fraction)` is called along the way.
-pub fn simulate(cfg: &CampaignConfig, tf: &TestField, seed: u64, progress: &mut dyn FnMut(&str, f64)) -> Result<Campaign, SimError> {
+/// The driven motion of a campaign (path, ramps, speed profile) with the route's visit sequence
+/// `(point, lap)` and the arc length of each visit.
+pub fn plan(
+    cfg: &CampaignConfig,
+    tf: &TestField,
+) -> Result<(Motion, Vec<(String, usize)>, Vec<f64>), SimError> {
     cfg.validate(tf)?;
-    let route = tf.route(&cfg.route).map_err(|e| nlos_core::campaign::ConfigError { key: "route".into(), message: e.to_string() })?;
+    let route = tf
+        .route(&cfg.route)
+        .map_err(|e| nlos_core::campaign::ConfigError {
+            key: "route".into(),
+            message: e.to_string(),
+        })?;
     let two_d = route.two_d;
     let mut lap: Vec<String> = route.lap_points.clone();
     if cfg.reverse {
@@ -252,28 +293,69 @@ pub fn simulate(cfg: &CampaignConfig, tf: &TestField, seed: u64, progress: &mut 
     for w in seq.windows(2) {
         let nodes = graph.shortest(&w[0].0, &w[1].0)?;
         for (i, &n) in nodes.iter().enumerate().skip(1) {
-            let label = if i == nodes.len() - 1 { w[1].0.clone() } else { String::new() };
+            let label = if i == nodes.len() - 1 {
+                w[1].0.clone()
+            } else {
+                String::new()
+            };
             vertices.push((label, graph.nodes[n]));
         }
     }
-    let path = build_path(&vertices, CurveParams { corner_radius: cfg.motion.corner_radius_m, uturn_radius: cfg.motion.uturn_radius_m });
-    let marks: Vec<f64> = path.marks.iter().filter(|(l, _)| !l.is_empty()).map(|(_, s)| *s).collect();
+    let path = build_path(
+        &vertices,
+        CurveParams {
+            corner_radius: cfg.motion.corner_radius_m,
+            uturn_radius: cfg.motion.uturn_radius_m,
+        },
+    );
+    let marks: Vec<f64> = path
+        .marks
+        .iter()
+        .filter(|(l, _)| !l.is_empty())
+        .map(|(_, s)| *s)
+        .collect();
     assert_eq!(marks.len(), seq.len(), "every route visit is a path vertex");
     let lap_ends: Vec<f64> = if cfg.motion.stop_after_lap_s > 0.0 {
-        seq.iter().zip(&marks).enumerate().filter(|(i, ((_, l), _))| *i + 1 < seq.len() && seq[i + 1].1 != *l).map(|(_, (_, s))| *s).collect()
+        seq.iter()
+            .zip(&marks)
+            .enumerate()
+            .filter(|(i, ((_, l), _))| *i + 1 < seq.len() && seq[i + 1].1 != *l)
+            .map(|(_, (_, s))| *s)
+            .collect()
     } else {
         Vec::new()
     };
     let terrain = Terrain::new(tf, two_d, cfg.vehicle.wheelbase_m);
-    progress("motion", 0.0);
-    let path_length_m = path.len();
     let motion = Motion::simulate(cfg, path, terrain, &lap_ends);
+    Ok((motion, seq, marks))
+}
+
+/// The driven motion of a campaign alone.
+pub fn motion_of(cfg: &CampaignConfig, tf: &TestField) -> Result<Motion, SimError> {
+    plan(cfg, tf).map(|p| p.0)
+}
+
+/// Simulate a campaign. `progress(stage, fraction)` is called along the way.
+pub fn simulate(
+    cfg: &CampaignConfig,
+    tf: &TestField,
+    seed: u64,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Result<Campaign, SimError> {
+    let (motion, seq, marks) = plan(cfg, tf)?;
+    let path_length_m = motion.path.len();
+    progress("motion", 0.0);
     let t_end = motion.t_end;
     let crossings: Vec<Crossing> = seq
         .iter()
         .zip(&marks)
         .enumerate()
-        .map(|(i, ((id, l), s))| Crossing { t: motion.time_at(*s), point: id.clone(), lap: *l, visit: i + 1 })
+        .map(|(i, ((id, l), s))| Crossing {
+            t: motion.time_at(*s),
+            point: id.clone(),
+            lap: *l,
+            visit: i + 1,
+        })
         .collect();
 
     // truth at the IMU rate on the reference clock
@@ -283,7 +365,12 @@ pub fn simulate(cfg: &CampaignConfig, tf: &TestField, seed: u64, progress: &mut 
         .map(|k| {
             let t = k as f64 / rate;
             let kin = motion.at(t);
-            TruthSample { t, pos: kin.pos, vel: kin.vel, q: kin.q }
+            TruthSample {
+                t,
+                pos: kin.pos,
+                vel: kin.vel,
+                q: kin.q,
+            }
         })
         .collect();
     progress("truth", 0.1);
@@ -304,7 +391,11 @@ pub fn simulate(cfg: &CampaignConfig, tf: &TestField, seed: u64, progress: &mut 
     let mains_phase = env_rng.range(0.0, std::f64::consts::TAU);
     let press_phase = env_rng.range(0.0, std::f64::consts::TAU);
     let ambient = |t: f64| env.temperature_c + env.temperature_drift_c * t / t_end.max(1.0);
-    let floor_pressure = |t: f64| env.pressure_mbar + env.pressure_drift_mbar * (std::f64::consts::TAU * t / env.pressure_drift_period_s + press_phase).sin();
+    let floor_pressure = |t: f64| {
+        env.pressure_mbar
+            + env.pressure_drift_mbar
+                * (std::f64::consts::TAU * t / env.pressure_drift_period_s + press_phase).sin()
+    };
     let field_local = |p: &Vector3<f64>, t: f64| -> Vector3<f64> {
         let cur = coil_currents(cfg, t);
         let mut b = earth + mains * (std::f64::consts::TAU * env.mains_hz * t + mains_phase).sin();
@@ -347,7 +438,10 @@ pub fn simulate(cfg: &CampaignConfig, tf: &TestField, seed: u64, progress: &mut 
     let shocks: Vec<Shock> = motion
         .times_at(&shock_s)
         .into_iter()
-        .map(|t| Shock { t, amp: (motion.at(t).speed / cfg.motion.speed_mps).min(3.0) })
+        .map(|t| Shock {
+            t,
+            amp: (motion.at(t).speed / cfg.motion.speed_mps).min(3.0),
+        })
         .collect();
 
     // mobile IMU
@@ -355,7 +449,9 @@ pub fn simulate(cfg: &CampaignConfig, tf: &TestField, seed: u64, progress: &mut 
     let vib = &cfg.vibration;
     let mut noise = ImuNoise::new(imu, seed, "imu_mobile");
     let mut vib_rng = Rng::stream(seed, "vibration");
-    let mut res: Vec<Resonance> = (0..6).map(|_| Resonance::new(vib.resonance_hz, vib.bandwidth_hz, imu.rate_hz)).collect();
+    let mut res: Vec<Resonance> = (0..6)
+        .map(|_| Resonance::new(vib.resonance_hz, vib.bandwidth_hz, imu.rate_hz))
+        .collect();
     let samples = clock_samples(&cfg.clocks.imu_mobile, imu.rate_hz, t_end);
     let mut mobile = ImuStream::default();
     let n = samples.len();
@@ -382,7 +478,9 @@ pub fn simulate(cfg: &CampaignConfig, tf: &TestField, seed: u64, progress: &mut 
         while j < shocks.len() && shocks[j].t <= tr {
             let dt = tr - shocks[j].t;
             if dt < shock_win {
-                let osc = (-dt / vib.shock_decay_s).exp() * (std::f64::consts::TAU * vib.shock_hz * dt).sin() * shocks[j].amp;
+                let osc = (-dt / vib.shock_decay_s).exp()
+                    * (std::f64::consts::TAU * vib.shock_hz * dt).sin()
+                    * shocks[j].amp;
                 vib_a[2] += vib.shock_mps2 * osc;
                 vib_a[0] += 0.4 * vib.shock_mps2 * osc;
                 vib_g[1] += vib.shock_dps.to_radians() * osc;
@@ -402,11 +500,20 @@ pub fn simulate(cfg: &CampaignConfig, tf: &TestField, seed: u64, progress: &mut 
             let gb = noise.gyr_bias[i] + noise.gyr_gm[i].next(&mut noise.rng);
             mobile.gyr[i].push(kin.omega_body[i] + vib_g[i] + gb + gn);
             let mn = noise.rng.gauss(imu.mag_noise_mgs);
-            mobile.mag[i].push(quantise(b[i] + imu.mag_offset_mgs[i] + mn, imu.mag_resolution_mgs));
+            mobile.mag[i].push(quantise(
+                b[i] + imu.mag_offset_mgs[i] + mn,
+                imu.mag_resolution_mgs,
+            ));
         }
         let temp = ambient(tr) + imu.temp_offset_c;
-        mobile.pressure.push(pressure_at_height(kin.pos[2], floor_pressure(tr), kelvin(ambient(tr)), 0.0) + imu.baro_offset_mbar + noise.rng.gauss(imu.baro_noise_mbar));
-        mobile.temperature.push(temp + noise.rng.gauss(imu.temp_noise_c));
+        mobile.pressure.push(
+            pressure_at_height(kin.pos[2], floor_pressure(tr), kelvin(ambient(tr)), 0.0)
+                + imu.baro_offset_mbar
+                + noise.rng.gauss(imu.baro_noise_mbar),
+        );
+        mobile
+            .temperature
+            .push(temp + noise.rng.gauss(imu.temp_noise_c));
         if k % 20_000 == 0 {
             progress("imu_mobile", 0.1 + 0.5 * k as f64 / n as f64);
         }
@@ -414,7 +521,12 @@ pub fn simulate(cfg: &CampaignConfig, tf: &TestField, seed: u64, progress: &mut 
 
     // reference IMU: static at its control point, level, heading yaw_deg
     let imu_r = &cfg.imu_ref;
-    let ref_pos = tf.reference_position().map_err(|e| nlos_core::campaign::ConfigError { key: "testfield.reference_imu".into(), message: e.to_string() })?;
+    let ref_pos = tf
+        .reference_position()
+        .map_err(|e| nlos_core::campaign::ConfigError {
+            key: "testfield.reference_imu".into(),
+            message: e.to_string(),
+        })?;
     let ref_q = quat_from_euler(0.0, 0.0, tf.reference_imu.yaw_deg.to_radians());
     let ref_rt = rot_matrix(&ref_q).transpose();
     let mut rnoise = ImuNoise::new(imu_r, seed, "imu_ref");
@@ -425,10 +537,19 @@ pub fn simulate(cfg: &CampaignConfig, tf: &TestField, seed: u64, progress: &mut 
         reference.t.push(tc);
         for i in 0..3 {
             let mn = rnoise.rng.gauss(imu_r.mag_noise_mgs);
-            reference.mag[i].push(quantise(b[i] + imu_r.mag_offset_mgs[i] + mn, imu_r.mag_resolution_mgs));
+            reference.mag[i].push(quantise(
+                b[i] + imu_r.mag_offset_mgs[i] + mn,
+                imu_r.mag_resolution_mgs,
+            ));
         }
-        reference.pressure.push(pressure_at_height(ref_pos[2], floor_pressure(tr), kelvin(ambient(tr)), 0.0) + imu_r.baro_offset_mbar + rnoise.rng.gauss(imu_r.baro_noise_mbar));
-        reference.temperature.push(ambient(tr) + imu_r.temp_offset_c + rnoise.rng.gauss(imu_r.temp_noise_c));
+        reference.pressure.push(
+            pressure_at_height(ref_pos[2], floor_pressure(tr), kelvin(ambient(tr)), 0.0)
+                + imu_r.baro_offset_mbar
+                + rnoise.rng.gauss(imu_r.baro_noise_mbar),
+        );
+        reference
+            .temperature
+            .push(ambient(tr) + imu_r.temp_offset_c + rnoise.rng.gauss(imu_r.temp_noise_c));
     }
     progress("imu_ref", 0.8);
 
@@ -452,8 +573,13 @@ pub fn simulate(cfg: &CampaignConfig, tf: &TestField, seed: u64, progress: &mut 
             let tcen = start + h;
             let kin = motion.at(tcen);
             let ci = k % coils.len();
-            let b = rot_matrix(&kin.q).transpose() * coil_field(&kin.pos, &coils[ci].0, coils[ci].1);
-            milps.push(MilpsTruth { t: tcen, coil: cfg.milps.coil_order[ci].clone(), b: [b[0], b[1], b[2]] });
+            let b =
+                rot_matrix(&kin.q).transpose() * coil_field(&kin.pos, &coils[ci].0, coils[ci].1);
+            milps.push(MilpsTruth {
+                t: tcen,
+                coil: cfg.milps.coil_order[ci].clone(),
+                b: [b[0], b[1], b[2]],
+            });
         }
         k += 1;
     }
@@ -462,9 +588,26 @@ pub fn simulate(cfg: &CampaignConfig, tf: &TestField, seed: u64, progress: &mut 
         ("imu_mobile".to_string(), cfg.clocks.imu_mobile),
         ("imu_ref".to_string(), cfg.clocks.imu_ref),
         ("uwb".to_string(), cfg.clocks.uwb),
-        ("camera".to_string(), ClockModel { offset_s: 0.0, drift_ppm: 0.0 }),
+        (
+            "camera".to_string(),
+            ClockModel {
+                offset_s: 0.0,
+                drift_ppm: 0.0,
+            },
+        ),
     ];
-    Ok(Campaign { imu_mobile: mobile, imu_ref: reference, uwb, camera, truth, milps, crossings, clocks, duration_s: t_end, path_length_m })
+    Ok(Campaign {
+        imu_mobile: mobile,
+        imu_ref: reference,
+        uwb,
+        camera,
+        truth,
+        milps,
+        crossings,
+        clocks,
+        duration_s: t_end,
+        path_length_m,
+    })
 }
 
 /// Position of a tag at a kinematic state.
@@ -472,7 +615,13 @@ pub fn tag_position(kin: &Kinematics, lever: &[f64; 3]) -> Vector3<f64> {
     kin.pos + rot_matrix(&kin.q) * Vector3::from(*lever)
 }
 
-fn simulate_uwb(cfg: &CampaignConfig, tf: &TestField, motion: &Motion, seed: u64, t_end: f64) -> Vec<UwbRow> {
+fn simulate_uwb(
+    cfg: &CampaignConfig,
+    tf: &TestField,
+    motion: &Motion,
+    seed: u64,
+    t_end: f64,
+) -> Vec<UwbRow> {
     let u = &cfg.uwb;
     let clock = &cfg.clocks.uwb;
     let mut rng = Rng::stream(seed, "uwb");
@@ -499,7 +648,8 @@ fn simulate_uwb(cfg: &CampaignConfig, tf: &TestField, motion: &Motion, seed: u64
                 let az = aoa_azimuth(&p, &sp, s.yaw());
                 let el = aoa_elevation(&p, &sp, s.pitch());
                 let d = range(&p, &sp);
-                let visible = s.in_fov(az, el) && d <= u.max_range_m && tf.floor_plan.line_of_sight(&p, &sp);
+                let visible =
+                    s.in_fov(az, el) && d <= u.max_range_m && tf.floor_plan.line_of_sight(&p, &sp);
                 // draw the detection for every sensor, so the stream does not depend on geometry order
                 let detected = rng.chance(u.detection_prob);
                 if visible && detected {
@@ -509,7 +659,10 @@ fn simulate_uwb(cfg: &CampaignConfig, tf: &TestField, motion: &Motion, seed: u64
             if seen.is_empty() {
                 continue;
             }
-            let r = seen.iter().min_by(|a, b| a.3.partial_cmp(&b.3).unwrap()).unwrap();
+            let r = seen
+                .iter()
+                .min_by(|a, b| a.3.partial_cmp(&b.3).unwrap())
+                .unwrap();
             let (ref_i, ref_d) = (r.0, r.3);
             for &(i, az, el, d) in &seen {
                 let gross = |rng: &mut Rng, lo: f64, hi: f64| -> f64 {
@@ -528,9 +681,20 @@ fn simulate_uwb(cfg: &CampaignConfig, tf: &TestField, motion: &Motion, seed: u64
                     (None, None)
                 } else {
                     let gt = gross(&mut rng, u.gross_tdoa_m[0], u.gross_tdoa_m[1]).abs();
-                    (Some(tf.uwb_sensors[ref_i].id.clone()), Some(d - ref_d + rng.gauss(u.sigma_tdoa_m) + gt))
+                    (
+                        Some(tf.uwb_sensors[ref_i].id.clone()),
+                        Some(d - ref_d + rng.gauss(u.sigma_tdoa_m) + gt),
+                    )
                 };
-                rows.push(UwbRow { slot, tag: tag.id.clone(), sensor: tf.uwb_sensors[i].id.clone(), azimuth, elevation, tdoa_ref, tdoa });
+                rows.push(UwbRow {
+                    slot,
+                    tag: tag.id.clone(),
+                    sensor: tf.uwb_sensors[i].id.clone(),
+                    azimuth,
+                    elevation,
+                    tdoa_ref,
+                    tdoa,
+                });
             }
         }
         k += 1;
@@ -538,7 +702,12 @@ fn simulate_uwb(cfg: &CampaignConfig, tf: &TestField, motion: &Motion, seed: u64
     rows
 }
 
-fn simulate_camera(cfg: &CampaignConfig, motion: &Motion, crossings: &[Crossing], t_end: f64) -> Vec<CameraEvent> {
+fn simulate_camera(
+    cfg: &CampaignConfig,
+    motion: &Motion,
+    crossings: &[Crossing],
+    t_end: f64,
+) -> Vec<CameraEvent> {
     let fps = cfg.camera.fps;
     let frame_t = |f: i64| f as f64 / fps;
     let mut ev = Vec::new();
@@ -549,7 +718,12 @@ fn simulate_camera(cfg: &CampaignConfig, motion: &Motion, crossings: &[Crossing]
             return;
         }
         let slot = (cfg.clocks.uwb.from_ref(tf) / cfg.uwb.slot_s).floor() as i64;
-        ev.push(CameraEvent { frame: f, t: tf, kind: "uwb_screen".into(), value: slot.to_string() });
+        ev.push(CameraEvent {
+            frame: f,
+            t: tf,
+            kind: "uwb_screen".into(),
+            value: slot.to_string(),
+        });
     };
     for &t in &cfg.camera.screen_before_s {
         screen(t, &mut ev);
@@ -558,15 +732,28 @@ fn simulate_camera(cfg: &CampaignConfig, motion: &Motion, crossings: &[Crossing]
     for &t in &cfg.camera.screen_after_s {
         screen(last_stop + t, &mut ev);
     }
-    for (kind, times) in [("motion_start", &motion.starts), ("motion_stop", &motion.stops)] {
+    for (kind, times) in [
+        ("motion_start", &motion.starts),
+        ("motion_stop", &motion.stops),
+    ] {
         for &t in times {
             let f = (t * fps - 1e-9).ceil() as i64;
-            ev.push(CameraEvent { frame: f, t: frame_t(f), kind: kind.into(), value: String::new() });
+            ev.push(CameraEvent {
+                frame: f,
+                t: frame_t(f),
+                kind: kind.into(),
+                value: String::new(),
+            });
         }
     }
     for c in crossings {
         let f = (c.t * fps).round() as i64;
-        ev.push(CameraEvent { frame: f, t: frame_t(f), kind: "control_point".into(), value: c.point.clone() });
+        ev.push(CameraEvent {
+            frame: f,
+            t: frame_t(f),
+            kind: "control_point".into(),
+            value: c.point.clone(),
+        });
     }
     ev.sort_by(|a, b| a.frame.cmp(&b.frame));
     ev

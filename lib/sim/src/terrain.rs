@@ -67,7 +67,10 @@ impl Hump {
     /// Along-axis and across-axis coordinates of a point.
     fn local(&self, p: P2) -> (f64, f64) {
         let d = [p[0] - self.centre[0], p[1] - self.centre[1]];
-        (d[0] * self.axis[0] + d[1] * self.axis[1], -d[0] * self.axis[1] + d[1] * self.axis[0])
+        (
+            d[0] * self.axis[0] + d[1] * self.axis[1],
+            -d[0] * self.axis[1] + d[1] * self.axis[0],
+        )
     }
     /// Height and its derivatives along the axis: (z, dz/du, d²z/du²), and the axis.
     fn eval(&self, p: P2) -> Option<(f64, f64, f64)> {
@@ -105,7 +108,10 @@ impl Terrain {
             .floor_plan
             .ramps
             .iter()
-            .filter_map(|r| tf.point(&r.point, false).map(|p| Hump::new(r, [p.x, p.y], p.z, smoothing)))
+            .filter_map(|r| {
+                tf.point(&r.point, false)
+                    .map(|p| Hump::new(r, [p.x, p.y], p.z, smoothing))
+            })
             .collect();
         Self { humps }
     }
@@ -134,7 +140,13 @@ mod tests {
     use super::*;
 
     fn hump() -> Hump {
-        let r = Ramp { point: "p2".into(), axis_deg: 0.0, length_m: 7.0, plateau_m: 1.0, half_width_m: 1.5 };
+        let r = Ramp {
+            point: "p2".into(),
+            axis_deg: 0.0,
+            length_m: 7.0,
+            plateau_m: 1.0,
+            half_width_m: 1.5,
+        };
         Hump::new(&r, [15.54, 2.02], 1.02, 0.3)
     }
 
@@ -151,7 +163,10 @@ mod tests {
             let zp = t.along_path([x + eps, 2.0], 0.0, 0.0);
             let zm = t.along_path([x - eps, 2.0], 0.0, 0.0);
             assert!(((zp.0 - zm.0) / (2.0 * eps) - d).abs() < 1e-6, "dz at {x}");
-            assert!(((zp.1 - zm.1) / (2.0 * eps) - dd).abs() < 1e-4, "ddz at {x}");
+            assert!(
+                ((zp.1 - zm.1) / (2.0 * eps) - dd).abs() < 1e-4,
+                "ddz at {x}"
+            );
             assert!(z0 >= 0.0 && z0 <= 1.02 + 1e-12);
         }
         // slope on the ramp: 1.02 m over 3 m

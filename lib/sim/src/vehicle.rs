@@ -2,10 +2,10 @@
 //! start from rest, stops, and the full kinematic state (position, velocity, acceleration,
 //! orientation, body rates) at any reference time.
 
-use nlos_core::campaign::CampaignConfig;
 use crate::path::Path;
 use crate::terrain::Terrain;
 use nalgebra::Vector3;
+use nlos_core::campaign::CampaignConfig;
 use nlos_core::rotation::{quat_from_euler, Quat};
 use nlos_core::G0;
 
@@ -66,7 +66,8 @@ impl Motion {
         let c = veh.c_mps();
         let omega = m.speed_response_rad_s;
         let len = path.len();
-        let mut stop_points: Vec<(f64, f64)> = stops_s.iter().map(|&s| (s, m.stop_after_lap_s)).collect();
+        let mut stop_points: Vec<(f64, f64)> =
+            stops_s.iter().map(|&s| (s, m.stop_after_lap_s)).collect();
         stop_points.push((len, m.rest_after_s));
         let (mut s, mut w, mut a) = (0.0f64, 0.0f64, 0.0f64);
         let mut t = 0.0;
@@ -93,7 +94,11 @@ impl Motion {
                 let (_, z1, z2) = terrain.along_path(p, h, k);
                 let sec = (1.0 + z1 * z1).sqrt();
                 let pitch = -z1.atan();
-                let mut target = if pitch < 0.0 { m.speed_mps + c * (-pitch).sin() } else { m.speed_mps };
+                let mut target = if pitch < 0.0 {
+                    m.speed_mps + c * (-pitch).sin()
+                } else {
+                    m.speed_mps
+                };
                 let brake_limit = (2.0 * m.brake_mps2 * (s_stop - s).max(0.0)).sqrt();
                 let braking = brake_limit < target;
                 target = target.min(brake_limit);
@@ -121,7 +126,17 @@ impl Motion {
             }
             hold(hold_s, s, &mut push, &mut t);
         }
-        Self { path, terrain, s: ss, sd: sds, sdd: sdds, imu_height: cfg.platform.imu_height_m, starts, stops, t_end: t }
+        Self {
+            path,
+            terrain,
+            s: ss,
+            sd: sds,
+            sdd: sdds,
+            imu_height: cfg.platform.imu_height_m,
+            starts,
+            stops,
+            t_end: t,
+        }
     }
 
     fn interp(&self, t: f64) -> (f64, f64, f64) {
@@ -166,6 +181,10 @@ impl Motion {
 
     /// First reference time at which the arc length reaches `s_mark`.
     pub fn time_at(&self, s_mark: f64) -> f64 {
+        if s_mark <= 0.0 {
+            // the platform rests on its first point until it starts: it crosses it on leaving
+            return self.starts.first().copied().unwrap_or(0.0);
+        }
         let i = self.s.partition_point(|&x| x < s_mark - 1e-9);
         if i == 0 {
             return 0.0;

@@ -50,14 +50,23 @@ fn run() -> anyhow::Result<()> {
     let out = OutputDir::create(&args.out, args.force)?;
     let pb = progress(1000, "simulate", args.quiet);
     let t0 = Instant::now();
-    let sim = nlos_sim::simulate(&campaign.config, &campaign.testfield, seed, &mut |stage, f| {
-        pb.set_message(stage.to_string());
-        pb.set_position((f * 800.0) as u64);
-    })
+    let sim = nlos_sim::simulate(
+        &campaign.config,
+        &campaign.testfield,
+        seed,
+        &mut |stage, f| {
+            pb.set_message(stage.to_string());
+            pb.set_position((f * 800.0) as u64);
+        },
+    )
     .with_context(|| format!("{}", args.config.display()))?;
     let t_sim = t0.elapsed();
     pb.set_message("writing");
-    let inputs = vec![args.config.display().to_string(), campaign.testfield_source.display().to_string(), format!("seed={seed}")];
+    let inputs = vec![
+        args.config.display().to_string(),
+        campaign.testfield_source.display().to_string(),
+        format!("seed={seed}"),
+    ];
     let prov = provenance("simulate", inputs);
     let tables = campaign_tables(&sim);
     write_tables(&out, &tables, &prov)?;

@@ -1,0 +1,6 @@
+//! End-to-end tests over the binaries: each runs a tool in a temporary folder and checks its
+//! files by value (never byte for byte, except where reproducibility itself is the claim).
+
+mod util;
+
+mod simulate;

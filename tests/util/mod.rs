@@ -1,0 +1,80 @@
+//! Helpers: run a binary, locate the repository, read tables.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The repository root.
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// A config file of the repository.
+pub fn config(rel: &str) -> PathBuf {
+    repo().join("configs").join(rel)
+}
+
+/// Path of a tool binary built by cargo for this test run.
+pub fn bin(name: &str) -> PathBuf {
+    match name {
+        "simulate" => PathBuf::from(env!("CARGO_BIN_EXE_simulate")),
+        other => panic!("unknown tool {other}"),
+    }
+}
+
+/// Run a tool with arguments; returns its output.
+pub fn run(tool: &str, args: &[&str]) -> Output {
+    Command::new(bin(tool))
+        .args(args)
+        .env("SOURCE_DATE_EPOCH", "1796601600")
+        .output()
+        .expect("spawn tool")
+}
+
+/// Run a tool and insist on success.
+pub fn run_ok(tool: &str, args: &[&str]) -> Output {
+    let o = run(tool, args);
+    assert!(
+        o.status.success(),
+        "{tool} {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+/// Run a tool and insist on failure with a one-line error; returns stderr.
+pub fn run_err(tool: &str, args: &[&str]) -> String {
+    let o = run(tool, args);
+    assert!(!o.status.success(), "{tool} {args:?} should have failed");
+    let err = String::from_utf8_lossy(&o.stderr).trim().to_string();
+    assert_eq!(err.lines().count(), 1, "error must be one line: {err}");
+    err
+}
+
+/// Simulate a campaign of `configs/campaigns/<name>.toml` into `dir/<name>`.
+pub fn simulate(dir: &Path, name: &str) -> PathBuf {
+    let out = dir.join(name);
+    let cfg = config(&format!("campaigns/{name}.toml"));
+    run_ok(
+        "simulate",
+        &[
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ],
+    );
+    out
+}
+
+/// Linear interpolation of `y(x)` at `x0` (x sorted).
+pub fn interp(x: &[f64], y: &[f64], x0: f64) -> f64 {
+    let i = x.partition_point(|&v| v < x0).clamp(1, x.len() - 1);
+    let f = (x0 - x[i - 1]) / (x[i] - x[i - 1]);
+    y[i - 1] + f * (y[i] - y[i - 1])
+}
