@@ -620,3 +620,33 @@ fn help_shows_a_worked_example() {
             && s.contains("simulate --config configs/campaigns/t1.toml --out out/t1")
     );
 }
+
+#[test]
+fn every_campaign_parameter_is_documented() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = simulate(d.path(), "t3");
+    let text = std::fs::read_to_string(dir.join("campaign.toml")).unwrap();
+    let v: toml::Table = toml::from_str(&text).unwrap();
+    let doc = std::fs::read_to_string(repo().join("docs/campaign-config.md")).unwrap();
+    let mut missing = Vec::new();
+    for (k, val) in &v {
+        if k == "testfield" {
+            continue;
+        }
+        let mut check = |key: &str| {
+            if !doc.contains(&format!("`{key}`")) && !doc.contains(&format!("`[{key}]`")) {
+                missing.push(key.to_string());
+            }
+        };
+        check(k);
+        if let toml::Value::Table(t) = val {
+            for kk in t.keys() {
+                check(kk);
+            }
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "docs/campaign-config.md lacks {missing:?}"
+    );
+}

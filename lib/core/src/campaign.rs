@@ -23,12 +23,6 @@ pub struct CampaignConfig {
     /// random seed (the command line's `--seed` overrides it)
     #[serde(default = "one")]
     pub seed: u64,
-    /// path to the test-field file, relative to this file (or give `[testfield]` inline)
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub testfield_file: Option<String>,
-    /// the test field inline (written by `simulate` into the campaign folder)
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub testfield: Option<TestField>,
     /// the platform: tags, camera
     #[serde(default)]
     pub platform: Platform,
@@ -62,6 +56,12 @@ pub struct CampaignConfig {
     /// sensor clocks against the camera (reference) clock
     #[serde(default)]
     pub clocks: Clocks,
+    /// path to the test-field file, relative to this file (or give `[testfield]` inline)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub testfield_file: Option<String>,
+    /// the test field inline (written by `simulate` into the campaign folder)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub testfield: Option<TestField>,
 }
 
 fn one() -> u64 {

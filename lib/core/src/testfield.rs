@@ -352,7 +352,7 @@ impl TestField {
             }
         }
         for c in &self.coils {
-            if !(c.kappa() > 0.0) {
+            if c.kappa().is_nan() || c.kappa() <= 0.0 {
                 return Err(TestFieldError::Invalid(format!(
                     "coils: `{}` needs turns, area_m2 and current_a > 0",
                     c.id

@@ -253,12 +253,19 @@ struct Shock {
     amp: f64,
 }
 
-/// The driven motion of a campaign (path, ramps, speed profile) with the route's visit sequence
-/// `(point, lap)` and the arc length of each visit.
-pub fn plan(
-    cfg: &CampaignConfig,
-    tf: &TestField,
-) -> Result<(Motion, Vec<(String, usize)>, Vec<f64>), SimError> {
+/// The driven motion of a campaign and its route visits.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// path, ramps and speed profile
+    pub motion: Motion,
+    /// the route's visits in order: (control point, lap)
+    pub visits: Vec<(String, usize)>,
+    /// arc length of each visit along the path
+    pub marks: Vec<f64>,
+}
+
+/// Plan the driven motion of a campaign (path, ramps, speed profile) and its visits.
+pub fn plan(cfg: &CampaignConfig, tf: &TestField) -> Result<Plan, SimError> {
     cfg.validate(tf)?;
     let route = tf
         .route(&cfg.route)
@@ -327,12 +334,16 @@ pub fn plan(
     };
     let terrain = Terrain::new(tf, two_d, cfg.vehicle.wheelbase_m);
     let motion = Motion::simulate(cfg, path, terrain, &lap_ends);
-    Ok((motion, seq, marks))
+    Ok(Plan {
+        motion,
+        visits: seq,
+        marks,
+    })
 }
 
 /// The driven motion of a campaign alone.
 pub fn motion_of(cfg: &CampaignConfig, tf: &TestField) -> Result<Motion, SimError> {
-    plan(cfg, tf).map(|p| p.0)
+    plan(cfg, tf).map(|p| p.motion)
 }
 
 /// Simulate a campaign. `progress(stage, fraction)` is called along the way.
@@ -342,7 +353,11 @@ pub fn simulate(
     seed: u64,
     progress: &mut dyn FnMut(&str, f64),
 ) -> Result<Campaign, SimError> {
-    let (motion, seq, marks) = plan(cfg, tf)?;
+    let Plan {
+        motion,
+        visits: seq,
+        marks,
+    } = plan(cfg, tf)?;
     let path_length_m = motion.path.len();
     progress("motion", 0.0);
     let t_end = motion.t_end;
@@ -755,6 +770,6 @@ fn simulate_camera(
             value: c.point.clone(),
         });
     }
-    ev.sort_by(|a, b| a.frame.cmp(&b.frame));
+    ev.sort_by_key(|e| e.frame);
     ev
 }

@@ -167,7 +167,7 @@ mod tests {
                 ((zp.1 - zm.1) / (2.0 * eps) - dd).abs() < 1e-4,
                 "ddz at {x}"
             );
-            assert!(z0 >= 0.0 && z0 <= 1.02 + 1e-12);
+            assert!((0.0..=1.02 + 1e-12).contains(&z0));
         }
         // slope on the ramp: 1.02 m over 3 m
         let (_, d, _) = t.along_path([13.5, 2.0], 0.0, 0.0);

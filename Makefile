@@ -1,0 +1,43 @@
+# nlos — batch offline positioning toolkit. `make test` is the README's test command (.ci/run calls it).
+SHELL := bash
+.SHELLFLAGS := -eu -o pipefail -c
+CARGO ?= cargo
+BIN := target/release
+CAMPAIGNS := t1 t2 t1r t2r t3 t3r
+DEMO := out/demo
+
+.PHONY: all build test lint fmt demo bench clean
+
+all: build
+
+build:
+	$(CARGO) build --release --bins
+
+## the whole test suite: formatting, lints, unit, property and end-to-end tests
+test:
+	$(CARGO) fmt --all -- --check
+	$(CARGO) clippy --release --all-targets -- -D warnings
+	$(CARGO) test --release --workspace
+
+lint:
+	$(CARGO) clippy --release --all-targets -- -D warnings
+
+fmt:
+	$(CARGO) fmt --all
+
+## the main job on the embedded default campaigns: simulate t1 … t3r into out/demo/<campaign>/
+demo: build
+	@mkdir -p $(DEMO)
+	@start=$$(date +%s%N); \
+	$(MAKE) --no-print-directory -f pipelines/simulate.mk OUT=$(DEMO) BIN=$(BIN) CAMPAIGNS="$(CAMPAIGNS)" all; \
+	end=$$(date +%s%N); \
+	pipelines/demo-report.sh $(DEMO) $(CAMPAIGNS) > $(DEMO)/report.md.tmp && mv $(DEMO)/report.md.tmp $(DEMO)/report.md; \
+	ms=$$(( (end - start) / 1000000 )); \
+	printf 'demo: %s written in %d.%03d s (wall time)\n' "$(DEMO)" $$((ms / 1000)) $$((ms % 1000)) >&2
+
+## timings of the simulator (docs/benchmarks.md)
+bench: build
+	pipelines/bench-simulate.sh
+
+clean:
+	rm -rf out
