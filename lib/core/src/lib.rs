@@ -20,6 +20,7 @@
 //! vector cannot be added to a local-frame one by accident.
 #![deny(missing_docs)]
 
+pub mod allan;
 pub mod baro;
 pub mod campaign;
 pub mod coil;
@@ -28,6 +29,7 @@ pub mod geometry;
 pub mod obs;
 pub mod rng;
 pub mod rotation;
+pub mod stats;
 pub mod testfield;
 
 /// Standard gravity used throughout the seed (5.16), m/s².
