@@ -18,6 +18,7 @@
 #![deny(missing_docs)]
 
 pub mod atomic;
+pub mod columns;
 pub mod config;
 pub mod provenance;
 pub mod table;

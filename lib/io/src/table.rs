@@ -63,11 +63,20 @@ pub enum Format {
     Parquet,
     /// comma-separated values with a header line
     Csv,
+    /// gzip-compressed CSV (`.csv.gz`), read only
+    CsvGz,
 }
 
 impl Format {
     /// The format of a path, by extension.
     pub fn of(path: &Path) -> Result<Self> {
+        if path
+            .to_string_lossy()
+            .to_ascii_lowercase()
+            .ends_with(".csv.gz")
+        {
+            return Ok(Format::CsvGz);
+        }
         match path
             .extension()
             .and_then(|e| e.to_str())
@@ -159,7 +168,7 @@ impl Table {
     /// "row N (line L)" for CSV, "row N" for Parquet; N is 1-based over the data rows.
     fn row_ref(&self, i: usize) -> String {
         match self.source {
-            Some((_, Format::Csv)) => format!("row {} (line {})", i + 1, i + 2),
+            Some((_, Format::Csv | Format::CsvGz)) => format!("row {} (line {})", i + 1, i + 2),
             _ => format!("row {}", i + 1),
         }
     }
@@ -276,7 +285,7 @@ impl Table {
             return Err(IoError::content(path, "no such file"));
         }
         let mut t = match fmt {
-            Format::Csv => read_csv(path)?,
+            Format::Csv | Format::CsvGz => read_csv(path, fmt)?,
             Format::Parquet => read_parquet(path)?,
         };
         t.source = Some((path.display().to_string(), fmt));
@@ -289,17 +298,32 @@ impl Table {
         let fmt = Format::of(path)?;
         write_atomic(path, |tmp| match fmt {
             Format::Csv => write_csv(self, tmp),
+            Format::CsvGz => Err(IoError::content(
+                path,
+                "writing .csv.gz is not supported (use .csv or .parquet)",
+            )),
             Format::Parquet => write_parquet(self, tmp, prov),
         })
     }
 }
 
-fn read_csv(path: &Path) -> Result<Table> {
-    let mut rdr = csv::ReaderBuilder::new()
+/// A CSV reader over a plain or gzip-compressed file.
+pub fn csv_reader(path: &Path, fmt: Format) -> Result<csv::Reader<Box<dyn std::io::Read>>> {
+    let f = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
+    let r: Box<dyn std::io::Read> = match fmt {
+        Format::CsvGz => Box::new(flate2::read::MultiGzDecoder::new(
+            std::io::BufReader::with_capacity(1 << 20, f),
+        )),
+        _ => Box::new(std::io::BufReader::with_capacity(1 << 20, f)),
+    };
+    Ok(csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(false)
-        .from_path(path)
-        .map_err(|e| IoError::content(path, e.to_string()))?;
+        .from_reader(r))
+}
+
+fn read_csv(path: &Path, fmt: Format) -> Result<Table> {
+    let mut rdr = csv_reader(path, fmt)?;
     let headers: Vec<String> = rdr
         .headers()
         .map_err(|e| IoError::content(path, e.to_string()))?

@@ -1,0 +1,329 @@
+//! # nlos-plot: figures a person would rather look at than read
+//!
+//! Plots are written as PNG or SVG (the extension decides) through plotters, with the DejaVu Sans
+//! font compiled in (no system font library needed). Every figure is written to a temporary file
+//! beside the target and renamed, so a plot is complete or absent.
+//!
+//! **Architecture invariant:** this crate draws what it is given; it computes nothing that a table
+//! does not already hold.
+#![deny(missing_docs)]
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+/// A plotting error naming the file.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {message}")]
+pub struct PlotError {
+    /// the file
+    pub path: String,
+    /// what went wrong
+    pub message: String,
+}
+
+fn err(path: &Path, e: impl std::fmt::Display) -> PlotError {
+    PlotError {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+static FONT: Once = Once::new();
+
+fn register_font() {
+    FONT.call_once(|| {
+        let bytes: &'static [u8] = include_bytes!("../assets/DejaVuSans.ttf");
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, bytes);
+    });
+}
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Style {
+    /// line with round markers
+    LineMarkers,
+    /// thin line (fits)
+    Thin,
+    /// markers only
+    Markers,
+}
+
+/// One series of a chart.
+#[derive(Debug, Clone)]
+pub struct Series {
+    /// legend text (empty: not in the legend)
+    pub name: String,
+    /// x values
+    pub x: Vec<f64>,
+    /// y values
+    pub y: Vec<f64>,
+    /// optional error band (low, high) per point, drawn as vertical bars
+    pub band: Option<(Vec<f64>, Vec<f64>)>,
+    /// drawing style
+    pub style: Style,
+    /// palette index (series with the same index share a colour)
+    pub color: usize,
+}
+
+/// Colour of a palette index.
+pub fn color(i: usize) -> RGBColor {
+    const P: [RGBColor; 8] = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+    ];
+    P[i % P.len()]
+}
+
+fn temp_path(target: &Path) -> PathBuf {
+    let name = target
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = target
+        .extension()
+        .map(|e| e.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    target.with_file_name(format!(".{name}.tmp-{}.{ext}", std::process::id()))
+}
+
+/// A figure that can draw itself on any plotters backend.
+pub trait Figure {
+    /// Draw on the root area.
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>
+    where
+        DB::ErrorType: 'static;
+}
+
+/// Write a figure to a PNG or SVG file chosen by extension, atomically.
+pub fn save(path: &Path, size: (u32, u32), fig: &impl Figure) -> Result<(), PlotError> {
+    register_font();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    let tmp = temp_path(path);
+    let result = match ext.as_deref() {
+        Some("png") => {
+            let root = BitMapBackend::new(&tmp, size).into_drawing_area();
+            fig.draw(&root)
+                .and_then(|_| root.present().map_err(|e| e.to_string()))
+        }
+        Some("svg") => {
+            let root = SVGBackend::new(&tmp, size).into_drawing_area();
+            fig.draw(&root)
+                .and_then(|_| root.present().map_err(|e| e.to_string()))
+        }
+        _ => {
+            return Err(err(
+                path,
+                "unsupported plot type (the extension must be .png or .svg)",
+            ))
+        }
+    };
+    match result {
+        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| err(path, e)),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(err(path, e))
+        }
+    }
+}
+
+/// A log-log chart of several series (Allan curves).
+#[derive(Debug, Clone)]
+pub struct LogLog {
+    /// title
+    pub title: String,
+    /// x-axis label
+    pub x_label: String,
+    /// y-axis label
+    pub y_label: String,
+    /// the series
+    pub series: Vec<Series>,
+    /// text lines printed in the lower left corner
+    pub notes: Vec<String>,
+}
+
+fn decade_bounds(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for x in v.filter(|x| x.is_finite() && *x > 0.0) {
+        lo = lo.min(x);
+        hi = hi.max(x);
+    }
+    if !lo.is_finite() {
+        return (0.1, 10.0);
+    }
+    (
+        10f64.powf(lo.log10().floor()),
+        10f64
+            .powf(hi.log10().ceil())
+            .max(10f64.powf(lo.log10().floor() + 1.0)),
+    )
+}
+
+impl Figure for LogLog {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+        root.fill(&WHITE).map_err(e)?;
+        let (_, h) = root.dim_in_pixel();
+        let strip = if self.notes.is_empty() {
+            0
+        } else {
+            16 * self.notes.len() as u32 + 16
+        };
+        let (top, bottom) = root.split_vertically(h.saturating_sub(strip));
+        let root = &top;
+        let xs = decade_bounds(self.series.iter().flat_map(|s| s.x.iter().copied()));
+        let ys = decade_bounds(self.series.iter().flat_map(|s| {
+            let mut v = s.y.clone();
+            if let Some((lo, hi)) = &s.band {
+                v.extend(lo.iter().copied());
+                v.extend(hi.iter().copied());
+            }
+            v
+        }));
+        let mut chart = ChartBuilder::on(root)
+            .caption(&self.title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(45)
+            .y_label_area_size(75)
+            .build_cartesian_2d((xs.0..xs.1).log_scale(), (ys.0..ys.1).log_scale())
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc(&self.x_label)
+            .y_desc(&self.y_label)
+            .label_style(("sans-serif", 14))
+            .x_label_formatter(&|v| format!("{v:.0e}"))
+            .y_label_formatter(&|v| format!("{v:.0e}"))
+            .draw()
+            .map_err(e)?;
+        for s in &self.series {
+            let c = color(s.color);
+            let pts: Vec<(f64, f64)> =
+                s.x.iter()
+                    .zip(&s.y)
+                    .filter(|(x, y)| **x > 0.0 && **y > 0.0)
+                    .map(|(x, y)| (*x, *y))
+                    .collect();
+            match s.style {
+                Style::LineMarkers => {
+                    chart
+                        .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+                        .map_err(e)?
+                        .label(&s.name)
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                        });
+                    chart
+                        .draw_series(pts.iter().map(|p| Circle::new(*p, 3, c.filled())))
+                        .map_err(e)?;
+                }
+                Style::Thin => {
+                    let a = chart
+                        .draw_series(LineSeries::new(pts.clone(), c.mix(0.7).stroke_width(1)))
+                        .map_err(e)?;
+                    if !s.name.is_empty() {
+                        a.label(&s.name).legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 20, y)], c.mix(0.7).stroke_width(1))
+                        });
+                    }
+                }
+                Style::Markers => {
+                    let a = chart
+                        .draw_series(pts.iter().map(|p| TriangleMarker::new(*p, 7, c.filled())))
+                        .map_err(e)?;
+                    if !s.name.is_empty() {
+                        a.label(&s.name)
+                            .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 6, c.filled()));
+                    }
+                }
+            }
+            if let Some((lo, hi)) = &s.band {
+                let bars: Vec<_> =
+                    s.x.iter()
+                        .zip(lo.iter().zip(hi))
+                        .filter(|(x, (l, h))| **x > 0.0 && **l > 0.0 && **h > 0.0)
+                        .map(|(x, (l, h))| {
+                            PathElement::new(vec![(*x, *l), (*x, *h)], c.mix(0.5).stroke_width(1))
+                        })
+                        .collect();
+                chart.draw_series(bars).map_err(e)?;
+            }
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(e)?;
+        for (i, line) in self.notes.iter().enumerate() {
+            bottom
+                .draw(&Text::new(
+                    line.clone(),
+                    (90, 6 + 16 * i as i32),
+                    ("sans-serif", 13).into_font().color(&BLACK),
+                ))
+                .map_err(e)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn writes_png_and_svg_and_refuses_other_types() {
+        let d = std::env::temp_dir().join(format!("nlos-plot-test-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let fig = LogLog {
+            title: "test".into(),
+            x_label: "τ (s)".into(),
+            y_label: "σ".into(),
+            series: vec![Series {
+                name: "a".into(),
+                x: vec![0.01, 0.1, 1.0],
+                y: vec![1.0, 0.3, 0.1],
+                band: Some((vec![0.9, 0.25, 0.05], vec![1.1, 0.35, 0.2])),
+                style: Style::LineMarkers,
+                color: 0,
+            }],
+            notes: vec!["N = 1".into()],
+        };
+        for ext in ["png", "svg"] {
+            let p = d.join(format!("a.{ext}"));
+            save(&p, (640, 480), &fig).unwrap();
+            let bytes = std::fs::read(&p).unwrap();
+            assert!(bytes.len() > 1000, "{ext}: {} bytes", bytes.len());
+        }
+        assert!(std::fs::read(d.join("a.png"))
+            .unwrap()
+            .starts_with(b"\x89PNG"));
+        assert!(String::from_utf8(std::fs::read(d.join("a.svg")).unwrap())
+            .unwrap()
+            .contains("<svg"));
+        assert!(save(&d.join("a.jpg"), (640, 480), &fig).is_err());
+        let leftovers: Vec<_> = std::fs::read_dir(&d)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().starts_with('.'))
+            .collect();
+        assert!(leftovers.is_empty());
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+}

@@ -1,0 +1,466 @@
+//! `allan`: Allan-type deviations of IMU signals with confidence intervals, noise coefficients and
+//! a log-log plot (seed 3.3.3, eqs. 3.12–3.15).
+
+use anyhow::{bail, Context};
+use clap::Parser;
+use nlos_core::allan::{coefficients, deviation, Coefficients, Kind, Point, Prefix, Taus};
+use nlos_io::columns::{column_names, for_each_f64_column};
+use nlos_io::table::Format;
+use nlos_io::{Column, Table};
+use nlos_plot::{LogLog, Series, Style};
+use nlos_tools::{main_with, progress, provenance};
+use rayon::prelude::*;
+use std::path::PathBuf;
+
+const EXAMPLE: &str = "\
+Example:
+  allan static.parquet --columns gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z --out adev.csv --plot adev.png
+      non-overlapping ADEV (the seed's estimator) at octave τ for six channels, the rate taken
+      from the t column; prints N (random walk), B (bias instability) and K (rate random walk)
+      per channel and draws all curves with their fitted lines.
+  allan imu1.csv.gz --columns gyr_x --rate 100 --unit deg/s --kind oadev --taus log:10 --out o.csv
+
+Output columns: channel, tau_s, n_clusters, dev, ci_low, ci_high (68.3 % by default, from
+equivalent degrees of freedom and the chi-square distribution; docs/allan.md), edf, m, kind.";
+
+/// Allan deviation (adev, oadev, mdev, hdev, ohdev) of rate signals, exact in O(N) per τ.
+#[derive(Parser, Debug)]
+#[command(name = "allan", version, after_help = EXAMPLE)]
+struct Args {
+    /// input table (.parquet, .csv or .csv.gz)
+    input: PathBuf,
+    /// columns to analyse, comma-separated
+    #[arg(long, value_delimiter = ',', required = true)]
+    columns: Vec<String>,
+    /// output table (.csv or .parquet)
+    #[arg(long)]
+    out: PathBuf,
+    /// sample rate in Hz (default: from the t column; both given must agree)
+    #[arg(long)]
+    rate: Option<f64>,
+    /// estimator: adev (non-overlapping, the seed's), oadev, mdev, hdev, ohdev
+    #[arg(long, default_value = "adev")]
+    kind: String,
+    /// τ values: octave, decade, log:N (N per decade), all (every m, O(N²)), or τ1,τ2,… in seconds
+    #[arg(long, default_value = "octave")]
+    taus: String,
+    /// plot file (.png or .svg); may be given more than once
+    #[arg(long)]
+    plot: Vec<PathBuf>,
+    /// write the noise coefficients to this table (.csv or .parquet)
+    #[arg(long)]
+    coeffs: Option<PathBuf>,
+    /// probability of the confidence interval
+    #[arg(long, default_value_t = 0.683)]
+    conf: f64,
+    /// unit of the input signals, for the coefficients (default by column name: acc_* m/s², gyr_* rad/s, mag_* mGs)
+    #[arg(long)]
+    unit: Option<String>,
+    /// no progress bar
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+fn default_unit(col: &str) -> &'static str {
+    if col.starts_with("acc") {
+        "m/s^2"
+    } else if col.starts_with("gyr") {
+        "rad/s"
+    } else if col.starts_with("mag") {
+        "mGs"
+    } else {
+        "1"
+    }
+}
+
+/// Rate from a t column: strictly increasing, uniform to 1 %, no gaps.
+fn rate_from_t(path: &std::path::Path, t: &[f64]) -> anyhow::Result<f64> {
+    if t.len() < 2 {
+        bail!("{}: the t column needs at least two rows", path.display());
+    }
+    let mut dts: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    for (i, &dt) in dts.iter().enumerate() {
+        if dt <= 0.0 {
+            bail!("{}: row {}, column `t`: {} is not after the previous time {} (times must increase strictly; duplicated or unsorted)", path.display(), i + 2, t[i + 1], t[i]);
+        }
+    }
+    let mut sorted = dts.clone();
+    sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let med = sorted[sorted.len() / 2];
+    for (i, dt) in dts.iter_mut().enumerate() {
+        if (*dt - med).abs() > 0.01 * med {
+            bail!("{}: row {}, column `t`: step {:.6} s differs from the median step {:.6} s (a gap or jitter; Allan deviations need uniform sampling)", path.display(), i + 2, dt, med);
+        }
+    }
+    Ok((t.len() - 1) as f64 / (t[t.len() - 1] - t[0]))
+}
+
+struct Channel {
+    name: String,
+    unit: String,
+    points: Vec<Point>,
+    coeffs: Coefficients,
+}
+
+fn run() -> anyhow::Result<()> {
+    let a = Args::parse();
+    let kind = Kind::parse(&a.kind).with_context(|| {
+        format!(
+            "--kind {}: expected adev, oadev, mdev, hdev or ohdev",
+            a.kind
+        )
+    })?;
+    let taus = Taus::parse(&a.taus).map_err(|e| anyhow::anyhow!("--taus {e}"))?;
+    if !(a.conf > 0.0 && a.conf < 1.0) {
+        bail!("--conf {} must lie in (0, 1)", a.conf);
+    }
+    if let Some(r) = a.rate {
+        if !(r.is_finite() && r > 0.0) {
+            bail!("--rate {r} must be a positive number of Hz");
+        }
+    }
+    Format::of(&a.out)?;
+    if let Some(c) = &a.coeffs {
+        Format::of(c)?;
+    }
+    for p in &a.plot {
+        match p.extension().and_then(|e| e.to_str()) {
+            Some("png") | Some("svg") => {}
+            _ => bail!(
+                "{}: unsupported plot type (the extension must be .png or .svg)",
+                p.display()
+            ),
+        }
+    }
+    let names = column_names(&a.input)?;
+    let rate = if names.iter().any(|n| n == "t") {
+        let mut t = Vec::new();
+        for_each_f64_column(&a.input, &["t".to_string()], |_, c| {
+            t = c;
+            Ok(())
+        })?;
+        let rt = rate_from_t(&a.input, &t)?;
+        if let Some(r) = a.rate {
+            if ((r - rt) / rt).abs() > 1e-3 {
+                bail!(
+                    "{}: --rate {r} Hz contradicts the t column ({rt:.6} Hz over {} rows)",
+                    a.input.display(),
+                    t.len()
+                );
+            }
+        }
+        a.rate.unwrap_or(rt)
+    } else {
+        a.rate.with_context(|| {
+            format!(
+                "{}: no t column; give the sample rate with --rate",
+                a.input.display()
+            )
+        })?
+    };
+    let tau0 = 1.0 / rate;
+    let mut channels: Vec<Channel> = Vec::new();
+    let pb = progress(0, "allan", a.quiet);
+    for_each_f64_column(&a.input, &a.columns, |i, y| {
+        let name = a.columns[i].clone();
+        let max_m = kind.max_m(y.len());
+        let ms = taus.cluster_sizes(max_m, tau0);
+        if ms.is_empty() {
+            return Err(nlos_io::IoError::content(
+                &a.input,
+                format!(
+                    "column `{name}`: {} samples are too few for any τ of {} (needs at least {})",
+                    y.len(),
+                    kind.name(),
+                    if kind == Kind::Adev || kind == Kind::Oadev {
+                        2
+                    } else {
+                        3
+                    }
+                ),
+            ));
+        }
+        if let Taus::List(list) = &taus {
+            let need = list
+                .iter()
+                .map(|t| (t / tau0).round() as usize)
+                .max()
+                .unwrap_or(1);
+            if need > max_m {
+                return Err(nlos_io::IoError::content(&a.input, format!("column `{name}`: {} samples are too few for τ = {} s ({} samples per cluster; at most {max_m} fit)", y.len(), need as f64 * tau0, need)));
+            }
+        }
+        pb.inc_length(ms.len() as u64);
+        pb.set_message(name.clone());
+        let prefix = Prefix::new(&y);
+        drop(y);
+        let points: Vec<Point> = ms
+            .par_iter()
+            .map(|&m| {
+                let p = deviation(&prefix, kind, m, tau0, a.conf).expect("m within range");
+                pb.inc(1);
+                p
+            })
+            .collect();
+        let coeffs = coefficients(&points);
+        let unit = a
+            .unit
+            .clone()
+            .unwrap_or_else(|| default_unit(&name).to_string());
+        channels.push(Channel {
+            name,
+            unit,
+            points,
+            coeffs,
+        });
+        Ok(())
+    })?;
+    pb.finish_and_clear();
+
+    // the deviations
+    let rows: Vec<(&Channel, &Point)> = channels
+        .iter()
+        .flat_map(|c| c.points.iter().map(move |p| (c, p)))
+        .collect();
+    let table = Table::new()
+        .with(
+            "channel",
+            Column::Str(rows.iter().map(|(c, _)| c.name.clone()).collect()),
+        )
+        .with(
+            "tau_s",
+            Column::F64(rows.iter().map(|(_, p)| p.tau).collect()),
+        )
+        .with(
+            "n_clusters",
+            Column::I64(rows.iter().map(|(_, p)| p.n_clusters as i64).collect()),
+        )
+        .with(
+            "dev",
+            Column::F64(rows.iter().map(|(_, p)| p.dev).collect()),
+        )
+        .with(
+            "ci_low",
+            Column::F64(rows.iter().map(|(_, p)| p.ci_low).collect()),
+        )
+        .with(
+            "ci_high",
+            Column::F64(rows.iter().map(|(_, p)| p.ci_high).collect()),
+        )
+        .with(
+            "edf",
+            Column::F64(rows.iter().map(|(_, p)| p.edf).collect()),
+        )
+        .with(
+            "m",
+            Column::I64(rows.iter().map(|(_, p)| p.m as i64).collect()),
+        )
+        .with(
+            "kind",
+            Column::Str(rows.iter().map(|_| kind.name().to_string()).collect()),
+        );
+    let inputs = vec![
+        a.input.display().to_string(),
+        format!(
+            "kind={} taus={} rate={rate} conf={}",
+            kind.name(),
+            a.taus,
+            a.conf
+        ),
+    ];
+    let prov = provenance("allan", inputs);
+    table.write(&a.out, &prov)?;
+
+    // the coefficients
+    let mut cr: Vec<(String, &'static str, Option<f64>, String, f64, f64, f64)> = Vec::new();
+    for c in &channels {
+        let u = &c.unit;
+        let k = &c.coeffs;
+        cr.push((
+            c.name.clone(),
+            "random_walk_N",
+            k.random_walk.value,
+            format!("{u}*sqrt(s)"),
+            1.0,
+            k.random_walk.range.0,
+            k.random_walk.range.1,
+        ));
+        cr.push((
+            c.name.clone(),
+            "bias_instability_B",
+            k.bias_instability.value,
+            u.clone(),
+            k.bias_instability.tau,
+            k.bias_instability.range.0,
+            k.bias_instability.range.1,
+        ));
+        cr.push((
+            c.name.clone(),
+            "rate_random_walk_K",
+            k.rate_random_walk.value,
+            format!("{u}/sqrt(s)"),
+            3.0,
+            k.rate_random_walk.range.0,
+            k.rate_random_walk.range.1,
+        ));
+        // Kalibr's noise model: continuous white-noise density = N, random walk = K
+        cr.push((
+            c.name.clone(),
+            "kalibr_noise_density",
+            k.random_walk.value,
+            format!("{u}/sqrt(Hz)"),
+            1.0,
+            k.random_walk.range.0,
+            k.random_walk.range.1,
+        ));
+        cr.push((
+            c.name.clone(),
+            "kalibr_random_walk",
+            k.rate_random_walk.value,
+            format!("{u}*sqrt(Hz)/s"),
+            3.0,
+            k.rate_random_walk.range.0,
+            k.rate_random_walk.range.1,
+        ));
+    }
+    if let Some(path) = &a.coeffs {
+        let t = Table::new()
+            .with(
+                "channel",
+                Column::Str(cr.iter().map(|r| r.0.clone()).collect()),
+            )
+            .with(
+                "coefficient",
+                Column::Str(cr.iter().map(|r| r.1.to_string()).collect()),
+            )
+            .with("value", Column::OptF64(cr.iter().map(|r| r.2).collect()))
+            .with(
+                "unit",
+                Column::Str(cr.iter().map(|r| r.3.clone()).collect()),
+            )
+            .with(
+                "tau_s",
+                Column::OptF64(cr.iter().map(|r| r.2.map(|_| r.4)).collect()),
+            )
+            .with(
+                "from_tau_s",
+                Column::OptF64(cr.iter().map(|r| r.2.map(|_| r.5)).collect()),
+            )
+            .with(
+                "to_tau_s",
+                Column::OptF64(cr.iter().map(|r| r.2.map(|_| r.6)).collect()),
+            )
+            .with(
+                "identifiable",
+                Column::Bool(cr.iter().map(|r| r.2.is_some()).collect()),
+            );
+        t.write(path, &prov)?;
+    }
+    let fmt = |v: Option<f64>| {
+        v.map(|x| format!("{x:.4e}"))
+            .unwrap_or_else(|| "not identifiable".into())
+    };
+    println!(
+        "{:<10} {:>24} {:>34} {:>24}",
+        "channel", "N (unit*sqrt(s))", "B (unit) at tau", "K (unit/sqrt(s))"
+    );
+    for c in &channels {
+        let b = match c.coeffs.bias_instability.value {
+            Some(v) => format!("{v:.4e} at {:.3e} s", c.coeffs.bias_instability.tau),
+            None => "not identifiable".into(),
+        };
+        println!(
+            "{:<10} {:>24} {:>34} {:>24}   [{}]",
+            c.name,
+            fmt(c.coeffs.random_walk.value),
+            b,
+            fmt(c.coeffs.rate_random_walk.value),
+            c.unit
+        );
+    }
+
+    // the plot
+    if !a.plot.is_empty() {
+        let mut series = Vec::new();
+        let mut notes = Vec::new();
+        for (i, c) in channels.iter().enumerate() {
+            let x: Vec<f64> = c.points.iter().map(|p| p.tau).collect();
+            series.push(Series {
+                name: c.name.clone(),
+                x: x.clone(),
+                y: c.points.iter().map(|p| p.dev).collect(),
+                band: Some((
+                    c.points.iter().map(|p| p.ci_low).collect(),
+                    c.points.iter().map(|p| p.ci_high).collect(),
+                )),
+                style: Style::LineMarkers,
+                color: i,
+            });
+            let k = &c.coeffs;
+            if let Some(n) = k.random_walk.value {
+                let (a0, b0) = k.random_walk.range;
+                let xs = vec![a0 / 2.0, b0 * 2.0];
+                series.push(Series {
+                    name: String::new(),
+                    y: xs.iter().map(|t| n / t.sqrt()).collect(),
+                    x: xs,
+                    band: None,
+                    style: Style::Thin,
+                    color: i,
+                });
+            }
+            if let Some(kk) = k.rate_random_walk.value {
+                let (a0, b0) = k.rate_random_walk.range;
+                let xs = vec![a0 / 2.0, b0 * 2.0];
+                series.push(Series {
+                    name: String::new(),
+                    y: xs.iter().map(|t| kk * (t / 3.0).sqrt()).collect(),
+                    x: xs,
+                    band: None,
+                    style: Style::Thin,
+                    color: i,
+                });
+            }
+            if let Some(b) = k.bias_instability.value {
+                series.push(Series {
+                    name: String::new(),
+                    x: vec![k.bias_instability.tau],
+                    y: vec![b * 0.664],
+                    band: None,
+                    style: Style::Markers,
+                    color: i,
+                });
+            }
+            notes.push(format!(
+                "{}: N = {} {u}*sqrt(s), B = {} {u}, K = {} {u}/sqrt(s)   (thin lines: slope -1/2 and +1/2 fits; triangle: B·0.664 at its tau)",
+                c.name,
+                fmt(k.random_walk.value),
+                fmt(k.bias_instability.value),
+                fmt(k.rate_random_walk.value),
+                u = c.unit
+            ));
+        }
+        let fig = LogLog {
+            title: format!(
+                "{} of {}",
+                kind.name(),
+                a.input
+                    .file_name()
+                    .map(|f| f.to_string_lossy().into_owned())
+                    .unwrap_or_default()
+            ),
+            x_label: "tau (s)".into(),
+            y_label: format!("{} [signal unit]", kind.name()),
+            series,
+            notes,
+        };
+        for p in &a.plot {
+            nlos_plot::save(p, (1100, 800), &fig)?;
+        }
+    }
+    Ok(())
+}
+
+fn main() -> std::process::ExitCode {
+    main_with("allan", run)
+}
