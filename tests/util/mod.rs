@@ -22,6 +22,7 @@ pub fn config(rel: &str) -> PathBuf {
 pub fn bin(name: &str) -> PathBuf {
     match name {
         "simulate" => PathBuf::from(env!("CARGO_BIN_EXE_simulate")),
+        "allan" => PathBuf::from(env!("CARGO_BIN_EXE_allan")),
         other => panic!("unknown tool {other}"),
     }
 }

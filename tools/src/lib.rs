@@ -30,6 +30,40 @@ pub fn main_with(tool: &str, run: impl FnOnce() -> anyhow::Result<()>) -> std::p
     }
 }
 
+/// Parse the command line. `--help` and `--version` print as usual and exit 0; a usage error is
+/// reported as one line (`tool: error: …; see tool --help`) with exit code 2.
+pub fn parse_args<T: clap::Parser>(tool: &str) -> T {
+    match T::try_parse() {
+        Ok(a) => a,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(
+                e.kind(),
+                ErrorKind::DisplayHelp
+                    | ErrorKind::DisplayVersion
+                    | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+            ) {
+                e.exit();
+            }
+            let text = e.render().to_string();
+            let first = text
+                .lines()
+                .find(|l| !l.trim().is_empty())
+                .unwrap_or("invalid arguments")
+                .trim()
+                .trim_start_matches("error: ")
+                .to_string();
+            let tip = text
+                .lines()
+                .find(|l| l.trim_start().starts_with("tip:"))
+                .map(|l| format!(" ({})", l.trim()))
+                .unwrap_or_default();
+            eprintln!("{tool}: error: {first}{tip}; see {tool} --help");
+            std::process::exit(2);
+        }
+    }
+}
+
 /// A progress bar on stderr (drawn only when stderr is a terminal, unless `quiet`).
 pub fn progress(len: u64, msg: &str, quiet: bool) -> ProgressBar {
     let pb = if quiet {

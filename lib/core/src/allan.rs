@@ -96,6 +96,14 @@ pub struct Prefix {
 impl Prefix {
     /// Prefix sums of `y − c` with c the mean of the first block (any constant cancels).
     pub fn new(y: &[f64]) -> Self {
+        let mut v = Vec::with_capacity(y.len() + 1);
+        v.extend_from_slice(y);
+        Self::from_vec(v)
+    }
+
+    /// As [`Prefix::new`], built in place in the signal's own buffer (no second allocation; give
+    /// the vector one spare slot of capacity to avoid a reallocation for S_N).
+    pub fn from_vec(mut y: Vec<f64>) -> Self {
         let n = y.len();
         let head = &y[..n.min(BLOCK)];
         let c = if head.is_empty() {
@@ -103,29 +111,38 @@ impl Prefix {
         } else {
             head.iter().sum::<f64>() / head.len() as f64
         };
-        let mut s = Vec::with_capacity(n + 1);
         let nb = (n >> SHIFT) + 1;
         let mut a_hi = Vec::with_capacity(nb);
         let mut a_lo = Vec::with_capacity(nb);
         let (mut hi, mut lo) = (0.0f64, 0.0f64);
         let mut local = 0.0f64;
-        for k in 0..=n {
-            if k & (BLOCK - 1) == 0 {
-                a_hi.push(hi);
-                a_lo.push(lo);
-                local = 0.0;
+        for chunk in y.chunks_mut(BLOCK) {
+            a_hi.push(hi);
+            a_lo.push(lo);
+            local = 0.0;
+            for v in chunk.iter_mut() {
+                let x = *v;
+                *v = local;
+                local += x - c;
             }
-            s.push(local);
-            if k < n {
-                let v = y[k] - c;
-                local += v;
-                let (t, e) = two_sum(hi, v);
-                let (h2, l2) = two_sum(t, lo + e);
-                hi = h2;
-                lo = l2;
-            }
+            let (t, e) = two_sum(hi, local);
+            let (h2, l2) = two_sum(t, lo + e);
+            hi = h2;
+            lo = l2;
         }
-        Self { n, s, a_hi, a_lo }
+        if n.is_multiple_of(BLOCK) {
+            a_hi.push(hi);
+            a_lo.push(lo);
+            y.push(0.0);
+        } else {
+            y.push(local);
+        }
+        Self {
+            n,
+            s: y,
+            a_hi,
+            a_lo,
+        }
     }
 
     /// Number of samples.
@@ -162,13 +179,26 @@ impl Prefix {
         m: usize,
         count: usize,
         stride: usize,
+        f: impl FnMut(f64),
+    ) -> f64 {
+        self.sum_sq_range(coeffs, m, 0, count, stride, f)
+    }
+
+    /// As `sum_sq` over the terms t ∈ [t0, t1) (j = t·stride).
+    fn sum_sq_range(
+        &self,
+        coeffs: &[f64],
+        m: usize,
+        t0: usize,
+        count: usize,
+        stride: usize,
         mut f: impl FnMut(f64),
     ) -> f64 {
         let nc = coeffs.len();
         let mut total = 0.0f64;
         let mut comp = 0.0f64;
         if stride == 1 {
-            let mut j = 0usize;
+            let mut j = t0;
             let end_all = count;
             let mut idx = [0usize; 4];
             while j < end_all {
@@ -190,11 +220,24 @@ impl Prefix {
                             &self.s[j + m..j + m + len],
                             &self.s[j + 2 * m..j + 2 * m + len],
                         );
-                        for i in 0..len {
+                        let mut lanes = [0.0f64; 4];
+                        let full = len - len % 4;
+                        for i in (0..full).step_by(4) {
+                            for l in 0..4 {
+                                let d = base
+                                    + (coeffs[0] * a[i + l]
+                                        + coeffs[1] * b[i + l]
+                                        + coeffs[2] * c[i + l]);
+                                f(d);
+                                lanes[l] += d * d;
+                            }
+                        }
+                        for i in full..len {
                             let d = base + (coeffs[0] * a[i] + coeffs[1] * b[i] + coeffs[2] * c[i]);
                             f(d);
-                            acc += d * d;
+                            lanes[0] += d * d;
                         }
+                        acc = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
                     }
                     4 => {
                         let (a, b, c, e) = (
@@ -223,7 +266,7 @@ impl Prefix {
             }
         } else {
             let mut idx = [0usize; 4];
-            for t in 0..count {
+            for t in t0..count {
                 let j = t * stride;
                 let mut d = 0.0;
                 for c in 0..nc {
@@ -239,6 +282,138 @@ impl Prefix {
             }
         }
         total
+    }
+}
+
+impl Prefix {
+    /// Σ_j D_j² for several cluster sizes at once over j ∈ [j0, j1) ∩ [0, count_m), block-major:
+    /// each block of the prefix sums is brought into cache once and serves every cluster size
+    /// (stride-1 kinds: oadev, ohdev). `count(m)` is the number of terms of each size.
+    fn fused_sums(
+        &self,
+        coeffs: &[f64],
+        ms: &[usize],
+        counts: &[usize],
+        j0: usize,
+        j1: usize,
+    ) -> Vec<f64> {
+        let mut out = vec![0.0f64; ms.len()];
+        let mut j = j0;
+        while j < j1 {
+            let end = (j + BLOCK).min(j1);
+            for (l, &m) in ms.iter().enumerate() {
+                let stop = end.min(counts[l]);
+                if stop > j {
+                    out[l] += self.sum_sq_range(coeffs, m, j, stop, 1, |_| ());
+                }
+            }
+            j = end;
+        }
+        out
+    }
+}
+
+/// All points of a curve for the cluster sizes `ms`, computed in parallel (rayon): the overlapping
+/// and Hadamard deviations at m ≥ 1024 in one fused, block-major pass split over ranges of j,
+/// everything else one τ per task. `done(k)` is called after k more points are finished. The
+/// result does not depend on the number of threads (partial sums are combined in a fixed order).
+pub fn deviations(
+    p: &Prefix,
+    kind: Kind,
+    ms: &[usize],
+    tau0: f64,
+    conf: f64,
+    done: &(dyn Fn(usize) + Sync),
+) -> Vec<Point> {
+    use rayon::prelude::*;
+    let n = p.len();
+    let valid: Vec<usize> = ms
+        .iter()
+        .copied()
+        .filter(|&m| m > 0 && m <= kind.max_m(n) && !(kind == Kind::Adev && n / m < 2))
+        .collect();
+    // long clusters of the overlapping kinds in one block-major pass (their three or four streams
+    // lie far apart in memory, so sharing them saves bandwidth); short ones, whose streams share
+    // the cache anyway, and the other kinds one τ per task
+    let (fused, single): (Vec<usize>, Vec<usize>) = match kind {
+        Kind::Oadev | Kind::Ohdev => valid.iter().partition(|&&m| m >= BLOCK),
+        _ => (Vec::new(), valid.clone()),
+    };
+    let mut points: Vec<Point> = single
+        .par_iter()
+        .map(|&m| {
+            let pt = deviation(p, kind, m, tau0, conf).expect("valid m");
+            done(1);
+            pt
+        })
+        .collect();
+    if !fused.is_empty() {
+        let (coeffs, order): (&[f64], usize) = if kind == Kind::Oadev {
+            (&[1.0, -2.0, 1.0], 2)
+        } else {
+            (&[-1.0, 3.0, -3.0, 1.0], 3)
+        };
+        let counts: Vec<usize> = fused.iter().map(|&m| n + 1 - order * m).collect();
+        let max_count = *counts.iter().max().unwrap();
+        const CHUNK: usize = BLOCK << 9;
+        let chunks: Vec<(usize, usize)> = (0..max_count)
+            .step_by(CHUNK)
+            .map(|a| (a, (a + CHUNK).min(max_count)))
+            .collect();
+        let partial: Vec<Vec<f64>> = chunks
+            .par_iter()
+            .map(|&(a, b)| p.fused_sums(coeffs, &fused, &counts, a, b))
+            .collect();
+        for (l, &m) in fused.iter().enumerate() {
+            let (mut ss, mut comp) = (0.0f64, 0.0f64);
+            for part in &partial {
+                let y = part[l] - comp;
+                let t = ss + y;
+                comp = (t - ss) - y;
+                ss = t;
+            }
+            let count = counts[l];
+            let mf = m as f64;
+            let pt = if kind == Kind::Oadev {
+                finish(
+                    m,
+                    tau0,
+                    conf,
+                    ss / (2.0 * mf * mf * count as f64),
+                    count,
+                    edf_oadev_white_fm(n + 1, m),
+                )
+            } else {
+                finish(
+                    m,
+                    tau0,
+                    conf,
+                    ss / (6.0 * mf * mf * count as f64),
+                    count,
+                    ((n / m).saturating_sub(3)).max(1) as f64,
+                )
+            };
+            points.push(pt);
+        }
+        done(fused.len());
+    }
+    points.sort_by_key(|pt| pt.m);
+    points
+}
+
+fn finish(m: usize, tau0: f64, conf: f64, var: f64, count: usize, edf: f64) -> Point {
+    let dev = var.max(0.0).sqrt();
+    let alpha = 1.0 - conf;
+    let lo = dev * (edf / chi2_quantile(1.0 - alpha / 2.0, edf)).sqrt();
+    let hi = dev * (edf / chi2_quantile(alpha / 2.0, edf)).sqrt();
+    Point {
+        m,
+        tau: m as f64 * tau0,
+        n_clusters: count,
+        dev,
+        edf,
+        ci_low: lo,
+        ci_high: hi,
     }
 }
 
@@ -780,6 +955,41 @@ mod tests {
         let n = c.random_walk.value.unwrap();
         assert!((n / (sigma * tau0.sqrt()) - 1.0).abs() < 0.02, "N = {n}");
         assert!(c.rate_random_walk.value.is_none());
+    }
+
+    #[test]
+    fn fused_block_aligned_pass_equals_one_tau_at_a_time() {
+        let mut r = Rng::new(21);
+        let y: Vec<f64> = (0..300_000).map(|_| 1.0 + r.gauss(0.1)).collect();
+        let p = Prefix::new(&y);
+        let ms: Vec<usize> = vec![1, 3, 1024, 2048, 4096, 3 * 1024, 16384, 65536, 131072];
+        let all = deviations(&p, Kind::Oadev, &ms, 0.01, 0.683, &|_| ());
+        assert_eq!(all.len(), ms.len());
+        for pt in &all {
+            let one = deviation(&p, Kind::Oadev, pt.m, 0.01, 0.683).unwrap();
+            assert!(
+                close(pt.dev, one.dev, 1e-12) && pt.n_clusters == one.n_clusters,
+                "m={}",
+                pt.m
+            );
+        }
+        for pt in deviations(&p, Kind::Ohdev, &ms, 0.01, 0.683, &|_| ()) {
+            let one = deviation(&p, Kind::Ohdev, pt.m, 0.01, 0.683).unwrap();
+            assert!(
+                close(pt.dev, one.dev, 1e-12)
+                    && pt.n_clusters == one.n_clusters
+                    && pt.edf == one.edf,
+                "ohdev m={}",
+                pt.m
+            );
+        }
+        // in-place construction gives the same sums
+        let q = Prefix::from_vec(y.clone());
+        assert_eq!(
+            deviation(&q, Kind::Oadev, 7, 1.0, 0.683),
+            deviation(&p, Kind::Oadev, 7, 1.0, 0.683)
+        );
+        assert!(deviations(&p, Kind::Oadev, &[0, 200_000], 0.01, 0.683, &|_| ()).is_empty());
     }
 
     #[test]

@@ -73,7 +73,23 @@ fn parquet_column(path: &Path, name: &str) -> Result<Vec<f64>> {
         )
     })?;
     let ca = s.f64().map_err(|e| IoError::content(path, e.to_string()))?;
-    let mut out = Vec::with_capacity(ca.len());
+    // one spare slot: allan builds its prefix sums in place and appends S_N
+    let mut out = Vec::with_capacity(ca.len() + 1);
+    if ca.null_count() == 0 {
+        for arr in ca.downcast_iter() {
+            out.extend_from_slice(arr.values().as_slice());
+        }
+        if let Some(i) = out.iter().position(|x| !x.is_finite()) {
+            return Err(bad(
+                path,
+                Format::Parquet,
+                i,
+                name,
+                format!("{} is not a finite number", out[i]),
+            ));
+        }
+        return Ok(out);
+    }
     for arr in ca.downcast_iter() {
         for v in arr.iter() {
             match v {

@@ -3,13 +3,12 @@
 
 use anyhow::{bail, Context};
 use clap::Parser;
-use nlos_core::allan::{coefficients, deviation, Coefficients, Kind, Point, Prefix, Taus};
+use nlos_core::allan::{coefficients, deviations, Coefficients, Kind, Point, Prefix, Taus};
 use nlos_io::columns::{column_names, for_each_f64_column};
 use nlos_io::table::Format;
 use nlos_io::{Column, Table};
 use nlos_plot::{LogLog, Series, Style};
 use nlos_tools::{main_with, progress, provenance};
-use rayon::prelude::*;
 use std::path::PathBuf;
 
 const EXAMPLE: &str = "\
@@ -95,6 +94,16 @@ fn rate_from_t(path: &std::path::Path, t: &[f64]) -> anyhow::Result<f64> {
     Ok((t.len() - 1) as f64 / (t[t.len() - 1] - t[0]))
 }
 
+/// One row of the coefficient table.
+struct CoeffRow {
+    channel: String,
+    name: &'static str,
+    value: Option<f64>,
+    unit: String,
+    tau: f64,
+    range: (f64, f64),
+}
+
 struct Channel {
     name: String,
     unit: String,
@@ -103,7 +112,7 @@ struct Channel {
 }
 
 fn run() -> anyhow::Result<()> {
-    let a = Args::parse();
+    let a = nlos_tools::parse_args::<Args>("allan");
     let kind = Kind::parse(&a.kind).with_context(|| {
         format!(
             "--kind {}: expected adev, oadev, mdev, hdev or ohdev",
@@ -165,6 +174,16 @@ fn run() -> anyhow::Result<()> {
         let name = a.columns[i].clone();
         let max_m = kind.max_m(y.len());
         let ms = taus.cluster_sizes(max_m, tau0);
+        if let Taus::List(list) = &taus {
+            let need = list
+                .iter()
+                .map(|t| (t / tau0).round() as usize)
+                .max()
+                .unwrap_or(1);
+            if need > max_m {
+                return Err(nlos_io::IoError::content(&a.input, format!("column `{name}`: {} samples are too few for τ = {} s ({} samples per cluster; at most {max_m} fit)", y.len(), need as f64 * tau0, need)));
+            }
+        }
         if ms.is_empty() {
             return Err(nlos_io::IoError::content(
                 &a.input,
@@ -180,28 +199,12 @@ fn run() -> anyhow::Result<()> {
                 ),
             ));
         }
-        if let Taus::List(list) = &taus {
-            let need = list
-                .iter()
-                .map(|t| (t / tau0).round() as usize)
-                .max()
-                .unwrap_or(1);
-            if need > max_m {
-                return Err(nlos_io::IoError::content(&a.input, format!("column `{name}`: {} samples are too few for τ = {} s ({} samples per cluster; at most {max_m} fit)", y.len(), need as f64 * tau0, need)));
-            }
-        }
         pb.inc_length(ms.len() as u64);
         pb.set_message(name.clone());
-        let prefix = Prefix::new(&y);
-        drop(y);
-        let points: Vec<Point> = ms
-            .par_iter()
-            .map(|&m| {
-                let p = deviation(&prefix, kind, m, tau0, a.conf).expect("m within range");
-                pb.inc(1);
-                p
-            })
-            .collect();
+        let prefix = Prefix::from_vec(y);
+        let points: Vec<Point> =
+            deviations(&prefix, kind, &ms, tau0, a.conf, &|k| pb.inc(k as u64));
+        drop(prefix);
         let coeffs = coefficients(&points);
         let unit = a
             .unit
@@ -272,87 +275,70 @@ fn run() -> anyhow::Result<()> {
     table.write(&a.out, &prov)?;
 
     // the coefficients
-    let mut cr: Vec<(String, &'static str, Option<f64>, String, f64, f64, f64)> = Vec::new();
+    let mut cr: Vec<CoeffRow> = Vec::new();
     for c in &channels {
         let u = &c.unit;
         let k = &c.coeffs;
-        cr.push((
-            c.name.clone(),
-            "random_walk_N",
-            k.random_walk.value,
-            format!("{u}*sqrt(s)"),
-            1.0,
-            k.random_walk.range.0,
-            k.random_walk.range.1,
-        ));
-        cr.push((
-            c.name.clone(),
-            "bias_instability_B",
-            k.bias_instability.value,
-            u.clone(),
-            k.bias_instability.tau,
-            k.bias_instability.range.0,
-            k.bias_instability.range.1,
-        ));
-        cr.push((
-            c.name.clone(),
+        let row = |name: &'static str, co: &nlos_core::allan::Coefficient, unit: String| CoeffRow {
+            channel: c.name.clone(),
+            name,
+            value: co.value,
+            unit,
+            tau: co.tau,
+            range: co.range,
+        };
+        cr.push(row("random_walk_N", &k.random_walk, format!("{u}*sqrt(s)")));
+        cr.push(row("bias_instability_B", &k.bias_instability, u.clone()));
+        cr.push(row(
             "rate_random_walk_K",
-            k.rate_random_walk.value,
+            &k.rate_random_walk,
             format!("{u}/sqrt(s)"),
-            3.0,
-            k.rate_random_walk.range.0,
-            k.rate_random_walk.range.1,
         ));
         // Kalibr's noise model: continuous white-noise density = N, random walk = K
-        cr.push((
-            c.name.clone(),
+        cr.push(row(
             "kalibr_noise_density",
-            k.random_walk.value,
+            &k.random_walk,
             format!("{u}/sqrt(Hz)"),
-            1.0,
-            k.random_walk.range.0,
-            k.random_walk.range.1,
         ));
-        cr.push((
-            c.name.clone(),
+        cr.push(row(
             "kalibr_random_walk",
-            k.rate_random_walk.value,
+            &k.rate_random_walk,
             format!("{u}*sqrt(Hz)/s"),
-            3.0,
-            k.rate_random_walk.range.0,
-            k.rate_random_walk.range.1,
         ));
     }
     if let Some(path) = &a.coeffs {
         let t = Table::new()
             .with(
                 "channel",
-                Column::Str(cr.iter().map(|r| r.0.clone()).collect()),
+                Column::Str(cr.iter().map(|r| r.channel.clone()).collect()),
             )
             .with(
                 "coefficient",
-                Column::Str(cr.iter().map(|r| r.1.to_string()).collect()),
+                Column::Str(cr.iter().map(|r| r.name.to_string()).collect()),
             )
-            .with("value", Column::OptF64(cr.iter().map(|r| r.2).collect()))
+            .with(
+                "value",
+                Column::OptF64(cr.iter().map(|r| r.value).collect()),
+            )
             .with(
                 "unit",
-                Column::Str(cr.iter().map(|r| r.3.clone()).collect()),
+                Column::Str(cr.iter().map(|r| r.unit.clone()).collect()),
             )
             .with(
                 "tau_s",
-                Column::OptF64(cr.iter().map(|r| r.2.map(|_| r.4)).collect()),
+                Column::OptF64(cr.iter().map(|r| r.value.map(|_| r.tau)).collect()),
             )
             .with(
                 "from_tau_s",
-                Column::OptF64(cr.iter().map(|r| r.2.map(|_| r.5)).collect()),
+                Column::OptF64(cr.iter().map(|r| r.value.map(|_| r.range.0)).collect()),
             )
             .with(
                 "to_tau_s",
-                Column::OptF64(cr.iter().map(|r| r.2.map(|_| r.6)).collect()),
+                Column::OptF64(cr.iter().map(|r| r.value.map(|_| r.range.1)).collect()),
             )
             .with(
                 "identifiable",
-                Column::Bool(cr.iter().map(|r| r.2.is_some()).collect()),
+                Column::Bool(cr.iter().map(|r| r.value.is_some()).collect()),
             );
         t.write(path, &prov)?;
     }

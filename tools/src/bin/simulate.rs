@@ -44,7 +44,7 @@ struct Args {
 }
 
 fn run() -> anyhow::Result<()> {
-    let args = Args::parse();
+    let args = nlos_tools::parse_args::<Args>("simulate");
     let campaign = load_campaign(&args.config)?;
     let seed = args.seed.unwrap_or(campaign.config.seed);
     let out = OutputDir::create(&args.out, args.force)?;

@@ -1,0 +1,352 @@
+//! `allan`: reference values (NIST SP 1065), the published ADIS16405 curve, bad input.
+
+use crate::util::*;
+use nlos_io::Table;
+use std::path::Path;
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+fn nbs14_csv(dir: &Path) -> String {
+    let mut s = String::from("y\n");
+    let mut x: u64 = 1_234_567_890;
+    for _ in 0..1000 {
+        s.push_str(&format!("{}\n", x as f64 / 2_147_483_647.0));
+        x = (16807 * x) % 2_147_483_647;
+    }
+    write(dir, "nbs14.csv", &s)
+}
+
+#[test]
+fn nist_nbs14_through_the_command_line() {
+    let d = tempfile::tempdir().unwrap();
+    let input = nbs14_csv(d.path());
+    let cases = [
+        ("adev", [2.922319e-01, 9.965736e-02, 3.897804e-02]),
+        ("oadev", [2.922319e-01, 9.159953e-02, 3.241343e-02]),
+        ("mdev", [2.922319e-01, 6.172376e-02, 2.170921e-02]),
+        ("hdev", [2.943883e-01, 1.052754e-01, 3.910860e-02]),
+    ];
+    for (kind, want) in cases {
+        let out = d.path().join(format!("{kind}.csv"));
+        run_ok(
+            "allan",
+            &[
+                &input,
+                "--columns",
+                "y",
+                "--rate",
+                "1",
+                "--kind",
+                kind,
+                "--taus",
+                "1,10,100",
+                "--out",
+                out.to_str().unwrap(),
+                "-q",
+            ],
+        );
+        let t = Table::read(&out).unwrap();
+        let dev = t.f64s("dev").unwrap();
+        assert_eq!(t.f64s("tau_s").unwrap(), vec![1.0, 10.0, 100.0]);
+        for i in 0..3 {
+            assert!(
+                ((dev[i] - want[i]) / want[i]).abs() < 1e-6,
+                "{kind} τ#{i}: {} vs {}",
+                dev[i],
+                want[i]
+            );
+        }
+        let lo = t.f64s("ci_low").unwrap();
+        let hi = t.f64s("ci_high").unwrap();
+        assert!((0..3).all(|i| lo[i] < dev[i] && dev[i] < hi[i]));
+    }
+    let nine = write(
+        d.path(),
+        "nine.csv",
+        "y\n892\n809\n823\n798\n671\n644\n883\n903\n677\n",
+    );
+    for (kind, want) in [
+        ("adev", [91.22945, 115.8082]),
+        ("oadev", [91.22945, 85.95287]),
+    ] {
+        let out = d.path().join(format!("nine-{kind}.parquet"));
+        run_ok(
+            "allan",
+            &[
+                &nine,
+                "--columns",
+                "y",
+                "--rate",
+                "1",
+                "--kind",
+                kind,
+                "--out",
+                out.to_str().unwrap(),
+                "-q",
+            ],
+        );
+        let dev = Table::read(&out).unwrap().f64s("dev").unwrap();
+        for i in 0..2 {
+            assert!(
+                ((dev[i] - want[i]) / want[i]).abs() < 1e-6,
+                "{kind}: {dev:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn reproduces_the_published_adis16405_overlapping_adev_within_1e_5() {
+    let data = repo().join("../shared/data/allan");
+    assert!(
+        data.join("adis_16405_imu1.csv.gz").exists(),
+        "the shared ADIS16405 recording is missing at {}",
+        data.display()
+    );
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("adis.csv");
+    let plot = d.path().join("adis.png");
+    let o = run_ok(
+        "allan",
+        &[
+            data.join("adis_16405_imu1.csv.gz").to_str().unwrap(),
+            "--columns",
+            "gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z",
+            "--rate",
+            "100",
+            "--kind",
+            "oadev",
+            "--out",
+            out.to_str().unwrap(),
+            "--plot",
+            plot.to_str().unwrap(),
+            "-q",
+        ],
+    );
+    let ours = Table::read(&out).unwrap();
+    let (ch, tau, dev) = (
+        ours.strs("channel").unwrap(),
+        ours.f64s("tau_s").unwrap(),
+        ours.f64s("dev").unwrap(),
+    );
+    let refs = Table::read(&data.join("adis_av_reference.csv")).unwrap();
+    let (rch, rtau, rdev) = (
+        refs.strs("channel").unwrap(),
+        refs.f64s("tau_s").unwrap(),
+        refs.f64s("adev").unwrap(),
+    );
+    assert_eq!(rch.len(), 6 * 18);
+    let mut worst: f64 = 0.0;
+    for i in 0..rch.len() {
+        let j = (0..ch.len())
+            .find(|&j| ch[j] == rch[i] && ((tau[j] - rtau[i]) / rtau[i]).abs() < 1e-9)
+            .unwrap_or_else(|| panic!("{} τ={} missing", rch[i], rtau[i]));
+        let rel = ((dev[j] - rdev[i]) / rdev[i]).abs();
+        worst = worst.max(rel);
+        assert!(
+            rel < 1e-5,
+            "{} τ={}: {} vs {} ({rel:e})",
+            rch[i],
+            rtau[i],
+            dev[j],
+            rdev[i]
+        );
+    }
+    assert!(worst > 0.0, "suspiciously exact");
+    assert!(std::fs::metadata(&plot).unwrap().len() > 10_000);
+    // the coefficients are printed per channel
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        s.lines()
+            .filter(|l| l.starts_with("gyr_") || l.starts_with("acc_"))
+            .count(),
+        6,
+        "{s}"
+    );
+}
+
+#[test]
+fn rate_comes_from_the_t_column_and_must_agree_with_rate() {
+    let d = tempfile::tempdir().unwrap();
+    let mut s = String::from("t,y\n");
+    for k in 0..400 {
+        s.push_str(&format!(
+            "{},{}\n",
+            10.0 + k as f64 * 0.005,
+            (k * 7919 % 101) as f64
+        ));
+    }
+    let f = write(d.path(), "t.csv", &s);
+    let out = d.path().join("a.csv");
+    run_ok(
+        "allan",
+        &[&f, "--columns", "y", "--out", out.to_str().unwrap(), "-q"],
+    );
+    let tau = Table::read(&out).unwrap().f64s("tau_s").unwrap();
+    assert!(
+        (tau[0] - 0.005).abs() < 1e-12 && (tau[1] - 0.010).abs() < 1e-12,
+        "{tau:?}"
+    );
+    let err = run_err(
+        "allan",
+        &[
+            &f,
+            "--columns",
+            "y",
+            "--rate",
+            "100",
+            "--out",
+            d.path().join("b.csv").to_str().unwrap(),
+        ],
+    );
+    assert!(
+        err.contains("contradicts the t column") && err.contains("t.csv"),
+        "{err}"
+    );
+    assert!(!d.path().join("b.csv").exists());
+}
+
+#[test]
+fn bad_input_gets_a_clear_one_line_error_and_no_output() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("o.csv");
+    let o = out.to_str().unwrap();
+    let good = write(d.path(), "good.csv", "y,z\n1,2\n2,3\n3,1\n4,5\n");
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![
+                good.clone(),
+                "--columns".into(),
+                "w".into(),
+                "--rate".into(),
+                "1".into(),
+            ],
+            "missing column `w`",
+        ),
+        (
+            vec![
+                write(d.path(), "text.csv", "y\n1\n2\nabc\n4\n"),
+                "--columns".into(),
+                "y".into(),
+                "--rate".into(),
+                "1".into(),
+            ],
+            "row 3 (line 4), column `y`: `abc` is not a number",
+        ),
+        (
+            vec![
+                write(d.path(), "nan.csv", "y\n1\nNaN\n3\n4\n"),
+                "--columns".into(),
+                "y".into(),
+                "--rate".into(),
+                "1".into(),
+            ],
+            "row 2 (line 3), column `y`",
+        ),
+        (
+            vec![
+                write(d.path(), "empty.csv", ""),
+                "--columns".into(),
+                "y".into(),
+                "--rate".into(),
+                "1".into(),
+            ],
+            "empty file",
+        ),
+        (
+            vec![
+                write(d.path(), "short.csv", "y\n1\n"),
+                "--columns".into(),
+                "y".into(),
+                "--rate".into(),
+                "1".into(),
+            ],
+            "too few",
+        ),
+        (
+            vec![
+                good.clone(),
+                "--columns".into(),
+                "y".into(),
+                "--rate".into(),
+                "1".into(),
+                "--taus".into(),
+                "10".into(),
+            ],
+            "too few for τ = 10 s",
+        ),
+        (vec![good.clone(), "--columns".into(), "y".into()], "--rate"),
+        (
+            vec![
+                good.clone(),
+                "--columns".into(),
+                "y".into(),
+                "--rate=-5".into(),
+            ],
+            "--rate -5",
+        ),
+        (
+            vec![good.clone(), "--colums".into(), "y".into()],
+            "unexpected argument '--colums'",
+        ),
+        (
+            vec![
+                good.clone(),
+                "--columns".into(),
+                "y".into(),
+                "--rate".into(),
+                "1".into(),
+                "--kind".into(),
+                "xdev".into(),
+            ],
+            "--kind xdev",
+        ),
+        (
+            vec![
+                write(d.path(), "dup.csv", "t,y\n0,1\n0.1,2\n0.1,3\n0.3,4\n"),
+                "--columns".into(),
+                "y".into(),
+            ],
+            "row 3, column `t`",
+        ),
+        (
+            vec![
+                write(
+                    d.path(),
+                    "gap.csv",
+                    "t,y\n0,1\n0.1,2\n0.2,3\n0.5,4\n0.6,5\n",
+                ),
+                "--columns".into(),
+                "y".into(),
+            ],
+            "gap",
+        ),
+        (
+            vec![
+                d.path().join("absent.parquet").to_str().unwrap().into(),
+                "--columns".into(),
+                "y".into(),
+                "--rate".into(),
+                "1".into(),
+            ],
+            "absent.parquet",
+        ),
+    ];
+    for (args, needle) in cases {
+        let mut a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+        a.extend(["--out", o]);
+        let err = run_err("allan", &a);
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!out.exists(), "{args:?}: partial output");
+    }
+}
+
+#[test]
+fn help_shows_a_worked_example() {
+    let o = run_ok("allan", &["--help"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("Example:"));
+}
