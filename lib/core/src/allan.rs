@@ -266,14 +266,24 @@ impl Prefix {
             }
         } else {
             let mut idx = [0usize; 4];
+            // the anchor combination changes only when one of the indices enters a new block
+            let mut blocks = [usize::MAX; 4];
+            let mut base = 0.0;
             for t in t0..count {
                 let j = t * stride;
                 let mut d = 0.0;
+                let mut same = true;
                 for c in 0..nc {
                     idx[c] = j + c * m;
                     d += coeffs[c] * self.s[idx[c]];
+                    let b = idx[c] >> SHIFT;
+                    same &= blocks[c] == b;
+                    blocks[c] = b;
                 }
-                let d = self.anchors(&idx[..nc], coeffs) + d;
+                if !same {
+                    base = self.anchors(&idx[..nc], coeffs);
+                }
+                let d = base + d;
                 f(d);
                 let y = d * d - comp;
                 let tt = total + y;
