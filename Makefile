@@ -35,9 +35,10 @@ demo: build
 	ms=$$(( (end - start) / 1000000 )); \
 	printf 'demo: %s written in %d.%03d s (wall time)\n' "$(DEMO)" $$((ms / 1000)) $$((ms % 1000)) >&2
 
-## timings of the simulator (docs/benchmarks.md)
+## timings (docs/benchmarks.md): the simulator, and allan against allantools (installed into out/bench/allan/venv)
 bench: build
 	pipelines/bench-simulate.sh
+	pipelines/bench-allan.sh
 
 clean:
 	rm -rf out
