@@ -764,6 +764,11 @@ mod tests {
         v
     }
 
+    fn octave_oadev(y: &[f64], tau0: f64) -> Vec<Point> {
+        let ms = Taus::Octave.cluster_sizes(Kind::Oadev.max_m(y.len()), tau0);
+        deviations(&Prefix::new(y), Kind::Oadev, &ms, tau0, 0.683, &|_| ())
+    }
+
     fn dev(y: &[f64], kind: Kind, tau: usize) -> f64 {
         deviation(&Prefix::new(y), kind, tau, 1.0, 0.683)
             .unwrap()
@@ -933,13 +938,7 @@ mod tests {
             v += k * tau0.sqrt() * r.normal();
             y.push(v);
         }
-        let p = Prefix::new(&y);
-        let pts: Vec<Point> = Taus::Octave
-            .cluster_sizes(Kind::Oadev.max_m(y.len()), tau0)
-            .into_iter()
-            .filter_map(|m| deviation(&p, Kind::Oadev, m, tau0, 0.683))
-            .collect();
-        let c = coefficients(&pts);
+        let c = coefficients(&octave_oadev(&y, tau0));
         let kk = c.rate_random_walk.value.expect("K identified");
         assert!((kk / k - 1.0).abs() < 0.15, "K = {kk}");
         assert!(
@@ -954,13 +953,7 @@ mod tests {
         let mut r = Rng::new(9);
         let y: Vec<f64> = (0..1_000_000).map(|_| r.gauss(sigma)).collect();
         let tau0 = 1.0 / rate;
-        let p = Prefix::new(&y);
-        let pts: Vec<Point> = Taus::Octave
-            .cluster_sizes(Kind::Oadev.max_m(y.len()), tau0)
-            .into_iter()
-            .filter_map(|m| deviation(&p, Kind::Oadev, m, tau0, 0.683))
-            .collect();
-        let c = coefficients(&pts);
+        let c = coefficients(&octave_oadev(&y, tau0));
         // N = σ·sqrt(τ0) (unit·√s)
         let n = c.random_walk.value.unwrap();
         assert!((n / (sigma * tau0.sqrt()) - 1.0).abs() < 0.02, "N = {n}");

@@ -3,7 +3,7 @@
 //! holding text. Every cell is checked: an empty cell, NaN, infinity or text is an error that names
 //! the file, the row and the column.
 
-use crate::table::{csv_reader, Format};
+use crate::table::{csv_reader, csv_record_error, Format};
 use crate::{IoError, Result};
 use polars::prelude as pl;
 use polars::prelude::SerReader;
@@ -149,19 +149,7 @@ pub fn for_each_f64_column(
                 match rdr.read_byte_record(&mut rec) {
                     Ok(false) => break,
                     Ok(true) => {}
-                    Err(e) => {
-                        let msg = match e.kind() {
-                            csv::ErrorKind::UnequalLengths {
-                                expected_len, len, ..
-                            } => format!(
-                                "row {} (line {}): {len} fields, but the header has {expected_len}",
-                                row + 1,
-                                row + 2
-                            ),
-                            _ => format!("row {} (line {}): {e}", row + 1, row + 2),
-                        };
-                        return Err(IoError::content(path, msg));
-                    }
+                    Err(e) => return Err(csv_record_error(path, row, &e)),
                 }
                 for (c, &k) in idx.iter().enumerate() {
                     let f = std::str::from_utf8(&rec[k]).unwrap_or("").trim();

@@ -307,6 +307,23 @@ impl Table {
     }
 }
 
+/// The error of a malformed CSV record at data row `row` (0-based), naming row and line.
+pub(crate) fn csv_record_error(path: &Path, row: usize, e: &csv::Error) -> IoError {
+    let msg = match e.kind() {
+        csv::ErrorKind::UnequalLengths {
+            expected_len, len, ..
+        } => {
+            format!(
+                "row {} (line {}): {len} fields, but the header has {expected_len}",
+                row + 1,
+                row + 2
+            )
+        }
+        _ => format!("row {} (line {}): {e}", row + 1, row + 2),
+    };
+    IoError::content(path, msg)
+}
+
 /// A CSV reader over a plain or gzip-compressed file.
 pub fn csv_reader(path: &Path, fmt: Format) -> Result<csv::Reader<Box<dyn std::io::Read>>> {
     let f = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
@@ -344,19 +361,7 @@ fn read_csv(path: &Path, fmt: Format) -> Result<Table> {
     }
     let mut cols: Vec<Vec<String>> = vec![Vec::new(); headers.len()];
     for (i, rec) in rdr.records().enumerate() {
-        let rec = rec.map_err(|e| {
-            let msg = match e.kind() {
-                csv::ErrorKind::UnequalLengths {
-                    expected_len, len, ..
-                } => format!(
-                    "row {} (line {}): {len} fields, but the header has {expected_len}",
-                    i + 1,
-                    i + 2
-                ),
-                _ => format!("row {} (line {}): {e}", i + 1, i + 2),
-            };
-            IoError::content(path, msg)
-        })?;
+        let rec = rec.map_err(|e| csv_record_error(path, i, &e))?;
         for (c, f) in rec.iter().enumerate() {
             cols[c].push(f.to_string());
         }
