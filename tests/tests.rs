@@ -4,4 +4,5 @@
 mod util;
 
 mod allan;
+mod evaluate;
 mod simulate;

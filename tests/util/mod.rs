@@ -23,6 +23,7 @@ pub fn bin(name: &str) -> PathBuf {
     match name {
         "simulate" => PathBuf::from(env!("CARGO_BIN_EXE_simulate")),
         "allan" => PathBuf::from(env!("CARGO_BIN_EXE_allan")),
+        "evaluate" => PathBuf::from(env!("CARGO_BIN_EXE_evaluate")),
         other => panic!("unknown tool {other}"),
     }
 }

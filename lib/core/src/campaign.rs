@@ -93,6 +93,10 @@ pub struct Platform {
     pub tags: Vec<Tag>,
     /// camera lever arm in the body frame, m (≈ 0.20 m above the floor at the rear)
     pub camera_lever_m: [f64; 3],
+    /// the point of the platform whose passage over a control point the camera times, body frame
+    /// from the IMU, m (0: the IMU's floor point, which the simulator's path puts exactly on every
+    /// control point). `evaluate` applies it through the current orientation.
+    pub crossing_lever_m: [f64; 3],
 }
 
 impl Default for Platform {
@@ -104,6 +108,7 @@ impl Default for Platform {
                 lever_m: [0.0, 0.0, 0.10],
             }],
             camera_lever_m: [-0.20, 0.0, 0.20],
+            crossing_lever_m: [0.0, 0.0, 0.0],
         }
     }
 }

@@ -24,6 +24,7 @@ pub mod allan;
 pub mod baro;
 pub mod campaign;
 pub mod coil;
+pub mod eval;
 pub mod frames;
 pub mod geometry;
 pub mod obs;

@@ -216,6 +216,29 @@ impl Table {
         }
     }
 
+    /// Numbers where NaN and empty cells are allowed (both read as NaN, for the caller to count);
+    /// text is still an error.
+    pub fn f64s_with_nan(&self, name: &str) -> Result<Vec<f64>> {
+        match self.column(name)? {
+            Column::F64(v) => Ok(v.clone()),
+            Column::OptF64(v) => Ok(v.iter().map(|x| x.unwrap_or(f64::NAN)).collect()),
+            Column::I64(v) => Ok(v.iter().map(|&x| x as f64).collect()),
+            Column::Raw(v) => v
+                .iter()
+                .enumerate()
+                .map(|(i, s)| {
+                    let s = s.trim();
+                    if s.is_empty() {
+                        return Ok(f64::NAN);
+                    }
+                    s.parse::<f64>()
+                        .map_err(|_| self.cell_err(i, name, format!("`{s}` is not a number")))
+                })
+                .collect(),
+            _ => Err(self.err(format!("column `{name}` holds text, not numbers"))),
+        }
+    }
+
     /// Numbers, every cell present and finite.
     pub fn f64s(&self, name: &str) -> Result<Vec<f64>> {
         let v = self.opt_f64s(name)?;

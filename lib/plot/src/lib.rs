@@ -327,3 +327,315 @@ mod tests {
         std::fs::remove_dir_all(&d).unwrap();
     }
 }
+
+/// A track on the floor plan: name, palette index (`usize::MAX`: the truth), points.
+pub type PlanTrack = (String, usize, Vec<(f64, f64)>);
+
+/// A floor plan: corridors, labelled points, sensors, coils and tracks, in metres, equal scale.
+#[derive(Debug, Clone, Default)]
+pub struct FloorPlan {
+    /// title
+    pub title: String,
+    /// walkable polygons (drawn light; everything else is wall)
+    pub corridors: Vec<Vec<(f64, f64)>>,
+    /// labelled points (control points)
+    pub points: Vec<(String, f64, f64)>,
+    /// UWB sensors (drawn as triangles)
+    pub sensors: Vec<(String, f64, f64)>,
+    /// coils (drawn as squares)
+    pub coils: Vec<(String, f64, f64)>,
+    /// tracks: name, colour index, points; colour index `usize::MAX` = the truth (thin black)
+    pub tracks: Vec<PlanTrack>,
+}
+
+impl Figure for FloorPlan {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+        root.fill(&RGBColor(205, 205, 205)).map_err(e)?;
+        let xs = self.corridors.iter().flatten().map(|p| p.0);
+        let ys = self.corridors.iter().flatten().map(|p| p.1);
+        let (x0, x1) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |a, x| {
+            (a.0.min(x), a.1.max(x))
+        });
+        let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |a, y| {
+            (a.0.min(y), a.1.max(y))
+        });
+        let (x0, x1, y0, y1) = if x0.is_finite() {
+            (x0 - 1.0, x1 + 1.0, y0 - 1.0, y1 + 1.0)
+        } else {
+            (0.0, 10.0, 0.0, 10.0)
+        };
+        let mut chart = ChartBuilder::on(root)
+            .caption(&self.title, ("sans-serif", 20))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(45)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("x (m)")
+            .y_desc("y (m)")
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(e)?;
+        for c in &self.corridors {
+            chart
+                .draw_series(std::iter::once(Polygon::new(c.clone(), WHITE.filled())))
+                .map_err(e)?;
+        }
+        for (name, ci, pts) in &self.tracks {
+            let (c, w) = if *ci == usize::MAX {
+                (BLACK.mix(0.6), 1)
+            } else {
+                (color(*ci).mix(0.9), 2)
+            };
+            chart
+                .draw_series(LineSeries::new(pts.clone(), c.stroke_width(w)))
+                .map_err(e)?
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(w))
+                });
+        }
+        for (id, x, y) in &self.points {
+            chart
+                .draw_series(std::iter::once(Cross::new(
+                    (*x, *y),
+                    5,
+                    RED.stroke_width(2),
+                )))
+                .map_err(e)?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    id.clone(),
+                    (*x + 0.2, *y + 0.2),
+                    ("sans-serif", 12).into_font().color(&RED),
+                )))
+                .map_err(e)?;
+        }
+        for (id, x, y) in &self.sensors {
+            chart
+                .draw_series(std::iter::once(TriangleMarker::new(
+                    (*x, *y),
+                    6,
+                    BLUE.filled(),
+                )))
+                .map_err(e)?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    id.clone(),
+                    (*x + 0.2, *y - 0.6),
+                    ("sans-serif", 11).into_font().color(&BLUE),
+                )))
+                .map_err(e)?;
+        }
+        for (id, x, y) in &self.coils {
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(*x - 0.25, *y - 0.25), (*x + 0.25, *y + 0.25)],
+                    MAGENTA.filled(),
+                )))
+                .map_err(e)?;
+            chart
+                .draw_series(std::iter::once(Text::new(
+                    id.clone(),
+                    (*x + 0.35, *y - 0.1),
+                    ("sans-serif", 11).into_font().color(&MAGENTA),
+                )))
+                .map_err(e)?;
+        }
+        if !self.tracks.is_empty() {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.9))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 13))
+                .position(SeriesLabelPosition::Coordinate(10, 10))
+                .draw()
+                .map_err(e)?;
+        }
+        Ok(())
+    }
+}
+
+/// Grouped bars: one group per category (e.g. a control-point visit), one bar per series.
+#[derive(Debug, Clone, Default)]
+pub struct Bars {
+    /// title
+    pub title: String,
+    /// y-axis label
+    pub y_label: String,
+    /// category labels (x axis)
+    pub categories: Vec<String>,
+    /// series: name and one value per category (NaN: no bar)
+    pub series: Vec<(String, Vec<f64>)>,
+}
+
+impl Figure for Bars {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+        root.fill(&WHITE).map_err(e)?;
+        let n = self.categories.len().max(1);
+        let ymax = self
+            .series
+            .iter()
+            .flat_map(|s| s.1.iter())
+            .filter(|v| v.is_finite())
+            .fold(0.0f64, |a, &v| a.max(v.abs()));
+        let ymax = if ymax > 0.0 { ymax * 1.15 } else { 1.0 };
+        let ymin = self
+            .series
+            .iter()
+            .flat_map(|s| s.1.iter())
+            .filter(|v| v.is_finite())
+            .fold(0.0f64, |a, &v| a.min(v));
+        let ymin = if ymin < 0.0 { ymin * 1.15 } else { 0.0 };
+        let cats = self.categories.clone();
+        let mut chart = ChartBuilder::on(root)
+            .caption(&self.title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(-0.5..n as f64 - 0.5, ymin..ymax)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(n.min(60))
+            .x_label_formatter(&|x| {
+                let i = x.round();
+                if (x - i).abs() < 1e-9 && i >= 0.0 {
+                    cats.get(i as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            })
+            .y_desc(&self.y_label)
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(e)?;
+        let k = self.series.len().max(1) as f64;
+        let w = 0.8 / k;
+        for (si, (name, vals)) in self.series.iter().enumerate() {
+            let c = color(si);
+            let rects: Vec<_> = vals
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| v.is_finite())
+                .map(|(i, &v)| {
+                    let x = i as f64 - 0.4 + w * si as f64;
+                    Rectangle::new([(x, 0.0), (x + w * 0.95, v)], c.filled())
+                })
+                .collect();
+            chart
+                .draw_series(rects)
+                .map_err(e)?
+                .label(name)
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], c.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(e)?;
+        Ok(())
+    }
+}
+
+/// Lines over a linear time axis (errors over time).
+#[derive(Debug, Clone, Default)]
+pub struct TimeSeries {
+    /// title
+    pub title: String,
+    /// x-axis label
+    pub x_label: String,
+    /// y-axis label
+    pub y_label: String,
+    /// series: name, x, y
+    pub series: Vec<(String, Vec<f64>, Vec<f64>)>,
+}
+
+impl Figure for TimeSeries {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+        root.fill(&WHITE).map_err(e)?;
+        let fin = |v: &&f64| v.is_finite();
+        let x0 = self
+            .series
+            .iter()
+            .flat_map(|s| s.1.iter())
+            .filter(fin)
+            .fold(f64::INFINITY, |a, &v| a.min(v));
+        let x1 = self
+            .series
+            .iter()
+            .flat_map(|s| s.1.iter())
+            .filter(fin)
+            .fold(f64::NEG_INFINITY, |a, &v| a.max(v));
+        let y1 = self
+            .series
+            .iter()
+            .flat_map(|s| s.2.iter())
+            .filter(fin)
+            .fold(0.0f64, |a, &v| a.max(v));
+        let (x0, x1) = if x0.is_finite() && x1 > x0 {
+            (x0, x1)
+        } else {
+            (0.0, 1.0)
+        };
+        let y1 = if y1 > 0.0 { y1 * 1.1 } else { 1.0 };
+        let mut chart = ChartBuilder::on(root)
+            .caption(&self.title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(x0..x1, 0.0..y1)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc(&self.x_label)
+            .y_desc(&self.y_label)
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(e)?;
+        for (i, (name, x, y)) in self.series.iter().enumerate() {
+            let c = color(i);
+            let pts: Vec<(f64, f64)> = x
+                .iter()
+                .zip(y)
+                .filter(|(a, b)| a.is_finite() && b.is_finite())
+                .map(|(a, b)| (*a, *b))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts, c.stroke_width(1)))
+                .map_err(e)?
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()
+            .map_err(e)?;
+        Ok(())
+    }
+}

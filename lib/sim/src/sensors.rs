@@ -365,11 +365,15 @@ pub fn simulate(
         .iter()
         .zip(&marks)
         .enumerate()
-        .map(|(i, ((id, l), s))| Crossing {
-            t: motion.time_at(*s),
-            point: id.clone(),
-            lap: *l,
-            visit: i + 1,
+        .map(|(i, ((id, l), s))| {
+            let t_imu = motion.time_at(*s);
+            let p = tf.point(id, two_d_route(cfg, tf)).expect("validated");
+            Crossing {
+                t: crossing_time(&motion, t_imu, [p.x, p.y], &cfg.platform.crossing_lever_m),
+                point: id.clone(),
+                lap: *l,
+                visit: i + 1,
+            }
         })
         .collect();
 
@@ -623,6 +627,33 @@ pub fn simulate(
         duration_s: t_end,
         path_length_m,
     })
+}
+
+fn two_d_route(cfg: &CampaignConfig, tf: &TestField) -> bool {
+    tf.route(&cfg.route).map(|r| r.two_d).unwrap_or(false)
+}
+
+/// When the platform point at `lever` (body frame) passes closest to `target` (horizontal), near
+/// the IMU's own crossing at `t_imu`; the IMU's time itself for a zero lever arm.
+pub fn crossing_time(motion: &Motion, t_imu: f64, target: [f64; 2], lever: &[f64; 3]) -> f64 {
+    if lever.iter().all(|&v| v == 0.0) {
+        return t_imu;
+    }
+    let dist = |t: f64| {
+        let p = tag_position(&motion.at(t), lever);
+        (p[0] - target[0]).hypot(p[1] - target[1])
+    };
+    let (lo, hi) = ((t_imu - 5.0).max(0.0), (t_imu + 5.0).min(motion.t_end));
+    let mut best = (t_imu, dist(t_imu));
+    let mut t = lo;
+    while t <= hi {
+        let d = dist(t);
+        if d < best.1 - 1e-9 {
+            best = (t, d);
+        }
+        t += 1e-3;
+    }
+    best.0
 }
 
 /// Position of a tag at a kinematic state.

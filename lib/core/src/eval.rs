@@ -1,0 +1,306 @@
+//! Accuracy of a track (seed 7.3.4): deviations at the control-point crossings, the mean square
+//! deviation MQA of (7.2), and the absolute position error against a truth track (evo's APE,
+//! translation part, no alignment).
+
+use crate::rotation::{rot_matrix, wrap_pi, yaw_of, Quat};
+use nalgebra::{Vector3, Vector4};
+
+/// A track: times (sorted), positions, optionally orientations and yaw.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Track {
+    /// reference times, s (strictly increasing)
+    pub t: Vec<f64>,
+    /// positions, m
+    pub pos: Vec<Vector3<f64>>,
+    /// orientations (body → local), if the track has them
+    pub q: Option<Vec<Quat>>,
+}
+
+/// Why a track cannot be read at a time.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum AtError {
+    /// The time lies outside the track.
+    #[error("t = {t} s lies outside the track ({t0} … {t1} s)")]
+    Outside {
+        /// requested time
+        t: f64,
+        /// first time of the track
+        t0: f64,
+        /// last time
+        t1: f64,
+    },
+    /// One of the two samples around the time holds NaN.
+    #[error("the track holds NaN at row {row} next to t = {t} s")]
+    NaN {
+        /// requested time
+        t: f64,
+        /// 1-based row of the offending sample
+        row: usize,
+    },
+}
+
+/// Normalised linear interpolation of quaternions (sign-aligned); exact at the samples.
+pub fn nlerp(a: &Quat, b: &Quat, f: f64) -> Quat {
+    let b = if a.dot(b) < 0.0 { -b } else { *b };
+    let q = a * (1.0 - f) + b * f;
+    q / q.norm()
+}
+
+impl Track {
+    /// Rows (1-based) whose position or orientation holds a NaN.
+    pub fn nan_rows(&self) -> Vec<usize> {
+        (0..self.t.len())
+            .filter(|&i| {
+                !self.t[i].is_finite()
+                    || self.pos[i].iter().any(|v| !v.is_finite())
+                    || self
+                        .q
+                        .as_ref()
+                        .map(|q| q[i].iter().any(|v| !v.is_finite()))
+                        .unwrap_or(false)
+            })
+            .map(|i| i + 1)
+            .collect()
+    }
+
+    /// Position (and orientation) at time `t`, linear (and nlerp) between the two nearest samples.
+    pub fn at(&self, t: f64) -> Result<(Vector3<f64>, Option<Quat>), AtError> {
+        let n = self.t.len();
+        if n == 0 || !(t >= self.t[0] && t <= self.t[n - 1]) {
+            return Err(AtError::Outside {
+                t,
+                t0: self.t.first().copied().unwrap_or(f64::NAN),
+                t1: self.t.last().copied().unwrap_or(f64::NAN),
+            });
+        }
+        let i = self
+            .t
+            .partition_point(|&x| x <= t)
+            .clamp(1, n.max(2) - 1)
+            .min(n - 1);
+        let (i0, i1) = if n == 1 { (0, 0) } else { (i - 1, i) };
+        let f = if i1 == i0 {
+            0.0
+        } else {
+            (t - self.t[i0]) / (self.t[i1] - self.t[i0])
+        };
+        for k in [i0, i1] {
+            if self.pos[k].iter().any(|v| !v.is_finite())
+                || self
+                    .q
+                    .as_ref()
+                    .map(|q| q[k].iter().any(|v| !v.is_finite()))
+                    .unwrap_or(false)
+            {
+                return Err(AtError::NaN { t, row: k + 1 });
+            }
+        }
+        let p = self.pos[i0] * (1.0 - f) + self.pos[i1] * f;
+        let q = self.q.as_ref().map(|q| nlerp(&q[i0], &q[i1], f));
+        Ok((p, q))
+    }
+}
+
+/// The deviation of a track from a control point at one crossing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Deviation {
+    /// estimate − reference, m (x, y of the crossing point; z of the IMU)
+    pub d: Vector3<f64>,
+    /// horizontal distance, m
+    pub dxy: f64,
+    /// yaw estimate − reference, rad (wrapped), where both exist
+    pub dyaw: Option<f64>,
+}
+
+/// Deviation at a crossing at time `t` of the control point `cp` (floor coordinates): the
+/// estimated crossing point is `p + R(q)·lever` (the lever arm through the current orientation;
+/// horizontal components compared), the height is the IMU's, compared with `cp.z + imu_height`.
+/// `yaw_ref` is the reference heading at `t`, if known.
+pub fn deviation_at(
+    track: &Track,
+    t: f64,
+    cp: &Vector3<f64>,
+    lever: &[f64; 3],
+    imu_height: f64,
+    yaw_ref: Option<f64>,
+) -> Result<Deviation, AtError> {
+    let (p, q) = track.at(t)?;
+    let lever = Vector3::from(*lever);
+    let arm = match (&q, lever.norm() > 0.0) {
+        (Some(q), true) => rot_matrix(q) * lever,
+        _ => Vector3::zeros(),
+    };
+    let d = Vector3::new(
+        p[0] + arm[0] - cp[0],
+        p[1] + arm[1] - cp[1],
+        p[2] - (cp[2] + imu_height),
+    );
+    let dyaw = match (q, yaw_ref) {
+        (Some(q), Some(r)) => Some(wrap_pi(yaw_of(&q) - r)),
+        _ => None,
+    };
+    Ok(Deviation {
+        d,
+        dxy: d[0].hypot(d[1]),
+        dyaw,
+    })
+}
+
+/// Eq. (7.2): MQA σ = sqrt((1/n) Σ |p_ref − p_est|²) over the crossings, separately for xy, z
+/// and yaw (rad). `None` where no crossing carries the quantity.
+pub fn mqa(devs: &[Deviation]) -> (Option<f64>, Option<f64>, Option<f64>) {
+    if devs.is_empty() {
+        return (None, None, None);
+    }
+    let n = devs.len() as f64;
+    let xy = (devs.iter().map(|d| d.dxy * d.dxy).sum::<f64>() / n).sqrt();
+    let z = (devs.iter().map(|d| d.d[2] * d.d[2]).sum::<f64>() / n).sqrt();
+    let yaws: Vec<f64> = devs.iter().filter_map(|d| d.dyaw).collect();
+    let yaw = if yaws.is_empty() {
+        None
+    } else {
+        Some((yaws.iter().map(|y| y * y).sum::<f64>() / yaws.len() as f64).sqrt())
+    };
+    (Some(xy), Some(z), yaw)
+}
+
+/// Absolute position error of `track` against `truth` at the track's own times (truth
+/// interpolated): RMS, maximum, and the number of samples used (outside the truth or NaN: skipped
+/// and counted in `skipped`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ape {
+    /// RMS of |p − p_true|, m
+    pub rms: f64,
+    /// maximum, m
+    pub max: f64,
+    /// samples compared
+    pub n: usize,
+    /// samples skipped
+    pub skipped: usize,
+}
+
+/// APE (translation, no alignment), as evo_ape computes it for associated poses.
+pub fn ape(track: &Track, truth: &Track) -> Ape {
+    let (mut ss, mut mx, mut n, mut skipped) = (0.0, 0.0f64, 0usize, 0usize);
+    for (i, &t) in track.t.iter().enumerate() {
+        let p = track.pos[i];
+        match truth.at(t) {
+            Ok((pt, _)) if p.iter().all(|v| v.is_finite()) => {
+                let e = (p - pt).norm();
+                ss += e * e;
+                mx = mx.max(e);
+                n += 1;
+            }
+            _ => skipped += 1,
+        }
+    }
+    Ape {
+        rms: if n > 0 {
+            (ss / n as f64).sqrt()
+        } else {
+            f64::NAN
+        },
+        max: if n > 0 { mx } else { f64::NAN },
+        n,
+        skipped,
+    }
+}
+
+/// TUM trajectory format line: `t x y z qx qy qz qw` (scalar last).
+pub fn tum_line(t: f64, p: &Vector3<f64>, q: &Quat) -> String {
+    format!(
+        "{t:.9} {:.9} {:.9} {:.9} {:.12} {:.12} {:.12} {:.12}",
+        p[0], p[1], p[2], q[1], q[2], q[3], q[0]
+    )
+}
+
+/// Identity orientation, for tracks without one.
+pub fn no_rotation() -> Quat {
+    Vector4::new(1.0, 0.0, 0.0, 0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rotation::quat_from_euler;
+
+    fn line_track(shift: Vector3<f64>) -> Track {
+        // along x at 0.5 m/s, heading 0
+        let t: Vec<f64> = (0..=100).map(|k| k as f64 * 0.1).collect();
+        let pos = t
+            .iter()
+            .map(|&t| Vector3::new(0.5 * t, 2.0, 0.0) + shift)
+            .collect();
+        let q = Some(t.iter().map(|_| quat_from_euler(0.0, 0.0, 0.0)).collect());
+        Track { t, pos, q }
+    }
+
+    #[test]
+    fn truth_against_itself_is_zero_and_a_shift_gives_exactly_its_mqa() {
+        let truth = line_track(Vector3::zeros());
+        let cps = [
+            (2.0, Vector3::new(1.0, 2.0, 0.0)),
+            (5.0, Vector3::new(2.5, 2.0, 0.0)),
+            (9.3, Vector3::new(4.65, 2.0, 0.0)),
+        ];
+        let devs: Vec<Deviation> = cps
+            .iter()
+            .map(|(t, p)| deviation_at(&truth, *t, p, &[0.0; 3], 0.0, Some(0.0)).unwrap())
+            .collect();
+        let (xy, z, yaw) = mqa(&devs);
+        assert!(xy.unwrap() < 1e-12 && z.unwrap() < 1e-12 && yaw.unwrap() < 1e-12);
+        assert_eq!(ape(&truth, &truth).rms, 0.0);
+        let s = Vector3::new(0.3, -0.4, 0.12);
+        let shifted = line_track(s);
+        let devs: Vec<Deviation> = cps
+            .iter()
+            .map(|(t, p)| deviation_at(&shifted, *t, p, &[0.0; 3], 0.0, None).unwrap())
+            .collect();
+        let (xy, z, yaw) = mqa(&devs);
+        assert!(
+            (xy.unwrap() - 0.5).abs() < 1e-12 && (z.unwrap() - 0.12).abs() < 1e-12 && yaw.is_none()
+        );
+        let a = ape(&shifted, &truth);
+        assert!((a.rms - s.norm()).abs() < 1e-12 && (a.max - s.norm()).abs() < 1e-12 && a.n == 101);
+    }
+
+    #[test]
+    fn interpolation_and_lever_arm_on_a_hand_made_case() {
+        // two samples: at t=0 at the origin heading east, at t=2 at (2, 0, 0.4) heading north
+        let track = Track {
+            t: vec![0.0, 2.0],
+            pos: vec![Vector3::new(0.0, 0.0, 0.0), Vector3::new(2.0, 0.0, 0.4)],
+            q: Some(vec![
+                quat_from_euler(0.0, 0.0, 0.0),
+                quat_from_euler(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+            ]),
+        };
+        let (p, q) = track.at(0.5).unwrap();
+        assert!((p - Vector3::new(0.5, 0.0, 0.1)).norm() < 1e-15);
+        // nlerp at a quarter: heading atan2(0.25·sin45·…) — check against the closed form
+        let q = q.unwrap();
+        let (a, b) = (
+            quat_from_euler(0.0, 0.0, 0.0),
+            quat_from_euler(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+        );
+        let want = (a * 0.75 + b * 0.25).normalize();
+        assert!((q - want).norm() < 1e-15);
+        // the lever arm (0.2 m ahead) at t = 2 points north: crossing point (2, 0.2)
+        let dev = deviation_at(
+            &track,
+            2.0,
+            &Vector3::new(2.0, 0.2, 0.3),
+            &[0.2, 0.0, 0.0],
+            0.1,
+            Some(std::f64::consts::FRAC_PI_2),
+        )
+        .unwrap();
+        assert!(dev.dxy < 1e-15, "{:?}", dev);
+        assert!((dev.d[2] - 0.0).abs() < 1e-15 && dev.dyaw.unwrap().abs() < 1e-15);
+        assert!(matches!(track.at(2.5), Err(AtError::Outside { .. })));
+        let mut bad = track.clone();
+        bad.pos[1][0] = f64::NAN;
+        assert_eq!(bad.at(1.0), Err(AtError::NaN { t: 1.0, row: 2 }));
+        assert_eq!(bad.nan_rows(), vec![2]);
+    }
+}

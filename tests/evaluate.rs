@@ -1,0 +1,223 @@
+//! `evaluate`: MQA (7.2) and APE on known cases, reports and plots, bad input counted.
+
+use crate::util::*;
+use nlos_io::provenance::Provenance;
+use nlos_io::{Column, Table};
+use std::path::Path;
+
+/// Write a copy of the truth trajectory as a track, shifted by `s` and with `f` applied.
+fn track_from_truth(
+    dir: &Path,
+    name: &str,
+    s: [f64; 3],
+    keep: impl Fn(f64) -> bool,
+    nan_rows: &[usize],
+) {
+    let tr = Table::read(&dir.join("truth/trajectory.parquet")).unwrap();
+    let t = tr.f64s("t").unwrap();
+    let idx: Vec<usize> = (0..t.len()).filter(|&i| keep(t[i])).collect();
+    let mut out = Table::new();
+    for c in ["t", "x", "y", "z", "vx", "vy", "vz", "q0", "q1", "q2", "q3"] {
+        let v = tr.f64s(c).unwrap();
+        let add = match c {
+            "x" => s[0],
+            "y" => s[1],
+            "z" => s[2],
+            _ => 0.0,
+        };
+        let col: Vec<f64> = idx
+            .iter()
+            .enumerate()
+            .map(|(k, &i)| {
+                if nan_rows.contains(&k) && c == "x" {
+                    f64::NAN
+                } else {
+                    v[i] + add
+                }
+            })
+            .collect();
+        out.push(c, Column::F64(col));
+    }
+    std::fs::create_dir_all(dir.join("fuse")).unwrap();
+    out.write(
+        &dir.join(format!("fuse/{name}.parquet")),
+        &Provenance::now("test", "0", vec![]),
+    )
+    .unwrap();
+}
+
+fn row<'a>(t: &'a Table, run: &str) -> usize {
+    t.strs("run")
+        .unwrap()
+        .iter()
+        .position(|r| r == run)
+        .unwrap_or_else(|| panic!("no row {run}"))
+}
+
+#[test]
+fn truth_gives_zero_and_a_shift_gives_exactly_its_deviation() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = simulate(d.path(), "t1");
+    track_from_truth(&dir, "exact", [0.0; 3], |_| true, &[]);
+    track_from_truth(&dir, "shifted", [0.3, -0.4, 0.12], |_| true, &[]);
+    run_ok("evaluate", &[dir.to_str().unwrap(), "-q"]);
+    let s = Table::read(&dir.join("eval/summary.csv")).unwrap();
+    assert_eq!(
+        &s.names[..7],
+        &[
+            "campaign",
+            "run",
+            "method",
+            "n_points",
+            "mqa_xy_m",
+            "mqa_z_m",
+            "mqa_yaw_deg"
+        ]
+    );
+    let (xy, z, yaw, ape) = (
+        s.f64s("mqa_xy_m").unwrap(),
+        s.f64s("mqa_z_m").unwrap(),
+        s.f64s("mqa_yaw_deg").unwrap(),
+        s.f64s("ape_rms_m").unwrap(),
+    );
+    let n = s.i64s("n_points").unwrap();
+    let e = row(&s, "exact");
+    assert_eq!(n[e], 23);
+    // against the truth: exactly zero; at the control points: only the camera's frame quantisation
+    // (±1/60 s at ≤ 0.5 m/s on the flat, more on the downhill ramp)
+    assert_eq!(ape[e], 0.0);
+    assert!(
+        xy[e] < 0.02 && z[e] < 0.02 && yaw[e] < 0.5,
+        "exact: {} {} {}",
+        xy[e],
+        z[e],
+        yaw[e]
+    );
+    let k = row(&s, "shifted");
+    assert!((ape[k] - 0.5f64.hypot(0.12)).abs() < 1e-9, "APE {}", ape[k]);
+    assert!((z[k] - 0.12).abs() < 1e-12, "z {}", z[k]);
+    assert!((xy[k] - 0.5).abs() < 0.02, "xy {}", xy[k]);
+    // outputs
+    for f in [
+        "deviations.csv",
+        "report.md",
+        "floorplan.png",
+        "floorplan.svg",
+        "points_xy.png",
+        "points_z.svg",
+        "error_time.png",
+    ] {
+        assert!(dir.join("eval").join(f).exists(), "{f}");
+    }
+    let report = std::fs::read_to_string(dir.join("eval/report.md")).unwrap();
+    assert!(
+        report.contains("| run | method | points | MQA xy (m)")
+            && report.contains("| shifted | shifted | 23 | 0.500 | 0.120 |"),
+        "{report}"
+    );
+}
+
+#[test]
+fn crossings_outside_the_track_unknown_points_and_nans_are_counted_not_dropped() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = simulate(d.path(), "t2");
+    // the track ends half-way; NaN in its rows 4000..4010 (t ≈ 20 s, the start at p1)
+    track_from_truth(
+        &dir,
+        "half",
+        [0.0; 3],
+        |t| t < 300.0,
+        &(4000..4010).collect::<Vec<_>>(),
+    );
+    // an unknown point id in the camera events
+    let ev = dir.join("raw/camera_events.csv");
+    let text = std::fs::read_to_string(&ev).unwrap();
+    let text = text.replacen(",control_point,p11", ",control_point,p99", 1);
+    std::fs::write(&ev, text).unwrap();
+    run_ok("evaluate", &[dir.to_str().unwrap(), "-q"]);
+    let dev = Table::read(&dir.join("eval/deviations.csv")).unwrap();
+    let st = dev.strs("status").unwrap();
+    let count = |p: &str| st.iter().filter(|s| s.starts_with(p)).count();
+    assert_eq!(count("unknown_point"), 1);
+    assert!(count("outside_track") > 5, "{st:?}");
+    assert_eq!(count("nan_track"), 1, "{st:?}");
+    let s = Table::read(&dir.join("eval/summary.csv")).unwrap();
+    let (n, skipped, nan) = (
+        s.i64s("n_points").unwrap()[0],
+        s.i64s("n_skipped").unwrap()[0],
+        s.i64s("nan_rows").unwrap()[0],
+    );
+    assert_eq!(n + skipped, 31);
+    assert_eq!(nan, 10);
+    let report = std::fs::read_to_string(dir.join("eval/report.md")).unwrap();
+    assert!(
+        report.contains("## Not counted")
+            && report.contains("unknown_point")
+            && report.contains("outside_track")
+            && report.contains("10 rows hold NaN"),
+        "{report}"
+    );
+}
+
+#[test]
+fn several_campaigns_one_summary_and_tum_export() {
+    let d = tempfile::tempdir().unwrap();
+    let a = simulate(d.path(), "t1");
+    let b = simulate(d.path(), "t3");
+    track_from_truth(&a, "x", [0.1, 0.0, 0.0], |_| true, &[]);
+    track_from_truth(&b, "y", [0.0, 0.2, 0.0], |_| true, &[]);
+    let summary = d.path().join("summary.csv");
+    run_ok(
+        "evaluate",
+        &[
+            a.to_str().unwrap(),
+            b.to_str().unwrap(),
+            "--summary",
+            summary.to_str().unwrap(),
+            "--plots",
+            "png",
+            "-q",
+        ],
+    );
+    let s = Table::read(&summary).unwrap();
+    assert_eq!(s.strs("campaign").unwrap(), vec!["t1", "t3"]);
+    let tum = d.path().join("tum");
+    run_ok(
+        "evaluate",
+        &[
+            a.to_str().unwrap(),
+            "--tum",
+            tum.to_str().unwrap(),
+            "--plots",
+            "svg",
+            "-q",
+        ],
+    );
+    let text = std::fs::read_to_string(tum.join("t1_x.tum")).unwrap();
+    let first: Vec<f64> = text
+        .lines()
+        .next()
+        .unwrap()
+        .split(' ')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(first.len(), 8);
+    assert!(
+        (first[7].powi(2) + first[4].powi(2) + first[5].powi(2) + first[6].powi(2) - 1.0).abs()
+            < 1e-9,
+        "unit quaternion, qw last"
+    );
+    assert!(tum.join("t1_x.truth.tum").exists());
+    let err = run_err(
+        "evaluate",
+        &[
+            a.to_str().unwrap(),
+            b.to_str().unwrap(),
+            "--track",
+            "x.parquet",
+        ],
+    );
+    assert!(err.contains("exactly one campaign"), "{err}");
+    let err = run_err("evaluate", &[d.path().join("nowhere").to_str().unwrap()]);
+    assert!(err.contains("nowhere"), "{err}");
+}

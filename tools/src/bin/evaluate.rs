@@ -1,0 +1,691 @@
+//! `evaluate`: accuracy of tracks at the control-point crossings (MQA, eq. 7.2) and against the
+//! truth (APE), with tables, a Markdown report and plots.
+
+use anyhow::{bail, Context};
+use clap::Parser;
+use nalgebra::{Vector3, Vector4};
+use nlos_core::campaign::CampaignConfig;
+use nlos_core::eval::{ape, deviation_at, mqa, no_rotation, tum_line, AtError, Deviation, Track};
+use nlos_core::rotation::yaw_of;
+use nlos_io::atomic::OutputDir;
+use nlos_io::{Column, Table};
+use nlos_plot::{Bars, FloorPlan, TimeSeries};
+use nlos_tools::{main_with, progress, provenance};
+use rayon::prelude::*;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+const EXAMPLE: &str = "\
+Example:
+  evaluate out/t1
+      evaluates every out/t1/fuse/*.parquet at the control-point crossings of
+      out/t1/raw/camera_events.csv (out/t1/synced/ if present) and, since out/t1/truth/ exists,
+      against the truth; writes out/t1/eval/{summary.csv, deviations.csv, report.md, plots}.
+  evaluate out/t1 out/t2 out/t3 --summary out/summary.csv      several campaigns, one summary
+  evaluate out/t1 --track my.parquet --method uwb --tum out/tum  one track; TUM files for evo_ape
+
+A track needs t, x, y, z (reference clock, m); with q0..q3 the crossing lever arm
+(platform.crossing_lever_m) is applied through the orientation and the yaw is evaluated.";
+
+/// Evaluate tracks against the control points (MQA, seed eq. 7.2) and the truth.
+#[derive(Parser, Debug)]
+#[command(name = "evaluate", version, after_help = EXAMPLE)]
+struct Args {
+    /// campaign folders
+    #[arg(required = true)]
+    campaigns: Vec<PathBuf>,
+    /// track files (one campaign only; default: <campaign>/fuse/*.parquet)
+    #[arg(long)]
+    track: Vec<PathBuf>,
+    /// method names of the tracks, in order (default: the track's `nlos.method` metadata, else its file name)
+    #[arg(long)]
+    method: Vec<String>,
+    /// output folder (one campaign only; default <campaign>/eval)
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// also write all campaigns' summary rows into this file
+    #[arg(long)]
+    summary: Option<PathBuf>,
+    /// reference yaw from this track instead of the truth (e.g. the gyro-only track of route 3)
+    #[arg(long)]
+    yaw_ref: Option<PathBuf>,
+    /// write TUM trajectory files (each track, and the truth at the track's times) into this folder
+    #[arg(long)]
+    tum: Option<PathBuf>,
+    /// plot formats
+    #[arg(long, value_delimiter = ',', default_value = "png,svg")]
+    plots: Vec<String>,
+    /// no progress bar
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// Read a track table: t, x, y, z and optionally q0..q3.
+fn read_track(path: &Path) -> anyhow::Result<(Track, Vec<(String, String)>)> {
+    let t = Table::read(path)?;
+    // NaN and empty cells are kept as NaN (counted, and reported per crossing); text is an error
+    let num = |c: &str| -> anyhow::Result<Vec<f64>> { Ok(t.f64s_with_nan(c)?) };
+    let time = t.f64s("t")?;
+    for w in 1..time.len() {
+        if time[w] <= time[w - 1] {
+            bail!("{}: row {}, column `t`: {} is not after {} (a track's times must increase strictly)", path.display(), w + 1, time[w], time[w - 1]);
+        }
+    }
+    if time.is_empty() {
+        bail!("{}: the track has no rows", path.display());
+    }
+    let (x, y, z) = (num("x")?, num("y")?, num("z")?);
+    let pos = (0..time.len())
+        .map(|i| Vector3::new(x[i], y[i], z[i]))
+        .collect();
+    let q = if ["q0", "q1", "q2", "q3"].iter().all(|c| t.has(c)) {
+        let q: Vec<Vec<f64>> = ["q0", "q1", "q2", "q3"]
+            .iter()
+            .map(|c| num(c))
+            .collect::<anyhow::Result<_>>()?;
+        Some(
+            (0..time.len())
+                .map(|i| Vector4::new(q[0][i], q[1][i], q[2][i], q[3][i]))
+                .collect(),
+        )
+    } else {
+        None
+    };
+    Ok((Track { t: time, pos, q }, t.metadata.clone()))
+}
+
+/// Writes one figure to a path (the extension decides the format).
+type SaveFn = Box<dyn Fn(&Path) -> Result<(), nlos_plot::PlotError>>;
+
+struct Crossing {
+    visit: usize,
+    point: String,
+    t: f64,
+}
+
+struct PointRow {
+    run: String,
+    method: String,
+    visit: usize,
+    point: String,
+    t: f64,
+    status: String,
+    dev: Option<Deviation>,
+}
+
+struct Summary {
+    campaign: String,
+    run: String,
+    method: String,
+    n_points: usize,
+    n_skipped: usize,
+    xy: Option<f64>,
+    z: Option<f64>,
+    yaw_deg: Option<f64>,
+    ape_rms: Option<f64>,
+    ape_max: Option<f64>,
+    nan_rows: usize,
+}
+
+fn summary_table(rows: &[Summary]) -> Table {
+    Table::new()
+        .with(
+            "campaign",
+            Column::Str(rows.iter().map(|r| r.campaign.clone()).collect()),
+        )
+        .with(
+            "run",
+            Column::Str(rows.iter().map(|r| r.run.clone()).collect()),
+        )
+        .with(
+            "method",
+            Column::Str(rows.iter().map(|r| r.method.clone()).collect()),
+        )
+        .with(
+            "n_points",
+            Column::I64(rows.iter().map(|r| r.n_points as i64).collect()),
+        )
+        .with(
+            "mqa_xy_m",
+            Column::OptF64(rows.iter().map(|r| r.xy).collect()),
+        )
+        .with(
+            "mqa_z_m",
+            Column::OptF64(rows.iter().map(|r| r.z).collect()),
+        )
+        .with(
+            "mqa_yaw_deg",
+            Column::OptF64(rows.iter().map(|r| r.yaw_deg).collect()),
+        )
+        .with(
+            "n_skipped",
+            Column::I64(rows.iter().map(|r| r.n_skipped as i64).collect()),
+        )
+        .with(
+            "ape_rms_m",
+            Column::OptF64(rows.iter().map(|r| r.ape_rms).collect()),
+        )
+        .with(
+            "ape_max_m",
+            Column::OptF64(rows.iter().map(|r| r.ape_max).collect()),
+        )
+        .with(
+            "nan_rows",
+            Column::I64(rows.iter().map(|r| r.nan_rows as i64).collect()),
+        )
+}
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    v.map(|x| format!("{x:.digits$}"))
+        .unwrap_or_else(|| "—".into())
+}
+
+fn evaluate_campaign(dir: &Path, a: &Args) -> anyhow::Result<Vec<Summary>> {
+    let cfg_path = dir.join("campaign.toml");
+    let cfg: CampaignConfig = nlos_io::config::load_toml(&cfg_path)?;
+    let tf = cfg.testfield.clone().with_context(|| {
+        format!(
+            "{}: no inline [testfield] (write campaigns with simulate, or add it)",
+            cfg_path.display()
+        )
+    })?;
+    let two_d = tf.route(&cfg.route).map(|r| r.two_d).unwrap_or(false);
+    let events_path = if dir.join("synced/camera_events.csv").exists() {
+        dir.join("synced/camera_events.csv")
+    } else {
+        dir.join("raw/camera_events.csv")
+    };
+    let ev = Table::read(&events_path)?;
+    let (kinds, times, values) = (ev.strs("kind")?, ev.f64s("t")?, ev.opt_strs("value")?);
+    let crossings: Vec<Crossing> = (0..kinds.len())
+        .filter(|&i| kinds[i] == "control_point")
+        .enumerate()
+        .map(|(k, i)| Crossing {
+            visit: k + 1,
+            point: values[i].clone().unwrap_or_default(),
+            t: times[i],
+        })
+        .collect();
+    if crossings.is_empty() {
+        bail!("{}: no control_point events", events_path.display());
+    }
+    // tracks
+    let tracks: Vec<PathBuf> = if !a.track.is_empty() {
+        a.track.clone()
+    } else {
+        let fuse = dir.join("fuse");
+        let mut v: Vec<PathBuf> = std::fs::read_dir(&fuse)
+            .with_context(|| {
+                format!(
+                    "{}: no tracks (give --track, or run fuse first)",
+                    fuse.display()
+                )
+            })?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("parquet"))
+            .collect();
+        v.sort();
+        if v.is_empty() {
+            bail!("{}: no tracks (*.parquet)", fuse.display());
+        }
+        v
+    };
+    let truth_path = dir.join("truth/trajectory.parquet");
+    let truth = if truth_path.exists() {
+        Some(read_track(&truth_path)?.0)
+    } else {
+        None
+    };
+    let yaw_ref = match &a.yaw_ref {
+        Some(p) => Some(read_track(p)?.0),
+        None => truth.clone(),
+    };
+    let mut summaries = Vec::new();
+    let mut points: Vec<PointRow> = Vec::new();
+    let mut loaded: Vec<(String, String, Track)> = Vec::new();
+    for (k, path) in tracks.iter().enumerate() {
+        let (track, meta) = read_track(path)?;
+        let run = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let method = a
+            .method
+            .get(k)
+            .cloned()
+            .or_else(|| {
+                meta.iter()
+                    .find(|(k, _)| k == "nlos.method")
+                    .map(|(_, v)| v.clone())
+            })
+            .unwrap_or_else(|| run.clone());
+        let mut devs = Vec::new();
+        let mut skipped = 0;
+        for c in &crossings {
+            let status;
+            let mut dev = None;
+            match tf.point(&c.point, two_d) {
+                None => status = "unknown_point".to_string(),
+                Some(cp) => {
+                    let yr = yaw_ref
+                        .as_ref()
+                        .and_then(|y| y.at(c.t).ok())
+                        .and_then(|(_, q)| q.map(|q| yaw_of(&q)));
+                    match deviation_at(
+                        &track,
+                        c.t,
+                        &cp.pos(),
+                        &cfg.platform.crossing_lever_m,
+                        cfg.platform.imu_height_m,
+                        yr,
+                    ) {
+                        Ok(d) => {
+                            status = "ok".into();
+                            dev = Some(d);
+                            devs.push(d);
+                        }
+                        Err(AtError::Outside { .. }) => status = "outside_track".into(),
+                        Err(AtError::NaN { row, .. }) => status = format!("nan_track (row {row})"),
+                    }
+                }
+            }
+            if dev.is_none() {
+                skipped += 1;
+            }
+            points.push(PointRow {
+                run: run.clone(),
+                method: method.clone(),
+                visit: c.visit,
+                point: c.point.clone(),
+                t: c.t,
+                status,
+                dev,
+            });
+        }
+        let (xy, z, yaw) = mqa(&devs);
+        let ap = truth.as_ref().map(|tr| ape(&track, tr));
+        summaries.push(Summary {
+            campaign: cfg.name.clone(),
+            run: run.clone(),
+            method,
+            n_points: devs.len(),
+            n_skipped: skipped,
+            xy,
+            z,
+            yaw_deg: yaw.map(|y| y.to_degrees()),
+            ape_rms: ap.and_then(|a| a.n.gt(&0).then_some(a.rms)),
+            ape_max: ap.and_then(|a| a.n.gt(&0).then_some(a.max)),
+            nan_rows: track.nan_rows().len(),
+        });
+        loaded.push((run, summaries.last().unwrap().method.clone(), track));
+    }
+
+    // outputs, assembled aside
+    let target = a.out.clone().unwrap_or_else(|| dir.join("eval"));
+    let out = OutputDir::create(&target, true)?;
+    let inputs: Vec<String> = std::iter::once(events_path.display().to_string())
+        .chain(tracks.iter().map(|p| p.display().to_string()))
+        .collect();
+    let prov = provenance("evaluate", inputs);
+    summary_table(&summaries).write(&out.path("summary.csv")?, &prov)?;
+    let dev_t = Table::new()
+        .with(
+            "campaign",
+            Column::Str(points.iter().map(|_| cfg.name.clone()).collect()),
+        )
+        .with(
+            "run",
+            Column::Str(points.iter().map(|p| p.run.clone()).collect()),
+        )
+        .with(
+            "method",
+            Column::Str(points.iter().map(|p| p.method.clone()).collect()),
+        )
+        .with(
+            "visit",
+            Column::I64(points.iter().map(|p| p.visit as i64).collect()),
+        )
+        .with(
+            "point",
+            Column::Str(points.iter().map(|p| p.point.clone()).collect()),
+        )
+        .with("t", Column::F64(points.iter().map(|p| p.t).collect()))
+        .with(
+            "dx_m",
+            Column::OptF64(points.iter().map(|p| p.dev.map(|d| d.d[0])).collect()),
+        )
+        .with(
+            "dy_m",
+            Column::OptF64(points.iter().map(|p| p.dev.map(|d| d.d[1])).collect()),
+        )
+        .with(
+            "dz_m",
+            Column::OptF64(points.iter().map(|p| p.dev.map(|d| d.d[2])).collect()),
+        )
+        .with(
+            "dxy_m",
+            Column::OptF64(points.iter().map(|p| p.dev.map(|d| d.dxy)).collect()),
+        )
+        .with(
+            "dyaw_deg",
+            Column::OptF64(
+                points
+                    .iter()
+                    .map(|p| p.dev.and_then(|d| d.dyaw).map(|y| y.to_degrees()))
+                    .collect(),
+            ),
+        )
+        .with(
+            "status",
+            Column::Str(points.iter().map(|p| p.status.clone()).collect()),
+        );
+    dev_t.write(&out.path("deviations.csv")?, &prov)?;
+
+    // TUM files for evo
+    if let Some(tum) = &a.tum {
+        std::fs::create_dir_all(tum).with_context(|| tum.display().to_string())?;
+        for (run, _, track) in &loaded {
+            let mut s = String::new();
+            let mut s_truth = String::new();
+            for i in 0..track.t.len() {
+                let q = track.q.as_ref().map(|q| q[i]).unwrap_or_else(no_rotation);
+                if track.pos[i].iter().any(|v| !v.is_finite()) {
+                    continue;
+                }
+                if let Some(tr) = &truth {
+                    if let Ok((p, qt)) = tr.at(track.t[i]) {
+                        writeln!(
+                            s_truth,
+                            "{}",
+                            tum_line(track.t[i], &p, &qt.unwrap_or_else(no_rotation))
+                        )
+                        .unwrap();
+                    } else {
+                        continue;
+                    }
+                }
+                writeln!(s, "{}", tum_line(track.t[i], &track.pos[i], &q)).unwrap();
+            }
+            nlos_io::atomic::write_atomic(&tum.join(format!("{}_{run}.tum", cfg.name)), |p| {
+                std::fs::write(p, &s).map_err(|e| nlos_io::IoError::os(p, e))
+            })?;
+            if truth.is_some() {
+                nlos_io::atomic::write_atomic(
+                    &tum.join(format!("{}_{run}.truth.tum", cfg.name)),
+                    |p| std::fs::write(p, &s_truth).map_err(|e| nlos_io::IoError::os(p, e)),
+                )?;
+            }
+        }
+    }
+
+    // plots
+    let visits: Vec<String> = crossings.iter().map(|c| c.point.clone()).collect();
+    let per_method = |f: &dyn Fn(&Deviation) -> f64| -> Vec<(String, Vec<f64>)> {
+        summaries
+            .iter()
+            .map(|s| {
+                let v = points
+                    .iter()
+                    .filter(|p| p.run == s.run)
+                    .map(|p| p.dev.map(|d| f(&d)).unwrap_or(f64::NAN))
+                    .collect();
+                (s.method.clone(), v)
+            })
+            .collect()
+    };
+    let bars_xy = Bars {
+        title: format!("{}: horizontal deviation per crossing", cfg.name),
+        y_label: "|dxy| (m)".into(),
+        categories: visits.clone(),
+        series: per_method(&|d| d.dxy),
+    };
+    let bars_z = Bars {
+        title: format!("{}: height deviation per crossing", cfg.name),
+        y_label: "dz (m)".into(),
+        categories: visits,
+        series: per_method(&|d| d.d[2]),
+    };
+    let mut fp = FloorPlan {
+        title: format!("{}: tracks on the floor plan", cfg.name),
+        corridors: tf
+            .floor_plan
+            .corridors
+            .iter()
+            .map(|c| c.polygon.iter().map(|p| (p[0], p[1])).collect())
+            .collect(),
+        points: tf
+            .control_points
+            .iter()
+            .map(|p| tf.point(&p.id, two_d).unwrap())
+            .map(|p| (p.id.clone(), p.x, p.y))
+            .collect(),
+        sensors: tf
+            .uwb_sensors
+            .iter()
+            .map(|s| (s.id.clone(), s.x, s.y))
+            .collect(),
+        coils: tf.coils.iter().map(|c| (c.id.clone(), c.x, c.y)).collect(),
+        tracks: Vec::new(),
+    };
+    if let Some(tr) = &truth {
+        fp.tracks.push((
+            "truth".into(),
+            usize::MAX,
+            tr.pos.iter().step_by(20).map(|p| (p[0], p[1])).collect(),
+        ));
+    }
+    for (i, (_, method, track)) in loaded.iter().enumerate() {
+        fp.tracks.push((
+            method.clone(),
+            i,
+            track
+                .pos
+                .iter()
+                .step_by(10)
+                .filter(|p| p[0].is_finite() && p[1].is_finite())
+                .map(|p| (p[0], p[1]))
+                .collect(),
+        ));
+    }
+    let mut figures: Vec<(&str, SaveFn)> = vec![
+        (
+            "floorplan",
+            Box::new(move |p: &Path| nlos_plot::save(p, (1500, 620), &fp)),
+        ),
+        (
+            "points_xy",
+            Box::new(move |p: &Path| nlos_plot::save(p, (1300, 500), &bars_xy)),
+        ),
+        (
+            "points_z",
+            Box::new(move |p: &Path| nlos_plot::save(p, (1300, 500), &bars_z)),
+        ),
+    ];
+    if let Some(tr) = &truth {
+        let series: Vec<(String, Vec<f64>, Vec<f64>)> = loaded
+            .iter()
+            .map(|(_, m, track)| {
+                let e: Vec<f64> = track
+                    .t
+                    .iter()
+                    .zip(&track.pos)
+                    .map(|(t, p)| {
+                        tr.at(*t)
+                            .map(|(pt, _)| (p - pt).xy().norm())
+                            .unwrap_or(f64::NAN)
+                    })
+                    .collect();
+                (m.clone(), track.t.clone(), e)
+            })
+            .collect();
+        let ts = TimeSeries {
+            title: format!("{}: horizontal error against the truth", cfg.name),
+            x_label: "t (s, reference clock)".into(),
+            y_label: "|error xy| (m)".into(),
+            series,
+        };
+        figures.push((
+            "error_time",
+            Box::new(move |p: &Path| nlos_plot::save(p, (1300, 450), &ts)),
+        ));
+    }
+    let mut plot_names = Vec::new();
+    for (name, f) in &figures {
+        for ext in &a.plots {
+            if ext != "png" && ext != "svg" {
+                bail!("--plots {ext}: expected png and/or svg");
+            }
+            f(&out.path(&format!("{name}.{ext}"))?)?;
+        }
+        plot_names.push(*name);
+    }
+
+    // report
+    let mut r = String::new();
+    writeln!(r, "# Evaluation of campaign `{}`\n", cfg.name).unwrap();
+    writeln!(
+        r,
+        "Route {}{}, {} control-point crossings from `{}`; {} track(s){}.\n",
+        cfg.route,
+        if cfg.reverse { " (return)" } else { "" },
+        crossings.len(),
+        events_path.display(),
+        loaded.len(),
+        if truth.is_some() {
+            "; truth available"
+        } else {
+            "; no truth"
+        }
+    )
+    .unwrap();
+    writeln!(
+        r,
+        "## Mean square deviation at the control points (eq. 7.2)\n"
+    )
+    .unwrap();
+    writeln!(r, "| run | method | points | MQA xy (m) | MQA z (m) | MQA yaw (°) | skipped | APE RMS (m) | APE max (m) |").unwrap();
+    writeln!(r, "| --- | --- | --- | --- | --- | --- | --- | --- | --- |").unwrap();
+    for s in &summaries {
+        writeln!(
+            r,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            s.run,
+            s.method,
+            s.n_points,
+            fmt_opt(s.xy, 3),
+            fmt_opt(s.z, 3),
+            fmt_opt(s.yaw_deg, 2),
+            s.n_skipped,
+            fmt_opt(s.ape_rms, 3),
+            fmt_opt(s.ape_max, 3)
+        )
+        .unwrap();
+    }
+    let problems: Vec<&PointRow> = points.iter().filter(|p| p.status != "ok").collect();
+    if !problems.is_empty() || summaries.iter().any(|s| s.nan_rows > 0) {
+        writeln!(r, "\n## Not counted\n").unwrap();
+        for s in summaries.iter().filter(|s| s.nan_rows > 0) {
+            writeln!(r, "- `{}`: {} rows hold NaN", s.run, s.nan_rows).unwrap();
+        }
+        for p in &problems {
+            writeln!(
+                r,
+                "- `{}`: visit {} (`{}` at t = {:.3} s): {}",
+                p.run, p.visit, p.point, p.t, p.status
+            )
+            .unwrap();
+        }
+    }
+    writeln!(r, "\n## Per crossing (|dxy| / dz in m)\n").unwrap();
+    write!(r, "| visit | point | t (s) |").unwrap();
+    for s in &summaries {
+        write!(r, " {} |", s.method).unwrap();
+    }
+    writeln!(
+        r,
+        "\n| --- | --- | --- |{}",
+        " --- |".repeat(summaries.len())
+    )
+    .unwrap();
+    for c in &crossings {
+        write!(r, "| {} | {} | {:.3} |", c.visit, c.point, c.t).unwrap();
+        for s in &summaries {
+            let p = points
+                .iter()
+                .find(|p| p.run == s.run && p.visit == c.visit)
+                .unwrap();
+            match p.dev {
+                Some(d) => write!(r, " {:.3} / {:+.3} |", d.dxy, d.d[2]).unwrap(),
+                None => write!(r, " {} |", p.status).unwrap(),
+            }
+        }
+        writeln!(r).unwrap();
+    }
+    if a.plots.iter().any(|e| e == "png") {
+        writeln!(r, "\n## Plots\n").unwrap();
+        for n in &plot_names {
+            writeln!(r, "![{n}]({n}.png)\n").unwrap();
+        }
+    }
+    std::fs::write(out.path("report.md")?, r).context("report.md")?;
+    out.commit()?;
+    Ok(summaries)
+}
+
+fn run() -> anyhow::Result<()> {
+    let a = nlos_tools::parse_args::<Args>("evaluate");
+    if a.campaigns.len() > 1 && (!a.track.is_empty() || a.out.is_some()) {
+        bail!("--track and --out need exactly one campaign (with several, each uses its fuse/*.parquet and eval/)");
+    }
+    if !a.method.is_empty() && a.method.len() != a.track.len() {
+        bail!(
+            "--method given {} times for {} --track",
+            a.method.len(),
+            a.track.len()
+        );
+    }
+    if let Some(s) = &a.summary {
+        nlos_io::table::Format::of(s)?;
+    }
+    let pb = progress(a.campaigns.len() as u64, "evaluate", a.quiet);
+    let results: Vec<anyhow::Result<Vec<Summary>>> = a
+        .campaigns
+        .par_iter()
+        .map(|d| {
+            let r = evaluate_campaign(d, &a).with_context(|| d.display().to_string());
+            pb.inc(1);
+            r
+        })
+        .collect();
+    pb.finish_and_clear();
+    let mut all = Vec::new();
+    for r in results {
+        all.extend(r?);
+    }
+    for s in &all {
+        eprintln!(
+            "evaluate: {} {} ({}): {} points, MQA xy {} m, z {} m, yaw {} deg, {} skipped",
+            s.campaign,
+            s.run,
+            s.method,
+            s.n_points,
+            fmt_opt(s.xy, 3),
+            fmt_opt(s.z, 3),
+            fmt_opt(s.yaw_deg, 2),
+            s.n_skipped
+        );
+    }
+    if let Some(path) = &a.summary {
+        let inputs = a
+            .campaigns
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect();
+        summary_table(&all).write(path, &provenance("evaluate", inputs))?;
+    }
+    Ok(())
+}
+
+fn main() -> std::process::ExitCode {
+    main_with("evaluate", run)
+}
