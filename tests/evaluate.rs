@@ -5,7 +5,8 @@ use nlos_io::provenance::Provenance;
 use nlos_io::{Column, Table};
 use std::path::Path;
 
-/// Write a copy of the truth trajectory as a track, shifted by `s` and with `f` applied.
+/// Write a copy of the truth trajectory as a track: shifted by `s`, only the rows whose time `keep`
+/// accepts, with NaN in x at the given rows.
 fn track_from_truth(
     dir: &Path,
     name: &str,
@@ -46,7 +47,7 @@ fn track_from_truth(
     .unwrap();
 }
 
-fn row<'a>(t: &'a Table, run: &str) -> usize {
+fn row(t: &Table, run: &str) -> usize {
     t.strs("run")
         .unwrap()
         .iter()
