@@ -6,7 +6,7 @@ BIN := target/release
 CAMPAIGNS := t1 t2 t1r t2r t3 t3r
 DEMO := out/demo
 
-.PHONY: all build test lint fmt demo bench clean
+.PHONY: all build test lint fmt demo bench crosscheck clean
 
 all: build
 
@@ -38,6 +38,11 @@ demo: build
 ## timings (docs/benchmarks.md): the simulator, and allan against allantools (installed into out/bench/allan/venv)
 bench: build
 	pipelines/bench-simulate.sh
+	pipelines/bench-allan.sh
+
+## agreement with Python peers, installed into virtual environments under out/ (not part of make test)
+crosscheck: build
+	pipelines/crosscheck-evo.sh
 	pipelines/bench-allan.sh
 
 clean:
