@@ -101,7 +101,7 @@ fn nist_nbs14_through_the_command_line() {
 
 #[test]
 fn reproduces_the_published_adis16405_overlapping_adev_within_1e_5() {
-    let data = repo().join("../shared/data/allan");
+    let data = shared().join("data/allan");
     assert!(
         data.join("adis_16405_imu1.csv.gz").exists(),
         "the shared ADIS16405 recording is missing at {}",

@@ -13,6 +13,13 @@ pub fn repo() -> PathBuf {
         .to_path_buf()
 }
 
+/// The shared folder beside the repository (CI puts a copy there); `NLOS_SHARED` overrides it.
+pub fn shared() -> PathBuf {
+    std::env::var_os("NLOS_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo().join("../shared"))
+}
+
 /// A config file of the repository.
 pub fn config(rel: &str) -> PathBuf {
     repo().join("configs").join(rel)
