@@ -129,18 +129,25 @@ fn plain_strapdown_of_the_raw_imu_drifts_metres_within_seconds() {
     let k0 = m.at(tr[i0]);
     let (mut p, mut v, mut q) = (k0.pos, k0.vel, k0.q);
     let mut i = i0;
-    while tr[i] < tr[i0] + 10.0 {
-        let dt = tr[i + 1] - tr[i];
-        let f = Vector3::new(imu.acc[0][i], imu.acc[1][i], imu.acc[2][i]);
-        let w = Vector3::new(imu.gyr[0][i], imu.gyr[1][i], imu.gyr[2][i]);
-        let a = rot_matrix(&q) * f - Vector3::new(0.0, 0.0, G0);
-        p += v * dt + a * (0.5 * dt * dt);
-        v += a * dt;
-        q = quat_mul(&q, &quat_from_rotvec(&(w * dt)));
-        i += 1;
+    let mut errs = Vec::new();
+    for horizon in [10.0, 20.0] {
+        while tr[i] < tr[i0] + horizon {
+            let dt = tr[i + 1] - tr[i];
+            let f = Vector3::new(imu.acc[0][i], imu.acc[1][i], imu.acc[2][i]);
+            let w = Vector3::new(imu.gyr[0][i], imu.gyr[1][i], imu.gyr[2][i]);
+            let a = rot_matrix(&q) * f - Vector3::new(0.0, 0.0, G0);
+            p += v * dt + a * (0.5 * dt * dt);
+            v += a * dt;
+            q = quat_mul(&q, &quat_from_rotvec(&(w * dt)));
+            i += 1;
+        }
+        errs.push((p - m.at(tr[i]).pos).norm());
     }
-    let err = (p - m.at(tr[i]).pos).norm();
-    assert!(err > 1.0, "strapdown error after 10 s is only {err} m");
+    eprintln!("plain strapdown from the true state at t = 25 s (route 1, seed 7): error {:.2} m after 10 s, {:.2} m after 20 s", errs[0], errs[1]);
+    assert!(
+        errs[0] > 1.0 && errs[1] > errs[0],
+        "strapdown errors {errs:?}"
+    );
     // and integrating the truth's own specific force does not drift: the error is the noise
     let k_rest = m.at(5.0);
     let f_rest = rot_matrix(&k_rest.q).transpose() * (k_rest.acc + Vector3::new(0.0, 0.0, G0));
