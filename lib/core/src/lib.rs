@@ -27,6 +27,7 @@ pub mod coil;
 pub mod eval;
 pub mod frames;
 pub mod geometry;
+pub mod milps;
 pub mod obs;
 pub mod rng;
 pub mod rotation;

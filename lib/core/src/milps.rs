@@ -1,0 +1,396 @@
+//! MILPS signal extraction (seed 3.2.2, eq. 3.10): the coil field from a magnetometer stream by
+//! cluster differencing, with the seed's trend removal for a moving sensor.
+//!
+//! The coil current flips every Δt_u; each coil is active for 2·Δt_u (one *slot*: a positive and a
+//! negative half, or the reverse). One half's samples form a *cluster*. For a sensor at rest the
+//! field of the active coil at positive polarity is `b = (mean₊ − mean₋)/2`; the earth field and
+//! every other constant cancel. While the sensor moves, both clusters carry a trend: the seed fits
+//! a least-squares line to each cluster separately (slopes s_A, s_B, so that the jump at the flip
+//! does not bias the fit), removes one line of slope s = (s_A + s_B)/2 from the whole window and
+//! then differences (`Method::Trend`). `Method::Plain` differences the raw cluster means.
+//!
+//! Guard samples around every switching instant (the coil's L/R rise) are left out. The variance
+//! of `b` per axis is `(σ²₊/n₊ + σ²₋/n₋)/4` for `Plain` (σ² the variance of each cluster), and for
+//! `Trend` `(σ²₊/n₊ + σ²₋/n₋ + (t̄₊ − t̄₋)²·var(s))/4` with σ² the residuals about each cluster's own
+//! line and var(s) = (σ²₊/S₊ + σ²₋/S₋)/4 the variance of the mean slope (S = Σ(t − t̄)²). The
+//! slope term dominates at 200 Hz: trend removal costs precision at rest and pays only while the
+//! field really drifts.
+
+/// The switching schedule, on the clock of the stream it is applied to.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Schedule {
+    /// number of coils, switched in order 0, 1, …, n − 1, 0, …
+    pub n_coils: usize,
+    /// start of slot 0 (coil 0 switches on)
+    pub first_slot_start: f64,
+    /// Δt_u, s
+    pub half_period: f64,
+    /// the first half of each slot carries positive current
+    pub positive_first: bool,
+}
+
+impl Schedule {
+    /// Slot k: (coil index, start, flip, end).
+    pub fn slot(&self, k: i64) -> (usize, f64, f64, f64) {
+        let s = self.first_slot_start + k as f64 * 2.0 * self.half_period;
+        (
+            (k.rem_euclid(self.n_coils as i64)) as usize,
+            s,
+            s + self.half_period,
+            s + 2.0 * self.half_period,
+        )
+    }
+}
+
+/// Extraction method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// difference of the raw cluster means
+    Plain,
+    /// the seed's trend removal: mean slope of the two clusters removed first
+    Trend,
+}
+
+/// One extracted switching cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cycle {
+    /// slot index
+    pub slot: i64,
+    /// coil index
+    pub coil: usize,
+    /// the flip between the two halves (the cycle's centre), s
+    pub t: f64,
+    /// field at positive polarity, per axis
+    pub b: [f64; 3],
+    /// its variance, per axis
+    pub var: [f64; 3],
+    /// the removed trend, per axis, unit/s (0 for `Plain`)
+    pub slope: [f64; 3],
+    /// samples in the positive and the negative cluster
+    pub n: (usize, usize),
+}
+
+/// Why a slot was not extracted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Skipped {
+    /// slot index
+    pub slot: i64,
+    /// the slot's flip time
+    pub t: f64,
+    /// reason
+    pub reason: String,
+}
+
+/// Least-squares line through (x, y): (mean of y, slope, x̄, residual variance, Σ(x − x̄)²).
+fn line_fit(x: &[f64], y: &[f64]) -> (f64, f64, f64, f64, f64) {
+    let n = x.len() as f64;
+    let mx = x.iter().sum::<f64>() / n;
+    let my = y.iter().sum::<f64>() / n;
+    let sxx: f64 = x.iter().map(|v| (v - mx).powi(2)).sum();
+    let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
+    let res: f64 = x
+        .iter()
+        .zip(y)
+        .map(|(a, b)| (b - my - slope * (a - mx)).powi(2))
+        .sum();
+    (
+        my,
+        slope,
+        mx,
+        if n > 2.0 { res / (n - 2.0) } else { f64::NAN },
+        sxx,
+    )
+}
+
+/// Extract every slot that lies inside the stream. `t` must increase strictly; samples within
+/// `guard` of a switching instant are left out; a cluster needs `min_samples`; a slot containing a
+/// gap (a step over 1.5 × the median step) or a NaN is skipped with the reason.
+pub fn extract(
+    t: &[f64],
+    mag: [&[f64]; 3],
+    sched: &Schedule,
+    guard: f64,
+    min_samples: usize,
+    method: Method,
+) -> (Vec<Cycle>, Vec<Skipped>) {
+    let mut cycles = Vec::new();
+    let mut skipped = Vec::new();
+    if t.len() < 2 {
+        return (cycles, skipped);
+    }
+    let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    steps.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let med = steps[steps.len() / 2];
+    let h2 = 2.0 * sched.half_period;
+    let k0 = ((t[0] - sched.first_slot_start) / h2).ceil() as i64;
+    let k1 = ((t[t.len() - 1] - sched.first_slot_start) / h2).floor() as i64 - 1;
+    for k in k0..=k1 {
+        let (coil, s, f, e) = sched.slot(k);
+        let i0 = t.partition_point(|&x| x < s);
+        let i1 = t.partition_point(|&x| x < e);
+        let win = i0..i1;
+        let skip = |why: String, skipped: &mut Vec<Skipped>| {
+            skipped.push(Skipped {
+                slot: k,
+                t: f,
+                reason: why,
+            })
+        };
+        // every step that ends inside the window, including the one that enters it
+        if let Some(j) = (i0.max(1)..i1).find(|&j| t[j] - t[j - 1] > 1.5 * med) {
+            skip(
+                format!("gap of {:.3} s at t = {:.3} s", t[j] - t[j - 1], t[j - 1]),
+                &mut skipped,
+            );
+            continue;
+        }
+        if let Some(j) = win.clone().find(|&j| mag.iter().any(|m| !m[j].is_finite())) {
+            skip(format!("NaN sample at t = {:.3} s", t[j]), &mut skipped);
+            continue;
+        }
+        let a: Vec<usize> = win
+            .clone()
+            .filter(|&j| t[j] >= s + guard && t[j] < f - guard)
+            .collect();
+        let b: Vec<usize> = win
+            .clone()
+            .filter(|&j| t[j] >= f + guard && t[j] < e - guard)
+            .collect();
+        if a.len() < min_samples || b.len() < min_samples {
+            skip(
+                format!(
+                    "too few samples ({} and {}, need {min_samples} per half)",
+                    a.len(),
+                    b.len()
+                ),
+                &mut skipped,
+            );
+            continue;
+        }
+        let (pos, neg) = if sched.positive_first {
+            (&a, &b)
+        } else {
+            (&b, &a)
+        };
+        let mut out = Cycle {
+            slot: k,
+            coil,
+            t: f,
+            b: [0.0; 3],
+            var: [0.0; 3],
+            slope: [0.0; 3],
+            n: (pos.len(), neg.len()),
+        };
+        for ax in 0..3 {
+            let xp: Vec<f64> = pos.iter().map(|&j| t[j] - f).collect();
+            let yp: Vec<f64> = pos.iter().map(|&j| mag[ax][j]).collect();
+            let xn: Vec<f64> = neg.iter().map(|&j| t[j] - f).collect();
+            let yn: Vec<f64> = neg.iter().map(|&j| mag[ax][j]).collect();
+            let (mp, sp, cp, vp, sxp) = line_fit(&xp, &yp);
+            let (mn, sn, cn, vn, sxn) = line_fit(&xn, &yn);
+            match method {
+                Method::Trend => {
+                    let sl = (sp + sn) / 2.0;
+                    // cluster means after removing sl·(t − t_flip) from every sample
+                    let dp = mp - sl * cp;
+                    let dn = mn - sl * cn;
+                    out.b[ax] = (dp - dn) / 2.0;
+                    out.slope[ax] = sl;
+                    // the cluster means and the two slopes are uncorrelated (centred fits); the
+                    // removed line moves the difference by sl·(cp − cn)
+                    let var_sl = (vp / sxp + vn / sxn) / 4.0;
+                    out.var[ax] =
+                        (vp / xp.len() as f64 + vn / xn.len() as f64 + (cp - cn).powi(2) * var_sl)
+                            / 4.0;
+                }
+                Method::Plain => {
+                    out.b[ax] = (mp - mn) / 2.0;
+                    let var = |y: &[f64], m: f64| {
+                        y.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (y.len() - 1) as f64
+                    };
+                    out.var[ax] =
+                        (var(&yp, mp) / yp.len() as f64 + var(&yn, mn) / yn.len() as f64) / 4.0;
+                }
+            }
+        }
+        cycles.push(out);
+    }
+    (cycles, skipped)
+}
+
+/// Detected switching grid: switching instants (every Δt_u) at `phase + k·half_period`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Grid {
+    /// one switching instant, s
+    pub phase: f64,
+    /// Δt_u, s
+    pub half_period: f64,
+    /// number of edges used
+    pub edges: usize,
+    /// rms of the edges about the grid, s
+    pub rms: f64,
+}
+
+/// Detect the switching grid of a static magnetometer (e.g. the reference IMU): every current
+/// switch is a step in the field. Steps are found by comparing the means of `w` samples before and
+/// after each sample (`threshold` in signal units on the norm of the three differences); the grid
+/// is then the least-squares line through the edge times against their integer indices, with
+/// `approx_half_period` only used to number the edges.
+pub fn detect_grid(
+    t: &[f64],
+    mag: [&[f64]; 3],
+    w: usize,
+    threshold: f64,
+    approx_half_period: f64,
+) -> Option<Grid> {
+    let n = t.len();
+    if n < 2 * w + 2 {
+        return None;
+    }
+    let mut pre = [vec![0.0; n + 1], vec![0.0; n + 1], vec![0.0; n + 1]];
+    for ax in 0..3 {
+        for i in 0..n {
+            pre[ax][i + 1] = pre[ax][i] + mag[ax][i];
+        }
+    }
+    let step = |i: usize| -> f64 {
+        (0..3)
+            .map(|ax| ((pre[ax][i + w] - pre[ax][i]) - (pre[ax][i] - pre[ax][i - w])).powi(2))
+            .sum::<f64>()
+            .sqrt()
+            / w as f64
+    };
+    // local maxima of the step score above the threshold, at least half a period apart
+    let mut edges: Vec<f64> = Vec::new();
+    let mut i = w;
+    while i + w < n {
+        let s = step(i);
+        if s > threshold {
+            let mut best = (i, s);
+            let mut j = i + 1;
+            while j + w < n && t[j] - t[i] < 0.5 * approx_half_period {
+                let sj = step(j);
+                if sj > best.1 {
+                    best = (j, sj);
+                }
+                j += 1;
+            }
+            // the step lies between samples best-1 and best
+            edges.push(0.5 * (t[best.0 - 1] + t[best.0]));
+            i = j;
+        } else {
+            i += 1;
+        }
+    }
+    if edges.len() < 3 {
+        return None;
+    }
+    let k: Vec<f64> = edges
+        .iter()
+        .map(|&e| ((e - edges[0]) / approx_half_period).round())
+        .collect();
+    let (mean_e, slope, mean_k, var, _) = line_fit(&k, &edges);
+    let phase = mean_e - slope * mean_k;
+    Some(Grid {
+        phase,
+        half_period: slope,
+        edges: edges.len(),
+        rms: var.max(0.0).sqrt(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    fn synthetic(
+        trend: [f64; 3],
+        noise: f64,
+        drop: &[usize],
+    ) -> (Vec<f64>, [Vec<f64>; 3], Schedule, Vec<[f64; 3]>) {
+        let sched = Schedule {
+            n_coils: 3,
+            first_slot_start: 1.0,
+            half_period: 0.5,
+            positive_first: true,
+        };
+        let coil = [[12.0, -3.0, 7.5], [-0.8, 0.4, 2.0], [0.3, 0.1, -0.6]];
+        let earth = [150.0, 120.0, -440.0];
+        let mut r = Rng::new(4);
+        let mut t = Vec::new();
+        let mut m = [Vec::new(), Vec::new(), Vec::new()];
+        for k in 0..(40 * 200) {
+            if drop.contains(&k) {
+                continue;
+            }
+            let tt = 0.003 + k as f64 / 200.0;
+            t.push(tt);
+            let x = (tt - sched.first_slot_start) / sched.half_period;
+            let j = x.floor() as i64;
+            let (c, pol) = if j < 0 {
+                (0, 0.0)
+            } else {
+                ((j / 2) as usize % 3, if j % 2 == 0 { 1.0 } else { -1.0 })
+            };
+            for ax in 0..3 {
+                m[ax].push(earth[ax] + trend[ax] * tt + pol * coil[c][ax] + r.gauss(noise));
+            }
+        }
+        (t, m, sched, coil.to_vec())
+    }
+
+    #[test]
+    fn square_wave_with_trend_and_earth_field_is_recovered_within_the_noise() {
+        let (t, m, sched, coil) = synthetic([0.8, -1.5, 2.0], 0.45, &[]);
+        let (cyc, skipped) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, Method::Trend);
+        assert!(skipped.is_empty(), "{skipped:?}");
+        assert_eq!(cyc.len(), 38);
+        let mut worst: f64 = 0.0;
+        for c in &cyc {
+            for ax in 0..3 {
+                let z = (c.b[ax] - coil[c.coil][ax]) / c.var[ax].sqrt();
+                worst = worst.max(z.abs());
+                // σ of the mean slope of two 0.45 s clusters at 200 Hz with 0.45 noise: ≈ 0.26
+                assert!((c.slope[ax] - [0.8, -1.5, 2.0][ax]).abs() < 1.2);
+            }
+        }
+        // 114 values: within 4σ of their own variance
+        assert!(worst < 4.0, "worst {worst}σ");
+        // without trend removal the trend biases every cycle: b is off by slope·Δt_u/2
+        let (plain, _) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, Method::Plain);
+        let bias = (plain[5].b[2] - coil[plain[5].coil][2]).abs();
+        assert!((bias - 2.0 * 0.5 / 2.0).abs() < 0.15, "plain bias {bias}");
+    }
+
+    #[test]
+    fn gaps_nans_and_short_clusters_are_skipped_with_a_reason() {
+        let drop: Vec<usize> = (1000..1010).collect();
+        let (t, mut m, sched, _) = synthetic([0.0; 3], 0.45, &drop);
+        m[1][3000] = f64::NAN;
+        let (cyc, skipped) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, Method::Trend);
+        assert_eq!(skipped.len(), 2, "{skipped:?}");
+        assert!(skipped[0].reason.contains("gap") && skipped[1].reason.contains("NaN"));
+        assert_eq!(cyc.len(), 36);
+        let (_, skipped) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.2, 70, Method::Trend);
+        assert!(
+            skipped
+                .iter()
+                .filter(|s| s.reason.contains("too few"))
+                .count()
+                >= 36
+        );
+    }
+
+    #[test]
+    fn the_schedule_grid_is_detected_from_a_static_signal() {
+        let (t, m, _, _) = synthetic([0.0; 3], 0.45, &[]);
+        let g = detect_grid(&t, [&m[0], &m[1], &m[2]], 20, 1.0, 0.5).unwrap();
+        assert!((g.half_period - 0.5).abs() < 1e-4, "{g:?}");
+        // the grid passes through the switching instants 1.0 + k·0.5 (to within a sample)
+        let off = ((g.phase - 1.0) / 0.5 - ((g.phase - 1.0) / 0.5).round()) * 0.5;
+        assert!(off.abs() < 0.005, "phase {} (offset {off})", g.phase);
+        assert!(g.edges > 60);
+    }
+}
