@@ -305,11 +305,10 @@ mod tests {
     use super::*;
     use crate::rng::Rng;
 
-    fn synthetic(
-        trend: [f64; 3],
-        noise: f64,
-        drop: &[usize],
-    ) -> (Vec<f64>, [Vec<f64>; 3], Schedule, Vec<[f64; 3]>) {
+    /// times, three magnetometer axes, the schedule, the coil fields
+    type Synthetic = (Vec<f64>, [Vec<f64>; 3], Schedule, Vec<[f64; 3]>);
+
+    fn synthetic(trend: [f64; 3], noise: f64, drop: &[usize]) -> Synthetic {
         let sched = Schedule {
             n_coils: 3,
             first_slot_start: 1.0,
