@@ -5,4 +5,5 @@ mod util;
 
 mod allan;
 mod evaluate;
+mod milps;
 mod simulate;

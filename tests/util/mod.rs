@@ -31,6 +31,7 @@ pub fn bin(name: &str) -> PathBuf {
         "simulate" => PathBuf::from(env!("CARGO_BIN_EXE_simulate")),
         "allan" => PathBuf::from(env!("CARGO_BIN_EXE_allan")),
         "evaluate" => PathBuf::from(env!("CARGO_BIN_EXE_evaluate")),
+        "milps-extract" => PathBuf::from(env!("CARGO_BIN_EXE_milps-extract")),
         other => panic!("unknown tool {other}"),
     }
 }

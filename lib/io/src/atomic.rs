@@ -21,10 +21,8 @@ fn temp_sibling(target: &Path, tag: &str) -> PathBuf {
 pub fn write_atomic(target: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     if let Some(parent) = target.parent().filter(|p| !p.as_os_str().is_empty()) {
         if !parent.is_dir() {
-            return Err(IoError::content(
-                target,
-                format!("output folder {} does not exist", parent.display()),
-            ));
+            // pipelines write into campaign sub-folders (milps/, eval/, …): create them
+            fs::create_dir_all(parent).map_err(|e| IoError::os(parent, e))?;
         }
     }
     let tmp = temp_sibling(target, "tmp");

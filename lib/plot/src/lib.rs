@@ -562,8 +562,12 @@ pub struct TimeSeries {
     pub x_label: String,
     /// y-axis label
     pub y_label: String,
-    /// series: name, x, y
+    /// series: name (empty: not in the legend), x, y
     pub series: Vec<(String, Vec<f64>, Vec<f64>)>,
+    /// the y axis starts at 0 (errors); otherwise it spans the data
+    pub y_from_zero: bool,
+    /// palette index per series (empty: the series' position)
+    pub colors: Vec<usize>,
 }
 
 impl Figure for TimeSeries {
@@ -591,19 +595,32 @@ impl Figure for TimeSeries {
             .iter()
             .flat_map(|s| s.2.iter())
             .filter(fin)
-            .fold(0.0f64, |a, &v| a.max(v));
+            .fold(f64::NEG_INFINITY, |a, &v| a.max(v));
+        let y0 = self
+            .series
+            .iter()
+            .flat_map(|s| s.2.iter())
+            .filter(fin)
+            .fold(f64::INFINITY, |a, &v| a.min(v));
         let (x0, x1) = if x0.is_finite() && x1 > x0 {
             (x0, x1)
         } else {
             (0.0, 1.0)
         };
-        let y1 = if y1 > 0.0 { y1 * 1.1 } else { 1.0 };
+        let (y0, y1) = if self.y_from_zero {
+            (0.0, if y1 > 0.0 { y1 * 1.1 } else { 1.0 })
+        } else if y0.is_finite() && y1 > y0 {
+            let pad = 0.05 * (y1 - y0);
+            (y0 - pad, y1 + pad)
+        } else {
+            (0.0, 1.0)
+        };
         let mut chart = ChartBuilder::on(root)
             .caption(&self.title, ("sans-serif", 20))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(60)
-            .build_cartesian_2d(x0..x1, 0.0..y1)
+            .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(e)?;
         chart
             .configure_mesh()
@@ -613,20 +630,22 @@ impl Figure for TimeSeries {
             .draw()
             .map_err(e)?;
         for (i, (name, x, y)) in self.series.iter().enumerate() {
-            let c = color(i);
+            let c = color(self.colors.get(i).copied().unwrap_or(i));
             let pts: Vec<(f64, f64)> = x
                 .iter()
                 .zip(y)
                 .filter(|(a, b)| a.is_finite() && b.is_finite())
                 .map(|(a, b)| (*a, *b))
                 .collect();
-            chart
-                .draw_series(LineSeries::new(pts, c.stroke_width(1)))
-                .map_err(e)?
-                .label(name)
-                .legend(move |(x, y)| {
+            let width = if name.is_empty() { 3 } else { 1 };
+            let a = chart
+                .draw_series(LineSeries::new(pts, c.stroke_width(width)))
+                .map_err(e)?;
+            if !name.is_empty() {
+                a.label(name).legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
                 });
+            }
         }
         chart
             .configure_series_labels()

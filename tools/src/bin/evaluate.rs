@@ -523,6 +523,8 @@ fn evaluate_campaign(dir: &Path, a: &Args) -> anyhow::Result<Vec<Summary>> {
             x_label: "t (s, reference clock)".into(),
             y_label: "|error xy| (m)".into(),
             series,
+            y_from_zero: true,
+            colors: Vec::new(),
         };
         figures.push((
             "error_time",

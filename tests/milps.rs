@@ -1,0 +1,213 @@
+//! `milps-extract` on simulated campaigns: against `truth/milps.parquet`, at rest, straight and in
+//! curves, with and without the trend removal; bad input.
+
+use crate::util::*;
+use nlos_io::Table;
+use std::path::Path;
+
+fn clock(dir: &Path, name: &str) -> String {
+    let t = Table::read(&dir.join("truth/clocks.csv")).unwrap();
+    let i = t
+        .strs("clock")
+        .unwrap()
+        .iter()
+        .position(|c| c == name)
+        .unwrap();
+    format!(
+        "{},{}",
+        t.f64s("offset_s").unwrap()[i],
+        t.f64s("drift_ppm").unwrap()[i]
+    )
+}
+
+fn pct(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+#[test]
+fn extracted_fields_match_the_truth_and_trend_removal_helps_while_moving() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = simulate(d.path(), "t1");
+    let mut results = Vec::new();
+    for method in ["trend", "plain"] {
+        let out = dir.join(format!("milps/{method}.parquet"));
+        let o = run_ok(
+            "milps-extract",
+            &[
+                "--imu",
+                dir.join("raw/imu_mobile.parquet").to_str().unwrap(),
+                &format!("--clock={}", clock(&dir, "imu_mobile")),
+                "--ref",
+                dir.join("raw/imu_ref.parquet").to_str().unwrap(),
+                &format!("--ref-clock={}", clock(&dir, "imu_ref")),
+                "--campaign",
+                dir.join("campaign.toml").to_str().unwrap(),
+                "--method",
+                method,
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        );
+        let log = String::from_utf8_lossy(&o.stderr);
+        assert!(!log.contains("warning"), "{log}");
+        let got = Table::read(&out).unwrap();
+        let truth = Table::read(&dir.join("truth/milps.parquet")).unwrap();
+        let tr = Table::read(&dir.join("truth/trajectory.parquet")).unwrap();
+        let (tt, vx, vy) = (
+            tr.f64s("t").unwrap(),
+            tr.f64s("vx").unwrap(),
+            tr.f64s("vy").unwrap(),
+        );
+        let (q0, q3) = (tr.f64s("q0").unwrap(), tr.f64s("q3").unwrap());
+        let yaw = |t: f64| 2.0 * interp(&tt, &q3, t).atan2(interp(&tt, &q0, t));
+        let (gt, gc) = (got.f64s("t").unwrap(), got.strs("coil").unwrap());
+        let (wt, wc) = (truth.f64s("t").unwrap(), truth.strs("coil").unwrap());
+        let g: Vec<Vec<f64>> = ["bx", "by", "bz"]
+            .iter()
+            .map(|c| got.f64s(c).unwrap())
+            .collect();
+        let w: Vec<Vec<f64>> = ["bx", "by", "bz"]
+            .iter()
+            .map(|c| truth.f64s(c).unwrap())
+            .collect();
+        assert_eq!(
+            gt.len(),
+            wt.len(),
+            "{method}: every cycle of the recording is extracted"
+        );
+        let mut err = [Vec::new(), Vec::new(), Vec::new()];
+        let mut rel = [Vec::new(), Vec::new(), Vec::new()];
+        for i in 0..gt.len() {
+            assert!((gt[i] - wt[i]).abs() < 1e-9 && gc[i] == wc[i], "cycle {i}");
+            let e = ((g[0][i] - w[0][i]).powi(2)
+                + (g[1][i] - w[1][i]).powi(2)
+                + (g[2][i] - w[2][i]).powi(2))
+            .sqrt();
+            let b = (w[0][i].powi(2) + w[1][i].powi(2) + w[2][i].powi(2)).sqrt();
+            let speed = interp(&tt, &vx, gt[i]).hypot(interp(&tt, &vy, gt[i]));
+            let turn = nlos_core::rotation::wrap_pi(yaw(gt[i] + 0.5) - yaw(gt[i] - 0.5)).abs();
+            let class = if speed < 0.01 {
+                0
+            } else if turn > 0.2 {
+                2
+            } else {
+                1
+            };
+            err[class].push(e);
+            rel[class].push(e / b);
+        }
+        for (c, name) in ["rest", "straight", "curve"].iter().enumerate() {
+            let n = err[c].len();
+            let (m50, m95) = (pct(&mut err[c], 0.5), pct(&mut err[c], 0.95));
+            let (r50, r95) = (pct(&mut rel[c], 0.5), pct(&mut rel[c], 0.95));
+            eprintln!("{method:>5} {name:>8}: {n:>3} cycles, |error| median {m50:.3} mGs, p95 {m95:.3} mGs; relative median {r50:.3}, p95 {r95:.3}");
+            results.push((method, c, m50, m95));
+        }
+    }
+    let get = |m: &str, c: usize| *results.iter().find(|r| r.0 == m && r.1 == c).unwrap();
+    // at rest both are at the noise level (0.45 mGs / sqrt(~90) per half, per axis); the slope
+    // estimate costs the trend method about a factor 2 there
+    assert!(get("plain", 0).2 < 0.2 && get("trend", 0).2 < 0.4);
+    // while driving the trend removal must reduce the error: in curves (the earth field turns
+    // through the body frame) and in the tail on straights (ramps, speed changes); the median on
+    // straights stays at the noise level, where the plain method is quieter
+    assert!(
+        get("trend", 2).2 < get("plain", 2).2 / 5.0,
+        "curves: trend {:?} vs plain {:?}",
+        get("trend", 2),
+        get("plain", 2)
+    );
+    assert!(
+        get("trend", 1).3 < get("plain", 1).3,
+        "straight p95: trend {:?} vs plain {:?}",
+        get("trend", 1),
+        get("plain", 1)
+    );
+    assert!(get("trend", 1).2 < 2.5 * get("plain", 1).2 && get("trend", 1).2 < 0.3);
+    // kappa from the reference IMU at p14: the strongest coil there (s1) within 1 %
+    let k = Table::read(&dir.join("milps/kappa.csv")).unwrap();
+    let i = k
+        .strs("coil")
+        .unwrap()
+        .iter()
+        .position(|c| c == "s1")
+        .unwrap();
+    assert!((k.f64s("kappa_mgs_m3").unwrap()[i] / 420.0 - 1.0).abs() < 0.01);
+}
+
+#[test]
+fn bad_input_is_reported() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = simulate(d.path(), "t3");
+    let camp = dir.join("campaign.toml");
+    let write = |name: &str, text: &str| {
+        let p = d.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let unsorted = write(
+        "unsorted.csv",
+        "t,mag_x,mag_y,mag_z\n0,1,2,3\n0.01,1,2,3\n0.005,1,2,3\n",
+    );
+    let out = d.path().join("o.parquet");
+    let err = run_err(
+        "milps-extract",
+        &[
+            "--imu",
+            unsorted.to_str().unwrap(),
+            "--campaign",
+            camp.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        err.contains("row 3, column `t`") || err.contains("row 3 (line 4)"),
+        "{err}"
+    );
+    let text = write("text.csv", "t,mag_x,mag_y,mag_z\n0,1,2,3\n0.01,1,x,3\n");
+    let err = run_err(
+        "milps-extract",
+        &[
+            "--imu",
+            text.to_str().unwrap(),
+            "--campaign",
+            camp.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(err.contains("`x` is not a number"), "{err}");
+    // a short stream: no complete slot
+    let mut s = String::from("t,mag_x,mag_y,mag_z\n");
+    for k in 0..50 {
+        s.push_str(&format!("{},1,2,3\n", 1.0 + k as f64 * 0.005));
+    }
+    let short = write("short.csv", &s);
+    let err = run_err(
+        "milps-extract",
+        &[
+            "--imu",
+            short.to_str().unwrap(),
+            "--campaign",
+            camp.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(err.contains("no switching cycle"), "{err}");
+    let err = run_err(
+        "milps-extract",
+        &[
+            "--imu",
+            d.path().join("none.parquet").to_str().unwrap(),
+            "--campaign",
+            camp.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(err.contains("none.parquet"), "{err}");
+    assert!(!out.exists());
+}

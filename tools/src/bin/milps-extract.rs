@@ -1,0 +1,424 @@
+//! `milps-extract`: coil fields per switching cycle from a magnetometer stream (seed 3.2.2, 3.10).
+
+use anyhow::{bail, Context};
+use clap::Parser;
+use nalgebra::Vector3;
+use nlos_core::campaign::{CampaignConfig, PositiveHalf};
+use nlos_core::coil::coil_field;
+use nlos_core::milps::{detect_grid, extract, Cycle, Method, Schedule};
+use nlos_core::rotation::{quat_from_euler, rot_matrix};
+use nlos_io::{Column, Table};
+use nlos_plot::TimeSeries;
+use nlos_tools::{main_with, provenance};
+use std::path::{Path, PathBuf};
+
+const EXAMPLE: &str = "\
+Example:
+  milps-extract --imu out/t1/synced/imu_mobile.parquet --campaign out/t1/campaign.toml \\
+                --ref out/t1/synced/imu_ref.parquet --out out/t1/milps/cycles.parquet
+      one row per coil slot: t (the polarity flip), coil, bx, by, bz (positive polarity, body
+      frame, mGs) and their variances; the schedule comes from the campaign, is checked against
+      the flips the static reference IMU sees, and the reference IMU at its known point gives each
+      coil's constant kappa (out/t1/milps/kappa.csv).
+  milps-extract --imu out/t1/raw/imu_mobile.parquet --clock -7.3125,42 ... (a raw stream: its clock)
+
+Streams must be on the reference clock (the schedule's); --clock maps a raw stream's t through
+t_ref = offset + (1 + drift_ppm·1e-6)·t until `sync` has run.";
+
+/// Extract the MILPS coil fields by trend-removed cluster differencing.
+#[derive(Parser, Debug)]
+#[command(name = "milps-extract", version, after_help = EXAMPLE)]
+struct Args {
+    /// magnetometer stream (t, mag_x, mag_y, mag_z)
+    #[arg(long)]
+    imu: PathBuf,
+    /// the campaign (switching schedule, coils, reference point)
+    #[arg(long)]
+    campaign: PathBuf,
+    /// output table (contract: milps/cycles.parquet)
+    #[arg(long)]
+    out: PathBuf,
+    /// the static reference IMU's stream: checks the schedule and estimates kappa
+    #[arg(long = "ref")]
+    reference: Option<PathBuf>,
+    /// map --imu's t onto the reference clock: OFFSET_S,DRIFT_PPM
+    #[arg(long, allow_hyphen_values = true)]
+    clock: Option<String>,
+    /// map --ref's t onto the reference clock: OFFSET_S,DRIFT_PPM
+    #[arg(long, allow_hyphen_values = true)]
+    ref_clock: Option<String>,
+    /// trend (the seed's trend removal) or plain (raw cluster means)
+    #[arg(long, default_value = "trend")]
+    method: String,
+    /// samples this close to a switching instant are left out, s
+    #[arg(long, default_value_t = 0.02)]
+    guard: f64,
+    /// fewest samples per half-slot cluster
+    #[arg(long, default_value_t = 20)]
+    min_samples: usize,
+    /// where to write the coil constants (default: kappa.csv beside --out)
+    #[arg(long)]
+    kappa_out: Option<PathBuf>,
+    /// plot the raw signal, clusters, trend lines and extracted values (.png or .svg)
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// time window of the plot, s (reference clock): T0,T1
+    #[arg(long, default_value = "30,36")]
+    window: String,
+}
+
+fn clock(spec: &Option<String>, what: &str) -> anyhow::Result<(f64, f64)> {
+    match spec {
+        None => Ok((0.0, 0.0)),
+        Some(s) => {
+            let v: Vec<f64> = s
+                .split(',')
+                .map(|x| x.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| anyhow::anyhow!("{what} {s}: expected OFFSET_S,DRIFT_PPM"))?;
+            if v.len() != 2 || v.iter().any(|x| !x.is_finite()) {
+                bail!("{what} {s}: expected OFFSET_S,DRIFT_PPM");
+            }
+            Ok((v[0], v[1]))
+        }
+    }
+}
+
+/// t (mapped onto the reference clock) and the three magnetometer axes; t must increase strictly.
+fn read_mag(path: &Path, clk: (f64, f64)) -> anyhow::Result<(Vec<f64>, [Vec<f64>; 3])> {
+    let t = Table::read(path)?;
+    let time = t.f64s("t")?;
+    if time.len() < 2 {
+        bail!("{}: fewer than two rows", path.display());
+    }
+    for i in 1..time.len() {
+        if time[i] <= time[i - 1] {
+            bail!("{}: row {}, column `t`: {} is not after {} (times must increase strictly; sort the stream, drop duplicates)", path.display(), i + 1, time[i], time[i - 1]);
+        }
+    }
+    // NaN samples are allowed here: the slots that hold them are skipped and reported
+    let m = [
+        t.f64s_with_nan("mag_x")?,
+        t.f64s_with_nan("mag_y")?,
+        t.f64s_with_nan("mag_z")?,
+    ];
+    let tr = time
+        .iter()
+        .map(|&x| clk.0 + (1.0 + clk.1 * 1e-6) * x)
+        .collect();
+    Ok((tr, m))
+}
+
+fn run() -> anyhow::Result<()> {
+    let a = nlos_tools::parse_args::<Args>("milps-extract");
+    let method = match a.method.as_str() {
+        "trend" => Method::Trend,
+        "plain" => Method::Plain,
+        m => bail!("--method {m}: expected trend or plain"),
+    };
+    if !(a.guard >= 0.0 && a.guard.is_finite()) {
+        bail!("--guard {} must be zero or positive", a.guard);
+    }
+    nlos_io::table::Format::of(&a.out)?;
+    let cfg: CampaignConfig = nlos_io::config::load_toml(&a.campaign)?;
+    let tf = cfg
+        .testfield
+        .clone()
+        .with_context(|| format!("{}: no inline [testfield]", a.campaign.display()))?;
+    let m = &cfg.milps;
+    let sched = Schedule {
+        n_coils: m.coil_order.len(),
+        first_slot_start: m.first_slot_start_s,
+        half_period: m.half_period_s,
+        positive_first: m.positive_half == PositiveHalf::First,
+    };
+    let coils: Vec<_> = m
+        .coil_order
+        .iter()
+        .map(|id| {
+            tf.coils.iter().find(|c| &c.id == id).with_context(|| {
+                format!(
+                    "{}: milps.coil_order names unknown coil `{id}`",
+                    a.campaign.display()
+                )
+            })
+        })
+        .collect::<anyhow::Result<_>>()?;
+
+    let (t, mag) = read_mag(&a.imu, clock(&a.clock, "--clock")?)?;
+    let (cycles, skipped) = extract(
+        &t,
+        [&mag[0], &mag[1], &mag[2]],
+        &sched,
+        a.guard,
+        a.min_samples,
+        method,
+    );
+    if cycles.is_empty() {
+        bail!(
+            "{}: no switching cycle could be extracted ({} slots skipped{})",
+            a.imu.display(),
+            skipped.len(),
+            skipped
+                .first()
+                .map(|s| format!(", e.g. {}", s.reason))
+                .unwrap_or_default()
+        );
+    }
+    for s in &skipped {
+        eprintln!(
+            "milps-extract: slot {} (flip at {:.3} s) skipped: {}",
+            s.slot, s.t, s.reason
+        );
+    }
+
+    // the reference IMU: schedule check and coil constants
+    let mut kappa_rows: Vec<(String, f64, f64, f64, usize)> = Vec::new();
+    if let Some(rp) = &a.reference {
+        let (rt, rm) = read_mag(rp, clock(&a.ref_clock, "--ref-clock")?)?;
+        let noise = {
+            let d: Vec<f64> = rm[2]
+                .windows(2)
+                .map(|w| (w[1] - w[0]).abs())
+                .filter(|v| v.is_finite())
+                .collect();
+            let mut d = d;
+            d.sort_by(|x, y| x.partial_cmp(y).unwrap());
+            d[d.len() / 2] / 0.954 // median |Δ| of white noise is 0.954σ
+        };
+        match detect_grid(
+            &rt,
+            [&rm[0], &rm[1], &rm[2]],
+            20,
+            8.0 * noise * (2.0f64 / 20.0).sqrt(),
+            sched.half_period,
+        ) {
+            Some(g) => {
+                let off = {
+                    let x = (g.phase - sched.first_slot_start) / sched.half_period;
+                    (x - x.round()) * sched.half_period
+                };
+                let dp = (g.half_period / sched.half_period - 1.0) * 1e6;
+                eprintln!("milps-extract: reference IMU sees {} switching edges: half period {:.6} s ({dp:+.0} ppm from the schedule), phase offset {:+.4} s", g.edges, g.half_period, off);
+                if off.abs() > 0.010 || dp.abs() > 100.0 {
+                    eprintln!("milps-extract: warning: the schedule in {} disagrees with the flips the reference IMU sees", a.campaign.display());
+                }
+            }
+            None => eprintln!(
+                "milps-extract: warning: no switching edges found in {}",
+                rp.display()
+            ),
+        }
+        let (rc, _) = extract(
+            &rt,
+            [&rm[0], &rm[1], &rm[2]],
+            &sched,
+            a.guard,
+            a.min_samples,
+            Method::Plain,
+        );
+        let rpos = tf
+            .reference_position()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", a.campaign.display()))?;
+        let rrot = rot_matrix(&quat_from_euler(
+            0.0,
+            0.0,
+            tf.reference_imu.yaw_deg.to_radians(),
+        ))
+        .transpose();
+        for (ci, coil) in coils.iter().enumerate() {
+            // measured = κ · unit-field in the reference IMU's frame: least squares over cycles and axes
+            let u = rrot * coil_field(&rpos, &coil.pos(), 1.0);
+            let ms: Vec<&Cycle> = rc.iter().filter(|c| c.coil == ci).collect();
+            if ms.is_empty() {
+                continue;
+            }
+            let uu = u.norm_squared();
+            let ks: Vec<f64> = ms.iter().map(|c| Vector3::from(c.b).dot(&u) / uu).collect();
+            let k = ks.iter().sum::<f64>() / ks.len() as f64;
+            let sd = if ks.len() > 1 {
+                (ks.iter().map(|x| (x - k).powi(2)).sum::<f64>()
+                    / (ks.len() - 1) as f64
+                    / ks.len() as f64)
+                    .sqrt()
+            } else {
+                f64::NAN
+            };
+            kappa_rows.push((coil.id.clone(), k, sd, coil.kappa(), ks.len()));
+            eprintln!("milps-extract: coil {}: kappa {:.2} ± {:.2} mGs·m³ from {} cycles at {} (nominal {:.2})", coil.id, k, sd, ks.len(), tf.reference_imu.point, coil.kappa());
+        }
+    }
+
+    let prov = provenance(
+        "milps-extract",
+        vec![
+            a.imu.display().to_string(),
+            a.campaign.display().to_string(),
+            format!("method={} guard={}", a.method, a.guard),
+        ],
+    );
+    let norm = |c: &Cycle| Vector3::from(c.b).norm();
+    let table = Table::new()
+        .with("t", Column::F64(cycles.iter().map(|c| c.t).collect()))
+        .with(
+            "coil",
+            Column::Str(
+                cycles
+                    .iter()
+                    .map(|c| m.coil_order[c.coil].clone())
+                    .collect(),
+            ),
+        )
+        .with("bx", Column::F64(cycles.iter().map(|c| c.b[0]).collect()))
+        .with("by", Column::F64(cycles.iter().map(|c| c.b[1]).collect()))
+        .with("bz", Column::F64(cycles.iter().map(|c| c.b[2]).collect()))
+        .with(
+            "var_bx",
+            Column::F64(cycles.iter().map(|c| c.var[0]).collect()),
+        )
+        .with(
+            "var_by",
+            Column::F64(cycles.iter().map(|c| c.var[1]).collect()),
+        )
+        .with(
+            "var_bz",
+            Column::F64(cycles.iter().map(|c| c.var[2]).collect()),
+        )
+        .with("b_norm", Column::F64(cycles.iter().map(norm).collect()))
+        .with(
+            "n_pos",
+            Column::I64(cycles.iter().map(|c| c.n.0 as i64).collect()),
+        )
+        .with(
+            "n_neg",
+            Column::I64(cycles.iter().map(|c| c.n.1 as i64).collect()),
+        )
+        .with(
+            "slope_x",
+            Column::F64(cycles.iter().map(|c| c.slope[0]).collect()),
+        )
+        .with(
+            "slope_y",
+            Column::F64(cycles.iter().map(|c| c.slope[1]).collect()),
+        )
+        .with(
+            "slope_z",
+            Column::F64(cycles.iter().map(|c| c.slope[2]).collect()),
+        );
+    table.write(&a.out, &prov)?;
+    if !kappa_rows.is_empty() {
+        let kp = a
+            .kappa_out
+            .clone()
+            .unwrap_or_else(|| a.out.with_file_name("kappa.csv"));
+        Table::new()
+            .with(
+                "coil",
+                Column::Str(kappa_rows.iter().map(|r| r.0.clone()).collect()),
+            )
+            .with(
+                "kappa_mgs_m3",
+                Column::F64(kappa_rows.iter().map(|r| r.1).collect()),
+            )
+            .with(
+                "sd_mgs_m3",
+                Column::OptF64(
+                    kappa_rows
+                        .iter()
+                        .map(|r| r.2.is_finite().then_some(r.2))
+                        .collect(),
+                ),
+            )
+            .with(
+                "nominal_mgs_m3",
+                Column::F64(kappa_rows.iter().map(|r| r.3).collect()),
+            )
+            .with(
+                "n_cycles",
+                Column::I64(kappa_rows.iter().map(|r| r.4 as i64).collect()),
+            )
+            .write(&kp, &prov)?;
+    }
+    eprintln!(
+        "milps-extract: {} cycles written to {}, {} slots skipped",
+        cycles.len(),
+        a.out.display(),
+        skipped.len()
+    );
+
+    if let Some(pp) = &a.plot {
+        let w: Vec<f64> = a
+            .window
+            .split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| anyhow::anyhow!("--window {}: expected T0,T1", a.window))?;
+        if w.len() != 2 || w[1] <= w[0] {
+            bail!("--window {}: expected T0,T1 with T1 > T0", a.window);
+        }
+        let idx: Vec<usize> = (0..t.len())
+            .filter(|&i| t[i] >= w[0] && t[i] <= w[1])
+            .collect();
+        let mut series = Vec::new();
+        let mut colors = Vec::new();
+        for (ax, name) in ["mag_x", "mag_y", "mag_z"].iter().enumerate() {
+            // each axis about its window mean, so that the three share one axis
+            let mean = idx.iter().map(|&i| mag[ax][i]).sum::<f64>() / idx.len().max(1) as f64;
+            series.push((
+                format!("{name} (window mean {mean:.1} mGs removed)"),
+                idx.iter().map(|&i| t[i]).collect(),
+                idx.iter().map(|&i| mag[ax][i] - mean).collect(),
+            ));
+            colors.push(ax);
+            for c in cycles.iter().filter(|c| c.t > w[0] && c.t < w[1]) {
+                // the removed trend line through each cluster's level, and ±b around the slot mean
+                let h = sched.half_period;
+                let level = c.b[ax];
+                let (sa, sb) = if sched.positive_first {
+                    (level, -level)
+                } else {
+                    (-level, level)
+                };
+                let slot_mean = idx
+                    .iter()
+                    .filter(|&&i| (t[i] - c.t).abs() < h)
+                    .map(|&i| mag[ax][i] - mean)
+                    .sum::<f64>()
+                    / idx
+                        .iter()
+                        .filter(|&&i| (t[i] - c.t).abs() < h)
+                        .count()
+                        .max(1) as f64;
+                for (x0, x1, v) in [
+                    (c.t - h + a.guard, c.t - a.guard, sa),
+                    (c.t + a.guard, c.t + h - a.guard, sb),
+                ] {
+                    let xs = vec![x0, x1];
+                    let ys = xs
+                        .iter()
+                        .map(|x| slot_mean + v + c.slope[ax] * (x - c.t))
+                        .collect();
+                    series.push((String::new(), xs, ys));
+                    colors.push(ax);
+                }
+            }
+        }
+        let fig = TimeSeries {
+            title: format!(
+                "magnetometer, {} .. {} s: clusters with their trend lines at ±b ({} method)",
+                w[0], w[1], a.method
+            ),
+            x_label: "t (s, reference clock)".into(),
+            y_label: "field about the window mean (mGs)".into(),
+            series,
+            y_from_zero: false,
+            colors,
+        };
+        nlos_plot::save(pp, (1400, 600), &fig)?;
+    }
+    Ok(())
+}
+
+fn main() -> std::process::ExitCode {
+    main_with("milps-extract", run)
+}
