@@ -139,6 +139,35 @@ mod tests {
     }
 
     #[test]
+    fn round_trip_property_over_random_positions_around_a_coil() {
+        // field → (θ, |φ|, d) → field magnitude and geometry, for 10 000 random positions within 15 m
+        let mut r = crate::rng::Rng::new(77);
+        let s = Vector3::new(7.98, 4.13, 1.0);
+        let k = 420.0;
+        for _ in 0..10_000 {
+            let d = Vector3::new(
+                r.range(-15.0, 15.0),
+                r.range(-15.0, 15.0),
+                r.range(-2.0, 2.0),
+            );
+            if d.norm() < 0.05 {
+                continue;
+            }
+            let b = coil_field(&(s + d), &s, k);
+            let phi = elevation_abs_from_angle(field_angle(&b));
+            let want = d[2].abs().atan2((d[0] * d[0] + d[1] * d[1]).sqrt());
+            assert!((phi - want).abs() < 1e-8, "{d:?}");
+            let dist = distance_from_field(b.norm(), phi, k);
+            assert!((dist / d.norm() - 1.0).abs() < 1e-10, "{d:?}");
+            // and back: the magnitude of (3.3)–(3.5) at that distance and elevation
+            assert!(
+                (k / dist.powi(3) * (1.0 + 3.0 * phi.sin().powi(2)).sqrt() / b.norm() - 1.0).abs()
+                    < 1e-10
+            );
+        }
+    }
+
+    #[test]
     fn the_seeds_printed_sign_fails_the_round_trip() {
         // With the leading minus printed in (3.8), the positive root is not recovered off the plane.
         let s = Vector3::new(0.0, 0.0, 0.0);

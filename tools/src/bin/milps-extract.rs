@@ -4,7 +4,7 @@ use anyhow::{bail, Context};
 use clap::Parser;
 use nalgebra::Vector3;
 use nlos_core::campaign::{CampaignConfig, PositiveHalf};
-use nlos_core::coil::coil_field;
+use nlos_core::coil::{coil_field, distance_from_field, elevation_abs_from_angle, field_angle};
 use nlos_core::milps::{detect_grid, extract, Cycle, Method, Schedule};
 use nlos_core::rotation::{quat_from_euler, rot_matrix};
 use nlos_io::{Column, Table};
@@ -146,6 +146,7 @@ fn run() -> anyhow::Result<()> {
         .collect::<anyhow::Result<_>>()?;
 
     let (t, mag) = read_mag(&a.imu, clock(&a.clock, "--clock")?)?;
+    let t_extract = std::time::Instant::now();
     let (cycles, skipped) = extract(
         &t,
         [&mag[0], &mag[1], &mag[2]],
@@ -154,6 +155,7 @@ fn run() -> anyhow::Result<()> {
         a.min_samples,
         method,
     );
+    let extract_ms = t_extract.elapsed().as_secs_f64() * 1e3;
     if cycles.is_empty() {
         bail!(
             "{}: no switching cycle could be extracted ({} slots skipped{})",
@@ -249,6 +251,28 @@ fn run() -> anyhow::Result<()> {
         }
     }
 
+    // orientation-free geometry (3.7)–(3.9) for a level platform (θ from the body-frame z); κ as
+    // estimated at the reference point, else the coil's nominal value
+    let kappa_of = |ci: usize| {
+        kappa_rows
+            .iter()
+            .find(|r| r.0 == coils[ci].id)
+            .map(|r| r.1)
+            .unwrap_or_else(|| coils[ci].kappa())
+    };
+    let geometry: Vec<(f64, f64, f64)> = cycles
+        .iter()
+        .map(|c| {
+            let b = Vector3::from(c.b);
+            let theta = field_angle(&b);
+            let elev = elevation_abs_from_angle(theta);
+            (
+                theta,
+                elev,
+                distance_from_field(b.norm(), elev, kappa_of(c.coil)),
+            )
+        })
+        .collect();
     let prov = provenance(
         "milps-extract",
         vec![
@@ -304,6 +328,18 @@ fn run() -> anyhow::Result<()> {
         .with(
             "slope_z",
             Column::F64(cycles.iter().map(|c| c.slope[2]).collect()),
+        )
+        .with(
+            "theta_level",
+            Column::F64(geometry.iter().map(|g| g.0).collect()),
+        )
+        .with(
+            "elevation_abs_level",
+            Column::F64(geometry.iter().map(|g| g.1).collect()),
+        )
+        .with(
+            "distance_level_m",
+            Column::F64(geometry.iter().map(|g| g.2).collect()),
         );
     table.write(&a.out, &prov)?;
     if !kappa_rows.is_empty() {
@@ -340,10 +376,12 @@ fn run() -> anyhow::Result<()> {
             .write(&kp, &prov)?;
     }
     eprintln!(
-        "milps-extract: {} cycles written to {}, {} slots skipped",
+        "milps-extract: {} cycles written to {}, {} slots skipped; extracting {} samples ({:.0} s) took {extract_ms:.1} ms",
         cycles.len(),
         a.out.display(),
-        skipped.len()
+        skipped.len(),
+        t.len(),
+        t[t.len() - 1] - t[0]
     );
 
     if let Some(pp) = &a.plot {
