@@ -211,3 +211,69 @@ fn bad_input_is_reported() {
     assert!(err.contains("none.parquet"), "{err}");
     assert!(!out.exists());
 }
+
+#[test]
+fn the_schedule_is_detected_from_the_reference_imu_when_the_config_is_wrong() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = simulate(d.path(), "t3");
+    // a campaign file whose schedule is off by one slot and has the polarity the wrong way round
+    let text = std::fs::read_to_string(dir.join("campaign.toml")).unwrap();
+    let wrong = text
+        .replace("first_slot_start_s = 1.0", "first_slot_start_s = 2.0")
+        .replace("positive_half = \"first\"", "positive_half = \"second\"");
+    assert_ne!(wrong, text);
+    let camp = d.path().join("wrong.toml");
+    std::fs::write(&camp, wrong).unwrap();
+    let out = d.path().join("detected.parquet");
+    let o = run_ok(
+        "milps-extract",
+        &[
+            "--imu",
+            dir.join("raw/imu_mobile.parquet").to_str().unwrap(),
+            &format!("--clock={}", clock(&dir, "imu_mobile")),
+            "--ref",
+            dir.join("raw/imu_ref.parquet").to_str().unwrap(),
+            &format!("--ref-clock={}", clock(&dir, "imu_ref")),
+            "--campaign",
+            camp.to_str().unwrap(),
+            "--schedule",
+            "detect",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        log.contains("warning: the detected schedule differs"),
+        "{log}"
+    );
+    let got = Table::read(&out).unwrap();
+    let truth = Table::read(&dir.join("truth/milps.parquet")).unwrap();
+    let (gt, gc, gz) = (
+        got.f64s("t").unwrap(),
+        got.strs("coil").unwrap(),
+        got.f64s("bz").unwrap(),
+    );
+    let (wt, wc, wz) = (
+        truth.f64s("t").unwrap(),
+        truth.strs("coil").unwrap(),
+        truth.f64s("bz").unwrap(),
+    );
+    assert_eq!(gt.len(), wt.len());
+    let mut far = 0;
+    for i in 0..gt.len() {
+        assert!(
+            (gt[i] - wt[i]).abs() < 0.01 && gc[i] == wc[i],
+            "cycle {i}: {} {} vs {} {}",
+            gt[i],
+            gc[i],
+            wt[i],
+            wc[i]
+        );
+        if (gz[i] - wz[i]).abs() > 1.0 + 0.2 * wz[i].abs() {
+            far += 1;
+        }
+    }
+    // the right coil and the right sign: nearly every cycle agrees with the truth
+    assert!(far * 20 < gt.len(), "{far} of {} cycles disagree", gt.len());
+}

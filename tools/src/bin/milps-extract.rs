@@ -56,6 +56,10 @@ struct Args {
     /// fewest samples per half-slot cluster
     #[arg(long, default_value_t = 20)]
     min_samples: usize,
+    /// the switching schedule: config (the campaign's) or detect (from the reference IMU's flips,
+    /// identified by the modelled coil fields at the reference point)
+    #[arg(long, default_value = "config")]
+    schedule: String,
     /// where to write the coil constants (default: kappa.csv beside --out)
     #[arg(long)]
     kappa_out: Option<PathBuf>,
@@ -126,7 +130,7 @@ fn run() -> anyhow::Result<()> {
         .clone()
         .with_context(|| format!("{}: no inline [testfield]", a.campaign.display()))?;
     let m = &cfg.milps;
-    let sched = Schedule {
+    let mut sched = Schedule {
         n_coils: m.coil_order.len(),
         first_slot_start: m.first_slot_start_s,
         half_period: m.half_period_s,
@@ -144,6 +148,154 @@ fn run() -> anyhow::Result<()> {
             })
         })
         .collect::<anyhow::Result<_>>()?;
+    let detect = match a.schedule.as_str() {
+        "config" => false,
+        "detect" => true,
+        s => bail!("--schedule {s}: expected config or detect"),
+    };
+    if detect && a.reference.is_none() {
+        bail!("--schedule detect needs the reference IMU (--ref)");
+    }
+
+    // the reference IMU: the switching grid it sees, the schedule, and the coil constants
+    let mut kappa_rows: Vec<(String, f64, f64, f64, usize)> = Vec::new();
+    if let Some(rp) = &a.reference {
+        let (rt, rm) = read_mag(rp, clock(&a.ref_clock, "--ref-clock")?)?;
+        let noise = {
+            let mut d: Vec<f64> = rm[2]
+                .windows(2)
+                .map(|w| (w[1] - w[0]).abs())
+                .filter(|v| v.is_finite())
+                .collect();
+            d.sort_by(|x, y| x.partial_cmp(y).unwrap());
+            d[d.len() / 2] / 0.954 // the median |Δ| of white noise σ is 0.954σ
+        };
+        let rpos = tf
+            .reference_position()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", a.campaign.display()))?;
+        let rrot = rot_matrix(&quat_from_euler(
+            0.0,
+            0.0,
+            tf.reference_imu.yaw_deg.to_radians(),
+        ))
+        .transpose();
+        let unit: Vec<Vector3<f64>> = coils
+            .iter()
+            .map(|c| rrot * coil_field(&rpos, &c.pos(), 1.0))
+            .collect();
+        match detect_grid(
+            &rt,
+            [&rm[0], &rm[1], &rm[2]],
+            20,
+            8.0 * noise * (2.0f64 / 20.0).sqrt(),
+            sched.half_period,
+        ) {
+            Some(g) => {
+                let off = {
+                    let x = (g.phase - sched.first_slot_start) / sched.half_period;
+                    (x - x.round()) * sched.half_period
+                };
+                let dp = (g.half_period / sched.half_period - 1.0) * 1e6;
+                eprintln!("milps-extract: reference IMU sees {} switching edges: half period {:.6} s ({dp:+.0} ppm from the schedule), phase offset {:+.4} s", g.edges, g.half_period, off);
+                if detect {
+                    // which edge starts coil 0's slot, and which half is positive: the candidate
+                    // whose extracted fields best match the modelled fields at the reference point
+                    let n = sched.n_coils;
+                    let mut best: Option<(f64, Schedule)> = None;
+                    for j in 0..2 * n {
+                        for positive_first in [true, false] {
+                            let cand = Schedule {
+                                n_coils: n,
+                                first_slot_start: g.phase + j as f64 * g.half_period,
+                                half_period: g.half_period,
+                                positive_first,
+                            };
+                            let (rc, _) = extract(
+                                &rt,
+                                [&rm[0], &rm[1], &rm[2]],
+                                &cand,
+                                a.guard,
+                                a.min_samples,
+                                Method::Plain,
+                            );
+                            let score: f64 = rc
+                                .iter()
+                                .map(|c| {
+                                    (Vector3::from(c.b) - unit[c.coil] * coils[c.coil].kappa())
+                                        .norm_squared()
+                                })
+                                .sum::<f64>()
+                                / rc.len().max(1) as f64;
+                            if !rc.is_empty() && best.as_ref().map(|b| score < b.0).unwrap_or(true)
+                            {
+                                best = Some((score, cand));
+                            }
+                        }
+                    }
+                    let (score, cand) = best
+                        .context("no candidate schedule gives a cycle on the reference stream")?;
+                    eprintln!(
+                        "milps-extract: detected schedule: first slot at {:.4} s (+ k·{:.6} s), {} half positive; rms misfit at the reference point {:.3} mGs",
+                        cand.first_slot_start,
+                        2.0 * cand.half_period,
+                        if cand.positive_first { "first" } else { "second" },
+                        score.sqrt()
+                    );
+                    let shift = {
+                        let x = (cand.first_slot_start - m.first_slot_start_s)
+                            / (2.0 * n as f64 * cand.half_period);
+                        (x - x.round()) * 2.0 * n as f64 * cand.half_period
+                    };
+                    if shift.abs() > 0.010
+                        || cand.positive_first != sched.positive_first
+                        || dp.abs() > 100.0
+                    {
+                        eprintln!("milps-extract: warning: the detected schedule differs from {} (shift {shift:+.4} s); using the detected one", a.campaign.display());
+                    }
+                    sched = cand;
+                } else if off.abs() > 0.010 || dp.abs() > 100.0 {
+                    eprintln!("milps-extract: warning: the schedule in {} disagrees with the flips the reference IMU sees", a.campaign.display());
+                }
+            }
+            None if detect => bail!(
+                "{}: no switching edges found, so no schedule can be detected",
+                rp.display()
+            ),
+            None => eprintln!(
+                "milps-extract: warning: no switching edges found in {}",
+                rp.display()
+            ),
+        }
+        let (rc, _) = extract(
+            &rt,
+            [&rm[0], &rm[1], &rm[2]],
+            &sched,
+            a.guard,
+            a.min_samples,
+            Method::Plain,
+        );
+        for (ci, coil) in coils.iter().enumerate() {
+            // measured = κ · unit field in the reference IMU's frame: least squares per cycle, then the mean
+            let u = unit[ci];
+            let ms: Vec<&Cycle> = rc.iter().filter(|c| c.coil == ci).collect();
+            if ms.is_empty() {
+                continue;
+            }
+            let uu = u.norm_squared();
+            let ks: Vec<f64> = ms.iter().map(|c| Vector3::from(c.b).dot(&u) / uu).collect();
+            let k = ks.iter().sum::<f64>() / ks.len() as f64;
+            let sd = if ks.len() > 1 {
+                (ks.iter().map(|x| (x - k).powi(2)).sum::<f64>()
+                    / (ks.len() - 1) as f64
+                    / ks.len() as f64)
+                    .sqrt()
+            } else {
+                f64::NAN
+            };
+            kappa_rows.push((coil.id.clone(), k, sd, coil.kappa(), ks.len()));
+            eprintln!("milps-extract: coil {}: kappa {:.2} ± {:.2} mGs·m³ from {} cycles at {} (nominal {:.2})", coil.id, k, sd, ks.len(), tf.reference_imu.point, coil.kappa());
+        }
+    }
 
     let (t, mag) = read_mag(&a.imu, clock(&a.clock, "--clock")?)?;
     let t_extract = std::time::Instant::now();
@@ -172,83 +324,6 @@ fn run() -> anyhow::Result<()> {
             "milps-extract: slot {} (flip at {:.3} s) skipped: {}",
             s.slot, s.t, s.reason
         );
-    }
-
-    // the reference IMU: schedule check and coil constants
-    let mut kappa_rows: Vec<(String, f64, f64, f64, usize)> = Vec::new();
-    if let Some(rp) = &a.reference {
-        let (rt, rm) = read_mag(rp, clock(&a.ref_clock, "--ref-clock")?)?;
-        let noise = {
-            let d: Vec<f64> = rm[2]
-                .windows(2)
-                .map(|w| (w[1] - w[0]).abs())
-                .filter(|v| v.is_finite())
-                .collect();
-            let mut d = d;
-            d.sort_by(|x, y| x.partial_cmp(y).unwrap());
-            d[d.len() / 2] / 0.954 // median |Δ| of white noise is 0.954σ
-        };
-        match detect_grid(
-            &rt,
-            [&rm[0], &rm[1], &rm[2]],
-            20,
-            8.0 * noise * (2.0f64 / 20.0).sqrt(),
-            sched.half_period,
-        ) {
-            Some(g) => {
-                let off = {
-                    let x = (g.phase - sched.first_slot_start) / sched.half_period;
-                    (x - x.round()) * sched.half_period
-                };
-                let dp = (g.half_period / sched.half_period - 1.0) * 1e6;
-                eprintln!("milps-extract: reference IMU sees {} switching edges: half period {:.6} s ({dp:+.0} ppm from the schedule), phase offset {:+.4} s", g.edges, g.half_period, off);
-                if off.abs() > 0.010 || dp.abs() > 100.0 {
-                    eprintln!("milps-extract: warning: the schedule in {} disagrees with the flips the reference IMU sees", a.campaign.display());
-                }
-            }
-            None => eprintln!(
-                "milps-extract: warning: no switching edges found in {}",
-                rp.display()
-            ),
-        }
-        let (rc, _) = extract(
-            &rt,
-            [&rm[0], &rm[1], &rm[2]],
-            &sched,
-            a.guard,
-            a.min_samples,
-            Method::Plain,
-        );
-        let rpos = tf
-            .reference_position()
-            .map_err(|e| anyhow::anyhow!("{}: {e}", a.campaign.display()))?;
-        let rrot = rot_matrix(&quat_from_euler(
-            0.0,
-            0.0,
-            tf.reference_imu.yaw_deg.to_radians(),
-        ))
-        .transpose();
-        for (ci, coil) in coils.iter().enumerate() {
-            // measured = κ · unit-field in the reference IMU's frame: least squares over cycles and axes
-            let u = rrot * coil_field(&rpos, &coil.pos(), 1.0);
-            let ms: Vec<&Cycle> = rc.iter().filter(|c| c.coil == ci).collect();
-            if ms.is_empty() {
-                continue;
-            }
-            let uu = u.norm_squared();
-            let ks: Vec<f64> = ms.iter().map(|c| Vector3::from(c.b).dot(&u) / uu).collect();
-            let k = ks.iter().sum::<f64>() / ks.len() as f64;
-            let sd = if ks.len() > 1 {
-                (ks.iter().map(|x| (x - k).powi(2)).sum::<f64>()
-                    / (ks.len() - 1) as f64
-                    / ks.len() as f64)
-                    .sqrt()
-            } else {
-                f64::NAN
-            };
-            kappa_rows.push((coil.id.clone(), k, sd, coil.kappa(), ks.len()));
-            eprintln!("milps-extract: coil {}: kappa {:.2} ± {:.2} mGs·m³ from {} cycles at {} (nominal {:.2})", coil.id, k, sd, ks.len(), tf.reference_imu.point, coil.kappa());
-        }
     }
 
     // orientation-free geometry (3.7)–(3.9) for a level platform (θ from the body-frame z); κ as
