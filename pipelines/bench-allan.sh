@@ -34,30 +34,36 @@ if not os.path.exists(six):
     pq.write_table(pa.table(cols), six, compression="none", row_group_size=4_000_000)
 PY
 echo "== one channel, 5e7 samples, oadev, octave tau"
-ours=$( { /usr/bin/time -f '%e %M' "$bin/allan" "$work/one_5e7.parquet" --columns gyr_x --rate 200 --kind oadev --taus octave --out "$work/ours_one.csv" -q > /dev/null; } 2>&1 | tail -n 1)
+ours_log=$( { /usr/bin/time -f '%e %M' "$bin/allan" "$work/one_5e7.parquet" --columns gyr_x --rate 200 --kind oadev --taus octave --out "$work/ours_one.csv" --timing -q > /dev/null; } 2>&1)
+ours=$(tail -n 1 <<<"$ours_log")
+ours_compute=$(sed -nE 's/.*prefix sums and deviations ([0-9.]+) s.*/\1/p' <<<"$ours_log")
 peer=$("$py" - "$work" <<'PY'
 import sys, time, pyarrow.parquet as pq, allantools, numpy as np
 work = sys.argv[1]
+t_read = time.perf_counter()
 y = pq.read_table(f"{work}/one_5e7.parquet").column("gyr_x").to_numpy()
 t0 = time.perf_counter()
 taus, dev, err, n = allantools.oadev(y, rate=200.0, data_type="freq", taus="octave")
 dt = time.perf_counter() - t0
+read = t0 - t_read
 np.savetxt(f"{work}/peer_one.csv", np.c_[taus, dev], delimiter=",", header="tau_s,dev", comments="")
-print(f"{dt:.2f}")
+print(f"{dt:.2f} {read:.2f}")
 PY
 )
+read -r peer peer_read <<<"$peer"
 read -r ours_s ours_kb <<<"$ours"
-echo "ours (end to end, incl. reading the file): ${ours_s} s, peak ${ours_kb} kB"
-echo "allantools.oadev (compute only, data already in memory): ${peer} s"
-"$py" - "$work" "$ours_s" "$peer" <<'PY'
+echo "ours: ${ours_s} s end to end (of which ${ours_compute} s prefix sums and deviations), peak ${ours_kb} kB"
+echo "allantools.oadev: ${peer} s compute, plus ${peer_read} s reading the file with pyarrow"
+"$py" - "$work" "$ours_s" "$peer" "$ours_compute" "$peer_read" <<'PY'
 import sys, csv
-work, ours, peer = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+work, ours, peer, ours_c, peer_read = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), float(sys.argv[5])
 a = {round(float(r["tau_s"]), 9): float(r["dev"]) for r in csv.DictReader(open(f"{work}/ours_one.csv"))}
 b = {round(float(r["tau_s"]), 9): float(r["dev"]) for r in csv.DictReader(open(f"{work}/peer_one.csv"))}
 common = sorted(set(a) & set(b))
 worst = max(abs(a[t] - b[t]) / b[t] for t in common)
 print(f"agreement over {len(common)} taus: max relative difference {worst:.2e}")
-print(f"speed ratio allantools/ours: {peer / ours:.1f}x")
+print(f"speed ratio allantools/ours, end to end (file to result): {(peer + peer_read) / ours:.1f}x")
+print(f"speed ratio allantools/ours, computation only: {peer / ours_c:.1f}x")
 PY
 echo "== 72 h at 200 Hz x 6 channels, adev (the seed's), octave tau"
 six=$( { /usr/bin/time -f '%e %M' "$bin/allan" "$work/six_72h.parquet" --columns acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z --kind adev --out "$work/ours_six.csv" -q > /dev/null; } 2>&1 | tail -n 1)

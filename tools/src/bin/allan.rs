@@ -55,6 +55,9 @@ struct Args {
     /// unit of the input signals, for the coefficients (default by column name: acc_* m/s², gyr_* rad/s, mag_* mGs)
     #[arg(long)]
     unit: Option<String>,
+    /// print the time spent reading and computing to stderr
+    #[arg(long)]
+    timing: bool,
     /// no progress bar
     #[arg(long, short)]
     quiet: bool,
@@ -170,7 +173,10 @@ fn run() -> anyhow::Result<()> {
     let tau0 = 1.0 / rate;
     let mut channels: Vec<Channel> = Vec::new();
     let pb = progress(0, "allan", a.quiet);
+    let t_start = std::time::Instant::now();
+    let mut t_compute = std::time::Duration::ZERO;
     for_each_f64_column(&a.input, &a.columns, |i, y| {
+        let t_channel = std::time::Instant::now();
         let name = a.columns[i].clone();
         let max_m = kind.max_m(y.len());
         let ms = taus.cluster_sizes(max_m, tau0);
@@ -205,6 +211,7 @@ fn run() -> anyhow::Result<()> {
         let points: Vec<Point> =
             deviations(&prefix, kind, &ms, tau0, a.conf, &|k| pb.inc(k as u64));
         drop(prefix);
+        t_compute += t_channel.elapsed();
         let coeffs = coefficients(&points);
         let unit = a
             .unit
@@ -219,6 +226,15 @@ fn run() -> anyhow::Result<()> {
         Ok(())
     })?;
     pb.finish_and_clear();
+    if a.timing {
+        let total = t_start.elapsed();
+        eprintln!(
+            "allan: timing: reading {:.3} s, prefix sums and deviations {:.3} s ({} channels)",
+            (total - t_compute).as_secs_f64(),
+            t_compute.as_secs_f64(),
+            a.columns.len()
+        );
+    }
 
     // the deviations
     let rows: Vec<(&Channel, &Point)> = channels
