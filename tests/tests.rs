@@ -7,3 +7,4 @@ mod allan;
 mod evaluate;
 mod milps;
 mod simulate;
+mod sync;

@@ -32,6 +32,7 @@ pub fn bin(name: &str) -> PathBuf {
         "allan" => PathBuf::from(env!("CARGO_BIN_EXE_allan")),
         "evaluate" => PathBuf::from(env!("CARGO_BIN_EXE_evaluate")),
         "milps-extract" => PathBuf::from(env!("CARGO_BIN_EXE_milps-extract")),
+        "sync" => PathBuf::from(env!("CARGO_BIN_EXE_sync")),
         other => panic!("unknown tool {other}"),
     }
 }

@@ -32,6 +32,7 @@ pub mod obs;
 pub mod rng;
 pub mod rotation;
 pub mod stats;
+pub mod sync;
 pub mod testfield;
 
 /// Standard gravity used throughout the seed (5.16), m/s².

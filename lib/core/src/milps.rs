@@ -232,21 +232,22 @@ pub struct Grid {
     pub rms: f64,
 }
 
-/// Detect the switching grid of a static magnetometer (e.g. the reference IMU): every current
-/// switch is a step in the field. Steps are found by comparing the means of `w` samples before and
-/// after each sample (`threshold` in signal units on the norm of the three differences); the grid
-/// is then the least-squares line through the edge times against their integer indices, with
-/// `approx_half_period` only used to number the edges.
-pub fn detect_grid(
+/// The switching edges of a magnetometer: instants where the field steps. Means of `w` samples
+/// before and after each sample are compared (`threshold` in signal units on the norm of the three
+/// differences); each step above it gives one edge, midway between the two samples around the
+/// largest difference (refined to a fraction of a sample by a parabola through the neighbouring
+/// scores), and edges are at least `min_sep` apart.
+pub fn detect_edges(
     t: &[f64],
     mag: [&[f64]; 3],
     w: usize,
     threshold: f64,
-    approx_half_period: f64,
-) -> Option<Grid> {
+    min_sep: f64,
+) -> Vec<f64> {
     let n = t.len();
-    if n < 2 * w + 2 {
-        return None;
+    let mut edges: Vec<f64> = Vec::new();
+    if n < 2 * w + 2 || w == 0 {
+        return edges;
     }
     let mut pre = [vec![0.0; n + 1], vec![0.0; n + 1], vec![0.0; n + 1]];
     for ax in 0..3 {
@@ -261,28 +262,59 @@ pub fn detect_grid(
             .sqrt()
             / w as f64
     };
-    // local maxima of the step score above the threshold, at least half a period apart
-    let mut edges: Vec<f64> = Vec::new();
     let mut i = w;
     while i + w < n {
         let s = step(i);
-        if s > threshold {
+        if s > threshold && s.is_finite() {
             let mut best = (i, s);
             let mut j = i + 1;
-            while j + w < n && t[j] - t[i] < 0.5 * approx_half_period {
+            while j + w < n && t[j] - t[i] < min_sep {
                 let sj = step(j);
                 if sj > best.1 {
                     best = (j, sj);
                 }
                 j += 1;
             }
-            // the step lies between samples best-1 and best
-            edges.push(0.5 * (t[best.0 - 1] + t[best.0]));
+            // sub-sample position: the vertex of the parabola through the scores around the
+            // maximum (a sample caught mid-switch shifts it continuously)
+            let k = best.0;
+            let (sm, s0, sp) = (
+                if k > w { step(k - 1) } else { best.1 },
+                best.1,
+                if k + 1 + w < n { step(k + 1) } else { best.1 },
+            );
+            let den = sm - 2.0 * s0 + sp;
+            let delta = if den < 0.0 {
+                (0.5 * (sm - sp) / den).clamp(-0.5, 0.5)
+            } else {
+                0.0
+            };
+            let mid = 0.5 * (t[k - 1] + t[k]);
+            let dt = if delta >= 0.0 {
+                t[(k + 1).min(n - 1)] - t[k]
+            } else {
+                t[k] - t[k - 1]
+            };
+            edges.push(mid + delta * dt);
             i = j;
         } else {
             i += 1;
         }
     }
+    edges
+}
+
+/// Detect the switching grid of a static magnetometer (e.g. the reference IMU): its edges
+/// ([`detect_edges`], at least half a period apart), then the least-squares line through the edge
+/// times against their integer indices, with `approx_half_period` only used to number the edges.
+pub fn detect_grid(
+    t: &[f64],
+    mag: [&[f64]; 3],
+    w: usize,
+    threshold: f64,
+    approx_half_period: f64,
+) -> Option<Grid> {
+    let edges = detect_edges(t, mag, w, threshold, 0.5 * approx_half_period);
     if edges.len() < 3 {
         return None;
     }

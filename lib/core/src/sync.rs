@@ -1,0 +1,341 @@
+//! Time alignment (seed 7.2.2): clock models from ties, and the detectors that produce the ties.
+//!
+//! A clock model maps a sensor's clock onto the reference (camera) clock,
+//! `t_ref = offset + (1 + drift_ppm·10⁻⁶)·t_clock` (CONTRACT.md). It is fitted by weighted least
+//! squares to ties (t_clock, t_ref, σ); ties whose residual lies far beyond the others are flagged
+//! and left out, and the fit is repeated until none is.
+
+/// One tie between a sensor clock and the reference clock.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tie {
+    /// what it is (for the report)
+    pub kind: String,
+    /// time on the sensor clock, s
+    pub t_clock: f64,
+    /// time on the reference clock, s
+    pub t_ref: f64,
+    /// standard deviation, s
+    pub sigma: f64,
+    /// residual after the fit, s (t_ref − model)
+    pub residual: f64,
+    /// left out as an outlier
+    pub flagged: bool,
+}
+
+impl Tie {
+    /// A tie.
+    pub fn new(kind: &str, t_clock: f64, t_ref: f64, sigma: f64) -> Self {
+        Self {
+            kind: kind.into(),
+            t_clock,
+            t_ref,
+            sigma,
+            residual: f64::NAN,
+            flagged: false,
+        }
+    }
+}
+
+/// A fitted clock model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClockFit {
+    /// offset, s
+    pub offset_s: f64,
+    /// drift, ppm
+    pub drift_ppm: f64,
+    /// ties used
+    pub n_ties: usize,
+    /// rms of the residuals of the used ties, s
+    pub rms_residual_s: f64,
+    /// the drift was fitted (false: offset only, drift 0)
+    pub with_drift: bool,
+}
+
+impl ClockFit {
+    /// Reference time of a clock reading.
+    pub fn to_ref(&self, t: f64) -> f64 {
+        self.offset_s + (1.0 + self.drift_ppm * 1e-6) * t
+    }
+}
+
+/// Why no model could be formed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SyncError {
+    /// No usable tie.
+    #[error("no usable tie ({0} given, all flagged or none)")]
+    NoTies(usize),
+}
+
+/// Weighted least squares of `t_ref = a + b·(t_clock − c)` over the ties `used` (b = 1 when the
+/// drift is not fitted): returns (a, b, c, with_drift).
+fn solve(ties: &[Tie], used: &[usize], min_span_s: f64) -> (f64, f64, f64, bool) {
+    let (lo, hi) = used
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, &i| {
+            (a.0.min(ties[i].t_clock), a.1.max(ties[i].t_clock))
+        });
+    let with_drift = hi - lo >= min_span_s && used.len() >= 3;
+    let c = used.iter().map(|&i| ties[i].t_clock).sum::<f64>() / used.len() as f64;
+    let w: Vec<f64> = used.iter().map(|&i| 1.0 / ties[i].sigma.powi(2)).collect();
+    let sw: f64 = w.iter().sum();
+    let x: Vec<f64> = used.iter().map(|&i| ties[i].t_clock - c).collect();
+    let y: Vec<f64> = used.iter().map(|&i| ties[i].t_ref).collect();
+    if with_drift {
+        let mx = w.iter().zip(&x).map(|(w, x)| w * x).sum::<f64>() / sw;
+        let my = w.iter().zip(&y).map(|(w, y)| w * y).sum::<f64>() / sw;
+        let sxx: f64 = w.iter().zip(&x).map(|(w, x)| w * (x - mx).powi(2)).sum();
+        let sxy: f64 = w
+            .iter()
+            .zip(x.iter().zip(&y))
+            .map(|(w, (x, y))| w * (x - mx) * (y - my))
+            .sum();
+        let b = sxy / sxx;
+        (my - b * mx, b, c, true)
+    } else {
+        (
+            w.iter()
+                .zip(x.iter().zip(&y))
+                .map(|(w, (x, y))| w * (y - x))
+                .sum::<f64>()
+                / sw,
+            1.0,
+            c,
+            false,
+        )
+    }
+}
+
+/// Fit offset and drift by weighted least squares (drift only if the used ties span at least
+/// `min_span_s` on the sensor clock, else offset only).
+///
+/// Outliers: each tie is predicted by the fit to all the other used ties (leave one out); the tie
+/// with the largest prediction error is flagged if that error exceeds `max(k·σ, k·1.4826·MAD,
+/// floor_s)` (σ its own standard deviation, MAD over the prediction errors of the used ties, the
+/// MAD term only with at least 10 ties), and
+/// the test is repeated until no tie is flagged. Leaving one out matters with few ties: a least-
+/// squares fit through a bad tie spreads its error over its neighbours.
+pub fn fit_clock(
+    ties: &mut [Tie],
+    min_span_s: f64,
+    k: f64,
+    floor_s: f64,
+) -> Result<ClockFit, SyncError> {
+    for t in ties.iter_mut() {
+        t.flagged = false;
+    }
+    loop {
+        let used: Vec<usize> = (0..ties.len()).filter(|&i| !ties[i].flagged).collect();
+        if used.is_empty() {
+            return Err(SyncError::NoTies(ties.len()));
+        }
+        if used.len() > 3 {
+            let loo: Vec<f64> = used
+                .iter()
+                .map(|&i| {
+                    let others: Vec<usize> = used.iter().copied().filter(|&j| j != i).collect();
+                    let (a, b, c, _) = solve(ties, &others, min_span_s);
+                    ties[i].t_ref - (a + b * (ties[i].t_clock - c))
+                })
+                .collect();
+            let mut r: Vec<f64> = loo.iter().map(|v| v.abs()).collect();
+            r.sort_by(|p, q| p.partial_cmp(q).unwrap());
+            let mad = r[r.len() / 2];
+            let (worst, err) = loo
+                .iter()
+                .enumerate()
+                .map(|(q, v)| (used[q], v.abs()))
+                .max_by(|p, q| p.1.partial_cmp(&q.1).unwrap())
+                .unwrap();
+            // the spread of the prediction errors says more than the stated σ only with many ties
+            let spread = if used.len() >= 10 {
+                k * 1.4826 * mad
+            } else {
+                0.0
+            };
+            if err > (k * ties[worst].sigma).max(spread).max(floor_s) {
+                ties[worst].flagged = true;
+                continue;
+            }
+        }
+        let (a, b, c, with_drift) = solve(ties, &used, min_span_s);
+        for t in ties.iter_mut() {
+            t.residual = t.t_ref - (a + b * (t.t_clock - c));
+        }
+        let rms = (used.iter().map(|&i| ties[i].residual.powi(2)).sum::<f64>() / used.len() as f64)
+            .sqrt();
+        return Ok(ClockFit {
+            offset_s: a - b * c,
+            drift_ppm: (b - 1.0) * 1e6,
+            n_ties: used.len(),
+            rms_residual_s: rms,
+            with_drift,
+        });
+    }
+}
+
+/// Rest and motion of an IMU: the start and stop instants of every motion between two rests
+/// (sensor clock).
+///
+/// Rest is where the moving standard deviations (centred window of `win` samples) of the gyro
+/// magnitude and of the x-acceleration stay below `gyr_rest` rad/s and `acc_rest` m/s² for at
+/// least `min_rest_s` (a slow climb can keep the gyros quiet, never the accelerometers). Between two rests the start is
+/// the last sample before the x-acceleration (moving mean of 5 samples) leaves the first rest's
+/// level by more than `acc_eps`, the stop the first sample after it last differs from the second
+/// rest's level by more than `acc_eps`.
+pub fn motion_events(
+    t: &[f64],
+    acc_x: &[f64],
+    gyr: [&[f64]; 3],
+    win: usize,
+    gyr_rest: f64,
+    acc_rest: f64,
+    min_rest_s: f64,
+    acc_eps: f64,
+) -> (Vec<f64>, Vec<f64>) {
+    let n = t.len();
+    if n < 2 * win + 2 {
+        return (Vec::new(), Vec::new());
+    }
+    let g: Vec<f64> = (0..n)
+        .map(|i| (gyr[0][i].powi(2) + gyr[1][i].powi(2) + gyr[2][i].powi(2)).sqrt())
+        .collect();
+    let mut p1 = vec![0.0; n + 1];
+    let mut p2 = vec![0.0; n + 1];
+    let mut pa = vec![0.0; n + 1];
+    let mut pa2 = vec![0.0; n + 1];
+    for i in 0..n {
+        p1[i + 1] = p1[i] + g[i];
+        p2[i + 1] = p2[i] + g[i] * g[i];
+        pa[i + 1] = pa[i] + acc_x[i];
+        pa2[i + 1] = pa2[i] + acc_x[i] * acc_x[i];
+    }
+    let window = |i: usize, h: usize| (i.saturating_sub(h), (i + h + 1).min(n));
+    let msd = |s1: &Vec<f64>, s2: &Vec<f64>, i: usize| -> f64 {
+        let (a, b) = window(i, win / 2);
+        let m = (b - a) as f64;
+        let mean = (s1[b] - s1[a]) / m;
+        ((s2[b] - s2[a]) / m - mean * mean).max(0.0).sqrt()
+    };
+    let still = |i: usize| msd(&p1, &p2, i) < gyr_rest && msd(&pa, &pa2, i) < acc_rest;
+    let ma = |i: usize| -> f64 {
+        let (a, b) = window(i, 2);
+        (pa[b] - pa[a]) / (b - a) as f64
+    };
+    let mut rests: Vec<(usize, usize)> = Vec::new();
+    let mut i = 0;
+    while i < n {
+        if still(i) {
+            let s = i;
+            while i < n && still(i) {
+                i += 1;
+            }
+            if t[i - 1] - t[s] >= min_rest_s {
+                rests.push((s, i - 1));
+            }
+        } else {
+            i += 1;
+        }
+    }
+    let level = |(s, e): (usize, usize)| (pa[e + 1] - pa[s]) / (e + 1 - s) as f64;
+    let (mut starts, mut stops) = (Vec::new(), Vec::new());
+    for w in rests.windows(2) {
+        let (r0, r1) = (w[0], w[1]);
+        let (l0, l1) = (level(r0), level(r1));
+        // the centred windows see motion up to win/2 samples early: search from inside the rests
+        let from = r0.1.saturating_sub(win).max(r0.0);
+        let to = (r1.0 + win).min(r1.1);
+        let Some(j) = (from..to).find(|&j| (ma(j) - l0).abs() > acc_eps) else {
+            continue;
+        };
+        let Some(k) = (from..to).rev().find(|&k| (ma(k) - l1).abs() > acc_eps) else {
+            continue;
+        };
+        if k <= j {
+            continue;
+        }
+        starts.push(t[j.saturating_sub(1)]);
+        stops.push(t[(k + 1).min(n - 1)]);
+    }
+    (starts, stops)
+}
+
+/// Ties from switching edges (sensor clock) to the schedule's switching instants
+/// `first + j·h` (reference clock): each edge is mapped through the `coarse` model and paired with
+/// the nearest instant if it lies within `tol` of it (missing edges leave gaps, nothing else).
+pub fn flip_ties(
+    edges: &[f64],
+    coarse: &dyn Fn(f64) -> f64,
+    first: f64,
+    h: f64,
+    tol: f64,
+    sigma: f64,
+    kind: &str,
+) -> Vec<Tie> {
+    edges
+        .iter()
+        .filter_map(|&e| {
+            let r = coarse(e);
+            let j = ((r - first) / h).round();
+            let grid = first + j * h;
+            (j >= 0.0 && (r - grid).abs() < tol).then(|| Tie::new(kind, e, grid, sigma))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    #[test]
+    fn edge_matching_survives_missing_flips() {
+        // a sensor clock 12.3 s ahead with 30 ppm drift; flips every 0.5 s from t_ref = 1.0;
+        // every 7th and 11th flip is missing, and the coarse model is 40 ms off
+        let (off, drift) = (-12.3, 30.0);
+        let clock = |t_ref: f64| (t_ref - off) / (1.0 + drift * 1e-6);
+        let edges: Vec<f64> = (0..900)
+            .filter(|k| k % 7 != 3 && k % 11 != 5)
+            .map(|k| clock(1.0 + 0.5 * k as f64))
+            .collect();
+        let coarse = |t: f64| off + t + 0.040;
+        let mut ties = flip_ties(&edges, &coarse, 1.0, 0.5, 0.1, 0.002, "coil_flip");
+        assert_eq!(ties.len(), edges.len());
+        let f = fit_clock(&mut ties, 60.0, 5.0, 0.01).unwrap();
+        assert!(
+            (f.offset_s - off).abs() < 1e-9 && (f.drift_ppm - drift).abs() < 1e-6,
+            "{f:?}"
+        );
+    }
+
+    #[test]
+    fn a_synthetic_clock_is_recovered_and_a_corrupted_tie_is_flagged() {
+        let (off, drift) = (-7.3125, 42.0);
+        let mut r = Rng::new(2);
+        let mut ties: Vec<Tie> = (0..40)
+            .map(|k| {
+                let tc = 3.0 + k as f64 * 12.0;
+                Tie::new(
+                    "edge",
+                    tc,
+                    off + (1.0 + drift * 1e-6) * tc + r.gauss(0.002),
+                    0.002,
+                )
+            })
+            .collect();
+        ties[17].t_ref += 0.4; // a corrupted tie
+        let f = fit_clock(&mut ties, 60.0, 5.0, 0.01).unwrap();
+        assert!(ties[17].flagged && ties.iter().filter(|t| t.flagged).count() == 1);
+        assert!(
+            (f.offset_s - off).abs() < 0.003 && (f.drift_ppm - drift).abs() < 3.0,
+            "{f:?}"
+        );
+        assert!(f.with_drift && f.n_ties == 39 && f.rms_residual_s < 0.004);
+        // ties over a short span give the offset only
+        let mut short: Vec<Tie> = (0..4)
+            .map(|k| Tie::new("screen", k as f64, off + k as f64, 0.01))
+            .collect();
+        let f = fit_clock(&mut short, 60.0, 5.0, 0.01).unwrap();
+        assert!(!f.with_drift && f.drift_ppm == 0.0 && (f.offset_s - off).abs() < 1e-12);
+        assert!(fit_clock(&mut [], 60.0, 5.0, 0.01).is_err());
+    }
+}
