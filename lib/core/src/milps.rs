@@ -103,7 +103,7 @@ fn line_fit(x: &[f64], y: &[f64]) -> (f64, f64, f64, f64, f64) {
     )
 }
 
-/// Extract every slot that lies inside the stream. `t` must increase strictly; samples within
+/// Extract every slot (from slot 0 on, the first switch-on) that lies inside the stream. `t` must increase strictly; samples within
 /// `guard` of a switching instant are left out; a cluster needs `min_samples`; a slot containing a
 /// gap (a step over 1.5 × the median step) or a NaN is skipped with the reason.
 pub fn extract(
@@ -123,7 +123,8 @@ pub fn extract(
     steps.sort_by(|a, b| a.partial_cmp(b).unwrap());
     let med = steps[steps.len() / 2];
     let h2 = 2.0 * sched.half_period;
-    let k0 = ((t[0] - sched.first_slot_start) / h2).ceil() as i64;
+    // slot 0 is the first: the coils are off before it
+    let k0 = (((t[0] - sched.first_slot_start) / h2).ceil() as i64).max(0);
     let k1 = ((t[t.len() - 1] - sched.first_slot_start) / h2).floor() as i64 - 1;
     for k in k0..=k1 {
         let (coil, s, f, e) = sched.slot(k);
