@@ -97,6 +97,14 @@ fn extracted_fields_match_the_truth_and_trend_removal_helps_while_moving() {
             err[class].push(e);
             rel[class].push(e / b);
         }
+        // all cycles while moving: the mean error
+        let moving: Vec<f64> = err[1].iter().chain(&err[2]).copied().collect();
+        let mean_moving = moving.iter().sum::<f64>() / moving.len() as f64;
+        eprintln!(
+            "{method:>5}   moving: {:>3} cycles, mean |error| {mean_moving:.3} mGs",
+            moving.len()
+        );
+        results.push((method, 3, mean_moving, mean_moving));
         for (c, name) in ["rest", "straight", "curve"].iter().enumerate() {
             let n = err[c].len();
             let (m50, m95) = (pct(&mut err[c], 0.5), pct(&mut err[c], 0.95));
@@ -125,6 +133,13 @@ fn extracted_fields_match_the_truth_and_trend_removal_helps_while_moving() {
         get("plain", 1)
     );
     assert!(get("trend", 1).2 < 2.5 * get("plain", 1).2 && get("trend", 1).2 < 0.3);
+    // and over all cycles while moving, on average
+    assert!(
+        get("trend", 3).2 < get("plain", 3).2 / 3.0,
+        "moving: trend {:?} vs plain {:?}",
+        get("trend", 3),
+        get("plain", 3)
+    );
     // kappa from the reference IMU at p14: the strongest coil there (s1) within 1 %
     let k = Table::read(&dir.join("milps/kappa.csv")).unwrap();
     let i = k
