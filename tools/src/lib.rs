@@ -80,6 +80,14 @@ pub fn progress(len: u64, msg: &str, quiet: bool) -> ProgressBar {
     pb
 }
 
+/// A `t` column must increase strictly: the first duplicated or unsorted row is named.
+pub fn check_increasing(path: &std::path::Path, t: &[f64]) -> anyhow::Result<()> {
+    if let Some(i) = (1..t.len()).find(|&i| t[i] <= t[i - 1]) {
+        anyhow::bail!("{}: row {}, column `t`: {} is not after {} (times must increase strictly: a duplicated or unsorted row)", path.display(), i + 1, t[i], t[i - 1]);
+    }
+    Ok(())
+}
+
 /// Provenance of an output of `tool` made from `inputs`.
 pub fn provenance(tool: &str, inputs: Vec<String>) -> Provenance {
     Provenance::now(tool, VERSION, inputs)

@@ -67,6 +67,14 @@ pub struct Series {
     pub color: usize,
 }
 
+/// (min, max) of the finite values (infinite bounds when there are none).
+fn finite_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    v.filter(|x| x.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, x| {
+            (a.0.min(x), a.1.max(x))
+        })
+}
+
 /// Colour of a palette index.
 pub fn color(i: usize) -> RGBColor {
     const P: [RGBColor; 8] = [
@@ -577,31 +585,8 @@ impl Figure for TimeSeries {
     {
         let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
         root.fill(&WHITE).map_err(e)?;
-        let fin = |v: &&f64| v.is_finite();
-        let x0 = self
-            .series
-            .iter()
-            .flat_map(|s| s.1.iter())
-            .filter(fin)
-            .fold(f64::INFINITY, |a, &v| a.min(v));
-        let x1 = self
-            .series
-            .iter()
-            .flat_map(|s| s.1.iter())
-            .filter(fin)
-            .fold(f64::NEG_INFINITY, |a, &v| a.max(v));
-        let y1 = self
-            .series
-            .iter()
-            .flat_map(|s| s.2.iter())
-            .filter(fin)
-            .fold(f64::NEG_INFINITY, |a, &v| a.max(v));
-        let y0 = self
-            .series
-            .iter()
-            .flat_map(|s| s.2.iter())
-            .filter(fin)
-            .fold(f64::INFINITY, |a, &v| a.min(v));
+        let (x0, x1) = finite_range(self.series.iter().flat_map(|s| s.1.iter().copied()));
+        let (y0, y1) = finite_range(self.series.iter().flat_map(|s| s.2.iter().copied()));
         let (x0, x1) = if x0.is_finite() && x1 > x0 {
             (x0, x1)
         } else {

@@ -80,12 +80,8 @@ fn rate_from_t(path: &std::path::Path, t: &[f64]) -> anyhow::Result<f64> {
     if t.len() < 2 {
         bail!("{}: the t column needs at least two rows", path.display());
     }
+    nlos_tools::check_increasing(path, t)?;
     let mut dts: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
-    for (i, &dt) in dts.iter().enumerate() {
-        if dt <= 0.0 {
-            bail!("{}: row {}, column `t`: {} is not after the previous time {} (times must increase strictly; duplicated or unsorted)", path.display(), i + 2, t[i + 1], t[i]);
-        }
-    }
     let mut sorted = dts.clone();
     sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());
     let med = sorted[sorted.len() / 2];

@@ -66,11 +66,7 @@ fn read_track(path: &Path) -> anyhow::Result<(Track, Vec<(String, String)>)> {
     // NaN and empty cells are kept as NaN (counted, and reported per crossing); text is an error
     let num = |c: &str| -> anyhow::Result<Vec<f64>> { Ok(t.f64s_with_nan(c)?) };
     let time = t.f64s("t")?;
-    for w in 1..time.len() {
-        if time[w] <= time[w - 1] {
-            bail!("{}: row {}, column `t`: {} is not after {} (a track's times must increase strictly)", path.display(), w + 1, time[w], time[w - 1]);
-        }
-    }
+    nlos_tools::check_increasing(path, &time)?;
     if time.is_empty() {
         bail!("{}: the track has no rows", path.display());
     }

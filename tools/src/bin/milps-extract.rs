@@ -95,11 +95,7 @@ fn read_mag(path: &Path, clk: (f64, f64)) -> anyhow::Result<(Vec<f64>, [Vec<f64>
     if time.len() < 2 {
         bail!("{}: fewer than two rows", path.display());
     }
-    for i in 1..time.len() {
-        if time[i] <= time[i - 1] {
-            bail!("{}: row {}, column `t`: {} is not after {} (times must increase strictly; sort the stream, drop duplicates)", path.display(), i + 1, time[i], time[i - 1]);
-        }
-    }
+    nlos_tools::check_increasing(path, &time)?;
     // NaN samples are allowed here: the slots that hold them are skipped and reported
     let m = [
         t.f64s_with_nan("mag_x")?,

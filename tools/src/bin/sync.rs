@@ -44,15 +44,6 @@ struct Clock {
     warnings: Vec<String>,
 }
 
-fn monotonic(path: &Path, t: &[f64]) -> anyhow::Result<()> {
-    for i in 1..t.len() {
-        if t[i] <= t[i - 1] {
-            bail!("{}: row {}, column `t`: {} is not after {} (a sensor's times must increase strictly)", path.display(), i + 1, t[i], t[i - 1]);
-        }
-    }
-    Ok(())
-}
-
 /// Edges of a magnetometer stream, optionally only inside the given intervals (sensor clock).
 fn edges(tab: &Table, t: &[f64]) -> anyhow::Result<Vec<f64>> {
     let m = [tab.f64s("mag_x")?, tab.f64s("mag_y")?, tab.f64s("mag_z")?];
@@ -127,7 +118,7 @@ fn run() -> anyhow::Result<()> {
     let imu_path = dir.join("raw/imu_mobile.parquet");
     let imu = Table::read(&imu_path)?;
     let it = imu.f64s("t")?;
-    monotonic(&imu_path, &it)?;
+    nlos_tools::check_increasing(&imu_path, &it)?;
     {
         let mut warnings = Vec::new();
         let (ax, gx, gy, gz) = (
@@ -214,7 +205,7 @@ fn run() -> anyhow::Result<()> {
     let ref_path = dir.join("raw/imu_ref.parquet");
     let rimu = Table::read(&ref_path)?;
     let rt = rimu.f64s("t")?;
-    monotonic(&ref_path, &rt)?;
+    nlos_tools::check_increasing(&ref_path, &rt)?;
     {
         let mut warnings = Vec::new();
         let e = edges(&rimu, &rt)?;
