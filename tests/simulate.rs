@@ -323,7 +323,7 @@ fn camera_events_fall_on_frame_times_and_screen_readings_map_back_through_the_cl
             n_screen += 1;
         }
     }
-    assert_eq!(n_screen, 6);
+    assert_eq!(n_screen, 6 * 15, "six readings of 15 frames");
     // route 2 stops after lap 1: two starts, two stops
     assert_eq!(kinds.iter().filter(|k| *k == "motion_start").count(), 2);
     assert_eq!(kinds.iter().filter(|k| *k == "motion_stop").count(), 2);

@@ -45,7 +45,7 @@ fn recovered_clocks_match_the_truth() {
         for (clock, file, max_drift_err) in [
             ("imu_mobile", "raw/imu_mobile.parquet", 3.0),
             ("imu_ref", "raw/imu_ref.parquet", 3.0),
-            ("uwb", "raw/uwb.csv", 30.0),
+            ("uwb", "raw/uwb.csv", 5.0),
         ] {
             let (a, b) = span(file);
             let err = (0..=20)

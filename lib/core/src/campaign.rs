@@ -443,6 +443,10 @@ pub struct Camera {
     pub screen_before_s: Vec<f64>,
     /// times (s after the final stop) at which it is filmed after the run
     pub screen_after_s: Vec<f64>,
+    /// consecutive frames of each screen reading (one `uwb_screen` event per frame; the slot
+    /// changes every 27 ms, a frame every 33 ms, so a burst pins the UWB clock far better than one
+    /// frame: the seed's interpolation between frames)
+    pub screen_frames: usize,
 }
 
 impl Default for Camera {
@@ -451,6 +455,7 @@ impl Default for Camera {
             fps: 30.0,
             screen_before_s: vec![3.0, 6.0, 9.0],
             screen_after_s: vec![3.0, 6.0, 9.0],
+            screen_frames: 15,
         }
     }
 }
@@ -652,6 +657,12 @@ impl CampaignConfig {
             }
         }
         positive("camera.fps", self.camera.fps)?;
+        if self.camera.screen_frames == 0 {
+            return Err(ConfigError {
+                key: "camera.screen_frames".into(),
+                message: "must be at least 1".into(),
+            });
+        }
         if self.platform.tags.is_empty() {
             return Err(ConfigError {
                 key: "platform.tags".into(),

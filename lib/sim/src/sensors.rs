@@ -758,18 +758,20 @@ fn simulate_camera(
     let frame_t = |f: i64| f as f64 / fps;
     let mut ev = Vec::new();
     let screen = |t: f64, ev: &mut Vec<CameraEvent>| {
-        let f = (t * fps).round() as i64;
-        let tf = frame_t(f);
-        if tf < 0.0 || tf > t_end {
-            return;
+        let f0 = (t * fps).round() as i64;
+        for f in f0..f0 + cfg.camera.screen_frames as i64 {
+            let tf = frame_t(f);
+            if tf < 0.0 || tf > t_end {
+                continue;
+            }
+            let slot = (cfg.clocks.uwb.from_ref(tf) / cfg.uwb.slot_s).floor() as i64;
+            ev.push(CameraEvent {
+                frame: f,
+                t: tf,
+                kind: "uwb_screen".into(),
+                value: slot.to_string(),
+            });
         }
-        let slot = (cfg.clocks.uwb.from_ref(tf) / cfg.uwb.slot_s).floor() as i64;
-        ev.push(CameraEvent {
-            frame: f,
-            t: tf,
-            kind: "uwb_screen".into(),
-            value: slot.to_string(),
-        });
     };
     for &t in &cfg.camera.screen_before_s {
         screen(t, &mut ev);
