@@ -25,11 +25,11 @@ lint:
 fmt:
 	$(CARGO) fmt --all
 
-## the main job on the embedded default campaigns: simulate t1 … t3r into out/demo/<campaign>/
+## the main job on the embedded default campaigns: simulate, sync and milps-extract t1 … t3r into out/demo/<campaign>/
 demo: build
 	@mkdir -p $(DEMO)
 	@start=$$(date +%s%N); \
-	$(MAKE) --no-print-directory -f pipelines/simulate.mk OUT=$(DEMO) BIN=$(BIN) CAMPAIGNS="$(CAMPAIGNS)" all; \
+	$(MAKE) --no-print-directory -j2 -f pipelines/campaign.mk OUT=$(DEMO) BIN=$(BIN) CAMPAIGNS="$(CAMPAIGNS)" all; \
 	end=$$(date +%s%N); \
 	pipelines/demo-report.sh $(DEMO) $(CAMPAIGNS) > $(DEMO)/report.md.tmp && mv $(DEMO)/report.md.tmp $(DEMO)/report.md; \
 	ms=$$(( (end - start) / 1000000 )); \

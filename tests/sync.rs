@@ -22,7 +22,8 @@ fn to_ref(m: (f64, f64), t: f64) -> f64 {
 #[test]
 fn recovered_clocks_match_the_truth() {
     let d = tempfile::tempdir().unwrap();
-    for name in ["t1", "t2"] {
+    // t3: the gyro z-rate is corrupted with noise (seed 7.4.3), rest must still be found
+    for name in ["t1", "t2", "t3"] {
         let dir = simulate(d.path(), name);
         let o = run_ok("sync", &[dir.to_str().unwrap(), "-q"]);
         assert!(String::from_utf8_lossy(&o.stdout).contains("imu_mobile"));
@@ -42,10 +43,12 @@ fn recovered_clocks_match_the_truth() {
             };
             (v[0], v[v.len() - 1])
         };
+        // the UWB drift rests on six screen bursts: route 3 records 312 s instead of 467–661 s
+        let uwb_drift = if name == "t3" { 10.0 } else { 5.0 };
         for (clock, file, max_drift_err) in [
             ("imu_mobile", "raw/imu_mobile.parquet", 3.0),
             ("imu_ref", "raw/imu_ref.parquet", 3.0),
-            ("uwb", "raw/uwb.csv", 5.0),
+            ("uwb", "raw/uwb.csv", uwb_drift),
         ] {
             let (a, b) = span(file);
             let err = (0..=20)

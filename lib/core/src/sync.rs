@@ -178,7 +178,8 @@ pub fn fit_clock(
 ///
 /// Rest is where the moving standard deviations (centred window of `win` samples) of the gyro
 /// magnitude and of the x-acceleration stay below `gyr_rest` rad/s and `acc_rest` m/s² for at
-/// least `min_rest_s` (a slow climb can keep the gyros quiet, never the accelerometers). Between two rests the start is
+/// least `min_rest_s` (a slow climb can keep the gyros quiet, never the accelerometers); each
+/// threshold is raised to 3 × the 5th percentile of its moving deviation where the sensor is noisier. Between two rests the start is
 /// the last sample before the x-acceleration (moving mean of 5 samples) leaves the first rest's
 /// level by more than `acc_eps`, the stop the first sample after it last differs from the second
 /// rest's level by more than `acc_eps`.
@@ -216,7 +217,16 @@ pub fn motion_events(
         let mean = (s1[b] - s1[a]) / m;
         ((s2[b] - s2[a]) / m - mean * mean).max(0.0).sqrt()
     };
-    let still = |i: usize| msd(&p1, &p2, i) < gyr_rest && msd(&pa, &pa2, i) < acc_rest;
+    // the thresholds adapt to the sensor: at least 3 × the quietest 5 % of the moving deviations
+    // (a gyro deliberately corrupted with noise, as on the seed's route 3, still has a quiet rest)
+    let quiet = |f: &dyn Fn(usize) -> f64| -> f64 {
+        let mut v: Vec<f64> = (0..n).step_by(7).map(f).collect();
+        v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        v[v.len() / 20]
+    };
+    let gyr_lim = gyr_rest.max(3.0 * quiet(&|i| msd(&p1, &p2, i)));
+    let acc_lim = acc_rest.max(3.0 * quiet(&|i| msd(&pa, &pa2, i)));
+    let still = |i: usize| msd(&p1, &p2, i) < gyr_lim && msd(&pa, &pa2, i) < acc_lim;
     let ma = |i: usize| -> f64 {
         let (a, b) = window(i, 2);
         (pa[b] - pa[a]) / (b - a) as f64

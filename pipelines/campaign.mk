@@ -1,0 +1,25 @@
+# The campaign pipeline as make rules with real file dependencies: each product is rebuilt only when
+# what it is made from changed, and several campaigns run in parallel (make -j2).
+#   make -f pipelines/campaign.mk OUT=out/sim CAMPAIGNS="t1 t2" -j2
+# Products per campaign (CONTRACT.md): campaign.toml, raw/, truth/ (simulate), synced/ (sync),
+# milps/cycles.parquet and milps/kappa.csv (milps-extract).
+OUT ?= out/sim
+BIN ?= target/release
+CAMPAIGNS ?= t1 t2 t1r t2r t3 t3r
+CONFIGS ?= configs/campaigns
+
+.PHONY: all
+# every product is kept (make would delete the intermediate ones of pattern chains)
+.SECONDARY:
+all: $(foreach c,$(CAMPAIGNS),$(OUT)/$(c)/milps/cycles.parquet)
+
+$(OUT)/%/campaign.toml: $(CONFIGS)/%.toml configs/testfield.toml $(BIN)/simulate
+	$(BIN)/simulate --config $< --out $(OUT)/$* --force --quiet
+
+$(OUT)/%/synced/clock_models.csv: $(OUT)/%/campaign.toml $(BIN)/sync
+	$(BIN)/sync $(OUT)/$* --quiet > /dev/null
+
+$(OUT)/%/milps/cycles.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/milps-extract
+	@mkdir -p $(dir $@)
+	$(BIN)/milps-extract --imu $(OUT)/$*/synced/imu_mobile.parquet --ref $(OUT)/$*/synced/imu_ref.parquet \
+	    --campaign $(OUT)/$*/campaign.toml --out $@ 2> $(OUT)/$*/milps/extract.log || { cat $(OUT)/$*/milps/extract.log >&2; exit 1; }
