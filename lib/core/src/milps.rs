@@ -233,6 +233,24 @@ pub struct Grid {
     pub rms: f64,
 }
 
+/// The step threshold for [`detect_edges`] and [`detect_grid`] with windows of `w` samples: 8 × the
+/// standard deviation of the difference of two window means, σ·sqrt(2/w), with the sample noise σ
+/// estimated from the median |Δ| of consecutive samples of one axis (0.954σ for white noise; NaN
+/// differences are ignored).
+pub fn edge_threshold(axis: &[f64], w: usize) -> f64 {
+    let mut d: Vec<f64> = axis
+        .windows(2)
+        .map(|p| (p[1] - p[0]).abs())
+        .filter(|v| v.is_finite())
+        .collect();
+    if d.is_empty() {
+        return f64::INFINITY;
+    }
+    d.sort_by(|x, y| x.partial_cmp(y).unwrap());
+    let sigma = d[d.len() / 2] / 0.954;
+    8.0 * sigma * (2.0 / w as f64).sqrt()
+}
+
 /// The switching edges of a magnetometer: instants where the field steps. Means of `w` samples
 /// before and after each sample are compared (`threshold` in signal units on the norm of the three
 /// differences); each step above it gives one edge, midway between the two samples around the

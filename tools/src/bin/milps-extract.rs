@@ -5,7 +5,7 @@ use clap::Parser;
 use nalgebra::Vector3;
 use nlos_core::campaign::{CampaignConfig, PositiveHalf};
 use nlos_core::coil::{coil_field, distance_from_field, elevation_abs_from_angle, field_angle};
-use nlos_core::milps::{detect_grid, extract, Cycle, Method, Schedule};
+use nlos_core::milps::{detect_grid, edge_threshold, extract, Cycle, Method, Schedule};
 use nlos_core::rotation::{quat_from_euler, rot_matrix};
 use nlos_io::{Column, Table};
 use nlos_plot::TimeSeries;
@@ -157,15 +157,6 @@ fn run() -> anyhow::Result<()> {
     let mut kappa_rows: Vec<(String, f64, f64, f64, usize)> = Vec::new();
     if let Some(rp) = &a.reference {
         let (rt, rm) = read_mag(rp, clock(&a.ref_clock, "--ref-clock")?)?;
-        let noise = {
-            let mut d: Vec<f64> = rm[2]
-                .windows(2)
-                .map(|w| (w[1] - w[0]).abs())
-                .filter(|v| v.is_finite())
-                .collect();
-            d.sort_by(|x, y| x.partial_cmp(y).unwrap());
-            d[d.len() / 2] / 0.954 // the median |Δ| of white noise σ is 0.954σ
-        };
         let rpos = tf
             .reference_position()
             .map_err(|e| anyhow::anyhow!("{}: {e}", a.campaign.display()))?;
@@ -183,7 +174,7 @@ fn run() -> anyhow::Result<()> {
             &rt,
             [&rm[0], &rm[1], &rm[2]],
             20,
-            8.0 * noise * (2.0f64 / 20.0).sqrt(),
+            edge_threshold(&rm[2], 20),
             sched.half_period,
         ) {
             Some(g) => {

@@ -3,7 +3,7 @@
 use anyhow::{bail, Context};
 use clap::Parser;
 use nlos_core::campaign::CampaignConfig;
-use nlos_core::milps::detect_edges;
+use nlos_core::milps::{detect_edges, edge_threshold};
 use nlos_core::sync::{fit_clock, flip_ties, motion_events, ClockFit, Tie};
 use nlos_io::atomic::OutputDir;
 use nlos_io::{Column, Table};
@@ -44,17 +44,14 @@ struct Clock {
     warnings: Vec<String>,
 }
 
-/// Edges of a magnetometer stream, optionally only inside the given intervals (sensor clock).
+/// The switching edges of a magnetometer stream (sensor clock).
 fn edges(tab: &Table, t: &[f64]) -> anyhow::Result<Vec<f64>> {
     let m = [tab.f64s("mag_x")?, tab.f64s("mag_y")?, tab.f64s("mag_z")?];
-    let mut d: Vec<f64> = m[2].windows(2).map(|w| (w[1] - w[0]).abs()).collect();
-    d.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    let noise = d[d.len() / 2] / 0.954;
     Ok(detect_edges(
         t,
         [&m[0], &m[1], &m[2]],
         20,
-        8.0 * noise * (2.0f64 / 20.0).sqrt(),
+        edge_threshold(&m[2], 20),
         0.2,
     ))
 }
