@@ -1,0 +1,670 @@
+//! Dead reckoning: the prediction half of `fuse` (seed ch. 5, SPEC §5–§6).
+//!
+//! [`process`] turns raw IMU samples into extracted rates and dynamic accelerations with their
+//! variances (seed 5.2); [`run`] integrates them with the motion model (5.22)/(5.52) and the
+//! seed's modifications (5.3.2): ZUPT, centripetal speed in curves (5.35), slope physics (5.44)/(5.46)
+//! and the barometric height (5.47)/(5.50). [`strapdown`] is the plain integration of the raw
+//! signals that shows what the processing buys.
+
+use crate::inertial::{
+    baro_height, gravity_compensation, process_channel, Channel, Gravity, PeakParams, TiltParams,
+};
+use crate::motion::{self, Cov, State};
+use crate::rotation::{quat_from_euler, quat_from_rotvec, quat_mul, quat_normalize, rot_matrix};
+use crate::G0;
+use nalgebra::{Vector3, Vector4};
+use serde::{Deserialize, Serialize};
+
+/// Parameters of the inertial processing and dead reckoning, with the seed's values as defaults
+/// (Table 5.1, 5.3.2, Table 7.5). Every modification can be switched off.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DrConfig {
+    /// order n of the moving average and windowed variance (5.3)/(5.4); odd (seed: 51 ≈ 0.25 s)
+    pub window: usize,
+    /// peak threshold ε of the rates, °/s (Table 5.1: 5–10)
+    pub gyro_eps_dps: f64,
+    /// minimum duration Δt_ε of a rate peak, s (Table 5.1: 0.25–0.5)
+    pub gyro_dt_eps_s: f64,
+    /// peak threshold ε of the dynamic accelerations, m/s² (Table 5.1: 0.8–1.3)
+    pub acc_eps_mps2: f64,
+    /// minimum duration Δt_ε of an acceleration peak, s (Table 5.1: 0.25–0.5)
+    pub acc_dt_eps_s: f64,
+    /// a kept peak extends down to this fraction of its maximum on both flanks (seed 5.2.1: 0.1)
+    pub flank: f64,
+    /// tilt reset (5.19)–(5.20): level while |smoothed a_z − g0| < this, m/s²
+    pub level_eps_mps2: f64,
+    /// … for at least this long, s
+    pub level_dt_s: f64,
+    /// also reset roll and pitch of the state's quaternion where the sensor is level (not in the
+    /// seed: it keeps the velocity horizontal on the flat)
+    pub level_attitude: bool,
+    /// zero-velocity update (5.3.2.1)
+    pub zupt: bool,
+    /// ZUPT threshold on the windowed variances (5.4) of all three raw accelerations, m²/s⁴
+    pub zupt_eps: f64,
+    /// centripetal speed in curves (5.35)
+    pub centripetal: bool,
+    /// the lateral dynamic acceleration counts as significant above this, m/s²
+    pub centripetal_min_mps2: f64,
+    /// slope physics (5.44)/(5.46)
+    pub slope: bool,
+    /// the platform is on a slope where |pitch| exceeds this, degrees
+    pub slope_min_deg: f64,
+    /// α_max of (5.40), degrees (μ = tan α_max)
+    pub alpha_max_deg: f64,
+    /// platform mass m, kg (seed: 4.8)
+    pub mass_kg: f64,
+    /// speed constant c_v, s/kg (Table 5.2, mean); c = m·g0·c_v (5.46)
+    pub c_v_s_per_kg: f64,
+    /// covariance with the full state Jacobian (∂C/∂q included) instead of the seed's Φ (5.30)
+    pub full_jacobian: bool,
+    /// initial σ of the position, m (Table 7.5: 0.1)
+    pub sigma_pos_m: f64,
+    /// initial σ of the velocity, m/s (Table 7.5: 0.01)
+    pub sigma_vel_mps: f64,
+    /// initial σ of each quaternion element (Table 7.5: 0.01)
+    pub sigma_quat: f64,
+    /// σ of the velocity after a ZUPT, m/s
+    pub sigma_zupt_mps: f64,
+    /// barometer (5.3.2.4)
+    pub baro: BaroConfig,
+}
+
+/// Barometric height (seed 5.3.2.4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaroConfig {
+    /// LMS window n (seed: 51)
+    pub window: usize,
+    /// LMS step size ν, 1/mbar² (seed: 10⁻⁹)
+    pub nu: f64,
+    /// desired output d and ρ_ref of (5.47), mbar (5.49: 1000)
+    pub p0_mbar: f64,
+    /// σ of the barometric height, m (seed: 0.1–0.2)
+    pub sigma_m: f64,
+    /// the height is fused (5.50) once per this interval, s (consecutive barometric heights are
+    /// correlated through the LMS window; fusing every sample would over-trust them)
+    pub interval_s: f64,
+}
+
+impl Default for BaroConfig {
+    fn default() -> Self {
+        Self {
+            window: 51,
+            nu: 1e-9,
+            p0_mbar: 1000.0,
+            sigma_m: 0.15,
+            interval_s: 1.0,
+        }
+    }
+}
+
+impl Default for DrConfig {
+    fn default() -> Self {
+        Self {
+            window: 51,
+            gyro_eps_dps: 5.0,
+            gyro_dt_eps_s: 0.25,
+            acc_eps_mps2: 0.8,
+            acc_dt_eps_s: 0.25,
+            flank: 0.1,
+            level_eps_mps2: 0.1,
+            level_dt_s: 0.5,
+            level_attitude: true,
+            zupt: true,
+            zupt_eps: 1e-3,
+            centripetal: true,
+            centripetal_min_mps2: 0.15,
+            slope: true,
+            slope_min_deg: 3.0,
+            alpha_max_deg: 13.0,
+            mass_kg: 4.8,
+            c_v_s_per_kg: -(0.0185 + 0.0226 + 0.0288) / 3.0,
+            full_jacobian: true,
+            sigma_pos_m: 0.1,
+            sigma_vel_mps: 0.01,
+            sigma_quat: 0.01,
+            sigma_zupt_mps: 0.002,
+            baro: BaroConfig::default(),
+        }
+    }
+}
+
+/// A problem with the configuration: the key and why.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("{key}: {message}")]
+pub struct DrConfigError {
+    /// the offending key
+    pub key: String,
+    /// why
+    pub message: String,
+}
+
+impl DrConfig {
+    /// Check ranges.
+    pub fn validate(&self) -> Result<(), DrConfigError> {
+        let bad = |k: &str, m: &str| {
+            Err(DrConfigError {
+                key: k.into(),
+                message: m.into(),
+            })
+        };
+        if self.window % 2 == 0 || self.window == 0 {
+            return bad("dr.window", "must be odd");
+        }
+        if self.baro.window == 0 {
+            return bad("dr.baro.window", "must be positive");
+        }
+        for (k, v) in [
+            ("dr.gyro_eps_dps", self.gyro_eps_dps),
+            ("dr.acc_eps_mps2", self.acc_eps_mps2),
+            ("dr.level_eps_mps2", self.level_eps_mps2),
+            ("dr.zupt_eps", self.zupt_eps),
+            ("dr.sigma_pos_m", self.sigma_pos_m),
+            ("dr.sigma_vel_mps", self.sigma_vel_mps),
+            ("dr.sigma_quat", self.sigma_quat),
+            ("dr.baro.sigma_m", self.baro.sigma_m),
+            ("dr.baro.interval_s", self.baro.interval_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(k, "must be a positive number");
+            }
+        }
+        if !(0.0..1.0).contains(&self.flank) {
+            return bad("dr.flank", "must lie in [0, 1)");
+        }
+        Ok(())
+    }
+
+    /// c = m·g0·c_v (5.46), m/s.
+    pub fn c_mps(&self) -> f64 {
+        self.mass_kg * G0 * self.c_v_s_per_kg
+    }
+}
+
+/// Raw IMU samples on one clock.
+#[derive(Debug, Clone, Copy)]
+pub struct ImuSlices<'a> {
+    /// time, s
+    pub t: &'a [f64],
+    /// accelerations x, y, z, m/s²
+    pub acc: [&'a [f64]; 3],
+    /// rates x, y, z, rad/s
+    pub gyr: [&'a [f64]; 3],
+}
+
+/// The processed signals (seed 5.2).
+#[derive(Debug, Clone, Default)]
+pub struct Signals {
+    /// per-sample Δt (Δt_0 = the median), s
+    pub dt: Vec<f64>,
+    /// rates: smoothed, variance, extracted
+    pub gyr: [Channel; 3],
+    /// gravity compensation: tilt, level flags, raw dynamic accelerations
+    pub gravity: Gravity,
+    /// dynamic accelerations: smoothed, variance (of the raw accelerations), extracted
+    pub acc: [Channel; 3],
+    /// windowed variance (5.4) of the raw accelerations
+    pub acc_raw_var: [Vec<f64>; 3],
+}
+
+/// Median sample interval.
+pub fn median_dt(t: &[f64]) -> f64 {
+    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+    if d.is_empty() {
+        return 0.0;
+    }
+    d.sort_by(|a, b| a.total_cmp(b));
+    d[d.len() / 2]
+}
+
+/// Seed 5.2: smooth and extract the rates (5.2.1), compensate gravity with the tilt they give
+/// (5.2.2), then smooth and extract the dynamic accelerations.
+pub fn process(imu: &ImuSlices, cfg: &DrConfig) -> Signals {
+    let m = imu.t.len();
+    let dt0 = median_dt(imu.t);
+    let rate = if dt0 > 0.0 { 1.0 / dt0 } else { 200.0 };
+    let mut dt = Vec::with_capacity(m);
+    dt.push(dt0);
+    dt.extend(imu.t.windows(2).map(|w| w[1] - w[0]));
+    let n = cfg.window;
+    let len = |s: f64| (s * rate).round() as usize;
+    let pg = PeakParams {
+        eps: cfg.gyro_eps_dps.to_radians(),
+        min_len: len(cfg.gyro_dt_eps_s),
+        flank: cfg.flank,
+    };
+    let pa = PeakParams {
+        eps: cfg.acc_eps_mps2,
+        min_len: len(cfg.acc_dt_eps_s),
+        flank: cfg.flank,
+    };
+    let gyr = [0, 1, 2].map(|i| process_channel(imu.gyr[i], n, &pg));
+    let raw_acc = [0, 1, 2].map(|i| process_channel(imu.acc[i], n, &pa));
+    let gravity = gravity_compensation(
+        imu.acc,
+        &raw_acc[2].smooth,
+        [&gyr[0].extracted, &gyr[1].extracted, &gyr[2].extracted],
+        &dt,
+        &TiltParams {
+            level_eps: cfg.level_eps_mps2,
+            level_min_len: len(cfg.level_dt_s),
+        },
+    );
+    let acc = [0, 1, 2].map(|i| process_channel(&gravity.dynamic[i], n, &pa));
+    let acc_raw_var = raw_acc.map(|c| c.var);
+    Signals {
+        dt,
+        gyr,
+        gravity,
+        acc,
+        acc_raw_var,
+    }
+}
+
+/// Initial state: position, velocity, orientation.
+#[derive(Debug, Clone, Copy)]
+pub struct Start {
+    /// position, m
+    pub pos: Vector3<f64>,
+    /// velocity, m/s
+    pub vel: Vector3<f64>,
+    /// orientation
+    pub q: Vector4<f64>,
+}
+
+impl Start {
+    /// At rest at `pos`, level, heading `yaw` (rad).
+    pub fn at_rest(pos: Vector3<f64>, yaw: f64) -> Self {
+        Self {
+            pos,
+            vel: Vector3::zeros(),
+            q: quat_from_euler(0.0, 0.0, yaw),
+        }
+    }
+}
+
+/// Barometric input: mobile and reference pressure (on the mobile sample times), temperature,
+/// and the reference sensor's height.
+#[derive(Debug, Clone, Copy)]
+pub struct BaroInput<'a> {
+    /// mobile pressure, mbar
+    pub p_mobile: &'a [f64],
+    /// reference pressure on the same times, mbar
+    pub p_ref: &'a [f64],
+    /// temperature, °C
+    pub temp_c: &'a [f64],
+    /// height of the reference sensor in the local frame, m
+    pub z_ref: f64,
+}
+
+/// Per-sample flags of the modifications.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Flags {
+    /// ZUPT applied
+    pub zupt: bool,
+    /// centripetal speed applied
+    pub curve: bool,
+    /// slope physics applied
+    pub slope: bool,
+}
+
+/// The dead-reckoned track with its covariance.
+#[derive(Debug, Clone, Default)]
+pub struct DrTrack {
+    /// time, s
+    pub t: Vec<f64>,
+    /// state per sample (5.21), quaternion normalised
+    pub x: Vec<State>,
+    /// σ of x, y, z per sample, m
+    pub sd: Vec<[f64; 3]>,
+    /// flags per sample
+    pub flags: Vec<Flags>,
+    /// barometric height per sample (NaN without barometer), m
+    pub z_baro: Vec<f64>,
+    /// covariance at the end
+    pub cov_end: Cov,
+}
+
+/// The initial covariance of Table 7.5.
+pub fn initial_cov(cfg: &DrConfig) -> Cov {
+    let mut c = Cov::zeros();
+    for i in 0..3 {
+        c[(i, i)] = cfg.sigma_pos_m.powi(2);
+        c[(3 + i, 3 + i)] = cfg.sigma_vel_mps.powi(2);
+    }
+    for i in 6..10 {
+        c[(i, i)] = cfg.sigma_quat.powi(2);
+    }
+    c
+}
+
+/// Scale the velocity of `x` to `speed`, keeping its direction (or the heading r if it is zero).
+fn set_speed(x: &mut State, speed: f64) {
+    let v = motion::vel(x);
+    let n = v.norm();
+    let dir = if n > 1e-9 {
+        v / n
+    } else {
+        rot_matrix(&motion::quat(x)).column(0).into_owned()
+    };
+    let nv = dir * speed.max(0.0);
+    x.fixed_rows_mut::<3>(3).copy_from(&nv);
+}
+
+/// Keep yaw, zero roll and pitch of the state's quaternion; the velocity is laid horizontal
+/// along the new heading with its speed.
+fn level_state(x: &mut State) {
+    let q = motion::quat(x);
+    let r = crate::rotation::baseline_direction(&q);
+    let yaw = r[1].atan2(r[0]);
+    let qn = quat_from_euler(0.0, 0.0, yaw);
+    x.fixed_rows_mut::<4>(6).copy_from(&qn);
+    let v = motion::vel(x);
+    let speed = v.norm();
+    let fwd = v.dot(&r).signum();
+    let nv = Vector3::new(yaw.cos(), yaw.sin(), 0.0) * speed * if fwd < 0.0 { -1.0 } else { 1.0 };
+    x.fixed_rows_mut::<3>(3).copy_from(&nv);
+}
+
+/// Zero the velocity, with a small σ and no correlations.
+fn zero_velocity(x: &mut State, q: &mut Cov, sigma: f64) {
+    x.fixed_rows_mut::<3>(3).fill(0.0);
+    for i in 3..6 {
+        for j in 0..10 {
+            q[(i, j)] = 0.0;
+            q[(j, i)] = 0.0;
+        }
+        q[(i, i)] = sigma * sigma;
+    }
+}
+
+/// Eq. (5.50) as a scalar update: the inverse-variance weighted mean of the integrated z and the
+/// barometric height, with the covariance updated consistently (a Kalman update of z alone).
+fn fuse_height(x: &mut State, q: &mut Cov, z_baro: f64, sigma: f64) {
+    let s = q[(2, 2)] + sigma * sigma;
+    let k = q.column(2) / s;
+    let innov = z_baro - x[2];
+    *x += k * innov;
+    let row = q.row(2).into_owned();
+    *q -= k * row;
+    *q = (*q + q.transpose()) * 0.5;
+}
+
+/// Run the dead reckoning (5.22) with the covariance (5.52) over the processed signals, with the
+/// modifications of 5.3.2 as configured. `progress` is called with the sample index now and then.
+pub fn run(
+    sig: &Signals,
+    t: &[f64],
+    start: &Start,
+    cfg: &DrConfig,
+    baro: Option<&BaroInput>,
+    mut progress: impl FnMut(usize),
+) -> DrTrack {
+    let m = t.len();
+    let mut out = DrTrack {
+        t: t.to_vec(),
+        x: Vec::with_capacity(m),
+        sd: Vec::with_capacity(m),
+        flags: Vec::with_capacity(m),
+        z_baro: vec![f64::NAN; m],
+        cov_end: Cov::zeros(),
+    };
+    if m == 0 {
+        return out;
+    }
+    let z_baro = baro.map(|b| {
+        baro_height(
+            b.p_mobile,
+            b.p_ref,
+            b.temp_c,
+            cfg.baro.window,
+            cfg.baro.nu,
+            cfg.baro.p0_mbar,
+            b.z_ref,
+        )
+    });
+    if let Some(z) = &z_baro {
+        out.z_baro.clone_from(z);
+    }
+    let mut x = State::zeros();
+    x.fixed_rows_mut::<3>(0).copy_from(&start.pos);
+    x.fixed_rows_mut::<3>(3).copy_from(&start.vel);
+    x.fixed_rows_mut::<4>(6).copy_from(&quat_normalize(&start.q));
+    let mut qxx = initial_cov(cfg);
+    let mu = cfg.alpha_max_deg.to_radians().tan();
+    let alpha_max = cfg.alpha_max_deg.to_radians();
+    let slope_min = cfg.slope_min_deg.to_radians();
+    let c = cfg.c_mps();
+    let gyro_eps = cfg.gyro_eps_dps.to_radians();
+    // the straight-line speed on the flat, restored after a curve or a slope (5.3.2.2)
+    let mut v_flat = start.vel.norm();
+    let mut special = false;
+    let mut next_baro = t[0];
+    for k in 0..m {
+        let mut fl = Flags::default();
+        if k > 0 {
+            let dt = sig.dt[k];
+            let w = Vector3::new(
+                sig.gyr[0].extracted[k],
+                sig.gyr[1].extracted[k],
+                sig.gyr[2].extracted[k],
+            );
+            let u = Vector3::new(
+                sig.acc[0].extracted[k],
+                sig.acc[1].extracted[k],
+                sig.acc[2].extracted[k],
+            );
+            let var_u = Vector3::new(sig.acc[0].var[k], sig.acc[1].var[k], sig.acc[2].var[k]);
+            let var_w = Vector3::new(sig.gyr[0].var[k], sig.gyr[1].var[k], sig.gyr[2].var[k]);
+            qxx = motion::propagate_cov(&qxx, &x, &w, &u, dt, &var_u, &var_w, cfg.full_jacobian);
+            x = motion::predict(&x, &w, &u, dt);
+            let qn = quat_normalize(&motion::quat(&x));
+            x.fixed_rows_mut::<4>(6).copy_from(&qn);
+
+            let pitch = sig.gravity.pitch[k];
+            let level = sig.gravity.level[k];
+            if level && cfg.level_attitude {
+                level_state(&mut x);
+            }
+            // modifications (5.3.2)
+            let wz = sig.gyr[2].smooth[k];
+            let ay = sig.acc[1].smooth[k];
+            let in_curve = cfg.centripetal
+                && sig.gyr[2].extracted[k] != 0.0
+                && wz.abs() > gyro_eps
+                && ay.abs() > cfg.centripetal_min_mps2
+                && ay * wz > 0.0;
+            let downhill = cfg.slope && pitch > slope_min && !level;
+            let uphill = cfg.slope && pitch < -slope_min && !level;
+            if in_curve || downhill || uphill {
+                if !special {
+                    special = true; // v_flat frozen at its value before
+                }
+                let speed = motion::vel(&x).norm();
+                if in_curve {
+                    // (5.35): |v| = ÿ / φ̇z
+                    set_speed(&mut x, (ay / wz).min(3.0 * v_flat.max(0.1)));
+                    fl.curve = true;
+                } else if downhill {
+                    if pitch > alpha_max {
+                        // (5.44)
+                        let nv = speed + (G0 * pitch.sin() - mu * G0 * pitch.cos()) * dt;
+                        set_speed(&mut x, nv);
+                    } else {
+                        set_speed(&mut x, v_flat);
+                    }
+                    fl.slope = true;
+                } else {
+                    // (5.46): |v| = |v|_max + c·sin(−pitch), |v|_max the speed on the flat
+                    set_speed(&mut x, (v_flat + c * (-pitch).sin()).max(0.0));
+                    fl.slope = true;
+                }
+            } else if special {
+                special = false;
+                set_speed(&mut x, v_flat);
+            } else {
+                v_flat = motion::vel(&x).norm();
+            }
+            if cfg.zupt && (0..3).all(|i| sig.acc_raw_var[i][k] < cfg.zupt_eps) {
+                zero_velocity(&mut x, &mut qxx, cfg.sigma_zupt_mps);
+                v_flat = 0.0;
+                special = false;
+                fl.zupt = true;
+            }
+        }
+        if let Some(z) = &z_baro {
+            if t[k] >= next_baro && z[k].is_finite() {
+                fuse_height(&mut x, &mut qxx, z[k], cfg.baro.sigma_m);
+                next_baro = t[k] + cfg.baro.interval_s;
+            }
+        }
+        out.x.push(x);
+        out.sd.push([qxx[(0, 0)].sqrt(), qxx[(1, 1)].sqrt(), qxx[(2, 2)].sqrt()]);
+        out.flags.push(fl);
+        if k % 8192 == 0 {
+            progress(k);
+        }
+    }
+    out.cov_end = qxx;
+    out
+}
+
+/// Plain strapdown integration of the raw signals (no smoothing, no extraction, no
+/// modifications): `q ∘ exp(ω Δt)`, `v += (R(q)·a − g_local)·Δt`, `p += v·Δt`. The baseline that
+/// shows what the seed's processing buys.
+pub fn strapdown(imu: &ImuSlices, start: &Start) -> DrTrack {
+    let m = imu.t.len();
+    let mut out = DrTrack {
+        t: imu.t.to_vec(),
+        z_baro: vec![f64::NAN; m],
+        ..Default::default()
+    };
+    let mut p = start.pos;
+    let mut v = start.vel;
+    let mut q = quat_normalize(&start.q);
+    let g = Vector3::new(0.0, 0.0, G0);
+    for k in 0..m {
+        if k > 0 {
+            let dt = imu.t[k] - imu.t[k - 1];
+            let w = Vector3::new(imu.gyr[0][k], imu.gyr[1][k], imu.gyr[2][k]);
+            let a = Vector3::new(imu.acc[0][k], imu.acc[1][k], imu.acc[2][k]);
+            let al = rot_matrix(&q) * a - g;
+            p += v * dt + al * (0.5 * dt * dt);
+            v += al * dt;
+            q = quat_normalize(&quat_mul(&q, &quat_from_rotvec(&(w * dt))));
+        }
+        let mut x = State::zeros();
+        x.fixed_rows_mut::<3>(0).copy_from(&p);
+        x.fixed_rows_mut::<3>(3).copy_from(&v);
+        x.fixed_rows_mut::<4>(6).copy_from(&q);
+        out.x.push(x);
+        out.sd.push([f64::NAN; 3]);
+        out.flags.push(Flags::default());
+    }
+    out
+}
+
+/// Normalised estimation error squared of the position, `(Δp)ᵀ Σ_pp⁻¹ Δp` with the diagonal σ of
+/// the track (what the output file carries), per axis set: returns (NEES_xy, NEES_z).
+pub fn nees_diag(err: &Vector3<f64>, sd: &[f64; 3]) -> (f64, f64) {
+    let xy = (err[0] / sd[0]).powi(2) + (err[1] / sd[1]).powi(2);
+    let z = (err[2] / sd[2]).powi(2);
+    (xy, z)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn still(m: usize, noise: f64) -> (Vec<f64>, [Vec<f64>; 3], [Vec<f64>; 3]) {
+        let t: Vec<f64> = (0..m).map(|k| k as f64 * 0.005).collect();
+        let mut rng = crate::rng::Rng::new(7);
+        let acc = [0, 1, 2].map(|i| {
+            (0..m)
+                .map(|_| if i == 2 { G0 } else { 0.0 } + noise * rng.normal())
+                .collect::<Vec<f64>>()
+        });
+        let gyr = [0, 1, 2].map(|_| (0..m).map(|_| 0.0028 * rng.normal()).collect::<Vec<f64>>());
+        (t, acc, gyr)
+    }
+
+    #[test]
+    fn a_level_platform_at_rest_stays_put_with_zupt() {
+        let (t, acc, gyr) = still(4000, 0.015);
+        let imu = ImuSlices {
+            t: &t,
+            acc: [&acc[0], &acc[1], &acc[2]],
+            gyr: [&gyr[0], &gyr[1], &gyr[2]],
+        };
+        let cfg = DrConfig::default();
+        let sig = process(&imu, &cfg);
+        for i in 0..3 {
+            assert!(sig.acc[i].extracted.iter().all(|&v| v == 0.0), "axis {i}");
+            assert!(sig.gyr[i].extracted.iter().all(|&v| v == 0.0), "axis {i}");
+        }
+        let tr = run(&sig, &t, &Start::at_rest(Vector3::zeros(), 0.3), &cfg, None, |_| {});
+        assert!(tr.flags[1..].iter().all(|f| f.zupt));
+        let end = tr.x.last().unwrap();
+        assert!(motion::pos(end).norm() < 1e-12);
+        assert!((crate::rotation::yaw_of(&motion::quat(end)) - 0.3).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_straight_run_integrates_the_extracted_acceleration_peak() {
+        // rest 2 s, accelerate 1.5 m/s² for 0.5 s, cruise 0.75 m/s for 8 s: no noise
+        let dt = 0.005;
+        let m = 2100;
+        let t: Vec<f64> = (0..m).map(|k| k as f64 * dt).collect();
+        let ax: Vec<f64> = t
+            .iter()
+            .map(|&t| if (2.0..2.5).contains(&t) { 1.5 } else { 0.0 })
+            .collect();
+        let zero = vec![0.0; m];
+        let az = vec![G0; m];
+        let imu = ImuSlices {
+            t: &t,
+            acc: [&ax, &zero, &az],
+            gyr: [&zero, &zero, &zero],
+        };
+        // the moving average keeps the area of the peak; with flank = 0 the whole smoothed peak
+        // is kept and the speed is exact; the seed's 10 % flanks lose a little of it
+        for (flank, tol) in [(0.0, 1e-9), (0.1, 0.0075)] {
+            let cfg = DrConfig {
+                zupt: false,
+                flank,
+                ..DrConfig::default()
+            };
+            let sig = process(&imu, &cfg);
+            let tr = run(&sig, &t, &Start::at_rest(Vector3::zeros(), 0.0), &cfg, None, |_| {});
+            let end = tr.x.last().unwrap();
+            assert!(end[3] <= 0.75 + 1e-9 && (end[3] - 0.75).abs() < tol, "speed {}", end[3]);
+            // true distance: 0.5·1.5·0.25 + 0.75·(10.5 − 2.5) = 6.1875 m
+            assert!((end[0] - 6.1875).abs() < 0.01 + 8.0 * tol, "x {}", end[0]);
+            assert!(end[1].abs() < 1e-12 && end[2].abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn strapdown_of_a_still_sensor_drifts_quadratically() {
+        let (t, acc, gyr) = still(2000, 0.015);
+        let imu = ImuSlices {
+            t: &t,
+            acc: [&acc[0], &acc[1], &acc[2]],
+            gyr: [&gyr[0], &gyr[1], &gyr[2]],
+        };
+        let tr = strapdown(&imu, &Start::at_rest(Vector3::zeros(), 0.0));
+        assert!(motion::pos(tr.x.last().unwrap()).norm() > 1e-3);
+    }
+
+    #[test]
+    fn config_rejects_an_even_window() {
+        let c = DrConfig {
+            window: 50,
+            ..DrConfig::default()
+        };
+        assert_eq!(c.validate().unwrap_err().key, "dr.window");
+        assert!(DrConfig::default().validate().is_ok());
+    }
+}

@@ -1,0 +1,441 @@
+//! Inertial signal processing (seed 5.1–5.2, SPEC §5): moving average and windowed variance,
+//! peak extraction, gravity compensation with tilt reset, and the LMS filter of the barometer.
+//!
+//! Everything works on equally spaced samples (the IMU's 200 Hz); a window of odd order `n` is
+//! centred on its sample. At the two ends the window is truncated to the samples that exist
+//! (the seed pads with zeros, which would pull a resting accelerometer's 9.81 m/s² towards zero
+//! over the first and last (n−1)/2 samples and fake a motion there).
+
+use crate::rotation::{rot_x, rot_y};
+use crate::G0;
+use nalgebra::{Matrix3, Vector3};
+
+/// Eq. (5.3): centred moving average of odd order `n` (`n = 1` returns the input).
+pub fn moving_average(x: &[f64], n: usize) -> Vec<f64> {
+    assert!(n % 2 == 1, "moving average needs an odd order");
+    let j = n / 2;
+    let m = x.len();
+    // prefix sums relative to the first sample keep full precision on signals with a large mean
+    let x0 = x.first().copied().unwrap_or(0.0);
+    let mut pre = Vec::with_capacity(m + 1);
+    pre.push(0.0f64);
+    let mut s = 0.0;
+    for &v in x {
+        s += v - x0;
+        pre.push(s);
+    }
+    (0..m)
+        .map(|k| {
+            let a = k.saturating_sub(j);
+            let b = (k + j + 1).min(m);
+            x0 + (pre[b] - pre[a]) / (b - a) as f64
+        })
+        .collect()
+}
+
+/// Eq. (5.4): windowed empirical variance about the window mean, divisor `n − 1`, for the same
+/// centred windows as [`moving_average`] (truncated at the ends). Computed directly (not from
+/// running sums of squares), so it stays exact for a 9.81 m/s² signal with 10⁻⁵ m²/s⁴ variance.
+pub fn moving_variance(x: &[f64], mean: &[f64], n: usize) -> Vec<f64> {
+    let j = n / 2;
+    let m = x.len();
+    (0..m)
+        .map(|k| {
+            let a = k.saturating_sub(j);
+            let b = (k + j + 1).min(m);
+            if b - a < 2 {
+                return 0.0;
+            }
+            let mu = mean[k];
+            let ss: f64 = x[a..b].iter().map(|&v| (v - mu) * (v - mu)).sum();
+            ss / (b - a - 1) as f64
+        })
+        .collect()
+}
+
+/// Peak-extraction parameters (seed 5.2.1, Table 5.1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PeakParams {
+    /// threshold ε on |signal|
+    pub eps: f64,
+    /// the signal must stay beyond ε for at least this many samples (Δt_ε · rate)
+    pub min_len: usize,
+    /// a kept peak extends down to this fraction of its maximum on both flanks (seed: 10 %)
+    pub flank: f64,
+}
+
+/// Seed 5.2.1: peak extraction on a smoothed signal. A run of samples with |x| > ε of one sign
+/// lasting at least `min_len` samples is real motion; the whole peak around it is kept down to
+/// `flank`·max on both flanks (without crossing zero); shorter excursions are disturbances; every
+/// other sample is set to zero. Returns the extracted signal.
+pub fn extract_peaks(x: &[f64], p: &PeakParams) -> Vec<f64> {
+    let m = x.len();
+    let mut out = vec![0.0; m];
+    let mut k = 0;
+    while k < m {
+        if x[k].abs() <= p.eps {
+            k += 1;
+            continue;
+        }
+        let sign = x[k].signum();
+        let start = k;
+        while k < m && x[k] * sign > p.eps {
+            k += 1;
+        }
+        let end = k; // exclusive
+        if end - start < p.min_len.max(1) {
+            continue;
+        }
+        let peak = x[start..end].iter().map(|v| v * sign).fold(0.0f64, f64::max);
+        let floor = p.flank * peak;
+        let mut a = start;
+        while a > 0 && x[a - 1] * sign > floor {
+            a -= 1;
+        }
+        let mut b = end;
+        while b < m && x[b] * sign > floor {
+            b += 1;
+        }
+        out[a..b].copy_from_slice(&x[a..b]);
+        k = b.max(end);
+    }
+    out
+}
+
+/// One smoothed, extracted channel with its windowed variance.
+#[derive(Debug, Clone, Default)]
+pub struct Channel {
+    /// moving average (5.3)
+    pub smooth: Vec<f64>,
+    /// windowed variance of the raw samples (5.4)
+    pub var: Vec<f64>,
+    /// the extracted signal (5.2.1): zero outside real peaks
+    pub extracted: Vec<f64>,
+}
+
+/// Smooth (5.3), take the windowed variance (5.4) and extract the peaks (5.2.1) of one channel.
+pub fn process_channel(raw: &[f64], n: usize, p: &PeakParams) -> Channel {
+    let smooth = moving_average(raw, n);
+    let var = moving_variance(raw, &smooth, n);
+    let extracted = extract_peaks(&smooth, p);
+    Channel {
+        smooth,
+        var,
+        extracted,
+    }
+}
+
+/// Parameters of the gravity compensation (seed 5.2.2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TiltParams {
+    /// the sensor counts as level while |smoothed a_z − g0| stays below this, m/s²
+    pub level_eps: f64,
+    /// … for at least this many samples
+    pub level_min_len: usize,
+}
+
+/// Result of the gravity compensation.
+#[derive(Debug, Clone, Default)]
+pub struct Gravity {
+    /// tilt roll (about body x) per sample, rad
+    pub roll: Vec<f64>,
+    /// tilt pitch per sample, rad (positive: nose down, as (4.9))
+    pub pitch: Vec<f64>,
+    /// true where the tilt was reset to level (5.19)–(5.20)
+    pub level: Vec<bool>,
+    /// raw accelerations minus g_body (5.13), per axis
+    pub dynamic: [Vec<f64>; 3],
+}
+
+/// Seed 5.2.2: propagate the tilt `R_body` with the extracted rates about carried axes (5.17),
+/// `R_{k+1} = R_k · ΔR(φ̇)` (5.28), reset it to the identity wherever the smoothed z-acceleration
+/// equals g0 within `level_eps` for `level_min_len` samples (5.19)–(5.20), and subtract
+/// `g_body = R_bodyᵀ · g_local` (5.18) from the raw accelerations (5.13). Only roll and pitch
+/// are kept (yaw does not change g_body); the matrix is re-orthonormalised through them each step.
+pub fn gravity_compensation(
+    acc: [&[f64]; 3],
+    acc_z_smooth: &[f64],
+    rates: [&[f64]; 3],
+    dt: &[f64],
+    p: &TiltParams,
+) -> Gravity {
+    let m = acc[0].len();
+    let near: Vec<f64> = acc_z_smooth
+        .iter()
+        .map(|&a| if (a - G0).abs() < p.level_eps { 1.0 } else { 0.0 })
+        .collect();
+    // level where the "near g0" indicator holds for a run of at least level_min_len samples
+    let mut level = vec![false; m];
+    let mut k = 0;
+    while k < m {
+        if near[k] == 0.0 {
+            k += 1;
+            continue;
+        }
+        let s = k;
+        while k < m && near[k] == 1.0 {
+            k += 1;
+        }
+        if k - s >= p.level_min_len.max(1) {
+            level[s..k].iter_mut().for_each(|l| *l = true);
+        }
+    }
+    let mut g = Gravity {
+        roll: Vec::with_capacity(m),
+        pitch: Vec::with_capacity(m),
+        level: level.clone(),
+        dynamic: [vec![0.0; m], vec![0.0; m], vec![0.0; m]],
+    };
+    let (mut roll, mut pitch) = (0.0f64, 0.0f64);
+    for k in 0..m {
+        if level[k] {
+            roll = 0.0;
+            pitch = 0.0;
+        } else if k > 0 {
+            let w = Vector3::new(rates[0][k], rates[1][k], rates[2][k]);
+            let r = rot_y(pitch) * rot_x(roll) * delta_r(&w, dt[k]);
+            // roll and pitch of R = Ry(β) Rx(α) Rz(γ)…: g_body depends on the third row only
+            pitch = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
+            roll = r[(2, 1)].atan2(r[(2, 2)]);
+        }
+        g.roll.push(roll);
+        g.pitch.push(pitch);
+        let gb = gravity_body(roll, pitch);
+        for i in 0..3 {
+            g.dynamic[i][k] = acc[i][k] - gb[i];
+        }
+    }
+    g
+}
+
+/// Eq. (5.18): gravity in the body frame for a tilt of `roll` and `pitch`, `R_bodyᵀ · (0, 0, g0)`.
+pub fn gravity_body(roll: f64, pitch: f64) -> Vector3<f64> {
+    let r: Matrix3<f64> = rot_y(pitch) * rot_x(roll);
+    r.transpose() * Vector3::new(0.0, 0.0, G0)
+}
+
+/// Eq. (5.28): the first-order rotation about carried axes for rates `w` over `dt`.
+pub fn delta_r(w: &Vector3<f64>, dt: f64) -> Matrix3<f64> {
+    let (x, y, z) = (w[0] * dt, w[1] * dt, w[2] * dt);
+    Matrix3::new(1.0, -z, y, z, 1.0, -x, -y, x, 1.0)
+}
+
+/// LMS adaptive FIR filter (5.6)–(5.12): `y_k = h[k]ᵀ x[k]`, `e_k = d_k − y_k`,
+/// `h[k+1] = h[k] + ν·e_k·x[k]`.
+#[derive(Debug, Clone)]
+pub struct Lms {
+    /// the coefficients h
+    pub h: Vec<f64>,
+    /// step size ν
+    pub nu: f64,
+}
+
+impl Lms {
+    /// A filter of `n` taps starting as the moving average (h = 1/n).
+    pub fn new(n: usize, nu: f64) -> Self {
+        Self {
+            h: vec![1.0 / n as f64; n],
+            nu,
+        }
+    }
+
+    /// Output for the window `x` (5.6).
+    pub fn output(&self, x: &[f64]) -> f64 {
+        self.h.iter().zip(x).map(|(h, x)| h * x).sum()
+    }
+
+    /// One adaptation step on window `x` towards the desired `d` (5.7)–(5.12); returns the error.
+    pub fn adapt(&mut self, x: &[f64], d: f64) -> f64 {
+        let e = d - self.output(x);
+        for (h, &xi) in self.h.iter_mut().zip(x) {
+            *h += self.nu * e * xi;
+        }
+        e
+    }
+}
+
+/// Barometric height with the differential LMS filter (seed 5.3.2.4): the LMS filter adapts on
+/// the reference pressure window towards the desired `d = p0` (5.49); the adapted coefficients
+/// are applied to the mobile pressure window of the same samples; height from (5.47) with
+/// `ρ_ref = p0` and `z_ref` the reference sensor's height. `p_ref` must be on the mobile IMU's
+/// sample times. Returns the height per sample (the first `n − 1` samples use the first full
+/// window).
+pub fn baro_height(
+    p_mobile: &[f64],
+    p_ref: &[f64],
+    temp_c: &[f64],
+    n: usize,
+    nu: f64,
+    p0: f64,
+    z_ref: f64,
+) -> Vec<f64> {
+    let m = p_mobile.len().min(p_ref.len());
+    if m < n {
+        return vec![f64::NAN; m];
+    }
+    let mut lms = Lms::new(n, nu);
+    let mut out = vec![0.0; m];
+    for k in (n - 1)..m {
+        let a = k + 1 - n;
+        lms.adapt(&p_ref[a..=k], p0);
+        let y = lms.output(&p_mobile[a..=k]);
+        out[k] = crate::baro::height_from_pressure(y, p0, crate::baro::kelvin(temp_c[k]), z_ref);
+    }
+    let first = out[n - 1];
+    out[..n - 1].iter_mut().for_each(|v| *v = first);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn moving_average_matches_direct_sum_and_keeps_constants() {
+        let x: Vec<f64> = (0..40).map(|i| 9.81 + ((i * 7919) % 13) as f64 * 0.01).collect();
+        let m = moving_average(&x, 5);
+        for k in 2..38 {
+            let d: f64 = x[k - 2..=k + 2].iter().sum::<f64>() / 5.0;
+            assert!((m[k] - d).abs() < 1e-13, "{k}");
+        }
+        // truncated windows at the ends
+        assert!((m[0] - (x[0] + x[1] + x[2]) / 3.0).abs() < 1e-13);
+        let c = moving_average(&[9.81; 10], 51);
+        assert!(c.iter().all(|v| (v - 9.81).abs() < 1e-15));
+    }
+
+    #[test]
+    fn moving_variance_is_the_sample_variance_of_the_window() {
+        let x: Vec<f64> = (0..30).map(|i| 9.81 + 1e-3 * ((i * 31) % 7) as f64).collect();
+        let m = moving_average(&x, 7);
+        let v = moving_variance(&x, &m, 7);
+        let w = &x[10..17];
+        let mu = w.iter().sum::<f64>() / 7.0;
+        let s2 = w.iter().map(|a| (a - mu).powi(2)).sum::<f64>() / 6.0;
+        assert!((v[13] - s2).abs() < 1e-18, "{} {}", v[13], s2);
+    }
+
+    #[test]
+    fn peaks_shorter_than_min_len_vanish_and_long_ones_keep_their_flanks() {
+        let mut x = vec![0.0; 200];
+        // a short spike above eps (3 samples) and a long peak (triangle, max 10)
+        x[20..23].copy_from_slice(&[6.0, 7.0, 6.0]);
+        for i in 0..41 {
+            x[100 + i] = 10.0 - (i as f64 - 20.0).abs() * 0.5;
+        }
+        x[150] = 0.5; // small noise below eps
+        let p = PeakParams {
+            eps: 5.0,
+            min_len: 10,
+            flank: 0.1,
+        };
+        let y = extract_peaks(&x, &p);
+        assert!(y[20..23].iter().all(|&v| v == 0.0));
+        assert_eq!(y[150], 0.0);
+        // the whole triangle is kept down to 10 % of its maximum (values > 1.0)
+        for i in 0..41 {
+            let v = x[100 + i];
+            assert_eq!(y[100 + i], if v > 1.0 { v } else { 0.0 }, "{i}");
+        }
+        // negative peaks too
+        let neg: Vec<f64> = x.iter().map(|v| -v).collect();
+        let yn = extract_peaks(&neg, &p);
+        assert!((yn.iter().sum::<f64>() + y.iter().sum::<f64>()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn level_platform_at_rest_has_zero_dynamic_acceleration() {
+        let m = 400;
+        let ax = vec![0.0; m];
+        let ay = vec![0.0; m];
+        let az = vec![G0; m];
+        let zero = vec![0.0; m];
+        let dt = vec![0.005; m];
+        let g = gravity_compensation(
+            [&ax, &ay, &az],
+            &az,
+            [&zero, &zero, &zero],
+            &dt,
+            &TiltParams {
+                level_eps: 0.1,
+                level_min_len: 50,
+            },
+        );
+        assert!(g.level.iter().all(|&l| l));
+        for i in 0..3 {
+            assert!(g.dynamic[i].iter().all(|v| v.abs() < 1e-12));
+        }
+    }
+
+    #[test]
+    fn tilt_follows_the_pitch_rate_and_removes_gravity() {
+        // pitch up to 0.3 rad in 1 s at 200 Hz, then hold: a_body = R_bodyᵀ g, no dynamics
+        let m = 400;
+        let dt = vec![0.005; m];
+        let wy: Vec<f64> = (0..m).map(|k| if k < 200 { 0.3 } else { 0.0 }).collect();
+        let zero = vec![0.0; m];
+        let mut acc = [vec![0.0; m], vec![0.0; m], vec![0.0; m]];
+        let mut pitch = 0.0;
+        for k in 0..m {
+            if k > 0 {
+                pitch += wy[k] * dt[k];
+            }
+            let gb = gravity_body(0.0, pitch);
+            for i in 0..3 {
+                acc[i][k] = gb[i];
+            }
+        }
+        let g = gravity_compensation(
+            [&acc[0], &acc[1], &acc[2]],
+            &acc[2],
+            [&zero, &wy, &zero],
+            &dt,
+            &TiltParams {
+                level_eps: 0.01,
+                level_min_len: 10_000,
+            },
+        );
+        assert!((g.pitch[m - 1] - pitch).abs() < 1e-4, "{} vs {pitch}", g.pitch[m - 1]);
+        assert!(g.dynamic[0][m - 1].abs() < 0.01, "{}", g.dynamic[0][m - 1]);
+        // nose down (positive pitch, (4.9)): the body x-axis points partly down, so a resting
+        // accelerometer reads −g0·sin(pitch) on x (5.18)
+        assert!((gravity_body(0.0, 0.3)[0] + G0 * 0.3f64.sin()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn lms_converges_on_a_drifting_reference_pressure_with_the_seed_nu() {
+        // reference pressure drifting by 2 mbar; the filter output must track d = 1000 mbar
+        let n = 51;
+        let m = 4000;
+        let p: Vec<f64> = (0..m)
+            .map(|k| 1013.0 + 2.0 * (k as f64 / m as f64) + 0.01 * ((k * 37 % 11) as f64 - 5.0))
+            .collect();
+        let mut lms = Lms::new(n, 1e-9);
+        let mut errs = Vec::new();
+        for k in (n - 1)..m {
+            errs.push(lms.adapt(&p[k + 1 - n..=k], 1000.0).abs());
+        }
+        assert!(errs[0] > 10.0);
+        let tail = &errs[errs.len() - 500..];
+        let worst = tail.iter().cloned().fold(0.0, f64::max);
+        assert!(worst < 0.05, "LMS error after convergence {worst} mbar");
+    }
+
+    #[test]
+    fn baro_height_recovers_a_step_of_one_metre() {
+        let n = 51;
+        let m = 2000;
+        let t_c = vec![20.0; m];
+        // 0.05 mbar in 10 s (18 mbar/h, faster than weather)
+        let pref: Vec<f64> = (0..m).map(|k| 1013.0 + 0.05 * k as f64 / m as f64).collect();
+        let z: Vec<f64> = (0..m).map(|k| if k < 1000 { 0.0 } else { 1.0 }).collect();
+        let pmob: Vec<f64> = (0..m)
+            .map(|k| {
+                crate::baro::pressure_at_height(z[k], pref[k], crate::baro::kelvin(20.0), 0.0)
+            })
+            .collect();
+        let h = baro_height(&pmob, &pref, &t_c, n, 1e-9, 1000.0, 0.0);
+        assert!(h[900].abs() < 0.02, "{}", h[900]);
+        assert!((h[1900] - 1.0).abs() < 0.02, "{}", h[1900]);
+    }
+}

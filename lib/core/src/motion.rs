@@ -1,0 +1,298 @@
+//! The 10-state motion model (seed 5.3, SPEC §6): prediction (5.22) with Φ (5.30)–(5.33), B (5.34),
+//! C (5.29), and the covariance propagation (5.52) with A (5.56)–(5.62).
+//!
+//! State (5.21): `x = (x, y, z, ẋ, ẏ, ż, q0, q1, q2, q3)`, position and velocity in the local
+//! frame, q the orientation (body → local).
+
+use crate::inertial::delta_r;
+use crate::rotation::{m_delta_q, rot_matrix};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3, Vector4};
+
+/// The state vector (5.21).
+pub type State = SVector<f64, 10>;
+/// A 10 × 10 covariance (cofactor) matrix.
+pub type Cov = SMatrix<f64, 10, 10>;
+/// A 10 × 3 input Jacobian.
+pub type Mat10x3 = SMatrix<f64, 10, 3>;
+
+/// Position of the state.
+pub fn pos(x: &State) -> Vector3<f64> {
+    Vector3::new(x[0], x[1], x[2])
+}
+/// Velocity of the state.
+pub fn vel(x: &State) -> Vector3<f64> {
+    Vector3::new(x[3], x[4], x[5])
+}
+/// Quaternion of the state.
+pub fn quat(x: &State) -> Vector4<f64> {
+    Vector4::new(x[6], x[7], x[8], x[9])
+}
+
+/// Eq. (5.29): `C = R(q) · ΔR(φ̇) · R(q)ᵀ`, the rotation of the velocity direction by the gyro.
+pub fn c_matrix(q: &Vector4<f64>, w: &Vector3<f64>, dt: f64) -> Matrix3<f64> {
+    let r = rot_matrix(q);
+    r * delta_r(w, dt) * r.transpose()
+}
+
+/// Eq. (5.22): `x_{k+1} = Φ(φ̇_{k+1}) · x_k + B · R(q_k) · u_{k+1}` for extracted body rates `w`
+/// and dynamic body accelerations `u` over `dt`. The quaternion is not renormalised here.
+pub fn predict(x: &State, w: &Vector3<f64>, u: &Vector3<f64>, dt: f64) -> State {
+    let q = quat(x);
+    let r = rot_matrix(&q);
+    let au = r * u;
+    let v = vel(x);
+    let p = pos(x) + v * dt + au * (0.5 * dt * dt);
+    let vn = r * (delta_r(w, dt) * (r.transpose() * v)) + au * dt;
+    let qn = m_delta_q(w, dt) * q;
+    State::from_column_slice(&[
+        p[0], p[1], p[2], vn[0], vn[1], vn[2], qn[0], qn[1], qn[2], qn[3],
+    ])
+}
+
+/// Eqs. (5.30)–(5.33): the seed's transition matrix `Φ = diag(Φ11, Φ22)`, `Φ11 = [[I, Δt·I], [0, C]]`,
+/// `Φ22 = M_Δq` (5.32). It ignores how C and R(q)·u depend on q; see [`jacobian_state`].
+pub fn phi(q: &Vector4<f64>, w: &Vector3<f64>, dt: f64) -> Cov {
+    let mut f = Cov::identity();
+    let c = c_matrix(q, w, dt);
+    for i in 0..3 {
+        f[(i, 3 + i)] = dt;
+    }
+    f.fixed_view_mut::<3, 3>(3, 3).copy_from(&c);
+    f.fixed_view_mut::<4, 4>(6, 6).copy_from(&m_delta_q(w, dt));
+    f
+}
+
+/// Eq. (5.34): the control matrix B (rows 1–3 ½Δt²·I, rows 4–6 Δt·I, rows 7–10 zero).
+pub fn b_matrix(dt: f64) -> Mat10x3 {
+    let mut b = Mat10x3::zeros();
+    for i in 0..3 {
+        b[(i, i)] = 0.5 * dt * dt;
+        b[(3 + i, i)] = dt;
+    }
+    b
+}
+
+/// ∂(R(q)·a)/∂q for R of (4.18) including its 1/|q|² factor (3 × 4).
+pub fn d_rot_times(q: &Vector4<f64>, a: &Vector3<f64>) -> SMatrix<f64, 3, 4> {
+    let n = q.norm_squared();
+    let (q0, qv) = (q[0], Vector3::new(q[1], q[2], q[3]));
+    // unnormalised R̃(q)·a = (q0² − |qv|²) a + 2 (qv·a) qv + 2 q0 (qv × a)
+    let d0 = 2.0 * (q0 * a + qv.cross(a));
+    let dv = Matrix3::identity() * (2.0 * qv.dot(a)) + 2.0 * qv * a.transpose()
+        - 2.0 * a * qv.transpose()
+        - 2.0 * q0 * skew(a);
+    let ra = rot_matrix(q) * a; // = R̃a / n
+    let mut j = SMatrix::<f64, 3, 4>::zeros();
+    j.fixed_view_mut::<3, 1>(0, 0).copy_from(&d0);
+    j.fixed_view_mut::<3, 3>(0, 1).copy_from(&dv);
+    j / n - ra * (q.transpose() * (2.0 / n))
+}
+
+/// The cross-product matrix `[a]×` with `[a]× b = a × b`.
+pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -a[2], a[1], a[2], 0.0, -a[0], -a[1], a[0], 0.0)
+}
+
+/// The full Jacobian ∂f/∂x of (5.22): the seed's Φ (5.30) plus the dependence of C (5.29) and
+/// of R(q)·u on q (SPEC §6 allows it as an improvement). Checked by finite differences.
+pub fn jacobian_state(x: &State, w: &Vector3<f64>, u: &Vector3<f64>, dt: f64) -> Cov {
+    let q = quat(x);
+    let v = vel(x);
+    let mut f = phi(&q, w, dt);
+    let r = rot_matrix(&q);
+    let dru = d_rot_times(&q, u);
+    // C v = R ΔR Rᵀ v: d/dq = dR(b)/dq |_{b = ΔR Rᵀ v} + R ΔR · d(Rᵀ v)/dq, Rᵀ = R(q*)
+    let dr = delta_r(w, dt);
+    let b = dr * (r.transpose() * v);
+    let qc = Vector4::new(q[0], -q[1], -q[2], -q[3]);
+    let mut drt = d_rot_times(&qc, &v);
+    for c in 1..4 {
+        for i in 0..3 {
+            drt[(i, c)] = -drt[(i, c)];
+        }
+    }
+    let dcv = d_rot_times(&q, &b) + r * dr * drt;
+    let fp = dru * (0.5 * dt * dt);
+    let fv = dcv + dru * dt;
+    f.fixed_view_mut::<3, 4>(0, 6).copy_from(&fp);
+    f.fixed_view_mut::<3, 4>(3, 6).copy_from(&fv);
+    f
+}
+
+/// Eq. (5.62): `A = ∂f/∂φ̇` (10 × 3): zero for the position, ∂f_ṗ/∂φ̇ (5.58)–(5.61) for the
+/// velocity, ∂f_q/∂φ̇ (5.56) for the quaternion. With ΔR = I + [φ̇Δt]× the velocity block is
+/// `−Δt · R [Rᵀ ṗ]×` (the seed writes it element by element in (5.59)–(5.61)).
+pub fn a_matrix(x: &State, dt: f64) -> Mat10x3 {
+    let q = quat(x);
+    let r = rot_matrix(&q);
+    let wv = r.transpose() * vel(x);
+    let dv = -(r * skew(&wv)) * dt;
+    let (q0, q1, q2, q3) = (q[0], q[1], q[2], q[3]);
+    let h = dt / 2.0;
+    let dq = SMatrix::<f64, 4, 3>::new(
+        -q1, -q2, -q3, //
+        q0, -q3, q2, //
+        q3, q0, -q1, //
+        -q2, q1, q0,
+    ) * h;
+    let mut a = Mat10x3::zeros();
+    a.fixed_view_mut::<3, 3>(3, 0).copy_from(&dv);
+    a.fixed_view_mut::<4, 3>(6, 0).copy_from(&dq);
+    a
+}
+
+/// Eq. (5.52): `Q_{k+1} = F Q_k Fᵀ + (B R(q_k)) Q_uu (B R(q_k))ᵀ + A Q_φφ Aᵀ` with diagonal Q_uu
+/// (5.53) and Q_φφ (5.63) given as variances `var_u`, `var_w`. `full` selects the full Jacobian
+/// ([`jacobian_state`]) instead of the seed's Φ (5.30).
+pub fn propagate_cov(
+    qxx: &Cov,
+    x: &State,
+    w: &Vector3<f64>,
+    u: &Vector3<f64>,
+    dt: f64,
+    var_u: &Vector3<f64>,
+    var_w: &Vector3<f64>,
+    full: bool,
+) -> Cov {
+    let f = if full {
+        jacobian_state(x, w, u, dt)
+    } else {
+        phi(&quat(x), w, dt)
+    };
+    let br = b_matrix(dt) * rot_matrix(&quat(x));
+    let a = a_matrix(x, dt);
+    let gu = br * Matrix3::from_diagonal(&var_u.map(|v| v.sqrt()));
+    let gw = a * Matrix3::from_diagonal(&var_w.map(|v| v.sqrt()));
+    let mut q = f * qxx * f.transpose() + gu * gu.transpose() + gw * gw.transpose();
+    // keep it exactly symmetric
+    q = (q + q.transpose()) * 0.5;
+    q
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rotation::{quat_from_euler, quat_from_rotvec, quat_mul, quat_normalize};
+
+    fn state(q: Vector4<f64>) -> State {
+        State::from_column_slice(&[1.0, -2.0, 0.5, 0.4, -0.2, 0.05, q[0], q[1], q[2], q[3]])
+    }
+
+    fn fd_state(x: &State, w: &Vector3<f64>, u: &Vector3<f64>, dt: f64) -> Cov {
+        let mut j = Cov::zeros();
+        let h = 1e-6;
+        for c in 0..10 {
+            let mut a = *x;
+            let mut b = *x;
+            a[c] += h;
+            b[c] -= h;
+            let d = (predict(&a, w, u, dt) - predict(&b, w, u, dt)) / (2.0 * h);
+            j.set_column(c, &d);
+        }
+        j
+    }
+
+    #[test]
+    fn state_jacobian_passes_finite_differences() {
+        let q = quat_from_euler(0.2, -0.3, 1.1);
+        let x = state(q);
+        let w = Vector3::new(0.3, -0.5, 0.9);
+        let u = Vector3::new(0.8, -0.4, 0.2);
+        let dt = 0.005;
+        let f = jacobian_state(&x, &w, &u, dt);
+        let fd = fd_state(&x, &w, &u, dt);
+        let err = (f - fd).abs().max();
+        assert!(err < 1e-8, "max |F − FD| = {err}");
+        // the seed's Φ is F without the q-columns of rows 1–6
+        let p = phi(&q, &w, dt);
+        for r in 0..10 {
+            for c in 0..10 {
+                if r < 6 && c >= 6 {
+                    continue;
+                }
+                assert!((p[(r, c)] - f[(r, c)]).abs() < 1e-12, "({r},{c})");
+            }
+        }
+    }
+
+    #[test]
+    fn rate_jacobian_passes_finite_differences() {
+        let q = quat_from_euler(-0.1, 0.25, -2.0);
+        let x = state(q);
+        let w = Vector3::new(0.1, 0.2, -0.7);
+        let u = Vector3::new(0.1, 0.0, -0.3);
+        let dt = 0.005;
+        let a = a_matrix(&x, dt);
+        let h = 1e-6;
+        for c in 0..3 {
+            let mut wp = w;
+            let mut wm = w;
+            wp[c] += h;
+            wm[c] -= h;
+            let d = (predict(&x, &wp, &u, dt) - predict(&x, &wm, &u, dt)) / (2.0 * h);
+            for r in 0..10 {
+                assert!((a[(r, c)] - d[r]).abs() < 1e-9, "({r},{c}) {} vs {}", a[(r, c)], d[r]);
+            }
+        }
+    }
+
+    #[test]
+    fn a_rotation_about_each_axis_integrates_to_the_right_quaternion() {
+        let dt = 0.005;
+        for axis in 0..3 {
+            let mut w = Vector3::zeros();
+            w[axis] = 0.5; // rad/s, 2 s → 1 rad about the carried axis
+            let q0 = quat_from_euler(0.1, -0.2, 0.7);
+            let mut x = state(q0);
+            for _ in 0..400 {
+                x = predict(&x, &w, &Vector3::zeros(), dt);
+                let qn = quat_normalize(&quat(&x));
+                x.fixed_rows_mut::<4>(6).copy_from(&qn);
+            }
+            let expect = quat_mul(&q0, &quat_from_rotvec(&(w * 2.0)));
+            let got = quat(&x);
+            let d = (got - expect).norm().min((got + expect).norm());
+            assert!(d < 1e-4, "axis {axis}: {d}");
+        }
+    }
+
+    #[test]
+    fn velocity_turns_with_the_heading_and_keeps_its_speed() {
+        // level platform driving along its x-axis, turning at 0.5 rad/s for π s: heading +π/2
+        let dt = 0.005;
+        let mut x = State::from_column_slice(&[0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+        let w = Vector3::new(0.0, 0.0, 0.5);
+        let n = (std::f64::consts::PI / dt).round() as usize;
+        for _ in 0..n {
+            x = predict(&x, &w, &Vector3::zeros(), dt);
+            let qn = quat_normalize(&quat(&x));
+            x.fixed_rows_mut::<4>(6).copy_from(&qn);
+        }
+        let v = vel(&x);
+        assert!(v[0].abs() < 2e-3 && (v[1] - 0.5).abs() < 2e-3, "{v}");
+        // a circle of radius 1 m: after a quarter turn the platform is at (1, 1)
+        assert!((x[0] - 1.0).abs() < 5e-3 && (x[1] - 1.0).abs() < 5e-3, "{} {}", x[0], x[1]);
+    }
+
+    #[test]
+    fn covariance_stays_symmetric_and_grows_with_input_noise() {
+        let q = quat_from_euler(0.0, 0.0, 0.3);
+        let x = state(q);
+        let mut c = Cov::identity() * 1e-4;
+        for _ in 0..200 {
+            c = propagate_cov(
+                &c,
+                &x,
+                &Vector3::new(0.0, 0.0, 0.2),
+                &Vector3::new(0.1, 0.0, 0.0),
+                0.005,
+                &Vector3::repeat(0.01),
+                &Vector3::repeat(1e-4),
+                true,
+            );
+        }
+        assert_eq!(c, c.transpose());
+        assert!(c[(3, 3)] > 1e-4 && c[(0, 0)] > 1e-4);
+        assert!(c.cholesky().is_some());
+    }
+}
