@@ -164,8 +164,8 @@ impl Default for Motion {
             rest_before_s: 20.0,
             rest_after_s: 15.0,
             stop_after_lap_s: 0.0,
-            speed_response_rad_s: 6.0,
-            max_accel_mps2: 2.0,
+            speed_response_rad_s: 15.0,
+            max_accel_mps2: 1.2,
             brake_mps2: 0.6,
             joint_spacing_m: 3.0,
         }

@@ -36,6 +36,9 @@ pub struct DrConfig {
     pub level_eps_mps2: f64,
     /// … for at least this long, s
     pub level_dt_s: f64,
+    /// the level test looks at a_z averaged over this window, s (longer than the (5.3) window:
+    /// the platform's vibration leaves ±0.1 m/s² in a 0.25 s mean)
+    pub level_window_s: f64,
     /// also reset roll and pitch of the state's quaternion where the sensor is level (not in the
     /// seed: it keeps the velocity horizontal on the flat)
     pub level_attitude: bool,
@@ -47,6 +50,12 @@ pub struct DrConfig {
     pub centripetal: bool,
     /// the lateral dynamic acceleration counts as significant above this, m/s²
     pub centripetal_min_mps2: f64,
+    /// not in the seed: after a curve of at least `centripetal_min_s`, keep the curve's
+    /// least-squares speed Σÿφ̇z/Σφ̇z² (5.35) as the straight-line speed instead of restoring the
+    /// speed before the curve (corrects the speed lost in the flanks of the start peak)
+    pub centripetal_keep: bool,
+    /// shortest curve whose speed is kept, s
+    pub centripetal_min_s: f64,
     /// slope physics (5.44)/(5.46)
     pub slope: bool,
     /// the platform is on a slope where |pitch| exceeds this, degrees
@@ -67,6 +76,13 @@ pub struct DrConfig {
     pub sigma_quat: f64,
     /// σ of the velocity after a ZUPT, m/s
     pub sigma_zupt_mps: f64,
+    /// accelerometer range, m/s² (Table 3.2: ±98.1); samples at the range are saturated
+    pub acc_range_mps2: f64,
+    /// gyroscope range, °/s (Table 3.2: ±450)
+    pub gyr_range_dps: f64,
+    /// gaps in the IMU stream up to this long are bridged (the step uses the real Δt); a longer
+    /// gap stops `fuse` with the time of the gap, s
+    pub max_gap_s: f64,
     /// barometer (5.3.2.4)
     pub baro: BaroConfig,
 }
@@ -111,11 +127,14 @@ impl Default for DrConfig {
             flank: 0.1,
             level_eps_mps2: 0.1,
             level_dt_s: 0.5,
+            level_window_s: 1.0,
             level_attitude: true,
             zupt: true,
             zupt_eps: 1e-3,
             centripetal: true,
             centripetal_min_mps2: 0.15,
+            centripetal_keep: true,
+            centripetal_min_s: 1.0,
             slope: true,
             slope_min_deg: 3.0,
             alpha_max_deg: 13.0,
@@ -126,6 +145,9 @@ impl Default for DrConfig {
             sigma_vel_mps: 0.01,
             sigma_quat: 0.01,
             sigma_zupt_mps: 0.002,
+            acc_range_mps2: 98.1,
+            gyr_range_dps: 450.0,
+            max_gap_s: 0.1,
             baro: BaroConfig::default(),
         }
     }
@@ -150,7 +172,7 @@ impl DrConfig {
                 message: m.into(),
             })
         };
-        if self.window % 2 == 0 || self.window == 0 {
+        if self.window.is_multiple_of(2) || self.window == 0 {
             return bad("dr.window", "must be odd");
         }
         if self.baro.window == 0 {
@@ -166,6 +188,9 @@ impl DrConfig {
             ("dr.sigma_quat", self.sigma_quat),
             ("dr.baro.sigma_m", self.baro.sigma_m),
             ("dr.baro.interval_s", self.baro.interval_s),
+            ("dr.acc_range_mps2", self.acc_range_mps2),
+            ("dr.gyr_range_dps", self.gyr_range_dps),
+            ("dr.max_gap_s", self.max_gap_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(k, "must be a positive number");
@@ -242,9 +267,11 @@ pub fn process(imu: &ImuSlices, cfg: &DrConfig) -> Signals {
     };
     let gyr = [0, 1, 2].map(|i| process_channel(imu.gyr[i], n, &pg));
     let raw_acc = [0, 1, 2].map(|i| process_channel(imu.acc[i], n, &pa));
+    let nl = (len(cfg.level_window_s) / 2) * 2 + 1;
+    let az_level = crate::inertial::moving_average(imu.acc[2], nl);
     let gravity = gravity_compensation(
         imu.acc,
-        &raw_acc[2].smooth,
+        &az_level,
         [&gyr[0].extracted, &gyr[1].extracted, &gyr[2].extracted],
         &dt,
         &TiltParams {
@@ -380,16 +407,159 @@ fn zero_velocity(x: &mut State, q: &mut Cov, sigma: f64) {
     }
 }
 
-/// Eq. (5.50) as a scalar update: the inverse-variance weighted mean of the integrated z and the
-/// barometric height, with the covariance updated consistently (a Kalman update of z alone).
+/// Eq. (5.50): the inverse-variance weighted mean of the integrated z and the barometric height
+/// replaces x(3), as in the seed: nothing but z changes. Its variance becomes 1/(ω_baro + ω_z) and
+/// its correlations with the other states shrink by the same factor.
 fn fuse_height(x: &mut State, q: &mut Cov, z_baro: f64, sigma: f64) {
-    let s = q[(2, 2)] + sigma * sigma;
-    let k = q.column(2) / s;
-    let innov = z_baro - x[2];
-    *x += k * innov;
-    let row = q.row(2).into_owned();
-    *q -= k * row;
-    *q = (*q + q.transpose()) * 0.5;
+    let vz = q[(2, 2)];
+    let wb = 1.0 / (sigma * sigma);
+    let wz = 1.0 / vz;
+    x[2] = (z_baro * wb + x[2] * wz) / (wb + wz);
+    let f = (1.0 / (wb + wz)) / vz;
+    for j in 0..10 {
+        if j != 2 {
+            q[(2, j)] *= f;
+            q[(j, 2)] *= f;
+        }
+    }
+    q[(2, 2)] = 1.0 / (wb + wz);
+}
+
+/// One prediction step after another (5.22)/(5.52) with the modifications of 5.3.2; keeps what
+/// the modifications remember between samples (the straight-line speed, the curve's speed fit).
+/// `fuse`'s Kalman filter calls [`Predictor::step`] between its updates.
+#[derive(Debug, Clone)]
+pub struct Predictor {
+    cfg: DrConfig,
+    /// the straight-line speed on the flat, restored after a curve or a slope (5.3.2.2)
+    v_flat: f64,
+    special: bool,
+    /// after a curve or slope, the rest of the acceleration peak that overlaps its end is the
+    /// transition's, not a speed change on the flat: it is not integrated
+    exit_peak: bool,
+    /// least-squares fit of (5.35) over the current curve: Σ ÿ·φ̇z and Σ φ̇z²·Δt
+    curve_sums: (f64, f64, f64),
+}
+
+impl Predictor {
+    /// A predictor starting at `speed`.
+    pub fn new(cfg: &DrConfig, speed: f64) -> Self {
+        Self {
+            cfg: cfg.clone(),
+            v_flat: speed,
+            special: false,
+            exit_peak: false,
+            curve_sums: (0.0, 0.0, 0.0),
+        }
+    }
+
+    /// Propagate state `x` and covariance `q` from sample k−1 to sample k.
+    pub fn step(&mut self, sig: &Signals, k: usize, x: &mut State, q: &mut Cov) -> Flags {
+        let cfg = &self.cfg;
+        let mut fl = Flags::default();
+        let dt = sig.dt[k];
+        let w = Vector3::new(
+            sig.gyr[0].extracted[k],
+            sig.gyr[1].extracted[k],
+            sig.gyr[2].extracted[k],
+        );
+        let mut u = Vector3::new(
+            sig.acc[0].extracted[k],
+            sig.acc[1].extracted[k],
+            sig.acc[2].extracted[k],
+        );
+        if self.exit_peak {
+            if u[0] == 0.0 {
+                self.exit_peak = false;
+            } else {
+                u[0] = 0.0;
+            }
+        }
+        let speed_before = motion::vel(x).norm();
+        let var_u = Vector3::new(sig.acc[0].var[k], sig.acc[1].var[k], sig.acc[2].var[k]);
+        let var_w = Vector3::new(sig.gyr[0].var[k], sig.gyr[1].var[k], sig.gyr[2].var[k]);
+        *q = motion::propagate_cov(q, x, &w, &u, dt, &var_u, &var_w, cfg.full_jacobian);
+        *x = motion::predict(x, &w, &u, dt);
+        let qn = quat_normalize(&motion::quat(x));
+        x.fixed_rows_mut::<4>(6).copy_from(&qn);
+        // the platform does not drive backwards: a velocity against the heading is a stop
+        let r = crate::rotation::baseline_direction(&qn);
+        if motion::vel(x).dot(&r) < 0.0 {
+            x.fixed_rows_mut::<3>(3).fill(0.0);
+        }
+
+        let pitch = sig.gravity.pitch[k];
+        let level = sig.gravity.level[k];
+        if level && cfg.level_attitude {
+            level_state(x);
+        }
+        // modifications (5.3.2)
+        let wz = sig.gyr[2].smooth[k];
+        let ay = sig.acc[1].smooth[k];
+        let in_curve = cfg.centripetal
+            && sig.gyr[2].extracted[k] != 0.0
+            && wz.abs() > cfg.gyro_eps_dps.to_radians()
+            && ay.abs() > cfg.centripetal_min_mps2
+            && ay * wz > 0.0
+            // while the speed changes (an extracted longitudinal peak) the integration holds
+            && u[0] == 0.0
+            && !self.exit_peak;
+        let slope_min = cfg.slope_min_deg.to_radians();
+        let downhill = cfg.slope && pitch > slope_min && !level;
+        let uphill = cfg.slope && pitch < -slope_min && !level;
+        if (in_curve || downhill || uphill) && self.v_flat > 0.0 {
+            self.special = true; // v_flat stays at its value before
+            if in_curve {
+                // (5.35): |v| = ÿ / φ̇z
+                set_speed(x, (ay / wz).min(3.0 * self.v_flat));
+                self.curve_sums.0 += ay * wz * dt;
+                self.curve_sums.1 += wz * wz * dt;
+                self.curve_sums.2 += dt;
+                fl.curve = true;
+            } else if downhill {
+                let alpha_max = cfg.alpha_max_deg.to_radians();
+                if pitch > alpha_max {
+                    // (5.44): |v|_{k+1} = |v|_k + (g0 sin(pitch) − μ g0 cos(pitch))·Δt
+                    let mu = alpha_max.tan();
+                    let a = G0 * pitch.sin() - mu * G0 * pitch.cos();
+                    set_speed(x, speed_before + a * dt);
+                } else {
+                    set_speed(x, self.v_flat);
+                }
+                fl.slope = true;
+            } else {
+                // (5.46): |v| = |v|_max + c·sin(−pitch), |v|_max the speed on the flat
+                set_speed(x, (self.v_flat + cfg.c_mps() * (-pitch).sin()).max(0.0));
+                fl.slope = true;
+            }
+        } else if self.special {
+            self.special = false;
+            let (sa, sw, st) = self.curve_sums;
+            if cfg.centripetal_keep && st >= cfg.centripetal_min_s && sw > 0.0 {
+                // beyond the seed: the curve's least-squares speed (5.35) becomes the new
+                // straight-line speed
+                self.v_flat = sa / sw;
+            }
+            self.curve_sums = (0.0, 0.0, 0.0);
+            set_speed(x, self.v_flat);
+            self.exit_peak = u[0] != 0.0;
+        } else {
+            self.v_flat = motion::vel(x).norm();
+        }
+        // at rest: all three windowed variances below ε_ZUPT (5.3.2.1) and no acceleration peak
+        // (the variance window reaches into the start of a peak before the platform moves)
+        let at_rest = (0..3).all(|i| sig.acc_raw_var[i][k] < cfg.zupt_eps)
+            && (0..3).all(|i| sig.acc[i].extracted[k] == 0.0);
+        if cfg.zupt && at_rest {
+            zero_velocity(x, q, cfg.sigma_zupt_mps);
+            self.v_flat = 0.0;
+            self.special = false;
+            self.exit_peak = false;
+            self.curve_sums = (0.0, 0.0, 0.0);
+            fl.zupt = true;
+        }
+        fl
+    }
 }
 
 /// Run the dead reckoning (5.22) with the covariance (5.52) over the processed signals, with the
@@ -431,89 +601,17 @@ pub fn run(
     let mut x = State::zeros();
     x.fixed_rows_mut::<3>(0).copy_from(&start.pos);
     x.fixed_rows_mut::<3>(3).copy_from(&start.vel);
-    x.fixed_rows_mut::<4>(6).copy_from(&quat_normalize(&start.q));
+    x.fixed_rows_mut::<4>(6)
+        .copy_from(&quat_normalize(&start.q));
     let mut qxx = initial_cov(cfg);
-    let mu = cfg.alpha_max_deg.to_radians().tan();
-    let alpha_max = cfg.alpha_max_deg.to_radians();
-    let slope_min = cfg.slope_min_deg.to_radians();
-    let c = cfg.c_mps();
-    let gyro_eps = cfg.gyro_eps_dps.to_radians();
-    // the straight-line speed on the flat, restored after a curve or a slope (5.3.2.2)
-    let mut v_flat = start.vel.norm();
-    let mut special = false;
+    let mut pred = Predictor::new(cfg, start.vel.norm());
     let mut next_baro = t[0];
     for k in 0..m {
-        let mut fl = Flags::default();
-        if k > 0 {
-            let dt = sig.dt[k];
-            let w = Vector3::new(
-                sig.gyr[0].extracted[k],
-                sig.gyr[1].extracted[k],
-                sig.gyr[2].extracted[k],
-            );
-            let u = Vector3::new(
-                sig.acc[0].extracted[k],
-                sig.acc[1].extracted[k],
-                sig.acc[2].extracted[k],
-            );
-            let var_u = Vector3::new(sig.acc[0].var[k], sig.acc[1].var[k], sig.acc[2].var[k]);
-            let var_w = Vector3::new(sig.gyr[0].var[k], sig.gyr[1].var[k], sig.gyr[2].var[k]);
-            qxx = motion::propagate_cov(&qxx, &x, &w, &u, dt, &var_u, &var_w, cfg.full_jacobian);
-            x = motion::predict(&x, &w, &u, dt);
-            let qn = quat_normalize(&motion::quat(&x));
-            x.fixed_rows_mut::<4>(6).copy_from(&qn);
-
-            let pitch = sig.gravity.pitch[k];
-            let level = sig.gravity.level[k];
-            if level && cfg.level_attitude {
-                level_state(&mut x);
-            }
-            // modifications (5.3.2)
-            let wz = sig.gyr[2].smooth[k];
-            let ay = sig.acc[1].smooth[k];
-            let in_curve = cfg.centripetal
-                && sig.gyr[2].extracted[k] != 0.0
-                && wz.abs() > gyro_eps
-                && ay.abs() > cfg.centripetal_min_mps2
-                && ay * wz > 0.0;
-            let downhill = cfg.slope && pitch > slope_min && !level;
-            let uphill = cfg.slope && pitch < -slope_min && !level;
-            if in_curve || downhill || uphill {
-                if !special {
-                    special = true; // v_flat frozen at its value before
-                }
-                let speed = motion::vel(&x).norm();
-                if in_curve {
-                    // (5.35): |v| = ÿ / φ̇z
-                    set_speed(&mut x, (ay / wz).min(3.0 * v_flat.max(0.1)));
-                    fl.curve = true;
-                } else if downhill {
-                    if pitch > alpha_max {
-                        // (5.44)
-                        let nv = speed + (G0 * pitch.sin() - mu * G0 * pitch.cos()) * dt;
-                        set_speed(&mut x, nv);
-                    } else {
-                        set_speed(&mut x, v_flat);
-                    }
-                    fl.slope = true;
-                } else {
-                    // (5.46): |v| = |v|_max + c·sin(−pitch), |v|_max the speed on the flat
-                    set_speed(&mut x, (v_flat + c * (-pitch).sin()).max(0.0));
-                    fl.slope = true;
-                }
-            } else if special {
-                special = false;
-                set_speed(&mut x, v_flat);
-            } else {
-                v_flat = motion::vel(&x).norm();
-            }
-            if cfg.zupt && (0..3).all(|i| sig.acc_raw_var[i][k] < cfg.zupt_eps) {
-                zero_velocity(&mut x, &mut qxx, cfg.sigma_zupt_mps);
-                v_flat = 0.0;
-                special = false;
-                fl.zupt = true;
-            }
-        }
+        let fl = if k > 0 {
+            pred.step(sig, k, &mut x, &mut qxx)
+        } else {
+            Flags::default()
+        };
         if let Some(z) = &z_baro {
             if t[k] >= next_baro && z[k].is_finite() {
                 fuse_height(&mut x, &mut qxx, z[k], cfg.baro.sigma_m);
@@ -521,7 +619,8 @@ pub fn run(
             }
         }
         out.x.push(x);
-        out.sd.push([qxx[(0, 0)].sqrt(), qxx[(1, 1)].sqrt(), qxx[(2, 2)].sqrt()]);
+        out.sd
+            .push([qxx[(0, 0)].sqrt(), qxx[(1, 1)].sqrt(), qxx[(2, 2)].sqrt()]);
         out.flags.push(fl);
         if k % 8192 == 0 {
             progress(k);
@@ -604,7 +703,14 @@ mod tests {
             assert!(sig.acc[i].extracted.iter().all(|&v| v == 0.0), "axis {i}");
             assert!(sig.gyr[i].extracted.iter().all(|&v| v == 0.0), "axis {i}");
         }
-        let tr = run(&sig, &t, &Start::at_rest(Vector3::zeros(), 0.3), &cfg, None, |_| {});
+        let tr = run(
+            &sig,
+            &t,
+            &Start::at_rest(Vector3::zeros(), 0.3),
+            &cfg,
+            None,
+            |_| {},
+        );
         assert!(tr.flags[1..].iter().all(|f| f.zupt));
         let end = tr.x.last().unwrap();
         assert!(motion::pos(end).norm() < 1e-12);
@@ -637,9 +743,20 @@ mod tests {
                 ..DrConfig::default()
             };
             let sig = process(&imu, &cfg);
-            let tr = run(&sig, &t, &Start::at_rest(Vector3::zeros(), 0.0), &cfg, None, |_| {});
+            let tr = run(
+                &sig,
+                &t,
+                &Start::at_rest(Vector3::zeros(), 0.0),
+                &cfg,
+                None,
+                |_| {},
+            );
             let end = tr.x.last().unwrap();
-            assert!(end[3] <= 0.75 + 1e-9 && (end[3] - 0.75).abs() < tol, "speed {}", end[3]);
+            assert!(
+                end[3] <= 0.75 + 1e-9 && (end[3] - 0.75).abs() < tol,
+                "speed {}",
+                end[3]
+            );
             // true distance: 0.5·1.5·0.25 + 0.75·(10.5 − 2.5) = 6.1875 m
             assert!((end[0] - 6.1875).abs() < 0.01 + 8.0 * tol, "x {}", end[0]);
             assert!(end[1].abs() < 1e-12 && end[2].abs() < 1e-12);

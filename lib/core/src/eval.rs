@@ -206,6 +206,29 @@ pub fn ape(track: &Track, truth: &Track) -> Ape {
     }
 }
 
+/// Mean normalised estimation error squared of the position against the truth, per degree of
+/// freedom: `NEES_xy = mean((Δx/σx)² + (Δy/σy)²)/2`, `NEES_z = mean((Δz/σz)²)`, with the track's
+/// own σ (the diagonal it carries). A consistent covariance gives ≈ 1; ≫ 1 means optimistic.
+/// Samples outside the truth or with a non-finite σ are skipped. `None` if nothing was compared.
+pub fn nees(track: &Track, sd: &[[f64; 3]], truth: &Track) -> Option<(f64, f64, usize)> {
+    let (mut sxy, mut sz, mut n) = (0.0, 0.0, 0usize);
+    for (i, &t) in track.t.iter().enumerate() {
+        let s = sd[i];
+        if !s.iter().all(|v| v.is_finite() && *v > 0.0) {
+            continue;
+        }
+        if let Ok((pt, _)) = truth.at(t) {
+            let e = track.pos[i] - pt;
+            if e.iter().all(|v| v.is_finite()) {
+                sxy += ((e[0] / s[0]).powi(2) + (e[1] / s[1]).powi(2)) / 2.0;
+                sz += (e[2] / s[2]).powi(2);
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| (sxy / n as f64, sz / n as f64, n))
+}
+
 /// TUM trajectory format line: `t x y z qx qy qz qw` (scalar last).
 pub fn tum_line(t: f64, p: &Vector3<f64>, q: &Quat) -> String {
     format!(
@@ -302,5 +325,27 @@ mod tests {
         bad.pos[1][0] = f64::NAN;
         assert_eq!(bad.at(1.0), Err(AtError::NaN { t: 1.0, row: 2 }));
         assert_eq!(bad.nan_rows(), vec![2]);
+    }
+
+    #[test]
+    fn nees_of_errors_at_one_sigma_is_one() {
+        let t: Vec<f64> = (0..10).map(|i| i as f64).collect();
+        let truth = Track {
+            t: t.clone(),
+            pos: t.iter().map(|_| Vector3::zeros()).collect(),
+            q: None,
+        };
+        let track = Track {
+            t: t.clone(),
+            pos: t.iter().map(|_| Vector3::new(0.2, -0.3, 0.5)).collect(),
+            q: None,
+        };
+        let sd = vec![[0.2, 0.3, 0.25]; 10];
+        let (xy, z, n) = nees(&track, &sd, &truth).unwrap();
+        assert_eq!(n, 10);
+        assert!(
+            (xy - 1.0).abs() < 1e-12 && (z - 4.0).abs() < 1e-12,
+            "{xy} {z}"
+        );
     }
 }

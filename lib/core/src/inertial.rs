@@ -86,7 +86,10 @@ pub fn extract_peaks(x: &[f64], p: &PeakParams) -> Vec<f64> {
         if end - start < p.min_len.max(1) {
             continue;
         }
-        let peak = x[start..end].iter().map(|v| v * sign).fold(0.0f64, f64::max);
+        let peak = x[start..end]
+            .iter()
+            .map(|v| v * sign)
+            .fold(0.0f64, f64::max);
         let floor = p.flank * peak;
         let mut a = start;
         while a > 0 && x[a - 1] * sign > floor {
@@ -149,7 +152,8 @@ pub struct Gravity {
 
 /// Seed 5.2.2: propagate the tilt `R_body` with the extracted rates about carried axes (5.17),
 /// `R_{k+1} = R_k · ΔR(φ̇)` (5.28), reset it to the identity wherever the smoothed z-acceleration
-/// equals g0 within `level_eps` for `level_min_len` samples (5.19)–(5.20), and subtract
+/// equals g0 within `level_eps` for `level_min_len` samples (5.19)–(5.20) while no roll or pitch
+/// rate is extracted, and subtract
 /// `g_body = R_bodyᵀ · g_local` (5.18) from the raw accelerations (5.13). Only roll and pitch
 /// are kept (yaw does not change g_body); the matrix is re-orthonormalised through them each step.
 pub fn gravity_compensation(
@@ -162,7 +166,17 @@ pub fn gravity_compensation(
     let m = acc[0].len();
     let near: Vec<f64> = acc_z_smooth
         .iter()
-        .map(|&a| if (a - G0).abs() < p.level_eps { 1.0 } else { 0.0 })
+        .enumerate()
+        .map(|(k, &a)| {
+            // a sensor that is being tilted (an extracted roll or pitch rate) is not level, even
+            // while the averaged a_z has not yet left g0
+            let turning = rates[0][k] != 0.0 || rates[1][k] != 0.0;
+            if (a - G0).abs() < p.level_eps && !turning {
+                1.0
+            } else {
+                0.0
+            }
+        })
         .collect();
     // level where the "near g0" indicator holds for a run of at least level_min_len samples
     let mut level = vec![false; m];
@@ -292,7 +306,9 @@ mod tests {
 
     #[test]
     fn moving_average_matches_direct_sum_and_keeps_constants() {
-        let x: Vec<f64> = (0..40).map(|i| 9.81 + ((i * 7919) % 13) as f64 * 0.01).collect();
+        let x: Vec<f64> = (0..40)
+            .map(|i| 9.81 + ((i * 7919) % 13) as f64 * 0.01)
+            .collect();
         let m = moving_average(&x, 5);
         for k in 2..38 {
             let d: f64 = x[k - 2..=k + 2].iter().sum::<f64>() / 5.0;
@@ -306,7 +322,9 @@ mod tests {
 
     #[test]
     fn moving_variance_is_the_sample_variance_of_the_window() {
-        let x: Vec<f64> = (0..30).map(|i| 9.81 + 1e-3 * ((i * 31) % 7) as f64).collect();
+        let x: Vec<f64> = (0..30)
+            .map(|i| 9.81 + 1e-3 * ((i * 31) % 7) as f64)
+            .collect();
         let m = moving_average(&x, 7);
         let v = moving_variance(&x, &m, 7);
         let w = &x[10..17];
@@ -395,7 +413,11 @@ mod tests {
                 level_min_len: 10_000,
             },
         );
-        assert!((g.pitch[m - 1] - pitch).abs() < 1e-4, "{} vs {pitch}", g.pitch[m - 1]);
+        assert!(
+            (g.pitch[m - 1] - pitch).abs() < 1e-4,
+            "{} vs {pitch}",
+            g.pitch[m - 1]
+        );
         assert!(g.dynamic[0][m - 1].abs() < 0.01, "{}", g.dynamic[0][m - 1]);
         // nose down (positive pitch, (4.9)): the body x-axis points partly down, so a resting
         // accelerometer reads −g0·sin(pitch) on x (5.18)
@@ -427,12 +449,12 @@ mod tests {
         let m = 2000;
         let t_c = vec![20.0; m];
         // 0.05 mbar in 10 s (18 mbar/h, faster than weather)
-        let pref: Vec<f64> = (0..m).map(|k| 1013.0 + 0.05 * k as f64 / m as f64).collect();
+        let pref: Vec<f64> = (0..m)
+            .map(|k| 1013.0 + 0.05 * k as f64 / m as f64)
+            .collect();
         let z: Vec<f64> = (0..m).map(|k| if k < 1000 { 0.0 } else { 1.0 }).collect();
         let pmob: Vec<f64> = (0..m)
-            .map(|k| {
-                crate::baro::pressure_at_height(z[k], pref[k], crate::baro::kelvin(20.0), 0.0)
-            })
+            .map(|k| crate::baro::pressure_at_height(z[k], pref[k], crate::baro::kelvin(20.0), 0.0))
             .collect();
         let h = baro_height(&pmob, &pref, &t_c, n, 1e-9, 1000.0, 0.0);
         assert!(h[900].abs() < 0.02, "{}", h[900]);

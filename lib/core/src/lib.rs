@@ -27,6 +27,7 @@ pub mod coil;
 pub mod dr;
 pub mod eval;
 pub mod frames;
+pub mod fusion;
 pub mod geometry;
 pub mod inertial;
 pub mod milps;

@@ -231,7 +231,12 @@ mod tests {
             wm[c] -= h;
             let d = (predict(&x, &wp, &u, dt) - predict(&x, &wm, &u, dt)) / (2.0 * h);
             for r in 0..10 {
-                assert!((a[(r, c)] - d[r]).abs() < 1e-9, "({r},{c}) {} vs {}", a[(r, c)], d[r]);
+                assert!(
+                    (a[(r, c)] - d[r]).abs() < 1e-9,
+                    "({r},{c}) {} vs {}",
+                    a[(r, c)],
+                    d[r]
+                );
             }
         }
     }
@@ -271,7 +276,12 @@ mod tests {
         let v = vel(&x);
         assert!(v[0].abs() < 2e-3 && (v[1] - 0.5).abs() < 2e-3, "{v}");
         // a circle of radius 1 m: after a quarter turn the platform is at (1, 1)
-        assert!((x[0] - 1.0).abs() < 5e-3 && (x[1] - 1.0).abs() < 5e-3, "{} {}", x[0], x[1]);
+        assert!(
+            (x[0] - 1.0).abs() < 5e-3 && (x[1] - 1.0).abs() < 5e-3,
+            "{} {}",
+            x[0],
+            x[1]
+        );
     }
 
     #[test]

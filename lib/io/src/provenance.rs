@@ -13,6 +13,8 @@ pub struct Provenance {
     pub created: String,
     /// input files (and parameters) it was made from
     pub inputs: Vec<String>,
+    /// further key-value pairs (e.g. `nlos.method` of a `fuse` track)
+    pub extra: Vec<(String, String)>,
 }
 
 impl Provenance {
@@ -32,7 +34,14 @@ impl Provenance {
             version: version.into(),
             created: rfc3339(secs),
             inputs,
+            extra: Vec::new(),
         }
+    }
+
+    /// Add a key-value pair.
+    pub fn with(mut self, key: &str, value: &str) -> Self {
+        self.extra.push((key.into(), value.into()));
+        self
     }
 
     /// As key-value pairs (`nlos.tool`, `nlos.version`, `nlos.created`, `nlos.inputs`).
@@ -43,6 +52,9 @@ impl Provenance {
             ("nlos.created".into(), self.created.clone()),
             ("nlos.inputs".into(), self.inputs.join("\n")),
         ]
+        .into_iter()
+        .chain(self.extra.iter().cloned())
+        .collect()
     }
 }
 

@@ -5,7 +5,9 @@ use anyhow::{bail, Context};
 use clap::Parser;
 use nalgebra::{Vector3, Vector4};
 use nlos_core::campaign::CampaignConfig;
-use nlos_core::eval::{ape, deviation_at, mqa, no_rotation, tum_line, AtError, Deviation, Track};
+use nlos_core::eval::{
+    ape, deviation_at, mqa, nees, no_rotation, tum_line, AtError, Deviation, Track,
+};
 use nlos_core::rotation::yaw_of;
 use nlos_io::atomic::OutputDir;
 use nlos_io::{Column, Table};
@@ -60,8 +62,11 @@ struct Args {
     quiet: bool,
 }
 
-/// Read a track table: t, x, y, z and optionally q0..q3.
-fn read_track(path: &Path) -> anyhow::Result<(Track, Vec<(String, String)>)> {
+/// σ of x, y, z per sample (sd_x, sd_y, sd_z), where a track carries them.
+type Sd = Option<Vec<[f64; 3]>>;
+
+/// Read a track table: t, x, y, z and optionally q0..q3 and sd_x, sd_y, sd_z.
+fn read_track(path: &Path) -> anyhow::Result<(Track, Vec<(String, String)>, Sd)> {
     let t = Table::read(path)?;
     // NaN and empty cells are kept as NaN (counted, and reported per crossing); text is an error
     let num = |c: &str| -> anyhow::Result<Vec<f64>> { Ok(t.f64s_with_nan(c)?) };
@@ -87,7 +92,17 @@ fn read_track(path: &Path) -> anyhow::Result<(Track, Vec<(String, String)>)> {
     } else {
         None
     };
-    Ok((Track { t: time, pos, q }, t.metadata.clone()))
+    let sd = if ["sd_x", "sd_y", "sd_z"].iter().all(|c| t.has(c)) {
+        let s = [num("sd_x")?, num("sd_y")?, num("sd_z")?];
+        Some(
+            (0..time.len())
+                .map(|i| [s[0][i], s[1][i], s[2][i]])
+                .collect(),
+        )
+    } else {
+        None
+    };
+    Ok((Track { t: time, pos, q }, t.metadata.clone(), sd))
 }
 
 /// Writes one figure to a path (the extension decides the format).
@@ -120,6 +135,8 @@ struct Summary {
     yaw_deg: Option<f64>,
     ape_rms: Option<f64>,
     ape_max: Option<f64>,
+    nees_xy: Option<f64>,
+    nees_z: Option<f64>,
     nan_rows: usize,
 }
 
@@ -168,6 +185,14 @@ fn summary_table(rows: &[Summary]) -> Table {
         .with(
             "nan_rows",
             Column::I64(rows.iter().map(|r| r.nan_rows as i64).collect()),
+        )
+        .with(
+            "nees_xy",
+            Column::OptF64(rows.iter().map(|r| r.nees_xy).collect()),
+        )
+        .with(
+            "nees_z",
+            Column::OptF64(rows.iter().map(|r| r.nees_z).collect()),
         )
 }
 
@@ -240,7 +265,7 @@ fn evaluate_campaign(dir: &Path, a: &Args) -> anyhow::Result<Vec<Summary>> {
     let mut points: Vec<PointRow> = Vec::new();
     let mut loaded: Vec<(String, String, Track)> = Vec::new();
     for (k, path) in tracks.iter().enumerate() {
-        let (track, meta) = read_track(path)?;
+        let (track, meta, sd) = read_track(path)?;
         let run = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -300,6 +325,10 @@ fn evaluate_campaign(dir: &Path, a: &Args) -> anyhow::Result<Vec<Summary>> {
         }
         let (xy, z, yaw) = mqa(&devs);
         let ap = truth.as_ref().map(|tr| ape(&track, tr));
+        let nz = match (&truth, &sd) {
+            (Some(tr), Some(sd)) => nees(&track, sd, tr),
+            _ => None,
+        };
         summaries.push(Summary {
             campaign: cfg.name.clone(),
             run: run.clone(),
@@ -311,6 +340,8 @@ fn evaluate_campaign(dir: &Path, a: &Args) -> anyhow::Result<Vec<Summary>> {
             yaw_deg: yaw.map(|y| y.to_degrees()),
             ape_rms: ap.and_then(|a| a.n.gt(&0).then_some(a.rms)),
             ape_max: ap.and_then(|a| a.n.gt(&0).then_some(a.max)),
+            nees_xy: nz.map(|v| v.0),
+            nees_z: nz.map(|v| v.1),
             nan_rows: track.nan_rows().len(),
         });
         loaded.push((run, summaries.last().unwrap().method.clone(), track));

@@ -1,0 +1,526 @@
+//! `fuse`: tracks from the IMU (dead reckoning, seed ch. 5) and, on top of it, the Kalman fusion.
+
+use anyhow::{bail, Context};
+use clap::Parser;
+use nalgebra::{Vector3, Vector4};
+use nlos_core::dr::{self, BaroInput, DrTrack, ImuSlices, Signals, Start};
+use nlos_core::fusion::FuseConfig;
+use nlos_core::rotation::yaw_of;
+use nlos_io::config::{load_campaign, load_toml};
+use nlos_io::{Column, Table};
+use nlos_plot::TimeSeries;
+use nlos_tools::{main_with, progress, provenance};
+use std::path::{Path, PathBuf};
+
+const EXAMPLE: &str = "\
+Example:
+  fuse out/t1 --method dr
+      dead reckoning (seed ch. 5) from out/t1/synced/imu_mobile.parquet: peak extraction,
+      gravity compensation with tilt reset, the motion model (5.22) with its covariance (5.52),
+      ZUPT, centripetal and slope speed; writes out/t1/fuse/dr.parquet
+      (t, x, y, z, vx, vy, vz, q0..q3, sd_x, sd_y, sd_z, yaw, zupt).
+  fuse out/t1 --method dr --baro                  + barometric height (LMS on the reference
+                                                   IMU's pressure, 5.47/5.50): fuse/dr+baro.parquet
+  fuse out/t1 --method strapdown                  plain integration of the raw signals (baseline)
+  fuse out/t1 --method dr --signals out/t1/fuse/dr-signals.parquet --plot out/t1/fuse/dr.png
+      also the extracted signals (rates, dynamic accelerations, variances, tilt, ZUPT, baro
+      height) as a table, and plots of them (dr-rates.png, dr-acc.png, dr-height.png)
+  evaluate out/t1                                  then: MQA at the control points
+
+The start pose: --start X,Y,Z,YAW_DEG, else the truth at the first IMU sample (simulated
+campaigns: the platform placed on its start point), else the route's first control point facing
+the second. Parameters: --config FILE ([dr] table; docs/fuse.md lists every key and default).";
+
+/// Fuse a campaign's streams into a track.
+#[derive(Parser, Debug)]
+#[command(name = "fuse", version, after_help = EXAMPLE)]
+struct Args {
+    /// campaign folder (reads synced/ and campaign.toml)
+    campaign: PathBuf,
+    /// dr (dead reckoning, seed ch. 5) or strapdown (plain integration)
+    #[arg(long, default_value = "dr")]
+    method: String,
+    /// fuse the barometric height (needs the reference IMU's pressure)
+    #[arg(long)]
+    baro: bool,
+    /// parameters (TOML; default: the seed's values)
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// output track (default <campaign>/fuse/<method>.parquet)
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// the mobile IMU stream (default <campaign>/synced/imu_mobile.parquet)
+    #[arg(long)]
+    imu: Option<PathBuf>,
+    /// the reference IMU stream (default <campaign>/synced/imu_ref.parquet)
+    #[arg(long = "ref")]
+    reference: Option<PathBuf>,
+    /// start pose X,Y,Z,YAW_DEG (local frame, m and degrees)
+    #[arg(long, allow_hyphen_values = true)]
+    start: Option<String>,
+    /// write the extracted signals to this table
+    #[arg(long)]
+    signals: Option<PathBuf>,
+    /// plot the extracted signals (FILE.png → FILE-rates.png, FILE-acc.png, FILE-height.png)
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// write every n-th sample of the track
+    #[arg(long, default_value_t = 1)]
+    every: usize,
+    /// no progress bar
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+struct Imu {
+    t: Vec<f64>,
+    acc: [Vec<f64>; 3],
+    gyr: [Vec<f64>; 3],
+    pressure: Option<Vec<f64>>,
+    temperature: Option<Vec<f64>>,
+}
+
+impl Imu {
+    fn slices(&self) -> ImuSlices<'_> {
+        ImuSlices {
+            t: &self.t,
+            acc: [&self.acc[0], &self.acc[1], &self.acc[2]],
+            gyr: [&self.gyr[0], &self.gyr[1], &self.gyr[2]],
+        }
+    }
+}
+
+/// Read and check the mobile IMU: every cell finite, times strictly increasing, no gap longer
+/// than `max_gap`, no saturated sample.
+fn read_imu(path: &Path, cfg: &dr::DrConfig) -> anyhow::Result<(Imu, usize)> {
+    if !path.exists() {
+        bail!(
+            "{}: no such file (run `sync` first, or give --imu)",
+            path.display()
+        );
+    }
+    let tab = Table::read(path)?;
+    let t = tab.f64s("t")?;
+    if t.len() < cfg.window.max(3) {
+        bail!(
+            "{}: {} rows, fewer than the window of {} samples",
+            path.display(),
+            t.len(),
+            cfg.window
+        );
+    }
+    nlos_tools::check_increasing(path, &t)?;
+    let acc = [tab.f64s("acc_x")?, tab.f64s("acc_y")?, tab.f64s("acc_z")?];
+    let gyr = [tab.f64s("gyr_x")?, tab.f64s("gyr_y")?, tab.f64s("gyr_z")?];
+    let dt0 = dr::median_dt(&t);
+    let mut bridged = 0;
+    for i in 1..t.len() {
+        let d = t[i] - t[i - 1];
+        if d > cfg.max_gap_s {
+            bail!(
+                "{}: row {}: a gap of {:.3} s in the IMU stream after t = {:.3} s (longer than dr.max_gap_s = {} s)",
+                path.display(),
+                i + 1,
+                d,
+                t[i - 1],
+                cfg.max_gap_s
+            );
+        }
+        if d > 1.5 * dt0 {
+            bridged += 1;
+        }
+    }
+    let sat = |v: &[f64], range: f64, name: &str| -> anyhow::Result<()> {
+        if let Some(i) = v.iter().position(|x| x.abs() >= 0.999 * range) {
+            bail!(
+                "{}: row {}, column `{name}`: {} is at the sensor's range ±{} (saturated) at t = {:.3} s",
+                path.display(),
+                i + 1,
+                v[i],
+                range,
+                t[i]
+            );
+        }
+        Ok(())
+    };
+    for (i, n) in ["acc_x", "acc_y", "acc_z"].iter().enumerate() {
+        sat(&acc[i], cfg.acc_range_mps2, n)?;
+    }
+    for (i, n) in ["gyr_x", "gyr_y", "gyr_z"].iter().enumerate() {
+        sat(&gyr[i], cfg.gyr_range_dps.to_radians(), n)?;
+    }
+    let pressure = if tab.has("pressure") {
+        Some(tab.f64s("pressure")?)
+    } else {
+        None
+    };
+    let temperature = if tab.has("temperature") {
+        Some(tab.f64s("temperature")?)
+    } else {
+        None
+    };
+    Ok((
+        Imu {
+            t,
+            acc,
+            gyr,
+            pressure,
+            temperature,
+        },
+        bridged,
+    ))
+}
+
+/// Linear interpolation of (t, v) at `at` (held at the ends).
+fn interp(t: &[f64], v: &[f64], at: &[f64]) -> Vec<f64> {
+    let mut j = 0;
+    at.iter()
+        .map(|&x| {
+            if x <= t[0] {
+                return v[0];
+            }
+            if x >= t[t.len() - 1] {
+                return v[v.len() - 1];
+            }
+            while t[j + 1] < x {
+                j += 1;
+            }
+            let f = (x - t[j]) / (t[j + 1] - t[j]);
+            v[j] + f * (v[j + 1] - v[j])
+        })
+        .collect()
+}
+
+/// The start pose: --start, else the truth at `t0`, else the route's first control point.
+fn start_pose(
+    a: &Args,
+    dir: &Path,
+    campaign: &nlos_io::config::Campaign,
+    t0: f64,
+) -> anyhow::Result<(Start, String)> {
+    if let Some(s) = &a.start {
+        let v: Vec<f64> = s
+            .split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| anyhow::anyhow!("--start {s}: expected X,Y,Z,YAW_DEG"))?;
+        if v.len() != 4 || v.iter().any(|x| !x.is_finite()) {
+            bail!("--start {s}: expected X,Y,Z,YAW_DEG");
+        }
+        return Ok((
+            Start::at_rest(Vector3::new(v[0], v[1], v[2]), v[3].to_radians()),
+            "--start".into(),
+        ));
+    }
+    let truth = dir.join("truth/trajectory.parquet");
+    if truth.exists() {
+        let tab = Table::read(&truth)?;
+        let tt = tab.f64s("t")?;
+        let col = |c: &str| -> anyhow::Result<f64> {
+            let v = tab.f64s(c)?;
+            Ok(interp(&tt, &v, &[t0])[0])
+        };
+        let q = Vector4::new(col("q0")?, col("q1")?, col("q2")?, col("q3")?);
+        return Ok((
+            Start {
+                pos: Vector3::new(col("x")?, col("y")?, col("z")?),
+                vel: Vector3::new(col("vx")?, col("vy")?, col("vz")?),
+                q: q / q.norm(),
+            },
+            format!("the truth at t = {t0:.3} s ({})", truth.display()),
+        ));
+    }
+    let cfg = &campaign.config;
+    let tf = &campaign.testfield;
+    let route = tf.route(&cfg.route)?;
+    let mut pts = route.lap_points.clone();
+    if cfg.reverse {
+        pts.reverse();
+    }
+    let p = |id: &str| {
+        tf.point(id, route.two_d)
+            .map(|c| c.pos())
+            .ok_or_else(|| anyhow::anyhow!("route {}: unknown point {id}", route.id))
+    };
+    let p0 = p(&pts[0])?;
+    let p1 = p(&pts[1])?;
+    let yaw = (p1[1] - p0[1]).atan2(p1[0] - p0[0]);
+    Ok((
+        Start::at_rest(p0 + Vector3::new(0.0, 0.0, cfg.platform.imu_height_m), yaw),
+        format!("route {}: at {} facing {}", route.id, pts[0], pts[1]),
+    ))
+}
+
+fn track_table(tr: &DrTrack, every: usize, method: &str) -> Table {
+    let idx: Vec<usize> = (0..tr.t.len()).step_by(every.max(1)).collect();
+    let col = |f: &dyn Fn(usize) -> f64| Column::F64(idx.iter().map(|&i| f(i)).collect());
+    let mut t = Table::new().with("t", col(&|i| tr.t[i]));
+    for (j, n) in ["x", "y", "z", "vx", "vy", "vz", "q0", "q1", "q2", "q3"]
+        .iter()
+        .enumerate()
+    {
+        t.push(n, col(&|i| tr.x[i][j]));
+    }
+    for (j, n) in ["sd_x", "sd_y", "sd_z"].iter().enumerate() {
+        t.push(n, col(&|i| tr.sd[i][j]));
+    }
+    t.push(
+        "yaw",
+        col(&|i| {
+            yaw_of(&Vector4::new(
+                tr.x[i][6], tr.x[i][7], tr.x[i][8], tr.x[i][9],
+            ))
+        }),
+    );
+    if method != "strapdown" {
+        t.push(
+            "zupt",
+            Column::Bool(idx.iter().map(|&i| tr.flags[i].zupt).collect()),
+        );
+    }
+    t
+}
+
+fn signals_table(imu: &Imu, sig: &Signals, tr: &DrTrack) -> Table {
+    let f = |v: &[f64]| Column::F64(v.to_vec());
+    let mut t = Table::new().with("t", f(&imu.t));
+    let ax = ["x", "y", "z"];
+    for i in 0..3 {
+        t.push(&format!("gyr_{}_smooth", ax[i]), f(&sig.gyr[i].smooth));
+        t.push(&format!("gyr_{}", ax[i]), f(&sig.gyr[i].extracted));
+        t.push(&format!("var_gyr_{}", ax[i]), f(&sig.gyr[i].var));
+    }
+    for i in 0..3 {
+        t.push(&format!("acc_{}_dyn", ax[i]), f(&sig.gravity.dynamic[i]));
+        t.push(&format!("acc_{}_smooth", ax[i]), f(&sig.acc[i].smooth));
+        t.push(&format!("acc_{}", ax[i]), f(&sig.acc[i].extracted));
+        t.push(&format!("var_acc_{}", ax[i]), f(&sig.acc_raw_var[i]));
+    }
+    t.push("tilt_roll", f(&sig.gravity.roll));
+    t.push("tilt_pitch", f(&sig.gravity.pitch));
+    t.push("level", Column::Bool(sig.gravity.level.clone()));
+    t.push(
+        "zupt",
+        Column::Bool(tr.flags.iter().map(|f| f.zupt).collect()),
+    );
+    t.push(
+        "curve",
+        Column::Bool(tr.flags.iter().map(|f| f.curve).collect()),
+    );
+    t.push(
+        "slope",
+        Column::Bool(tr.flags.iter().map(|f| f.slope).collect()),
+    );
+    t.push("z_baro", f(&tr.z_baro));
+    t
+}
+
+fn sibling(p: &Path, suffix: &str) -> PathBuf {
+    let stem = p
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = p
+        .extension()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "png".into());
+    p.with_file_name(format!("{stem}-{suffix}.{ext}"))
+}
+
+fn plots(
+    path: &Path,
+    imu: &Imu,
+    sig: &Signals,
+    tr: &DrTrack,
+    truth_z: Option<(Vec<f64>, Vec<f64>)>,
+) -> anyhow::Result<()> {
+    let t = &imu.t;
+    let deg = |v: &[f64]| v.iter().map(|x| x.to_degrees()).collect::<Vec<f64>>();
+    let rates = TimeSeries {
+        title: "z-rate: raw, moving average (5.3) and extracted peaks (5.2.1)".into(),
+        x_label: "t (s, reference clock)".into(),
+        y_label: "°/s".into(),
+        series: vec![
+            ("raw".into(), t.clone(), deg(&imu.gyr[2])),
+            ("moving average".into(), t.clone(), deg(&sig.gyr[2].smooth)),
+            ("extracted".into(), t.clone(), deg(&sig.gyr[2].extracted)),
+        ],
+        y_from_zero: false,
+        colors: vec![7, 0, 1],
+    };
+    nlos_plot::save(&sibling(path, "rates"), (1400, 500), &rates)?;
+    let acc = TimeSeries {
+        title: "x-acceleration minus g_body (5.13), moving average and extracted peaks".into(),
+        x_label: "t (s, reference clock)".into(),
+        y_label: "m/s²".into(),
+        series: vec![
+            (
+                "dynamic, raw".into(),
+                t.clone(),
+                sig.gravity.dynamic[0].clone(),
+            ),
+            (
+                "moving average".into(),
+                t.clone(),
+                sig.acc[0].smooth.clone(),
+            ),
+            ("extracted".into(), t.clone(), sig.acc[0].extracted.clone()),
+        ],
+        y_from_zero: false,
+        colors: vec![7, 0, 1],
+    };
+    nlos_plot::save(&sibling(path, "acc"), (1400, 500), &acc)?;
+    let mut series = vec![(
+        "dead reckoning".to_string(),
+        tr.t.clone(),
+        tr.x.iter().map(|x| x[2]).collect::<Vec<f64>>(),
+    )];
+    if tr.z_baro.iter().any(|v| v.is_finite()) {
+        series.push(("barometric (5.47)".into(), tr.t.clone(), tr.z_baro.clone()));
+    }
+    if let Some((tt, z)) = truth_z {
+        series.push(("truth".into(), tt, z));
+    }
+    let n = series.len();
+    let height = TimeSeries {
+        title: "height".into(),
+        x_label: "t (s, reference clock)".into(),
+        y_label: "z (m)".into(),
+        series,
+        y_from_zero: false,
+        colors: (0..n).collect(),
+    };
+    nlos_plot::save(&sibling(path, "height"), (1400, 500), &height)?;
+    Ok(())
+}
+
+fn run() -> anyhow::Result<()> {
+    let a = nlos_tools::parse_args::<Args>("fuse");
+    let method = a.method.as_str();
+    if !["dr", "strapdown"].contains(&method) {
+        bail!("--method {method}: expected dr or strapdown");
+    }
+    if a.baro && method == "strapdown" {
+        bail!("--baro: the barometer is fused by the dr method, not by strapdown");
+    }
+    if a.every == 0 {
+        bail!("--every must be at least 1");
+    }
+    let dir = &a.campaign;
+    let cfg: FuseConfig = match &a.config {
+        Some(p) => load_toml(p)?,
+        None => FuseConfig::default(),
+    };
+    cfg.validate().map_err(|e| {
+        anyhow::anyhow!(
+            "{}: {e}",
+            a.config
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default()
+        )
+    })?;
+    let campaign_file = dir.join("campaign.toml");
+    let campaign =
+        load_campaign(&campaign_file).with_context(|| format!("campaign {}", dir.display()))?;
+    let imu_path = a
+        .imu
+        .clone()
+        .unwrap_or_else(|| dir.join("synced/imu_mobile.parquet"));
+    let (imu, bridged) = read_imu(&imu_path, &cfg.dr)?;
+    let (start, start_from) = start_pose(&a, dir, &campaign, imu.t[0])?;
+    let run_name = if a.baro {
+        format!("{method}+baro")
+    } else {
+        method.to_string()
+    };
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| dir.join(format!("fuse/{run_name}.parquet")));
+    let mut inputs = vec![imu_path.display().to_string()];
+    let quiet = a.quiet;
+    let pb = progress(imu.t.len() as u64, &run_name, quiet);
+    let (track, sig) = if method == "strapdown" {
+        (dr::strapdown(&imu.slices(), &start), None)
+    } else {
+        let sig = dr::process(&imu.slices(), &cfg.dr);
+        let baro_data;
+        let baro = if a.baro {
+            let ref_path = a
+                .reference
+                .clone()
+                .unwrap_or_else(|| dir.join("synced/imu_ref.parquet"));
+            if !ref_path.exists() {
+                bail!(
+                    "--baro needs the reference IMU's pressure: {}: no such file",
+                    ref_path.display()
+                );
+            }
+            let rt = Table::read(&ref_path)?;
+            let t_ref = rt.f64s("t")?;
+            nlos_tools::check_increasing(&ref_path, &t_ref)?;
+            let p_ref = rt.f64s("pressure")?;
+            let p_mobile = imu.pressure.clone().ok_or_else(|| {
+                anyhow::anyhow!(
+                    "{}: no column `pressure` (needed by --baro)",
+                    imu_path.display()
+                )
+            })?;
+            let temp = imu
+                .temperature
+                .clone()
+                .unwrap_or_else(|| vec![campaign.config.environment.temperature_c; imu.t.len()]);
+            let z_ref = campaign.testfield.reference_position()?[2];
+            inputs.push(ref_path.display().to_string());
+            baro_data = (p_mobile, interp(&t_ref, &p_ref, &imu.t), temp, z_ref);
+            Some(BaroInput {
+                p_mobile: &baro_data.0,
+                p_ref: &baro_data.1,
+                temp_c: &baro_data.2,
+                z_ref: baro_data.3,
+            })
+        } else {
+            None
+        };
+        let tr = dr::run(&sig, &imu.t, &start, &cfg.dr, baro.as_ref(), |k| {
+            pb.set_position(k as u64)
+        });
+        (tr, Some(sig))
+    };
+    pb.finish_and_clear();
+    let prov = provenance("fuse", inputs).with("nlos.method", &run_name);
+    track_table(&track, a.every, method).write(&out, &prov)?;
+    if !quiet {
+        let n_zupt = track.flags.iter().filter(|f| f.zupt).count();
+        let n_curve = track.flags.iter().filter(|f| f.curve).count();
+        let n_slope = track.flags.iter().filter(|f| f.slope).count();
+        eprintln!(
+            "fuse: {run_name}: {} samples ({bridged} gaps bridged), start from {start_from}; ZUPT {n_zupt}, curve speed {n_curve}, slope speed {n_slope} samples; wrote {}",
+            imu.t.len(),
+            out.display()
+        );
+    }
+    if let Some(sig) = &sig {
+        if let Some(p) = &a.signals {
+            signals_table(&imu, sig, &track).write(p, &prov)?;
+        }
+        if let Some(p) = &a.plot {
+            let truth = dir.join("truth/trajectory.parquet");
+            let tz = if truth.exists() {
+                let tab = Table::read(&truth)?;
+                Some((tab.f64s("t")?, tab.f64s("z")?))
+            } else {
+                None
+            };
+            plots(p, &imu, sig, &track, tz)?;
+        }
+    } else if a.signals.is_some() || a.plot.is_some() {
+        bail!("--signals and --plot need --method dr");
+    }
+    Ok(())
+}
+
+fn main() -> std::process::ExitCode {
+    main_with("fuse", run)
+}
