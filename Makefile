@@ -25,13 +25,14 @@ lint:
 fmt:
 	$(CARGO) fmt --all
 
-## the main job on the embedded default campaigns: simulate, sync and milps-extract t1 … t3r into out/demo/<campaign>/
+## the main job on the embedded default campaigns: simulate, sync, milps-extract, fuse and evaluate t1 … t3r into out/demo/<campaign>/
 demo: build
 	@mkdir -p $(DEMO)
 	@start=$$(date +%s%N); \
 	$(MAKE) --no-print-directory -j2 -f pipelines/campaign.mk OUT=$(DEMO) BIN=$(BIN) CAMPAIGNS="$(CAMPAIGNS)" all; \
 	end=$$(date +%s%N); \
 	pipelines/demo-report.sh $(DEMO) $(CAMPAIGNS) > $(DEMO)/report.md.tmp && mv $(DEMO)/report.md.tmp $(DEMO)/report.md; \
+	{ head -n 1 $(DEMO)/t1/eval/summary.csv; for c in $(CAMPAIGNS); do tail -n +2 $(DEMO)/$$c/eval/summary.csv; done; } > $(DEMO)/summary.csv.tmp && mv $(DEMO)/summary.csv.tmp $(DEMO)/summary.csv; \
 	ms=$$(( (end - start) / 1000000 )); \
 	printf 'demo: %s written in %d.%03d s (wall time)\n' "$(DEMO)" $$((ms / 1000)) $$((ms % 1000)) >&2
 

@@ -2,7 +2,8 @@
 # what it is made from changed, and several campaigns run in parallel (make -j2).
 #   make -f pipelines/campaign.mk OUT=out/sim CAMPAIGNS="t1 t2" -j2
 # Products per campaign (CONTRACT.md): campaign.toml, raw/, truth/ (simulate), synced/ (sync),
-# milps/cycles.parquet and milps/kappa.csv (milps-extract).
+# milps/cycles.parquet and milps/kappa.csv (milps-extract), fuse/{dr,dr+baro,strapdown}.parquet
+# (fuse), eval/summary.csv (evaluate).
 OUT ?= out/sim
 BIN ?= target/release
 CAMPAIGNS ?= t1 t2 t1r t2r t3 t3r
@@ -11,7 +12,7 @@ CONFIGS ?= configs/campaigns
 .PHONY: all
 # every product is kept (make would delete the intermediate ones of pattern chains)
 .SECONDARY:
-all: $(foreach c,$(CAMPAIGNS),$(OUT)/$(c)/milps/cycles.parquet)
+all: $(foreach c,$(CAMPAIGNS),$(OUT)/$(c)/milps/cycles.parquet $(OUT)/$(c)/eval/summary.csv)
 
 $(OUT)/%/campaign.toml: $(CONFIGS)/%.toml configs/testfield.toml $(BIN)/simulate
 	$(BIN)/simulate --config $< --out $(OUT)/$* --force --quiet
@@ -23,3 +24,19 @@ $(OUT)/%/milps/cycles.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/milps-ext
 	@mkdir -p $(dir $@)
 	$(BIN)/milps-extract --imu $(OUT)/$*/synced/imu_mobile.parquet --ref $(OUT)/$*/synced/imu_ref.parquet \
 	    --campaign $(OUT)/$*/campaign.toml --out $@ 2> $(OUT)/$*/milps/extract.log || { cat $(OUT)/$*/milps/extract.log >&2; exit 1; }
+
+FUSE_CONFIG ?=
+FUSE_FLAGS = $(if $(FUSE_CONFIG),--config $(FUSE_CONFIG)) --quiet
+
+$(OUT)/%/fuse/dr.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse $(FUSE_CONFIG)
+	$(BIN)/fuse $(OUT)/$* --method dr $(FUSE_FLAGS)
+
+$(OUT)/%/fuse/dr+baro.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse $(FUSE_CONFIG)
+	$(BIN)/fuse $(OUT)/$* --method dr --baro $(FUSE_FLAGS)
+
+$(OUT)/%/fuse/strapdown.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse
+	$(BIN)/fuse $(OUT)/$* --method strapdown --quiet
+
+# evaluate reads every fuse/*.parquet of the campaign
+$(OUT)/%/eval/summary.csv: $(OUT)/%/fuse/dr.parquet $(OUT)/%/fuse/dr+baro.parquet $(OUT)/%/fuse/strapdown.parquet $(BIN)/evaluate
+	$(BIN)/evaluate $(OUT)/$* --quiet

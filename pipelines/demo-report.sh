@@ -6,8 +6,8 @@ out=$1; shift
 echo "# Demo campaigns"
 echo
 echo "Simulated with \`simulate\` from \`configs/campaigns/*.toml\` (seed values as defaults, see docs/campaign-config.md),"
-echo "then \`sync\` and \`milps-extract\` (pipelines/campaign.mk). The seed's result tables follow once \`fuse\` lands"
-echo "(its issue); until then this report lists the campaigns, their clock models and the MILPS cycles."
+echo "then \`sync\`, \`milps-extract\`, \`fuse\` (dead reckoning) and \`evaluate\` (pipelines/campaign.mk). The Kalman"
+echo "fusion (IMU/UWB, IMU/MILPS) is not in the toolkit yet: its columns of the seed's tables are left out below."
 echo
 echo "| campaign | route | reverse | last crossing (s, reference clock) | crossings | UWB readings | camera events |"
 echo "| --- | --- | --- | --- | --- | --- | --- |"
@@ -35,3 +35,22 @@ for c in "$@"; do
     printf '| %s | %s | %.6f | %.2f | %s | %s | %s | %s |\n' "$c" "$clock" "$off" "$drift" "$ties" "$(awk -v r="$rms" 'BEGIN{printf "%.2f", r * 1000}')" "$n" "$k"
   done
 done
+
+# seed Tables 7.6-7.9 (SPEC section 12): DR xy, DR z, z with barometer
+seed() { case $1 in t1) echo "1.38 2.33 0.17";; t2) echo "5.50 1.62 0.15";; t1r) echo "1.63 1.75 0.13";; t2r) echo "1.20 2.50 0.11";; *) echo "- - -";; esac; }
+val() { awk -F, -v m="$2" 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} $h["method"]==m{printf "%.2f", $h["'"$3"'"]}' "$1/eval/summary.csv"; }
+echo
+echo "## Dead reckoning (seed Tables 7.6–7.9, DR columns; MQA at the control points, m)"
+echo
+echo "| campaign | DR xy seed | DR xy ours | DR z seed | DR z ours | z_baro seed | z_baro ours | strapdown xy ours | NEES xy (DR) |"
+echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+for c in "$@"; do
+  d=$out/$c
+  [ -f "$d/eval/summary.csv" ] || continue
+  read -r sxy sz sb <<< "$(seed "$c")"
+  echo "| $c | $sxy | $(val "$d" dr mqa_xy_m) | $sz | $(val "$d" dr mqa_z_m) | $sb | $(val "$d" dr+baro mqa_z_m) | $(val "$d" strapdown mqa_xy_m) | $(awk -F, 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} $h["method"]=="dr"{printf "%.3f", $h["nees_xy"]}' "$d/eval/summary.csv") |"
+done
+echo
+echo "t3 and t3r carry the corrupted gyro z-rate of seed 7.4.3 (their seed values are the yaw of Table 7.15/7.16,"
+echo "which needs the baseline fusion). NEES per degree of freedom against the truth: 1 is consistent, below 1"
+echo "the covariance (5.52) is pessimistic."

@@ -5,6 +5,7 @@ mod util;
 
 mod allan;
 mod evaluate;
+mod fuse;
 mod milps;
 mod simulate;
 mod sync;

@@ -33,6 +33,7 @@ pub fn bin(name: &str) -> PathBuf {
         "evaluate" => PathBuf::from(env!("CARGO_BIN_EXE_evaluate")),
         "milps-extract" => PathBuf::from(env!("CARGO_BIN_EXE_milps-extract")),
         "sync" => PathBuf::from(env!("CARGO_BIN_EXE_sync")),
+        "fuse" => PathBuf::from(env!("CARGO_BIN_EXE_fuse")),
         other => panic!("unknown tool {other}"),
     }
 }

@@ -29,14 +29,19 @@ Example:
 
 The start pose: --start X,Y,Z,YAW_DEG, else the truth at the first IMU sample (simulated
 campaigns: the platform placed on its start point), else the route's first control point facing
-the second. Parameters: --config FILE ([dr] table; docs/fuse.md lists every key and default).";
+the second. Parameters: --config FILE ([dr] table with the seed's values as defaults;
+`fuse --print-config` prints them all, docs/fuse.md explains each).";
 
 /// Fuse a campaign's streams into a track.
 #[derive(Parser, Debug)]
 #[command(name = "fuse", version, after_help = EXAMPLE)]
 struct Args {
     /// campaign folder (reads synced/ and campaign.toml)
-    campaign: PathBuf,
+    #[arg(required_unless_present = "print_config")]
+    campaign: Option<PathBuf>,
+    /// print the default parameters as TOML (every key of --config) and exit
+    #[arg(long)]
+    print_config: bool,
     /// dr (dead reckoning, seed ch. 5) or strapdown (plain integration)
     #[arg(long, default_value = "dr")]
     method: String,
@@ -396,6 +401,13 @@ fn plots(
 
 fn run() -> anyhow::Result<()> {
     let a = nlos_tools::parse_args::<Args>("fuse");
+    if a.print_config {
+        print!(
+            "{}",
+            nlos_io::config::to_toml(&FuseConfig::default(), "fuse config")?
+        );
+        return Ok(());
+    }
     let method = a.method.as_str();
     if !["dr", "strapdown"].contains(&method) {
         bail!("--method {method}: expected dr or strapdown");
@@ -406,7 +418,7 @@ fn run() -> anyhow::Result<()> {
     if a.every == 0 {
         bail!("--every must be at least 1");
     }
-    let dir = &a.campaign;
+    let dir = a.campaign.as_ref().expect("required by clap");
     let cfg: FuseConfig = match &a.config {
         Some(p) => load_toml(p)?,
         None => FuseConfig::default(),

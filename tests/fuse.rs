@@ -1,0 +1,195 @@
+//! `fuse`: dead reckoning on simulated campaigns (accuracy against the seed's DR, strapdown as
+//! the baseline, barometric height, NEES), and bad IMU input.
+
+use crate::util::*;
+use nlos_io::{Column, Table};
+use std::path::Path;
+
+fn summary(dir: &Path) -> Vec<(String, f64, f64, f64)> {
+    let s = Table::read(&dir.join("eval/summary.csv")).unwrap();
+    let (m, xy, z, nees) = (
+        s.strs("method").unwrap(),
+        s.f64s("mqa_xy_m").unwrap(),
+        s.f64s("mqa_z_m").unwrap(),
+        s.opt_f64s("nees_xy").unwrap(),
+    );
+    (0..m.len())
+        .map(|i| (m[i].clone(), xy[i], z[i], nees[i].unwrap_or(f64::NAN)))
+        .collect()
+}
+
+#[test]
+fn dead_reckoning_is_metre_class_and_strapdown_far_worse() {
+    let d = tempfile::tempdir().unwrap();
+    // seed Table 7.6–7.9 DR xy: t1 1.38 m, t2r 1.20 m
+    for (name, seed_xy) in [("t1", 1.38), ("t2r", 1.20)] {
+        let dir = simulate(d.path(), name);
+        let c = dir.to_str().unwrap();
+        run_ok("sync", &[c, "-q"]);
+        let sig = dir.join("fuse/dr-signals.parquet");
+        let plot = dir.join("fuse/dr.png");
+        run_ok(
+            "fuse",
+            &[
+                c,
+                "--method",
+                "dr",
+                "-q",
+                "--signals",
+                sig.to_str().unwrap(),
+                "--plot",
+                plot.to_str().unwrap(),
+            ],
+        );
+        run_ok("fuse", &[c, "--method", "dr", "--baro", "-q"]);
+        run_ok("fuse", &[c, "--method", "strapdown", "-q"]);
+        std::fs::remove_file(&sig).unwrap();
+        run_ok("evaluate", &[c, "-q", "--plots", "png"]);
+        let s = summary(&dir);
+        let get = |m: &str| s.iter().find(|r| r.0 == m).unwrap().clone();
+        let (dr, baro, sd) = (get("dr"), get("dr+baro"), get("strapdown"));
+        eprintln!("{name}: dr {dr:?} dr+baro {baro:?} strapdown {sd:?}");
+        assert!(
+            dr.1 < 2.0 * seed_xy && dr.1 > 0.05,
+            "{name}: DR xy MQA {} m vs the seed's {seed_xy} m",
+            dr.1
+        );
+        assert!(sd.1 > 50.0 * dr.1, "{name}: strapdown {} m", sd.1);
+        // the barometer fixes the height only (5.50)
+        assert!(baro.2 < 0.2, "{name}: z with barometer {} m", baro.2);
+        assert!((baro.1 - dr.1).abs() < 1e-9);
+        assert!(dr.3.is_finite() && dr.3 > 0.0, "NEES {}", dr.3);
+        // contract columns and a growing, positive σ
+        let t = Table::read(&dir.join("fuse/dr.parquet")).unwrap();
+        for c in [
+            "t", "x", "y", "z", "vx", "vy", "vz", "q0", "q1", "q2", "q3", "sd_x", "sd_y", "sd_z",
+            "yaw",
+        ] {
+            assert!(t.has(c), "{c}");
+        }
+        assert!(t
+            .metadata
+            .iter()
+            .any(|(k, v)| k == "nlos.method" && v == "dr"));
+        let sx = t.f64s("sd_x").unwrap();
+        assert!(sx.iter().all(|&v| v > 0.0) && sx[sx.len() - 1] > sx[0]);
+        for f in ["dr-rates.png", "dr-acc.png", "dr-height.png"] {
+            assert!(dir.join("fuse").join(f).exists(), "{f}");
+        }
+    }
+}
+
+/// Copy the synced IMU with `edit` applied to its table, into `synced/imu_mobile.parquet`.
+fn corrupt(dir: &Path, edit: impl Fn(&mut Table)) {
+    let p = dir.join("synced/imu_mobile.parquet");
+    let keep = dir.join("synced/imu_mobile.orig.parquet");
+    if !keep.exists() {
+        std::fs::copy(&p, &keep).unwrap();
+    }
+    let mut t = Table::read(&keep).unwrap();
+    edit(&mut t);
+    t.write(
+        &p,
+        &nlos_io::provenance::Provenance::now("test", "0", vec![]),
+    )
+    .unwrap();
+}
+
+fn set(t: &mut Table, col: &str, f: impl Fn(&mut Vec<f64>)) {
+    let i = t.names.iter().position(|n| n == col).unwrap();
+    let mut v = t.f64s(col).unwrap();
+    f(&mut v);
+    t.columns[i] = Column::F64(v);
+}
+
+fn drop_rows(t: &mut Table, a: usize, b: usize) {
+    for i in 0..t.names.len() {
+        if let Column::F64(v) = &mut t.columns[i] {
+            v.drain(a..b);
+        }
+    }
+}
+
+#[test]
+fn bad_imu_input_is_named_by_row_and_time() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = simulate(d.path(), "t1");
+    let c = dir.to_str().unwrap();
+    let e = run_err("fuse", &[c, "-q"]);
+    assert!(e.contains("run `sync` first"), "{e}");
+    run_ok("sync", &[c, "-q"]);
+    let out = dir.join("fuse/dr.parquet");
+
+    // a gap of 1 s: stop with its time
+    corrupt(&dir, |t| drop_rows(t, 10_000, 10_200));
+    let e = run_err("fuse", &[c, "-q"]);
+    assert!(
+        e.contains("a gap of 1.005 s") && e.contains("after t = 49.99"),
+        "{e}"
+    );
+    assert!(!out.exists());
+    // a gap of three samples: bridged and counted
+    corrupt(&dir, |t| drop_rows(t, 10_000, 10_003));
+    let o = run_ok("fuse", &[c]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("(1 gaps bridged)"));
+    std::fs::remove_file(&out).unwrap();
+    // duplicated time stamp
+    corrupt(&dir, |t| set(t, "t", |v| v[500] = v[499]));
+    let e = run_err("fuse", &[c, "-q"]);
+    assert!(e.contains("row 501, column `t`"), "{e}");
+    // NaN
+    corrupt(&dir, |t| set(t, "gyr_z", |v| v[700] = f64::NAN));
+    let e = run_err("fuse", &[c, "-q"]);
+    assert!(e.contains("row 701, column `gyr_z`"), "{e}");
+    // saturated accelerometer
+    corrupt(&dir, |t| set(t, "acc_x", |v| v[900] = 98.1));
+    let e = run_err("fuse", &[c, "-q"]);
+    assert!(
+        e.contains("row 901, column `acc_x`") && e.contains("saturated"),
+        "{e}"
+    );
+    assert!(!out.exists());
+    // --baro without the reference IMU
+    corrupt(&dir, |_| {});
+    std::fs::remove_file(dir.join("synced/imu_ref.parquet")).unwrap();
+    let e = run_err("fuse", &[c, "--baro", "-q"]);
+    assert!(e.contains("--baro needs the reference IMU"), "{e}");
+    // a bad config key
+    let cfg = d.path().join("bad.toml");
+    std::fs::write(&cfg, "[dr]\nwindow = 50\n").unwrap();
+    let e = run_err("fuse", &[c, "-q", "--config", cfg.to_str().unwrap()]);
+    assert!(e.contains("dr.window") && e.contains("odd"), "{e}");
+    std::fs::write(&cfg, "[dr]\nwindw = 51\n").unwrap();
+    let e = run_err("fuse", &[c, "-q", "--config", cfg.to_str().unwrap()]);
+    assert!(e.contains("windw"), "{e}");
+}
+
+#[test]
+fn every_fuse_parameter_is_documented_and_the_default_config_is_committed() {
+    let o = run_ok("fuse", &["--print-config"]);
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    let v: toml::Table = toml::from_str(&text).unwrap();
+    let doc = std::fs::read_to_string(repo().join("docs/fuse.md")).unwrap();
+    let mut missing = Vec::new();
+    fn walk(t: &toml::Table, doc: &str, missing: &mut Vec<String>) {
+        for (k, val) in t {
+            if !doc.contains(&format!("`{k}`")) && !doc.contains(&format!("`[{k}]`")) {
+                missing.push(k.clone());
+            }
+            if let toml::Value::Table(tt) = val {
+                walk(tt, doc, missing);
+            }
+        }
+    }
+    for (_, val) in &v {
+        if let toml::Value::Table(t) = val {
+            walk(t, &doc, &mut missing);
+        }
+    }
+    assert!(missing.is_empty(), "docs/fuse.md lacks {missing:?}");
+    let committed = std::fs::read_to_string(repo().join("configs/fuse.toml")).unwrap();
+    let c: toml::Table = toml::from_str(&committed).unwrap();
+    assert_eq!(c, v, "configs/fuse.toml differs from `fuse --print-config`");
+    let h = run_ok("fuse", &["--help"]);
+    assert!(String::from_utf8_lossy(&h.stdout).contains("fuse out/t1 --method dr"));
+}
