@@ -64,9 +64,11 @@ struct Args {
 
 /// σ of x, y, z per sample (sd_x, sd_y, sd_z), where a track carries them.
 type Sd = Option<Vec<[f64; 3]>>;
+/// A track, its Parquet metadata and its σ.
+type TrackFile = (Track, Vec<(String, String)>, Sd);
 
 /// Read a track table: t, x, y, z and optionally q0..q3 and sd_x, sd_y, sd_z.
-fn read_track(path: &Path) -> anyhow::Result<(Track, Vec<(String, String)>, Sd)> {
+fn read_track(path: &Path) -> anyhow::Result<TrackFile> {
     let t = Table::read(path)?;
     // NaN and empty cells are kept as NaN (counted, and reported per crossing); text is an error
     let num = |c: &str| -> anyhow::Result<Vec<f64>> { Ok(t.f64s_with_nan(c)?) };
