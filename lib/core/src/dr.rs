@@ -68,6 +68,9 @@ pub struct DrConfig {
     pub c_v_s_per_kg: f64,
     /// covariance with the full state Jacobian (∂C/∂q included) instead of the seed's Φ (5.30)
     pub full_jacobian: bool,
+    /// Q_uu and Q_φφ (5.53)/(5.63) from the variance of the window mean, (5.4)/n, instead of the
+    /// windowed variance itself (the seed): the extracted signals are window means
+    pub variance_of_mean: bool,
     /// initial σ of the position, m (Table 7.5: 0.1)
     pub sigma_pos_m: f64,
     /// initial σ of the velocity, m/s (Table 7.5: 0.01)
@@ -141,6 +144,7 @@ impl Default for DrConfig {
             mass_kg: 4.8,
             c_v_s_per_kg: -(0.0185 + 0.0226 + 0.0288) / 3.0,
             full_jacobian: true,
+            variance_of_mean: true,
             sigma_pos_m: 0.1,
             sigma_vel_mps: 0.01,
             sigma_quat: 0.01,
@@ -476,8 +480,13 @@ impl Predictor {
             }
         }
         let speed_before = motion::vel(x).norm();
-        let var_u = Vector3::new(sig.acc[0].var[k], sig.acc[1].var[k], sig.acc[2].var[k]);
-        let var_w = Vector3::new(sig.gyr[0].var[k], sig.gyr[1].var[k], sig.gyr[2].var[k]);
+        let f = if cfg.variance_of_mean {
+            1.0 / cfg.window as f64
+        } else {
+            1.0
+        };
+        let var_u = Vector3::new(sig.acc[0].var[k], sig.acc[1].var[k], sig.acc[2].var[k]) * f;
+        let var_w = Vector3::new(sig.gyr[0].var[k], sig.gyr[1].var[k], sig.gyr[2].var[k]) * f;
         *q = motion::propagate_cov(q, x, &w, &u, dt, &var_u, &var_w, cfg.full_jacobian);
         *x = motion::predict(x, &w, &u, dt);
         let qn = quat_normalize(&motion::quat(x));

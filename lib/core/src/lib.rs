@@ -22,6 +22,7 @@
 
 pub mod allan;
 pub mod baro;
+pub mod baseline;
 pub mod campaign;
 pub mod coil;
 pub mod dr;
