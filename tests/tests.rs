@@ -4,6 +4,7 @@
 mod util;
 
 mod allan;
+mod baseline;
 mod evaluate;
 mod fuse;
 mod milps;

@@ -34,6 +34,7 @@ pub fn bin(name: &str) -> PathBuf {
         "milps-extract" => PathBuf::from(env!("CARGO_BIN_EXE_milps-extract")),
         "sync" => PathBuf::from(env!("CARGO_BIN_EXE_sync")),
         "fuse" => PathBuf::from(env!("CARGO_BIN_EXE_fuse")),
+        "baseline-lsq" => PathBuf::from(env!("CARGO_BIN_EXE_baseline-lsq")),
         other => panic!("unknown tool {other}"),
     }
 }

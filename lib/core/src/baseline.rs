@@ -80,6 +80,9 @@ pub struct Options {
     pub tol_m: f64,
     /// significance level of the global χ² test
     pub alpha: f64,
+    /// Newton on the Lagrangian (Σ k_j ∇²g_j added to the normal matrix): quadratic convergence;
+    /// false: plain Gauss–Newton on (4.39) as the seed, linear convergence
+    pub lagrange_newton: bool,
 }
 
 impl Default for Options {
@@ -90,6 +93,7 @@ impl Default for Options {
             max_iter: 50,
             tol_m: 1e-8,
             alpha: 0.01,
+            lagrange_newton: true,
         }
     }
 }
@@ -310,8 +314,26 @@ fn rank(rows: &[[f64; 12]], cols: &[usize]) -> usize {
 }
 
 /// The constrained Gauss–Markov adjustment of one epoch (4.32)–(4.46): Gauss–Newton on the
-/// bordered normal equations (4.39), solved by LBLᵀ, from the approximate corners `x0`.
+/// bordered normal equations (4.39), solved by LBLᵀ, from the approximate corners `x0`. Newton on
+/// the Lagrangian first; where that does not converge (large multipliers, usually an epoch with a
+/// gross reading) plain Gauss–Newton with a 1 µm tolerance takes over.
 pub fn adjust(obs: &[Obs], sensors: &[Sensor], x0: &[Vector3<f64>; 4], opt: &Options) -> Solution {
+    let sol = adjust_once(obs, sensors, x0, opt);
+    if sol.status != Status::NotConverged || !opt.lagrange_newton {
+        return sol;
+    }
+    let plain = Options {
+        lagrange_newton: false,
+        tol_m: opt.tol_m.max(1e-6),
+        max_iter: opt.max_iter.max(100),
+        ..*opt
+    };
+    let mut s2 = adjust_once(obs, sensors, x0, &plain);
+    s2.iterations += sol.iterations;
+    s2
+}
+
+fn adjust_once(obs: &[Obs], sensors: &[Sensor], x0: &[Vector3<f64>; 4], opt: &Options) -> Solution {
     let mut sol = Solution {
         status: Status::Ok,
         corners: *x0,
@@ -377,7 +399,7 @@ pub fn adjust(obs: &[Obs], sensors: &[Sensor], x0: &[Vector3<f64>; 4], opt: &Opt
             rhs[(a, 0)] = (0..n).map(|i| h[(i, a)] * w[i] * dl[i]).sum();
         }
         let plain = k.clone();
-        if !mult.is_empty() {
+        if opt.lagrange_newton && !mult.is_empty() {
             let hl = lagrangian_hessian(&x, &opt.constraints, opt.two_d, &mult);
             for (a, &ca) in cols.iter().enumerate() {
                 for (b, &cb) in cols.iter().enumerate() {
@@ -466,7 +488,13 @@ pub fn adjust(obs: &[Obs], sensors: &[Sensor], x0: &[Vector3<f64>; 4], opt: &Opt
     }
     // (4.44)–(4.46): Σ_rr = J Σ_{P1P2} Jᵀ
     sol.sigma_rr = jr * (q12 * sol.sigma0_sq) * jr.transpose();
-    sol.status = if !converged {
+    let finite = sol.r.iter().all(|v| v.is_finite())
+        && sol.sigma_rr.iter().all(|v| v.is_finite())
+        && omega.is_finite();
+    sol.status = if !finite {
+        // e.g. corners collapsed onto one point: no direction
+        Status::Singular
+    } else if !converged {
         Status::NotConverged
     } else if omega > chi2_quantile(1.0 - opt.alpha, dof as f64) {
         Status::Rejected
