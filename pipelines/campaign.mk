@@ -3,7 +3,7 @@
 #   make -f pipelines/campaign.mk OUT=out/sim CAMPAIGNS="t1 t2" -j2
 # Products per campaign (CONTRACT.md): campaign.toml, raw/, truth/ (simulate), synced/ (sync),
 # milps/cycles.parquet and milps/kappa.csv (milps-extract), fuse/{dr,dr+baro,strapdown}.parquet
-# (fuse), eval/summary.csv (evaluate).
+# (fuse), eval/summary.csv (evaluate), baselines/baselines.parquet (baseline-lsq, four-tag campaigns).
 OUT ?= out/sim
 BIN ?= target/release
 CAMPAIGNS ?= t1 t2 t1r t2r t3 t3r
@@ -12,7 +12,10 @@ CONFIGS ?= configs/campaigns
 .PHONY: all
 # every product is kept (make would delete the intermediate ones of pattern chains)
 .SECONDARY:
-all: $(foreach c,$(CAMPAIGNS),$(OUT)/$(c)/milps/cycles.parquet $(OUT)/$(c)/eval/summary.csv)
+# campaigns with the four-tag rectangle (route 3) also get baselines
+BASELINE_CAMPAIGNS ?= $(filter t3 t3r,$(CAMPAIGNS))
+all: $(foreach c,$(CAMPAIGNS),$(OUT)/$(c)/milps/cycles.parquet $(OUT)/$(c)/eval/summary.csv) \
+     $(foreach c,$(BASELINE_CAMPAIGNS),$(OUT)/$(c)/baselines/baselines.parquet)
 
 $(OUT)/%/campaign.toml: $(CONFIGS)/%.toml configs/testfield.toml $(BIN)/simulate
 	$(BIN)/simulate --config $< --out $(OUT)/$* --force --quiet
@@ -40,3 +43,7 @@ $(OUT)/%/fuse/strapdown.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse
 # evaluate reads every fuse/*.parquet of the campaign
 $(OUT)/%/eval/summary.csv: $(OUT)/%/fuse/dr.parquet $(OUT)/%/fuse/dr+baro.parquet $(OUT)/%/fuse/strapdown.parquet $(BIN)/evaluate
 	$(BIN)/evaluate $(OUT)/$* --quiet
+
+$(OUT)/%/baselines/baselines.parquet: $(OUT)/%/fuse/dr.parquet $(BIN)/baseline-lsq
+	@mkdir -p $(dir $@)
+	$(BIN)/baseline-lsq $(OUT)/$* --track $< 2> $(OUT)/$*/baselines/lsq.log || { cat $(OUT)/$*/baselines/lsq.log >&2; exit 1; }

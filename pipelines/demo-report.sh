@@ -54,3 +54,11 @@ echo
 echo "t3 and t3r carry the corrupted gyro z-rate of seed 7.4.3 (their seed values are the yaw of Table 7.15/7.16,"
 echo "which needs the baseline fusion). NEES per degree of freedom against the truth: 1 is consistent, below 1"
 echo "the covariance (5.52) is pessimistic."
+
+echo
+echo "## Baselines (baseline-lsq, route 3; docs/baseline.md)"
+echo
+for c in "$@"; do
+  log=$out/$c/baselines/lsq.log
+  [ -f "$log" ] && echo "- $c: $(sed -E 's/^baseline-lsq: //; s/; wrote .*//' "$log")"
+done

@@ -437,8 +437,15 @@ fn adjust_once(obs: &[Obs], sensors: &[Sensor], x0: &[Vector3<f64>; 4], opt: &Op
                 .map(|i| (ks[(i, 0)] - rhs[(i, 0)]).abs())
                 .fold(0.0, f64::max)
         };
-        let scale = (0..dim).map(|i| rhs[(i, 0)].abs()).fold(1e-12, f64::max);
-        if !ok || res > 1e-6 * scale {
+        // backward error: relative to ‖K‖·‖s‖ + ‖rhs‖ (not to ‖rhs‖ alone, which vanishes
+        // as the iteration converges)
+        let kmax = (0..dim)
+            .flat_map(|i| (0..dim).map(move |j| (i, j)))
+            .map(|(i, j)| k[(i, j)].abs())
+            .fold(0.0, f64::max);
+        let smax = (0..dim).map(|i| s[(i, 0)].abs()).fold(0.0, f64::max);
+        let rmax = (0..dim).map(|i| rhs[(i, 0)].abs()).fold(0.0, f64::max);
+        if !ok || res > 1e-8 * (kmax * smax + rmax) {
             sol.status = Status::Singular;
             sol.corners = x;
             return sol;
