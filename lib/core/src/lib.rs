@@ -31,6 +31,7 @@ pub mod frames;
 pub mod fusion;
 pub mod geometry;
 pub mod inertial;
+pub mod kalman;
 pub mod milps;
 pub mod motion;
 pub mod obs;

@@ -1,0 +1,448 @@
+//! Kalman updates (seed ch. 6, SPEC §7): the iterated filter IKF (6.2)–(6.9) with the EKF as its
+//! one-iteration case, the unscented update (A.1)–(A.15), the Joseph-form covariance, the global
+//! χ² test with data snooping (6.14)–(6.21), and a linear Kalman filter with the
+//! Rauch–Tung–Striebel smoother for the linear-Gaussian checks.
+//!
+//! Dimensions are dynamic (nalgebra `DMatrix`): an update epoch holds as many observations as were
+//! made (tight coupling, no minimum number).
+
+use nalgebra::{DMatrix, DVector};
+
+/// A measurement model: value f(x) and Jacobian H(x) (rows: observations), and the residual
+/// l − f(x) (angles wrapped by the model).
+pub trait Model {
+    /// f(x)
+    fn value(&self, x: &DVector<f64>) -> DVector<f64>;
+    /// H = ∂f/∂x at x
+    fn jacobian(&self, x: &DVector<f64>) -> DMatrix<f64>;
+    /// l − f(x), with whatever wrapping the observation needs
+    fn residual(&self, l: &DVector<f64>, x: &DVector<f64>) -> DVector<f64> {
+        l - self.value(x)
+    }
+}
+
+/// Result of an update.
+#[derive(Debug, Clone)]
+pub struct Update {
+    /// posterior state
+    pub x: DVector<f64>,
+    /// posterior covariance (Joseph form, symmetrised)
+    pub p: DMatrix<f64>,
+    /// innovations v = l − f(x⁻) (prior residuals)
+    pub innov: DVector<f64>,
+    /// innovation covariance Q_vv = H Q⁻ Hᵀ + Q_ll at the prior
+    pub s: DMatrix<f64>,
+    /// iterations done
+    pub iterations: usize,
+}
+
+/// Joseph form `(I − KH) P (I − KH)ᵀ + K R Kᵀ`: symmetric and positive semi-definite for any gain.
+pub fn joseph(p: &DMatrix<f64>, k: &DMatrix<f64>, h: &DMatrix<f64>, r: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = p.nrows();
+    let a = DMatrix::<f64>::identity(n, n) - k * h;
+    let out = &a * p * a.transpose() + k * r * k.transpose();
+    (&out + out.transpose()) * 0.5
+}
+
+/// Iterated Kalman filter update (6.2)–(6.9): `H_j = ∂f/∂x(x_j)`, `x_0 = x⁻`,
+/// `K_j = Q⁻ H_jᵀ (Q_ll + H_j Q⁻ H_jᵀ)⁻¹`, `x_{j+1} = x⁻ + K_j (l − f(x_j) − H_j (x⁻ − x_j))` until
+/// `|x_{j+1} − x_j| < eps_x` or `max_iter`; `Q⁺ = (I − K H) Q⁻` in Joseph form. `max_iter = 1` is
+/// the EKF. `None` if the innovation covariance is singular.
+pub fn ikf_update(
+    x: &DVector<f64>,
+    p: &DMatrix<f64>,
+    l: &DVector<f64>,
+    r: &DMatrix<f64>,
+    model: &dyn Model,
+    max_iter: usize,
+    eps_x: f64,
+) -> Option<Update> {
+    let h0 = model.jacobian(x);
+    let s0 = &h0 * p * h0.transpose() + r;
+    let innov = model.residual(l, x);
+    let mut xj = x.clone();
+    let mut k = DMatrix::<f64>::zeros(x.len(), l.len());
+    let mut h = h0.clone();
+    let mut it = 0;
+    for j in 0..max_iter.max(1) {
+        it = j + 1;
+        h = model.jacobian(&xj);
+        let s = &h * p * h.transpose() + r;
+        let si = s.clone().cholesky()?.inverse();
+        k = p * h.transpose() * si;
+        let v = model.residual(l, &xj) - &h * (x - &xj);
+        let xn = x + &k * v;
+        let step = (&xn - &xj).amax();
+        xj = xn;
+        if step < eps_x {
+            break;
+        }
+    }
+    Some(Update {
+        p: joseph(p, &k, &h, r),
+        x: xj,
+        innov,
+        s: s0,
+        iterations: it,
+    })
+}
+
+/// The EKF written out on its own (one linearisation at x⁻): a reference for the IKF test.
+pub fn ekf_update(
+    x: &DVector<f64>,
+    p: &DMatrix<f64>,
+    l: &DVector<f64>,
+    r: &DMatrix<f64>,
+    model: &dyn Model,
+) -> Option<Update> {
+    let h = model.jacobian(x);
+    let s = &h * p * h.transpose() + r;
+    let k = p * h.transpose() * s.clone().cholesky()?.inverse();
+    let v = model.residual(l, x);
+    Some(Update {
+        x: x + &k * &v,
+        p: joseph(p, &k, &h, r),
+        innov: v,
+        s,
+        iterations: 1,
+    })
+}
+
+/// Unscented update (A.1)–(A.15): 2u + 1 sigma points `x⁻ ± sqrt(u + ζ)·L_i` from the Cholesky
+/// factor L of Q⁻, weights `ω_0 = ζ/(u + ζ)`, `ω_i = 1/(2(u + ζ))`; the observation is predicted
+/// through f, cross- and innovation covariances from the points. (The seed prints "2−u" for 2u
+/// in (A.12).) `None` if Q⁻ or the innovation covariance is not positive definite.
+pub fn ukf_update(
+    x: &DVector<f64>,
+    p: &DMatrix<f64>,
+    l: &DVector<f64>,
+    r: &DMatrix<f64>,
+    model: &dyn Model,
+    zeta: f64,
+) -> Option<Update> {
+    let u = x.len();
+    let m = l.len();
+    let c = (u as f64 + zeta).sqrt();
+    // a tiny jitter keeps the factorisation alive where Q⁻ is only semi-definite
+    let lc = (p + DMatrix::<f64>::identity(u, u) * 1e-15).cholesky()?.l();
+    let mut pts = vec![x.clone()];
+    for i in 0..u {
+        let col = lc.column(i) * c;
+        pts.push(x + &col);
+        pts.push(x - &col);
+    }
+    let w0 = zeta / (u as f64 + zeta);
+    let wi = 1.0 / (2.0 * (u as f64 + zeta));
+    let w = |i: usize| if i == 0 { w0 } else { wi };
+    // predicted observations as offsets from f(x⁻): (l − f(x⁻)) − (l − f(pt)) = f(pt) − f(x⁻),
+    // wrapped by the model's residual, so that angles near ±π average correctly
+    let r0 = model.residual(l, x);
+    let ys: Vec<DVector<f64>> = pts.iter().map(|pt| &r0 - model.residual(l, pt)).collect();
+    let ybar: DVector<f64> = ys
+        .iter()
+        .enumerate()
+        .fold(DVector::zeros(m), |a, (i, y)| a + y * w(i));
+    let mut s = r.clone();
+    let mut pxy = DMatrix::<f64>::zeros(u, m);
+    for (i, (pt, y)) in pts.iter().zip(&ys).enumerate() {
+        let dy = y - &ybar;
+        s += &dy * dy.transpose() * w(i);
+        pxy += (pt - x) * dy.transpose() * w(i);
+    }
+    let k = &pxy * s.clone().cholesky()?.inverse();
+    let innov = &r0 - &ybar;
+    let xn = x + &k * &innov;
+    let pn = p - &k * &s * k.transpose();
+    Some(Update {
+        x: xn,
+        p: (&pn + pn.transpose()) * 0.5,
+        innov: r0,
+        s,
+        iterations: 1,
+    })
+}
+
+/// Global test (6.14)–(6.20) with data snooping (6.21): `Ω = vᵀ Q_vv⁻¹ v` against `χ²_{f,1−α}`
+/// (f = number of observations); while rejected, drop the observation with the largest
+/// normalised innovation |v_i|/sqrt(Q_vv,ii) and test again. Returns the indices kept (in order)
+/// and those dropped.
+pub fn chi2_snooping(v: &DVector<f64>, s: &DMatrix<f64>, alpha: f64) -> (Vec<usize>, Vec<usize>) {
+    let mut keep: Vec<usize> = (0..v.len()).collect();
+    let mut dropped = Vec::new();
+    while !keep.is_empty() {
+        let vk = DVector::from_iterator(keep.len(), keep.iter().map(|&i| v[i]));
+        let sk = DMatrix::from_fn(keep.len(), keep.len(), |a, b| s[(keep[a], keep[b])]);
+        let Some(ch) = sk.clone().cholesky() else {
+            break;
+        };
+        let omega = vk.dot(&ch.solve(&vk));
+        if omega <= crate::stats::chi2_quantile(1.0 - alpha, keep.len() as f64) {
+            break;
+        }
+        let worst = (0..keep.len())
+            .max_by(|&a, &b| {
+                let na = vk[a].abs() / sk[(a, a)].sqrt();
+                let nb = vk[b].abs() / sk[(b, b)].sqrt();
+                na.total_cmp(&nb)
+            })
+            .unwrap();
+        dropped.push(keep.remove(worst));
+    }
+    (keep, dropped)
+}
+
+/// A linear-Gaussian model for the checks: `x_{k+1} = F x_k + w`, `w ~ N(0, Q)`;
+/// `z_k = H x_k + e`, `e ~ N(0, R)`.
+#[derive(Debug, Clone)]
+pub struct Linear {
+    /// transition
+    pub f: DMatrix<f64>,
+    /// process noise covariance
+    pub q: DMatrix<f64>,
+    /// observation matrix
+    pub h: DMatrix<f64>,
+    /// observation noise covariance
+    pub r: DMatrix<f64>,
+}
+
+/// Filtered and smoothed estimates of a linear model.
+#[derive(Debug, Clone)]
+pub struct LinearRun {
+    /// filtered means
+    pub xf: Vec<DVector<f64>>,
+    /// filtered covariances
+    pub pf: Vec<DMatrix<f64>>,
+    /// RTS-smoothed means
+    pub xs: Vec<DVector<f64>>,
+    /// RTS-smoothed covariances
+    pub ps: Vec<DMatrix<f64>>,
+}
+
+/// Kalman filter and fixed-interval Rauch–Tung–Striebel smoother over `z` (one observation per
+/// step, the first at step 0 after the prior `x0`, `p0`): `C_k = P_k F ᵀ (P⁻_{k+1})⁻¹`,
+/// `x^s_k = x_k + C_k (x^s_{k+1} − x⁻_{k+1})`, `P^s_k = P_k + C_k (P^s_{k+1} − P⁻_{k+1}) C_kᵀ`.
+pub fn kf_rts(m: &Linear, x0: &DVector<f64>, p0: &DMatrix<f64>, z: &[DVector<f64>]) -> LinearRun {
+    let mut xf = Vec::new();
+    let mut pf = Vec::new();
+    let mut xp = Vec::new();
+    let mut pp = Vec::new();
+    let (mut x, mut p) = (x0.clone(), p0.clone());
+    for (k, zk) in z.iter().enumerate() {
+        if k > 0 {
+            x = &m.f * &x;
+            p = &m.f * &p * m.f.transpose() + &m.q;
+        }
+        xp.push(x.clone());
+        pp.push(p.clone());
+        let s = &m.h * &p * m.h.transpose() + &m.r;
+        let kg = &p * m.h.transpose() * s.try_inverse().expect("S invertible");
+        x = &x + &kg * (zk - &m.h * &x);
+        p = joseph(&p, &kg, &m.h, &m.r);
+        xf.push(x.clone());
+        pf.push(p.clone());
+    }
+    let n = z.len();
+    let mut xs = xf.clone();
+    let mut ps = pf.clone();
+    for k in (0..n.saturating_sub(1)).rev() {
+        let c = &pf[k] * m.f.transpose() * pp[k + 1].clone().try_inverse().expect("P⁻ invertible");
+        xs[k] = &xf[k] + &c * (&xs[k + 1] - &xp[k + 1]);
+        ps[k] = &pf[k] + &c * (&ps[k + 1] - &pp[k + 1]) * c.transpose();
+    }
+    LinearRun { xf, pf, xs, ps }
+}
+
+/// Batch weighted least squares of the same linear problem (all states at once, prior, process and
+/// observation equations as pseudo-observations): the reference the RTS smoother must match.
+pub fn batch_ls(m: &Linear, x0: &DVector<f64>, p0: &DMatrix<f64>, z: &[DVector<f64>]) -> Vec<DVector<f64>> {
+    let nx = x0.len();
+    let nz = m.h.nrows();
+    let n = z.len();
+    let dim = n * nx;
+    let mut a = DMatrix::<f64>::zeros(dim, dim);
+    let mut b = DVector::<f64>::zeros(dim);
+    let mut add = |rows: &DMatrix<f64>, cols: &[usize], w: &DMatrix<f64>, rhs: &DVector<f64>| {
+        // rows: blocks acting on the state blocks in `cols` (each nx wide)
+        let at = rows.transpose() * w;
+        let ata = &at * rows;
+        let atb = &at * rhs;
+        for (i, &ci) in cols.iter().enumerate() {
+            for (j, &cj) in cols.iter().enumerate() {
+                let blk = ata.view((i * nx, j * nx), (nx, nx));
+                let mut dst = a.view_mut((ci * nx, cj * nx), (nx, nx));
+                dst += blk;
+            }
+            let mut db = b.rows_mut(ci * nx, nx);
+            db += atb.rows(i * nx, nx);
+        }
+    };
+    let eye = DMatrix::<f64>::identity(nx, nx);
+    add(&eye, &[0], &p0.clone().try_inverse().unwrap(), x0);
+    let qi = m.q.clone().try_inverse().unwrap();
+    for k in 1..n {
+        // x_k − F x_{k−1} = 0 with weight Q⁻¹
+        let mut row = DMatrix::<f64>::zeros(nx, 2 * nx);
+        row.view_mut((0, 0), (nx, nx)).copy_from(&(-&m.f));
+        row.view_mut((0, nx), (nx, nx)).copy_from(&eye);
+        add(&row, &[k - 1, k], &qi, &DVector::zeros(nx));
+    }
+    let ri = m.r.clone().try_inverse().unwrap();
+    for (k, zk) in z.iter().enumerate() {
+        let _ = nz;
+        add(&m.h, &[k], &ri, zk);
+    }
+    let sol = a.cholesky().expect("normal matrix").solve(&b);
+    (0..n).map(|k| sol.rows(k * nx, nx).into_owned()).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    /// A nonlinear range-bearing model of a 2D point.
+    struct RangeBearing {
+        s: [f64; 2],
+    }
+    impl Model for RangeBearing {
+        fn value(&self, x: &DVector<f64>) -> DVector<f64> {
+            let (dx, dy) = (x[0] - self.s[0], x[1] - self.s[1]);
+            DVector::from_vec(vec![dx.hypot(dy), dy.atan2(dx)])
+        }
+        fn jacobian(&self, x: &DVector<f64>) -> DMatrix<f64> {
+            let (dx, dy) = (x[0] - self.s[0], x[1] - self.s[1]);
+            let r2 = dx * dx + dy * dy;
+            let r = r2.sqrt();
+            DMatrix::from_row_slice(2, 2, &[dx / r, dy / r, -dy / r2, dx / r2])
+        }
+        fn residual(&self, l: &DVector<f64>, x: &DVector<f64>) -> DVector<f64> {
+            let mut v = l - self.value(x);
+            v[1] = crate::rotation::wrap_pi(v[1]);
+            v
+        }
+    }
+
+    /// A linear observation of the first two states.
+    struct Lin;
+    impl Model for Lin {
+        fn value(&self, x: &DVector<f64>) -> DVector<f64> {
+            DVector::from_vec(vec![x[0] + 2.0 * x[1], x[1] - x[2]])
+        }
+        fn jacobian(&self, _: &DVector<f64>) -> DMatrix<f64> {
+            DMatrix::from_row_slice(2, 3, &[1.0, 2.0, 0.0, 0.0, 1.0, -1.0])
+        }
+    }
+
+    #[test]
+    fn ikf_with_one_iteration_is_the_ekf_and_iterating_helps_a_nonlinear_update() {
+        let x = DVector::from_vec(vec![3.0, 1.0]);
+        let p = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 1.0]));
+        let m = RangeBearing { s: [0.0, 0.0] };
+        let truth = DVector::from_vec(vec![3.6, 1.5]);
+        let l = m.value(&truth);
+        let r = DMatrix::from_diagonal(&DVector::from_vec(vec![1e-4, 1e-6]));
+        let a = ikf_update(&x, &p, &l, &r, &m, 1, 0.0).unwrap();
+        let b = ekf_update(&x, &p, &l, &r, &m).unwrap();
+        assert!((&a.x - &b.x).amax() < 1e-14 && (&a.p - &b.p).amax() < 1e-14);
+        let c = ikf_update(&x, &p, &l, &r, &m, 20, 1e-12).unwrap();
+        assert!((&c.x - &truth).norm() < (&a.x - &truth).norm());
+        assert!((&c.x - &truth).norm() < 0.01, "{}", c.x);
+        assert!(c.iterations > 1);
+    }
+
+    #[test]
+    fn ukf_equals_the_kalman_update_on_a_linear_model() {
+        let x = DVector::from_vec(vec![1.0, -0.5, 2.0]);
+        let p = DMatrix::from_row_slice(3, 3, &[2.0, 0.3, 0.1, 0.3, 1.0, -0.2, 0.1, -0.2, 0.5]);
+        let l = DVector::from_vec(vec![0.7, -2.1]);
+        let r = DMatrix::from_diagonal(&DVector::from_vec(vec![0.1, 0.2]));
+        let a = ikf_update(&x, &p, &l, &r, &Lin, 10, 1e-12).unwrap();
+        for zeta in [0.5, 1.0, 3.0] {
+            let b = ukf_update(&x, &p, &l, &r, &Lin, zeta).unwrap();
+            assert!((&a.x - &b.x).amax() < 1e-10, "ζ = {zeta}");
+            assert!((&a.p - &b.p).amax() < 1e-10, "ζ = {zeta}");
+        }
+    }
+
+    #[test]
+    fn joseph_form_stays_symmetric_positive_definite() {
+        let p = DMatrix::from_row_slice(2, 2, &[1e6, 0.5, 0.5, 1e-6]);
+        let h = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
+        let r = DMatrix::from_row_slice(1, 1, &[1e-9]);
+        let k = &p * h.transpose() / (p[(0, 0)] + r[(0, 0)]);
+        let j = joseph(&p, &k, &h, &r);
+        assert_eq!(j, j.transpose());
+        assert!(j.clone().cholesky().is_some());
+    }
+
+    #[test]
+    fn data_snooping_drops_the_gross_observation() {
+        let mut v = DVector::from_vec(vec![0.1, -0.2, 0.05, 0.15, -0.1]);
+        let s = DMatrix::<f64>::identity(5, 5) * 0.04;
+        let (keep, dropped) = chi2_snooping(&v, &s, 0.01);
+        assert!(dropped.is_empty() && keep.len() == 5);
+        v[3] = 2.0;
+        let (keep, dropped) = chi2_snooping(&v, &s, 0.01);
+        assert_eq!(dropped, vec![3]);
+        assert_eq!(keep, vec![0, 1, 2, 4]);
+    }
+
+    fn cv_model() -> Linear {
+        let dt = 0.5;
+        Linear {
+            f: DMatrix::from_row_slice(2, 2, &[1.0, dt, 0.0, 1.0]),
+            q: DMatrix::from_row_slice(
+                2,
+                2,
+                &[dt.powi(3) / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt],
+            ) * 0.05,
+            h: DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
+            r: DMatrix::from_row_slice(1, 1, &[0.25]),
+        }
+    }
+
+    fn cv_data(m: &Linear, n: usize, seed: u64) -> (Vec<DVector<f64>>, Vec<DVector<f64>>) {
+        let mut rng = Rng::new(seed);
+        let lq = m.q.clone().cholesky().unwrap().l();
+        let mut x = DVector::from_vec(vec![0.0, 1.0]);
+        let (mut xs, mut zs) = (Vec::new(), Vec::new());
+        for k in 0..n {
+            if k > 0 {
+                let w = &lq * DVector::from_vec(vec![rng.normal(), rng.normal()]);
+                x = &m.f * &x + w;
+            }
+            xs.push(x.clone());
+            zs.push(&m.h * &x + DVector::from_vec(vec![0.5 * rng.normal()]));
+        }
+        (xs, zs)
+    }
+
+    #[test]
+    fn rts_matches_batch_least_squares_and_is_never_worse_than_the_filter() {
+        let m = cv_model();
+        let x0 = DVector::from_vec(vec![0.0, 1.0]);
+        let p0 = DMatrix::<f64>::identity(2, 2);
+        let (truth, z) = cv_data(&m, 60, 5);
+        let run = kf_rts(&m, &x0, &p0, &z);
+        let batch = batch_ls(&m, &x0, &p0, &z);
+        for k in 0..z.len() {
+            assert!((&run.xs[k] - &batch[k]).amax() < 1e-8, "step {k}");
+            // smoothed variance never above the filtered one
+            for i in 0..2 {
+                assert!(run.ps[k][(i, i)] <= run.pf[k][(i, i)] + 1e-12);
+            }
+        }
+        // over many runs the smoothed error is smaller than the filtered one
+        let (mut ef, mut es) = (0.0, 0.0);
+        for seed in 0..30 {
+            let (truth, z) = cv_data(&m, 60, 100 + seed);
+            let run = kf_rts(&m, &x0, &p0, &z);
+            for k in 0..z.len() {
+                ef += (run.xf[k][0] - truth[k][0]).powi(2);
+                es += (run.xs[k][0] - truth[k][0]).powi(2);
+            }
+        }
+        assert!(es < 0.8 * ef, "smoothed {es} vs filtered {ef}");
+        let _ = truth;
+    }
+}
