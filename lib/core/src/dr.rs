@@ -79,6 +79,14 @@ pub struct DrConfig {
     pub sigma_quat: f64,
     /// σ of the velocity after a ZUPT, m/s
     pub sigma_zupt_mps: f64,
+    /// not in the seed: a velocity random walk added to the covariance, m/s/√s — the speed errors
+    /// of the modifications (restored speeds, slope and curve models) are in no term of (5.52);
+    /// without it an updated filter grows overconfident and rejects the readings that would
+    /// correct it (0 = off)
+    pub vel_random_walk: f64,
+    /// not in the seed: σ of the along-track speed whenever a model sets it (entering or leaving
+    /// a curve or slope, (5.35), (5.44), (5.46)), m/s (0 = off)
+    pub sigma_speed_model_mps: f64,
     /// accelerometer range, m/s² (Table 3.2: ±98.1); samples at the range are saturated
     pub acc_range_mps2: f64,
     /// gyroscope range, °/s (Table 3.2: ±450)
@@ -149,6 +157,8 @@ impl Default for DrConfig {
             sigma_vel_mps: 0.01,
             sigma_quat: 0.01,
             sigma_zupt_mps: 0.002,
+            vel_random_walk: 0.05,
+            sigma_speed_model_mps: 0.1,
             acc_range_mps2: 98.1,
             gyr_range_dps: 450.0,
             max_gap_s: 0.1,
@@ -516,6 +526,7 @@ impl Predictor {
         let slope_min = cfg.slope_min_deg.to_radians();
         let downhill = cfg.slope && pitch > slope_min && !level;
         let uphill = cfg.slope && pitch < -slope_min && !level;
+        let was_special = self.special;
         if (in_curve || downhill || uphill) && self.v_flat > 0.0 {
             self.special = true; // v_flat stays at its value before
             if in_curve {
@@ -559,6 +570,19 @@ impl Predictor {
         // (the variance window reaches into the start of a peak before the platform moves)
         let at_rest = (0..3).all(|i| sig.acc_raw_var[i][k] < cfg.zupt_eps)
             && (0..3).all(|i| sig.acc[i].extracted[k] == 0.0);
+        // the covariance of what the modifications do: a speed set by a model at the transitions,
+        // and a velocity random walk throughout
+        let r = crate::rotation::baseline_direction(&motion::quat(x));
+        if was_special != self.special && cfg.sigma_speed_model_mps > 0.0 {
+            let add = r * r.transpose() * cfg.sigma_speed_model_mps.powi(2);
+            let mut blk = q.fixed_view_mut::<3, 3>(3, 3);
+            blk += add;
+        }
+        if cfg.vel_random_walk > 0.0 {
+            for i in 3..6 {
+                q[(i, i)] += cfg.vel_random_walk.powi(2) * dt;
+            }
+        }
         if cfg.zupt && at_rest {
             zero_velocity(x, q, cfg.sigma_zupt_mps);
             self.v_flat = 0.0;

@@ -1,7 +1,15 @@
-//! Configuration of `fuse` (seed ch. 5–6): the dead reckoning's parameters and, on top of them,
-//! the Kalman filter's.
+//! The Kalman fusion of `fuse` (seed ch. 6, 7.3, 7.4, A.1; SPEC §7): the dead-reckoning
+//! prediction (`dr::Predictor`) between updates with UWB AoA/TDoA (2.1)–(2.3), MILPS field vectors
+//! (3.3)–(3.5) through (7.1) or their orientation-free distance and elevation (3.7)–(3.9),
+//! baseline directions (4.48)–(4.50) and the barometric height as an observation of z; outlier
+//! tests (6.2, 7.3.2), the adaptive variants (6.10)–(6.13), and a fixed-interval RTS smoother.
 
-use crate::dr::{DrConfig, DrConfigError};
+use crate::baseline::Sensor;
+use crate::dr::{DrConfig, DrConfigError, Predictor, Signals, Start};
+use crate::kalman::{chi2_snooping, ikf_update, ukf_update, Model, Update};
+use crate::motion::{self, d_rot_times, Cov, State};
+use crate::rotation::{baseline_direction, quat_normalize, rot_matrix, wrap_pi};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
 /// Everything `fuse` can be told in its TOML file (`--config`); every key has the seed's value as
@@ -11,11 +19,983 @@ use serde::{Deserialize, Serialize};
 pub struct FuseConfig {
     /// inertial processing and dead reckoning (seed 5.2–5.3)
     pub dr: DrConfig,
+    /// the Kalman filter (seed ch. 6)
+    pub filter: FilterConfig,
+    /// observation σ (Table 7.5) and which observations are used
+    pub obs: ObsConfig,
+    /// outlier tests (6.2, 7.3.2)
+    pub outliers: OutlierConfig,
+    /// the fixed-interval smoother (beyond the seed)
+    pub smoother: SmootherConfig,
+}
+
+/// Which filter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FilterKind {
+    /// iterated Kalman filter (6.2)–(6.9), the seed's default
+    Ikf,
+    /// one iteration of the IKF
+    Ekf,
+    /// adaptive, Q_ll scaled by the MILPS innovations (6.10)–(6.13)
+    AkfLl,
+    /// adaptive, Q_xx scaled
+    AkfXx,
+    /// unscented update (A.1)–(A.15)
+    Ukf,
+}
+
+impl FilterKind {
+    /// The name used in the `method` column (`milps/akf-ll`, …).
+    pub fn name(&self) -> &'static str {
+        match self {
+            FilterKind::Ikf => "ikf",
+            FilterKind::Ekf => "ekf",
+            FilterKind::AkfLl => "akf-ll",
+            FilterKind::AkfXx => "akf-xx",
+            FilterKind::Ukf => "ukf",
+        }
+    }
+}
+
+/// The filter's parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FilterConfig {
+    /// ikf, ekf, akf-ll, akf-xx or ukf
+    pub kind: FilterKind,
+    /// IKF iteration limit
+    pub max_iter: usize,
+    /// IKF convergence ε_x on the state correction
+    pub eps_x: f64,
+    /// AKF window m of innovations (6.10)
+    pub akf_m: usize,
+    /// UKF scaling ζ of the sigma points (A.3)
+    pub ukf_zeta: f64,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        Self {
+            kind: FilterKind::Ikf,
+            max_iter: 10,
+            eps_x: 1e-6,
+            akf_m: 10,
+            ukf_zeta: 1.0,
+        }
+    }
+}
+
+/// Observation σ and use.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObsConfig {
+    /// σ of AoA azimuth and elevation, degrees (Table 7.5: 0.8)
+    pub sigma_aoa_deg: f64,
+    /// σ of TDoA, m (Table 7.5: 0.05)
+    pub sigma_tdoa_m: f64,
+    /// use the AoA readings
+    pub use_aoa: bool,
+    /// use the TDoA readings
+    pub use_tdoa: bool,
+    /// σ of a MILPS field component: σ_b = cbrt(d [m]) · this, mGs (Table 7.5: 1)
+    pub sigma_b_mgs: f64,
+    /// MILPS as distance and elevation (3.7)–(3.9), which need no heading, instead of the field
+    /// vector through (7.1)
+    pub milps_orientation_free: bool,
+    /// σ of the barometric height as an observation of z, m
+    pub sigma_baro_m: f64,
+    /// the barometric height is an observation once per this interval, s
+    pub baro_interval_s: f64,
+    /// added to the diagonal of a baseline's Σ_rr (a unit vector's covariance is singular along r)
+    pub baseline_floor: f64,
+}
+
+impl Default for ObsConfig {
+    fn default() -> Self {
+        Self {
+            sigma_aoa_deg: 0.8,
+            sigma_tdoa_m: 0.05,
+            use_aoa: true,
+            use_tdoa: true,
+            sigma_b_mgs: 1.0,
+            milps_orientation_free: false,
+            sigma_baro_m: 0.15,
+            baro_interval_s: 1.0,
+            baseline_floor: 1e-6,
+        }
+    }
+}
+
+/// Outlier tests.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutlierConfig {
+    /// AoA as metres (7.3.2): reject a reading if tan(|v|) · d(x⁻) > this, m (ε_KF = 3 m); 0 = off
+    pub aoa_metric_m: f64,
+    /// innovation test on TDoA: reject if |v| > this, m (the seed has none; 0 = off)
+    pub tdoa_innovation_m: f64,
+    /// MILPS plausibility: reject the whole update if |x⁺ − x⁻| ≥ this, m (seed: 3); 0 = off
+    pub milps_jump_m: f64,
+    /// global χ² test with data snooping (6.14)–(6.21) on every update
+    pub chi2: bool,
+    /// its significance level α (seed: 1–7.5 %)
+    pub alpha: f64,
+}
+
+impl Default for OutlierConfig {
+    fn default() -> Self {
+        Self {
+            aoa_metric_m: 3.0,
+            tdoa_innovation_m: 0.0,
+            milps_jump_m: 1.5,
+            chi2: true,
+            alpha: 0.01,
+        }
+    }
+}
+
+/// The smoother.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SmootherConfig {
+    /// the filtered states are kept (and smoothed) once per this interval and at every update, s
+    pub node_interval_s: f64,
+}
+
+impl Default for SmootherConfig {
+    fn default() -> Self {
+        Self {
+            node_interval_s: 0.05,
+        }
+    }
 }
 
 impl FuseConfig {
     /// Check ranges.
     pub fn validate(&self) -> Result<(), DrConfigError> {
-        self.dr.validate()
+        self.dr.validate()?;
+        let bad = |k: &str, m: &str| {
+            Err(DrConfigError {
+                key: k.into(),
+                message: m.into(),
+            })
+        };
+        for (k, v) in [
+            ("obs.sigma_aoa_deg", self.obs.sigma_aoa_deg),
+            ("obs.sigma_tdoa_m", self.obs.sigma_tdoa_m),
+            ("obs.sigma_b_mgs", self.obs.sigma_b_mgs),
+            ("obs.sigma_baro_m", self.obs.sigma_baro_m),
+            ("obs.baro_interval_s", self.obs.baro_interval_s),
+            ("filter.eps_x", self.filter.eps_x),
+            ("filter.ukf_zeta", self.filter.ukf_zeta),
+            ("smoother.node_interval_s", self.smoother.node_interval_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(k, "must be a positive number");
+            }
+        }
+        if self.filter.max_iter == 0 {
+            return bad("filter.max_iter", "must be at least 1");
+        }
+        if self.filter.akf_m == 0 {
+            return bad("filter.akf_m", "must be at least 1");
+        }
+        if !(self.outliers.alpha > 0.0 && self.outliers.alpha < 1.0) {
+            return bad("outliers.alpha", "must lie in (0, 1)");
+        }
+        Ok(())
+    }
+}
+
+/// A coil of the test field.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoilGeom {
+    /// position, m
+    pub pos: Vector3<f64>,
+    /// κ, mGs·m³ (3.6)
+    pub kappa: f64,
+}
+
+/// The fixed geometry the observations refer to.
+#[derive(Debug, Clone, Default)]
+pub struct Geometry {
+    /// UWB sensors
+    pub sensors: Vec<Sensor>,
+    /// tag lever arms in the body frame (from the IMU), m
+    pub levers: Vec<Vector3<f64>>,
+    /// coils
+    pub coils: Vec<CoilGeom>,
+}
+
+/// One UWB reading of a tag at a sensor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UwbReading {
+    /// sensor index
+    pub sensor: usize,
+    /// AoA azimuth (2.1), rad
+    pub azimuth: f64,
+    /// AoA elevation (2.2), rad
+    pub elevation: f64,
+    /// TDoA (2.3): reference sensor index and range difference, m
+    pub tdoa: Option<(usize, f64)>,
+}
+
+/// An observation epoch.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// one tag's UWB slot
+    Uwb {
+        /// time, s (reference clock)
+        t: f64,
+        /// tag index (lever arm)
+        tag: usize,
+        /// the sensors that saw it
+        readings: Vec<UwbReading>,
+    },
+    /// one MILPS switching cycle (milps/cycles.parquet)
+    Milps {
+        /// time, s
+        t: f64,
+        /// coil index
+        coil: usize,
+        /// field at positive polarity, body frame, mGs
+        b: Vector3<f64>,
+    },
+    /// an accepted baseline direction (baselines/baselines.parquet)
+    Baseline {
+        /// time, s
+        t: f64,
+        /// direction r (4.43)
+        r: Vector3<f64>,
+        /// Σ_rr
+        cov: Matrix3<f64>,
+    },
+    /// barometric height, m
+    Baro {
+        /// time, s
+        t: f64,
+        /// height
+        z: f64,
+    },
+}
+
+impl Event {
+    /// Its time.
+    pub fn t(&self) -> f64 {
+        match self {
+            Event::Uwb { t, .. }
+            | Event::Milps { t, .. }
+            | Event::Baseline { t, .. }
+            | Event::Baro { t, .. } => *t,
+        }
+    }
+    /// Its kind's name (diagnostics).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Event::Uwb { .. } => "uwb",
+            Event::Milps { .. } => "milps",
+            Event::Baseline { .. } => "baseline",
+            Event::Baro { .. } => "baro",
+        }
+    }
+}
+
+/// One scalar observation row of an update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Row {
+    /// azimuth of tag (lever) at sensor
+    Azimuth(usize, usize),
+    /// elevation of tag at sensor
+    Elevation(usize, usize),
+    /// TDoA of tag: (tag, sensor, reference)
+    Tdoa(usize, usize, usize),
+    /// a body-frame component of coil c's field at the IMU: (coil, axis)
+    Field(usize, usize),
+    /// distance to coil c (3.9)
+    CoilDistance(usize),
+    /// |elevation| of the IMU seen from coil c (3.8)
+    CoilElevation(usize),
+    /// a component of the baseline direction (4.48)–(4.50)
+    Direction(usize),
+    /// the height z
+    Height,
+}
+
+/// The observation model of an update: rows evaluated on the 10-state vector.
+pub struct Obs<'a> {
+    /// rows
+    pub rows: Vec<Row>,
+    /// geometry
+    pub geo: &'a Geometry,
+}
+
+fn tag_pos(x: &DVector<f64>, lever: &Vector3<f64>) -> (Vector3<f64>, Vector4<f64>) {
+    let q = Vector4::new(x[6], x[7], x[8], x[9]);
+    (Vector3::new(x[0], x[1], x[2]) + rot_matrix(&q) * lever, q)
+}
+
+/// The dipole field (3.3)–(3.5) of a coil at `p` and its Jacobian ∂b/∂p:
+/// `b = κ (3 d_z d − r² e_z) / r⁵`.
+pub fn coil_field_jac(p: &Vector3<f64>, c: &CoilGeom) -> (Vector3<f64>, Matrix3<f64>) {
+    let d = p - c.pos;
+    let r2 = d.norm_squared();
+    let r = r2.sqrt();
+    let r5 = r2 * r2 * r;
+    let ez = Vector3::z();
+    let num = d * (3.0 * d[2]) - ez * r2;
+    let b = num * (c.kappa / r5);
+    // ∂num/∂d = 3 d_z I + 3 d e_zᵀ − 2 e_z dᵀ; ∂(1/r⁵)/∂d = −5 dᵀ / r⁷
+    let dnum =
+        Matrix3::identity() * (3.0 * d[2]) + d * ez.transpose() * 3.0 - ez * d.transpose() * 2.0;
+    let j = (dnum / r5 - num * d.transpose() * (5.0 / (r5 * r2))) * c.kappa;
+    (b, j)
+}
+
+impl Model for Obs<'_> {
+    fn value(&self, x: &DVector<f64>) -> DVector<f64> {
+        let g = self.geo;
+        DVector::from_iterator(
+            self.rows.len(),
+            self.rows.iter().map(|row| match *row {
+                Row::Azimuth(t, s) => {
+                    let (p, _) = tag_pos(x, &g.levers[t]);
+                    crate::obs::aoa_azimuth(&p, &g.sensors[s].pos, g.sensors[s].yaw)
+                }
+                Row::Elevation(t, s) => {
+                    let (p, _) = tag_pos(x, &g.levers[t]);
+                    crate::obs::aoa_elevation(&p, &g.sensors[s].pos, g.sensors[s].pitch)
+                }
+                Row::Tdoa(t, s, r) => {
+                    let (p, _) = tag_pos(x, &g.levers[t]);
+                    (p - g.sensors[s].pos).norm() - (p - g.sensors[r].pos).norm()
+                }
+                Row::Field(c, axis) => {
+                    let (p, q) = tag_pos(x, &Vector3::zeros());
+                    let (b, _) = coil_field_jac(&p, &g.coils[c]);
+                    (rot_matrix(&q).transpose() * b)[axis]
+                }
+                Row::CoilDistance(c) => (Vector3::new(x[0], x[1], x[2]) - g.coils[c].pos).norm(),
+                Row::CoilElevation(c) => {
+                    let d = Vector3::new(x[0], x[1], x[2]) - g.coils[c].pos;
+                    (d[2].abs() / d.norm()).asin()
+                }
+                Row::Direction(axis) => {
+                    baseline_direction(&Vector4::new(x[6], x[7], x[8], x[9]))[axis]
+                }
+                Row::Height => x[2],
+            }),
+        )
+    }
+
+    fn jacobian(&self, x: &DVector<f64>) -> DMatrix<f64> {
+        let g = self.geo;
+        let mut h = DMatrix::<f64>::zeros(self.rows.len(), 10);
+        for (i, row) in self.rows.iter().enumerate() {
+            // gradient with respect to a point p_tag = p + R(q)·lever: ∂/∂p = gr, ∂/∂q = grᵀ·∂(R lever)/∂q
+            let put_point = |gr: Vector3<f64>, lever: &Vector3<f64>, h: &mut DMatrix<f64>| {
+                let q = Vector4::new(x[6], x[7], x[8], x[9]);
+                for k in 0..3 {
+                    h[(i, k)] = gr[k];
+                }
+                let dq = gr.transpose() * d_rot_times(&q, lever);
+                for k in 0..4 {
+                    h[(i, 6 + k)] = dq[k];
+                }
+            };
+            match *row {
+                Row::Azimuth(t, s) => {
+                    let (p, _) = tag_pos(x, &g.levers[t]);
+                    let gr = crate::baseline::model_gradient(
+                        &crate::baseline::Kind::Azimuth(s),
+                        &p,
+                        &g.sensors,
+                    );
+                    put_point(gr, &g.levers[t], &mut h);
+                }
+                Row::Elevation(t, s) => {
+                    let (p, _) = tag_pos(x, &g.levers[t]);
+                    let gr = crate::baseline::model_gradient(
+                        &crate::baseline::Kind::Elevation(s),
+                        &p,
+                        &g.sensors,
+                    );
+                    put_point(gr, &g.levers[t], &mut h);
+                }
+                Row::Tdoa(t, s, r) => {
+                    let (p, _) = tag_pos(x, &g.levers[t]);
+                    let gr = crate::baseline::model_gradient(
+                        &crate::baseline::Kind::Tdoa(s, r),
+                        &p,
+                        &g.sensors,
+                    );
+                    put_point(gr, &g.levers[t], &mut h);
+                }
+                Row::Field(c, axis) => {
+                    let (p, q) = tag_pos(x, &Vector3::zeros());
+                    let (b, jb) = coil_field_jac(&p, &g.coils[c]);
+                    let rt = rot_matrix(&q).transpose();
+                    let dp = (rt * jb).row(axis).into_owned();
+                    // Rᵀ b = R(q*) b: ∂/∂q = ∂(R(p) b)/∂p at p = q*, times diag(1, −1, −1, −1)
+                    let qc = Vector4::new(q[0], -q[1], -q[2], -q[3]);
+                    let mut dq = d_rot_times(&qc, &b);
+                    for col in 1..4 {
+                        for r in 0..3 {
+                            dq[(r, col)] = -dq[(r, col)];
+                        }
+                    }
+                    for k in 0..3 {
+                        h[(i, k)] = dp[k];
+                    }
+                    for k in 0..4 {
+                        h[(i, 6 + k)] = dq[(axis, k)];
+                    }
+                }
+                Row::CoilDistance(c) => {
+                    let d = Vector3::new(x[0], x[1], x[2]) - g.coils[c].pos;
+                    let u = d / d.norm();
+                    for k in 0..3 {
+                        h[(i, k)] = u[k];
+                    }
+                }
+                Row::CoilElevation(c) => {
+                    // φ = asin(|dz|/r): ∂φ/∂d = (sgn(dz) e_z r² − |dz| d) / (r² ρ), ρ = horizontal distance
+                    let d = Vector3::new(x[0], x[1], x[2]) - g.coils[c].pos;
+                    let r2 = d.norm_squared();
+                    let rho = (d[0] * d[0] + d[1] * d[1]).sqrt();
+                    let sz = d[2].signum();
+                    let gr = (Vector3::z() * (sz * r2) - d * d[2].abs()) / (r2 * rho);
+                    for k in 0..3 {
+                        h[(i, k)] = gr[k];
+                    }
+                }
+                Row::Direction(axis) => {
+                    let q = Vector4::new(x[6], x[7], x[8], x[9]);
+                    let dq = d_rot_times(&q, &Vector3::x());
+                    for k in 0..4 {
+                        h[(i, 6 + k)] = dq[(axis, k)];
+                    }
+                }
+                Row::Height => h[(i, 2)] = 1.0,
+            }
+        }
+        h
+    }
+
+    fn residual(&self, l: &DVector<f64>, x: &DVector<f64>) -> DVector<f64> {
+        let mut v = l - self.value(x);
+        for (i, row) in self.rows.iter().enumerate() {
+            if matches!(row, Row::Azimuth(..)) {
+                v[i] = wrap_pi(v[i]);
+            }
+        }
+        v
+    }
+}
+
+/// Diagnostics of one update epoch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diag {
+    /// time, s
+    pub t: f64,
+    /// uwb, milps, baseline, baro
+    pub kind: &'static str,
+    /// observations offered
+    pub n_obs: usize,
+    /// rejected by the AoA metric / innovation tests
+    pub n_innov_rejected: usize,
+    /// dropped by χ² data snooping
+    pub n_chi2_rejected: usize,
+    /// the whole update rejected (MILPS plausibility |x⁺ − x⁻| ≥ 3 m, or a failed solve)
+    pub rejected: bool,
+    /// normalised innovation squared of the observations used, vᵀ Q_vv⁻¹ v
+    pub nis: f64,
+    /// observations used
+    pub dof: usize,
+    /// filter iterations
+    pub iterations: usize,
+    /// largest |innovation| used (rad or m or mGs)
+    pub max_innov: f64,
+}
+
+/// The fused track: filtered at every IMU sample, smoothed at the nodes.
+#[derive(Debug, Clone, Default)]
+pub struct FusedTrack {
+    /// filtered: time, state, σ of x, y, z
+    pub t: Vec<f64>,
+    /// filtered states
+    pub x: Vec<State>,
+    /// filtered σ of x, y, z
+    pub sd: Vec<[f64; 3]>,
+    /// smoothed (if asked): node times, states, σ
+    pub smooth_t: Vec<f64>,
+    /// smoothed states
+    pub smooth_x: Vec<State>,
+    /// smoothed σ
+    pub smooth_sd: Vec<[f64; 3]>,
+    /// per update
+    pub diag: Vec<Diag>,
+}
+
+struct Node {
+    k: usize,
+    xp: State,
+    pp: Cov,
+    xf: State,
+    pf: Cov,
+    /// transition from the previous node to this one
+    f: Cov,
+}
+
+fn dv(x: &State) -> DVector<f64> {
+    DVector::from_column_slice(x.as_slice())
+}
+fn dm(p: &Cov) -> DMatrix<f64> {
+    DMatrix::from_column_slice(10, 10, p.as_slice())
+}
+fn to_state(x: &DVector<f64>) -> State {
+    State::from_column_slice(x.as_slice())
+}
+fn to_cov(p: &DMatrix<f64>) -> Cov {
+    Cov::from_column_slice(p.as_slice())
+}
+
+/// Build the rows, observations and Q_ll of an event at the prior state `x`.
+fn rows_of(
+    ev: &Event,
+    x: &State,
+    cfg: &FuseConfig,
+    geo: &Geometry,
+) -> (Vec<Row>, Vec<f64>, Vec<f64>) {
+    let (mut rows, mut l, mut var) = (Vec::new(), Vec::new(), Vec::new());
+    let sa2 = cfg.obs.sigma_aoa_deg.to_radians().powi(2);
+    match ev {
+        Event::Uwb { tag, readings, .. } => {
+            for r in readings {
+                if cfg.obs.use_aoa {
+                    rows.push(Row::Azimuth(*tag, r.sensor));
+                    l.push(r.azimuth);
+                    var.push(sa2);
+                    rows.push(Row::Elevation(*tag, r.sensor));
+                    l.push(r.elevation);
+                    var.push(sa2);
+                }
+                if cfg.obs.use_tdoa {
+                    if let Some((rf, v)) = r.tdoa {
+                        rows.push(Row::Tdoa(*tag, r.sensor, rf));
+                        l.push(v);
+                        var.push(cfg.obs.sigma_tdoa_m.powi(2));
+                    }
+                }
+            }
+        }
+        Event::Milps { coil, b, .. } => {
+            let c = &geo.coils[*coil];
+            let d = (motion::pos(x) - c.pos).norm();
+            // Table 7.5: σ_b = cbrt(d [m]) · 1 mGs
+            let sb = d.cbrt() * cfg.obs.sigma_b_mgs;
+            if cfg.obs.milps_orientation_free {
+                // (3.7)–(3.9) from the measured field, with the sensor taken as level; the
+                // variances by propagating σ_b through the inversion
+                let inv = |b: &Vector3<f64>| {
+                    let th = crate::coil::field_angle(b);
+                    let phi = crate::coil::elevation_abs_from_angle(th);
+                    let dist = crate::coil::distance_from_field(b.norm(), phi, c.kappa);
+                    (dist, phi)
+                };
+                let (dist, phi) = inv(b);
+                let (mut vd, mut vp) = (0.0, 0.0);
+                for k in 0..3 {
+                    let mut bb = *b;
+                    let h = 1e-4 * b.norm().max(1e-3);
+                    bb[k] += h;
+                    let (d2, p2) = inv(&bb);
+                    vd += ((d2 - dist) / h * sb).powi(2);
+                    vp += ((p2 - phi) / h * sb).powi(2);
+                }
+                if dist.is_finite() && phi.is_finite() {
+                    rows.push(Row::CoilDistance(*coil));
+                    l.push(dist);
+                    var.push(vd);
+                    rows.push(Row::CoilElevation(*coil));
+                    l.push(phi);
+                    var.push(vp);
+                }
+            } else {
+                for k in 0..3 {
+                    rows.push(Row::Field(*coil, k));
+                    l.push(b[k]);
+                    var.push(sb * sb);
+                }
+            }
+        }
+        Event::Baseline { r, cov, .. } => {
+            for k in 0..3 {
+                rows.push(Row::Direction(k));
+                l.push(r[k]);
+                var.push(cov[(k, k)] + cfg.obs.baseline_floor);
+            }
+        }
+        Event::Baro { z, .. } => {
+            rows.push(Row::Height);
+            l.push(*z);
+            var.push(cfg.obs.sigma_baro_m.powi(2));
+        }
+    }
+    (rows, l, var)
+}
+
+/// Run the filter over the processed IMU signals and the time-sorted `events`; with `smooth`,
+/// also the RTS smoother over the nodes. `progress` is called with the sample index.
+pub fn run(
+    sig: &Signals,
+    t: &[f64],
+    start: &Start,
+    cfg: &FuseConfig,
+    geo: &Geometry,
+    events: &[Event],
+    smooth: bool,
+    mut progress: impl FnMut(usize),
+) -> FusedTrack {
+    let m = t.len();
+    let mut out = FusedTrack::default();
+    if m == 0 {
+        return out;
+    }
+    let mut x = State::zeros();
+    x.fixed_rows_mut::<3>(0).copy_from(&start.pos);
+    x.fixed_rows_mut::<3>(3).copy_from(&start.vel);
+    x.fixed_rows_mut::<4>(6)
+        .copy_from(&quat_normalize(&start.q));
+    let mut p = crate::dr::initial_cov(&cfg.dr);
+    let mut pred = Predictor::new(&cfg.dr, start.vel.norm());
+    let mut ev = 0usize;
+    while ev < events.len() && events[ev].t() < t[0] {
+        ev += 1;
+    }
+    // AKF: the last m MILPS innovations and their theoretical covariances
+    let mut akf_hist: Vec<(DVector<f64>, DMatrix<f64>)> = Vec::new();
+    let mut akf_lambda = 1.0f64;
+    let node_every = ((cfg.smoother.node_interval_s / crate::dr::median_dt(t).max(1e-9)).round()
+        as usize)
+        .max(1);
+    let mut nodes: Vec<Node> = Vec::new();
+    let mut f_acc = Cov::identity();
+    out.t.reserve(m);
+    for k in 0..m {
+        let x_before = x;
+        if k > 0 {
+            pred.step(sig, k, &mut x, &mut p);
+            if smooth {
+                // the step's linearised transition (ZUPT zeroes the velocity rows)
+                let w = Vector3::new(
+                    sig.gyr[0].extracted[k],
+                    sig.gyr[1].extracted[k],
+                    sig.gyr[2].extracted[k],
+                );
+                let u = Vector3::new(
+                    sig.acc[0].extracted[k],
+                    sig.acc[1].extracted[k],
+                    sig.acc[2].extracted[k],
+                );
+                let mut f = motion::jacobian_state(&x_before, &w, &u, sig.dt[k]);
+                if motion::vel(&x).norm() == 0.0 {
+                    for r in 3..6 {
+                        for c in 0..10 {
+                            f[(r, c)] = 0.0;
+                        }
+                    }
+                }
+                f_acc = f * f_acc;
+            }
+        }
+        let (xp, pp) = (x, p);
+        let mut updated = false;
+        while ev < events.len() && events[ev].t() <= t[k] {
+            let e = &events[ev];
+            ev += 1;
+            let (rows, l, var) = rows_of(e, &x, cfg, geo);
+            let mut d = Diag {
+                t: e.t(),
+                kind: e.kind(),
+                n_obs: rows.len(),
+                n_innov_rejected: 0,
+                n_chi2_rejected: 0,
+                rejected: false,
+                nis: f64::NAN,
+                dof: 0,
+                iterations: 0,
+                max_innov: f64::NAN,
+            };
+            if rows.is_empty() {
+                out.diag.push(d);
+                continue;
+            }
+            let xd = dv(&x);
+            let pd = dm(&p);
+            let full = Obs {
+                rows: rows.clone(),
+                geo,
+            };
+            let ld = DVector::from_vec(l.clone());
+            let v0 = full.residual(&ld, &xd);
+            // innovation tests on the prior
+            let mut keep: Vec<usize> = Vec::new();
+            for (i, row) in rows.iter().enumerate() {
+                let reject = match *row {
+                    Row::Azimuth(tg, s) | Row::Elevation(tg, s)
+                        if cfg.outliers.aoa_metric_m > 0.0 =>
+                    {
+                        let (pt, _) = tag_pos(&xd, &geo.levers[tg]);
+                        v0[i].abs().tan() * (pt - geo.sensors[s].pos).norm()
+                            > cfg.outliers.aoa_metric_m
+                    }
+                    Row::Tdoa(..) if cfg.outliers.tdoa_innovation_m > 0.0 => {
+                        v0[i].abs() > cfg.outliers.tdoa_innovation_m
+                    }
+                    _ => false,
+                };
+                if reject {
+                    d.n_innov_rejected += 1;
+                } else {
+                    keep.push(i);
+                }
+            }
+            // χ² with data snooping
+            let scale_ll = if matches!(cfg.filter.kind, FilterKind::AkfLl) && e.kind() == "milps" {
+                akf_lambda
+            } else {
+                1.0
+            };
+            if cfg.outliers.chi2 && !keep.is_empty() {
+                let sub = Obs {
+                    rows: keep.iter().map(|&i| rows[i]).collect(),
+                    geo,
+                };
+                let h = sub.jacobian(&xd);
+                let r = DMatrix::from_diagonal(&DVector::from_iterator(
+                    keep.len(),
+                    keep.iter().map(|&i| var[i] * scale_ll),
+                ));
+                let s = &h * &pd * h.transpose() + r;
+                let v = DVector::from_iterator(keep.len(), keep.iter().map(|&i| v0[i]));
+                let (kept, dropped) = chi2_snooping(&v, &s, cfg.outliers.alpha);
+                d.n_chi2_rejected = dropped.len();
+                keep = kept.iter().map(|&j| keep[j]).collect();
+            }
+            if keep.is_empty() {
+                d.rejected = true;
+                out.diag.push(d);
+                continue;
+            }
+            let sub = Obs {
+                rows: keep.iter().map(|&i| rows[i]).collect(),
+                geo,
+            };
+            let lk = DVector::from_iterator(keep.len(), keep.iter().map(|&i| l[i]));
+            let rk = DMatrix::from_diagonal(&DVector::from_iterator(
+                keep.len(),
+                keep.iter().map(|&i| var[i] * scale_ll),
+            ));
+            let mut pd_use = pd.clone();
+            if matches!(cfg.filter.kind, FilterKind::AkfXx) && e.kind() == "milps" {
+                pd_use *= akf_lambda;
+            }
+            let upd: Option<Update> = match cfg.filter.kind {
+                FilterKind::Ekf => ikf_update(&xd, &pd_use, &lk, &rk, &sub, 1, 0.0),
+                FilterKind::Ukf => ukf_update(&xd, &pd_use, &lk, &rk, &sub, cfg.filter.ukf_zeta),
+                _ => ikf_update(
+                    &xd,
+                    &pd_use,
+                    &lk,
+                    &rk,
+                    &sub,
+                    cfg.filter.max_iter,
+                    cfg.filter.eps_x,
+                ),
+            };
+            let Some(u) = upd else {
+                d.rejected = true;
+                out.diag.push(d);
+                continue;
+            };
+            let jump = (Vector3::new(u.x[0], u.x[1], u.x[2]) - motion::pos(&x)).norm();
+            if e.kind() == "milps"
+                && cfg.outliers.milps_jump_m > 0.0
+                && jump >= cfg.outliers.milps_jump_m
+            {
+                d.rejected = true;
+                out.diag.push(d);
+                continue;
+            }
+            if let Some(ch) = u.s.clone().cholesky() {
+                d.nis = u.innov.dot(&ch.solve(&u.innov));
+            }
+            d.dof = keep.len();
+            d.iterations = u.iterations;
+            d.max_innov = u.innov.amax();
+            if e.kind() == "milps"
+                && matches!(cfg.filter.kind, FilterKind::AkfLl | FilterKind::AkfXx)
+            {
+                // (6.10)–(6.13): λ = tr(Q̂_vv) / tr(Q_vv) over the last m innovations
+                if u.innov.len() == 3 || cfg.obs.milps_orientation_free {
+                    akf_hist.push((u.innov.clone(), u.s.clone()));
+                    if akf_hist.len() > cfg.filter.akf_m {
+                        akf_hist.remove(0);
+                    }
+                    let n = akf_hist[0].0.len();
+                    if akf_hist.iter().all(|(v, _)| v.len() == n) {
+                        let est: f64 = akf_hist.iter().map(|(v, _)| v.norm_squared()).sum::<f64>()
+                            / akf_hist.len() as f64;
+                        let th: f64 = akf_hist.iter().map(|(_, s)| s.trace()).sum::<f64>()
+                            / akf_hist.len() as f64;
+                        akf_lambda = (est / th).max(1e-3);
+                    }
+                }
+            }
+            x = to_state(&u.x);
+            p = to_cov(&u.p);
+            let qn = quat_normalize(&motion::quat(&x));
+            x.fixed_rows_mut::<4>(6).copy_from(&qn);
+            updated = true;
+            out.diag.push(d);
+        }
+        if smooth && (k % node_every == 0 || updated || k + 1 == m) {
+            nodes.push(Node {
+                k,
+                xp,
+                pp,
+                xf: x,
+                pf: p,
+                f: f_acc,
+            });
+            f_acc = Cov::identity();
+        }
+        out.t.push(t[k]);
+        out.x.push(x);
+        out.sd
+            .push([p[(0, 0)].sqrt(), p[(1, 1)].sqrt(), p[(2, 2)].sqrt()]);
+        if k % 8192 == 0 {
+            progress(k);
+        }
+    }
+    if smooth && !nodes.is_empty() {
+        let n = nodes.len();
+        let mut xs: Vec<State> = nodes.iter().map(|nd| nd.xf).collect();
+        let mut ps: Vec<Cov> = nodes.iter().map(|nd| nd.pf).collect();
+        for i in (0..n - 1).rev() {
+            let nx = &nodes[i + 1];
+            let ppj = nx.pp + Cov::identity() * 1e-12;
+            // C = P_i Fᵀ (P⁻_{i+1})⁻¹ via a solve: P⁻ Cᵀ = F P_i
+            let rhs = nx.f * nodes[i].pf;
+            let ct = match ppj.cholesky() {
+                Some(ch) => ch.solve(&rhs),
+                None => match ppj.lu().solve(&rhs) {
+                    Some(v) => v,
+                    None => continue,
+                },
+            };
+            let c = ct.transpose();
+            let dx = xs[i + 1] - nx.xp;
+            xs[i] = nodes[i].xf + c * dx;
+            let pn = nodes[i].pf + c * (ps[i + 1] - nx.pp) * c.transpose();
+            ps[i] = (pn + pn.transpose()) * 0.5;
+            let qn = quat_normalize(&motion::quat(&xs[i]));
+            xs[i].fixed_rows_mut::<4>(6).copy_from(&qn);
+        }
+        out.smooth_t = nodes.iter().map(|nd| t[nd.k]).collect();
+        out.smooth_sd = ps
+            .iter()
+            .map(|p| {
+                [
+                    p[(0, 0)].max(0.0).sqrt(),
+                    p[(1, 1)].max(0.0).sqrt(),
+                    p[(2, 2)].max(0.0).sqrt(),
+                ]
+            })
+            .collect();
+        out.smooth_x = xs;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rotation::quat_from_euler;
+
+    fn geo() -> Geometry {
+        Geometry {
+            sensors: vec![
+                Sensor {
+                    pos: Vector3::new(10.0, 2.0, 3.0),
+                    yaw: 0.2,
+                    pitch: -0.785,
+                },
+                Sensor {
+                    pos: Vector3::new(16.0, 2.5, 3.0),
+                    yaw: 3.0,
+                    pitch: -0.785,
+                },
+            ],
+            levers: vec![Vector3::new(0.1, -0.05, 0.2)],
+            coils: vec![CoilGeom {
+                pos: Vector3::new(12.0, 0.5, 1.0),
+                kappa: 1.0e3,
+            }],
+        }
+    }
+
+    #[test]
+    fn every_observation_jacobian_passes_finite_differences() {
+        let g = geo();
+        let q = quat_from_euler(0.05, -0.1, 0.8);
+        let x = DVector::from_vec(vec![12.7, 2.3, 0.3, 0.4, 0.1, 0.0, q[0], q[1], q[2], q[3]]);
+        let rows = vec![
+            Row::Azimuth(0, 0),
+            Row::Elevation(0, 1),
+            Row::Tdoa(0, 1, 0),
+            Row::Field(0, 0),
+            Row::Field(0, 1),
+            Row::Field(0, 2),
+            Row::CoilDistance(0),
+            Row::CoilElevation(0),
+            Row::Direction(0),
+            Row::Direction(1),
+            Row::Direction(2),
+            Row::Height,
+        ];
+        let m = Obs { rows, geo: &g };
+        let h = m.jacobian(&x);
+        let eps = 1e-6;
+        for c in 0..10 {
+            let mut a = x.clone();
+            let mut b = x.clone();
+            a[c] += eps;
+            b[c] -= eps;
+            let fd = (m.value(&a) - m.value(&b)) / (2.0 * eps);
+            for r in 0..fd.len() {
+                let tol = 1e-6 * (1.0 + fd[r].abs());
+                assert!(
+                    (fd[r] - h[(r, c)]).abs() < tol,
+                    "row {r} ({:?}) col {c}: {} vs {}",
+                    m.rows[r],
+                    fd[r],
+                    h[(r, c)]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn coil_field_matches_the_seed_equations() {
+        let c = CoilGeom {
+            pos: Vector3::new(1.0, 2.0, 0.5),
+            kappa: 700.0,
+        };
+        let p = Vector3::new(2.3, 1.1, 0.2);
+        let (b, _) = coil_field_jac(&p, &c);
+        let r = crate::coil::coil_field(&p, &c.pos, c.kappa);
+        assert!((b - r).norm() < 1e-12 * r.norm());
     }
 }

@@ -37,7 +37,12 @@ pub struct Update {
 }
 
 /// Joseph form `(I − KH) P (I − KH)ᵀ + K R Kᵀ`: symmetric and positive semi-definite for any gain.
-pub fn joseph(p: &DMatrix<f64>, k: &DMatrix<f64>, h: &DMatrix<f64>, r: &DMatrix<f64>) -> DMatrix<f64> {
+pub fn joseph(
+    p: &DMatrix<f64>,
+    k: &DMatrix<f64>,
+    h: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> DMatrix<f64> {
     let n = p.nrows();
     let a = DMatrix::<f64>::identity(n, n) - k * h;
     let out = &a * p * a.transpose() + k * r * k.transpose();
@@ -254,7 +259,12 @@ pub fn kf_rts(m: &Linear, x0: &DVector<f64>, p0: &DMatrix<f64>, z: &[DVector<f64
 
 /// Batch weighted least squares of the same linear problem (all states at once, prior, process and
 /// observation equations as pseudo-observations): the reference the RTS smoother must match.
-pub fn batch_ls(m: &Linear, x0: &DVector<f64>, p0: &DMatrix<f64>, z: &[DVector<f64>]) -> Vec<DVector<f64>> {
+pub fn batch_ls(
+    m: &Linear,
+    x0: &DVector<f64>,
+    p0: &DMatrix<f64>,
+    z: &[DVector<f64>],
+) -> Vec<DVector<f64>> {
     let nx = x0.len();
     let nz = m.h.nrows();
     let n = z.len();
@@ -391,11 +401,8 @@ mod tests {
         let dt = 0.5;
         Linear {
             f: DMatrix::from_row_slice(2, 2, &[1.0, dt, 0.0, 1.0]),
-            q: DMatrix::from_row_slice(
-                2,
-                2,
-                &[dt.powi(3) / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt],
-            ) * 0.05,
+            q: DMatrix::from_row_slice(2, 2, &[dt.powi(3) / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt])
+                * 0.05,
             h: DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
             r: DMatrix::from_row_slice(1, 1, &[0.25]),
         }

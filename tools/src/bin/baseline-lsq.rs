@@ -11,6 +11,7 @@ use nlos_core::eval::Track;
 use nlos_core::rotation::rot_matrix;
 use nlos_io::config::load_campaign;
 use nlos_io::{Column, Table};
+use nlos_tools::uwb::{read_uwb, Reading};
 use nlos_tools::{main_with, progress, provenance};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -68,79 +69,6 @@ struct Args {
     /// no progress bar
     #[arg(long, short)]
     quiet: bool,
-}
-
-struct Reading {
-    t: f64,
-    slot: i64,
-    tag: usize,
-    sensor: usize,
-    az: f64,
-    el: f64,
-    tdoa: Option<(usize, f64)>,
-}
-
-/// Read `uwb.csv`: every row names a known tag and sensor; numbers are finite.
-fn read_uwb(path: &Path, tags: &[String], sensors: &[String]) -> anyhow::Result<Vec<Reading>> {
-    if !path.exists() {
-        bail!(
-            "{}: no such file (run `sync` first, or give --uwb)",
-            path.display()
-        );
-    }
-    let tab = Table::read(path)?;
-    let t = tab.f64s("t")?;
-    let slot = tab.i64s("slot")?;
-    let tag = tab.strs("tag")?;
-    let sensor = tab.strs("sensor")?;
-    let az = tab.f64s("azimuth")?;
-    let el = tab.f64s("elevation")?;
-    let tref = tab.opt_strs("tdoa_ref")?;
-    let td = tab.opt_f64s("tdoa")?;
-    let find = |list: &[String], v: &str, row: usize, col: &str| -> anyhow::Result<usize> {
-        list.iter().position(|x| x == v).ok_or_else(|| {
-            anyhow::anyhow!(
-                "{}: row {}, column `{col}`: unknown {col} `{v}` (the campaign has {})",
-                path.display(),
-                row + 1,
-                list.join(", ")
-            )
-        })
-    };
-    let mut out = Vec::with_capacity(t.len());
-    for i in 0..t.len() {
-        if i > 0 && slot[i] < slot[i - 1] {
-            bail!(
-                "{}: row {}, column `slot`: {} is before {} (rows must be in slot order)",
-                path.display(),
-                i + 1,
-                slot[i],
-                slot[i - 1]
-            );
-        }
-        let tdoa = match (&tref[i], td[i]) {
-            (Some(r), Some(v)) if !r.trim().is_empty() => {
-                Some((find(sensors, r, i, "tdoa_ref")?, v))
-            }
-            (None, None) => None,
-            (Some(r), None) if r.trim().is_empty() => None,
-            _ => bail!(
-                "{}: row {}: `tdoa_ref` and `tdoa` must be given together",
-                path.display(),
-                i + 1
-            ),
-        };
-        out.push(Reading {
-            t: t[i],
-            slot: slot[i],
-            tag: find(tags, &tag[i], i, "tag")?,
-            sensor: find(sensors, &sensor[i], i, "sensor")?,
-            az: az[i],
-            el: el[i],
-            tdoa,
-        });
-    }
-    Ok(out)
 }
 
 fn read_track(path: &Path) -> anyhow::Result<Track> {

@@ -4,7 +4,7 @@ use anyhow::{bail, Context};
 use clap::Parser;
 use nalgebra::{Vector3, Vector4};
 use nlos_core::dr::{self, BaroInput, DrTrack, ImuSlices, Signals, Start};
-use nlos_core::fusion::FuseConfig;
+use nlos_core::fusion::{self, CoilGeom, Event, FilterKind, FuseConfig, Geometry, UwbReading};
 use nlos_core::rotation::yaw_of;
 use nlos_io::config::{load_campaign, load_toml};
 use nlos_io::{Column, Table};
@@ -42,9 +42,28 @@ struct Args {
     /// print the default parameters as TOML (every key of --config) and exit
     #[arg(long)]
     print_config: bool,
-    /// dr (dead reckoning, seed ch. 5) or strapdown (plain integration)
+    /// dr (dead reckoning, seed ch. 5), strapdown (plain integration), or what the Kalman filter
+    /// fuses: uwb, milps, uwb+baseline, uwb+milps, milps+baseline, uwb+milps+baseline
     #[arg(long, default_value = "dr")]
     method: String,
+    /// the filter: ikf (default), ekf, akf-ll, akf-xx, ukf (overrides the config's filter.kind)
+    #[arg(long)]
+    filter: Option<String>,
+    /// also run the fixed-interval RTS smoother and write <run>+smooth.parquet
+    #[arg(long)]
+    smooth: bool,
+    /// MILPS as distance and elevation (3.7)–(3.9), without the heading
+    #[arg(long)]
+    milps_free: bool,
+    /// MILPS cycles (default <campaign>/milps/cycles.parquet)
+    #[arg(long)]
+    cycles: Option<PathBuf>,
+    /// baselines (default <campaign>/baselines/baselines.parquet)
+    #[arg(long)]
+    baselines: Option<PathBuf>,
+    /// per-update diagnostics table (default beside the track: <run>-diag.csv)
+    #[arg(long)]
+    diag: Option<PathBuf>,
     /// fuse the barometric height (needs the reference IMU's pressure)
     #[arg(long)]
     baro: bool,
@@ -399,6 +418,47 @@ fn plots(
     Ok(())
 }
 
+/// Mobile pressure, reference pressure on the mobile times, temperature and the reference
+/// sensor's height, for the barometric height (5.47).
+type BaroData = (Vec<f64>, Vec<f64>, Vec<f64>, f64);
+
+fn load_baro(
+    a: &Args,
+    dir: &Path,
+    imu: &Imu,
+    imu_path: &Path,
+    campaign: &nlos_io::config::Campaign,
+    inputs: &mut Vec<String>,
+) -> anyhow::Result<BaroData> {
+    let ref_path = a
+        .reference
+        .clone()
+        .unwrap_or_else(|| dir.join("synced/imu_ref.parquet"));
+    if !ref_path.exists() {
+        bail!(
+            "--baro needs the reference IMU's pressure: {}: no such file",
+            ref_path.display()
+        );
+    }
+    let rt = Table::read(&ref_path)?;
+    let t_ref = rt.f64s("t")?;
+    nlos_tools::check_increasing(&ref_path, &t_ref)?;
+    let p_ref = rt.f64s("pressure")?;
+    let p_mobile = imu.pressure.clone().ok_or_else(|| {
+        anyhow::anyhow!(
+            "{}: no column `pressure` (needed by --baro)",
+            imu_path.display()
+        )
+    })?;
+    let temp = imu
+        .temperature
+        .clone()
+        .unwrap_or_else(|| vec![campaign.config.environment.temperature_c; imu.t.len()]);
+    let z_ref = campaign.testfield.reference_position()?[2];
+    inputs.push(ref_path.display().to_string());
+    Ok((p_mobile, interp(&t_ref, &p_ref, &imu.t), temp, z_ref))
+}
+
 fn run() -> anyhow::Result<()> {
     let a = nlos_tools::parse_args::<Args>("fuse");
     if a.print_config {
@@ -409,8 +469,15 @@ fn run() -> anyhow::Result<()> {
         return Ok(());
     }
     let method = a.method.as_str();
-    if !["dr", "strapdown"].contains(&method) {
-        bail!("--method {method}: expected dr or strapdown");
+    let filter_method = method
+        .split('+')
+        .all(|m| ["uwb", "milps", "baseline"].contains(&m))
+        && method != "baseline";
+    if !["dr", "strapdown"].contains(&method) && !filter_method {
+        bail!("--method {method}: expected dr, strapdown, uwb, milps, uwb+baseline, uwb+milps, milps+baseline or uwb+milps+baseline");
+    }
+    if !filter_method && (a.smooth || a.filter.is_some() || a.milps_free) {
+        bail!("--smooth, --filter and --milps-free belong to the Kalman methods (uwb, milps, …), not to --method {method}");
     }
     if a.baro && method == "strapdown" {
         bail!("--baro: the barometer is fused by the dr method, not by strapdown");
@@ -419,10 +486,23 @@ fn run() -> anyhow::Result<()> {
         bail!("--every must be at least 1");
     }
     let dir = a.campaign.as_ref().expect("required by clap");
-    let cfg: FuseConfig = match &a.config {
+    let mut cfg: FuseConfig = match &a.config {
         Some(p) => load_toml(p)?,
         None => FuseConfig::default(),
     };
+    if let Some(f) = &a.filter {
+        cfg.filter.kind = match f.as_str() {
+            "ikf" => FilterKind::Ikf,
+            "ekf" => FilterKind::Ekf,
+            "akf-ll" => FilterKind::AkfLl,
+            "akf-xx" => FilterKind::AkfXx,
+            "ukf" => FilterKind::Ukf,
+            _ => bail!("--filter {f}: expected ikf, ekf, akf-ll, akf-xx or ukf"),
+        };
+    }
+    if a.milps_free {
+        cfg.obs.milps_orientation_free = true;
+    }
     cfg.validate().map_err(|e| {
         anyhow::anyhow!(
             "{}: {e}",
@@ -441,6 +521,19 @@ fn run() -> anyhow::Result<()> {
         .unwrap_or_else(|| dir.join("synced/imu_mobile.parquet"));
     let (imu, bridged) = read_imu(&imu_path, &cfg.dr)?;
     let (start, start_from) = start_pose(&a, dir, &campaign, imu.t[0])?;
+    if filter_method {
+        return run_filter(
+            &a,
+            &cfg,
+            dir,
+            &campaign,
+            &imu,
+            &imu_path,
+            bridged,
+            &start,
+            &start_from,
+        );
+    }
     let run_name = if a.baro {
         format!("{method}+baro")
     } else {
@@ -457,44 +550,17 @@ fn run() -> anyhow::Result<()> {
         (dr::strapdown(&imu.slices(), &start), None)
     } else {
         let sig = dr::process(&imu.slices(), &cfg.dr);
-        let baro_data;
-        let baro = if a.baro {
-            let ref_path = a
-                .reference
-                .clone()
-                .unwrap_or_else(|| dir.join("synced/imu_ref.parquet"));
-            if !ref_path.exists() {
-                bail!(
-                    "--baro needs the reference IMU's pressure: {}: no such file",
-                    ref_path.display()
-                );
-            }
-            let rt = Table::read(&ref_path)?;
-            let t_ref = rt.f64s("t")?;
-            nlos_tools::check_increasing(&ref_path, &t_ref)?;
-            let p_ref = rt.f64s("pressure")?;
-            let p_mobile = imu.pressure.clone().ok_or_else(|| {
-                anyhow::anyhow!(
-                    "{}: no column `pressure` (needed by --baro)",
-                    imu_path.display()
-                )
-            })?;
-            let temp = imu
-                .temperature
-                .clone()
-                .unwrap_or_else(|| vec![campaign.config.environment.temperature_c; imu.t.len()]);
-            let z_ref = campaign.testfield.reference_position()?[2];
-            inputs.push(ref_path.display().to_string());
-            baro_data = (p_mobile, interp(&t_ref, &p_ref, &imu.t), temp, z_ref);
-            Some(BaroInput {
-                p_mobile: &baro_data.0,
-                p_ref: &baro_data.1,
-                temp_c: &baro_data.2,
-                z_ref: baro_data.3,
-            })
+        let baro_data = if a.baro {
+            Some(load_baro(&a, dir, &imu, &imu_path, &campaign, &mut inputs)?)
         } else {
             None
         };
+        let baro = baro_data.as_ref().map(|d| BaroInput {
+            p_mobile: &d.0,
+            p_ref: &d.1,
+            temp_c: &d.2,
+            z_ref: d.3,
+        });
         let tr = dr::run(&sig, &imu.t, &start, &cfg.dr, baro.as_ref(), |k| {
             pb.set_position(k as u64)
         });
@@ -529,6 +595,309 @@ fn run() -> anyhow::Result<()> {
         }
     } else if a.signals.is_some() || a.plot.is_some() {
         bail!("--signals and --plot need --method dr");
+    }
+    Ok(())
+}
+
+/// The Kalman methods: events from the campaign's products, the filter, the smoother, outputs.
+fn run_filter(
+    a: &Args,
+    cfg: &FuseConfig,
+    dir: &Path,
+    campaign: &nlos_io::config::Campaign,
+    imu: &Imu,
+    imu_path: &Path,
+    bridged: usize,
+    start: &Start,
+    start_from: &str,
+) -> anyhow::Result<()> {
+    let method = a.method.as_str();
+    let parts: Vec<&str> = method.split('+').collect();
+    let ccfg = &campaign.config;
+    let tf = &campaign.testfield;
+    let mut inputs = vec![imu_path.display().to_string()];
+    let geo = Geometry {
+        sensors: tf
+            .uwb_sensors
+            .iter()
+            .map(|s| nlos_core::baseline::Sensor {
+                pos: s.pos(),
+                yaw: s.yaw(),
+                pitch: s.pitch(),
+            })
+            .collect(),
+        levers: ccfg
+            .platform
+            .tags
+            .iter()
+            .map(|t| Vector3::from(t.lever_m))
+            .collect(),
+        coils: tf
+            .coils
+            .iter()
+            .map(|c| CoilGeom {
+                pos: c.pos(),
+                kappa: c.kappa(),
+            })
+            .collect(),
+    };
+    let mut geo = geo;
+    let mut events: Vec<Event> = Vec::new();
+    let mut sources = Vec::new();
+    if parts.contains(&"uwb") {
+        let path = dir.join("synced/uwb.csv");
+        if !path.exists() {
+            bail!(
+                "--method {method} needs {}: no such file (run `sync` first)",
+                path.display()
+            );
+        }
+        let tags: Vec<String> = ccfg.platform.tags.iter().map(|t| t.id.clone()).collect();
+        let ids: Vec<String> = tf.uwb_sensors.iter().map(|s| s.id.clone()).collect();
+        let rs = nlos_tools::uwb::read_uwb(&path, &tags, &ids)?;
+        let mut i = 0;
+        while i < rs.len() {
+            let (slot, tag) = (rs[i].slot, rs[i].tag);
+            let mut readings = Vec::new();
+            let t0 = rs[i].t;
+            while i < rs.len() && rs[i].slot == slot && rs[i].tag == tag {
+                readings.push(UwbReading {
+                    sensor: rs[i].sensor,
+                    azimuth: rs[i].az,
+                    elevation: rs[i].el,
+                    tdoa: rs[i].tdoa,
+                });
+                i += 1;
+            }
+            events.push(Event::Uwb {
+                t: t0,
+                tag,
+                readings,
+            });
+        }
+        sources.push(format!("{} UWB slots", events.len()));
+        inputs.push(path.display().to_string());
+    }
+    if parts.contains(&"milps") {
+        let path = a
+            .cycles
+            .clone()
+            .unwrap_or_else(|| dir.join("milps/cycles.parquet"));
+        if !path.exists() {
+            bail!(
+                "--method {method} needs {}: no such file (run `milps-extract` first)",
+                path.display()
+            );
+        }
+        // κ per coil from the reference IMU (milps/kappa.csv) where milps-extract estimated it
+        let kpath = path.with_file_name("kappa.csv");
+        if kpath.exists() {
+            let kt = Table::read(&kpath)?;
+            let (ids, kap) = (kt.strs("coil")?, kt.f64s("kappa_mgs_m3")?);
+            for (id, k) in ids.iter().zip(kap) {
+                if let Some(j) = tf.coils.iter().position(|c| &c.id == id) {
+                    geo.coils[j].kappa = k;
+                }
+            }
+            inputs.push(kpath.display().to_string());
+        }
+        let ct = Table::read(&path)?;
+        let (t, coil) = (ct.f64s("t")?, ct.strs("coil")?);
+        let b = [ct.f64s("bx")?, ct.f64s("by")?, ct.f64s("bz")?];
+        let n0 = events.len();
+        for i in 0..t.len() {
+            let Some(c) = tf.coils.iter().position(|c| c.id == coil[i]) else {
+                bail!(
+                    "{}: row {}, column `coil`: unknown coil `{}`",
+                    path.display(),
+                    i + 1,
+                    coil[i]
+                );
+            };
+            events.push(Event::Milps {
+                t: t[i],
+                coil: c,
+                b: Vector3::new(b[0][i], b[1][i], b[2][i]),
+            });
+        }
+        sources.push(format!("{} MILPS cycles", events.len() - n0));
+        inputs.push(path.display().to_string());
+    }
+    if parts.contains(&"baseline") {
+        let path = a
+            .baselines
+            .clone()
+            .unwrap_or_else(|| dir.join("baselines/baselines.parquet"));
+        if !path.exists() {
+            bail!(
+                "--method {method} needs {}: no such file (run `baseline-lsq` first)",
+                path.display()
+            );
+        }
+        let bt = Table::read(&path)?;
+        let t = bt.f64s("t")?;
+        let acc = match bt.column("accepted")? {
+            Column::Bool(v) => v.clone(),
+            _ => bail!("{}: column `accepted` is not boolean", path.display()),
+        };
+        let col = |c: &str| bt.f64s_with_nan(c);
+        let (rx, ry, rz) = (col("rx")?, col("ry")?, col("rz")?);
+        let cv: Vec<Vec<f64>> = ["c_xx", "c_xy", "c_xz", "c_yy", "c_yz", "c_zz"]
+            .iter()
+            .map(|c| col(c))
+            .collect::<Result<_, _>>()?;
+        let n0 = events.len();
+        for i in 0..t.len() {
+            if !acc[i] || !rx[i].is_finite() {
+                continue;
+            }
+            let m = nalgebra::Matrix3::new(
+                cv[0][i], cv[1][i], cv[2][i], cv[1][i], cv[3][i], cv[4][i], cv[2][i], cv[4][i],
+                cv[5][i],
+            );
+            events.push(Event::Baseline {
+                t: t[i],
+                r: Vector3::new(rx[i], ry[i], rz[i]),
+                cov: m,
+            });
+        }
+        sources.push(format!("{} accepted baselines", events.len() - n0));
+        inputs.push(path.display().to_string());
+    }
+    let sig = dr::process(&imu.slices(), &cfg.dr);
+    if a.baro {
+        let d = load_baro(a, dir, imu, imu_path, campaign, &mut inputs)?;
+        let z = nlos_core::inertial::baro_height(
+            &d.0,
+            &d.1,
+            &d.2,
+            cfg.dr.baro.window,
+            cfg.dr.baro.nu,
+            cfg.dr.baro.p0_mbar,
+            d.3,
+        );
+        let mut next = imu.t[0];
+        let n0 = events.len();
+        for (k, &tk) in imu.t.iter().enumerate() {
+            if tk >= next && z[k].is_finite() {
+                events.push(Event::Baro { t: tk, z: z[k] });
+                next = tk + cfg.obs.baro_interval_s;
+            }
+        }
+        sources.push(format!("{} barometric heights", events.len() - n0));
+    }
+    events.sort_by(|x, y| x.t().total_cmp(&y.t()));
+    let mut run_name = method.to_string();
+    if cfg.obs.milps_orientation_free && parts.contains(&"milps") {
+        run_name = run_name.replace("milps", "milps-free");
+    }
+    if a.baro {
+        run_name.push_str("+baro");
+    }
+    if cfg.filter.kind != FilterKind::Ikf {
+        run_name = format!("{run_name}/{}", cfg.filter.kind.name());
+    }
+    let file_stem = run_name.replace('/', "-");
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| dir.join(format!("fuse/{file_stem}.parquet")));
+    let pb = progress(imu.t.len() as u64, &run_name, a.quiet);
+    let fused = fusion::run(&sig, &imu.t, start, cfg, &geo, &events, a.smooth, |k| {
+        pb.set_position(k as u64)
+    });
+    pb.finish_and_clear();
+    let prov = provenance("fuse", inputs.clone()).with("nlos.method", &run_name);
+    let as_track = |t: &[f64], x: &[nlos_core::motion::State], sd: &[[f64; 3]]| DrTrack {
+        t: t.to_vec(),
+        x: x.to_vec(),
+        sd: sd.to_vec(),
+        flags: vec![Default::default(); t.len()],
+        z_baro: vec![f64::NAN; t.len()],
+        cov_end: Default::default(),
+    };
+    track_table(&as_track(&fused.t, &fused.x, &fused.sd), a.every, "filter").write(&out, &prov)?;
+    let mut wrote = vec![out.display().to_string()];
+    if a.smooth {
+        let sname = format!("{run_name}+smooth");
+        let sp = out.with_file_name(format!("{file_stem}+smooth.parquet"));
+        let prov = provenance("fuse", inputs.clone()).with("nlos.method", &sname);
+        track_table(
+            &as_track(&fused.smooth_t, &fused.smooth_x, &fused.smooth_sd),
+            1,
+            "filter",
+        )
+        .write(&sp, &prov)?;
+        wrote.push(sp.display().to_string());
+    }
+    // diagnostics per update
+    let dpath = a
+        .diag
+        .clone()
+        .unwrap_or_else(|| out.with_file_name(format!("{file_stem}-diag.csv")));
+    let dg = &fused.diag;
+    Table::new()
+        .with("t", Column::F64(dg.iter().map(|d| d.t).collect()))
+        .with(
+            "kind",
+            Column::Str(dg.iter().map(|d| d.kind.to_string()).collect()),
+        )
+        .with(
+            "n_obs",
+            Column::I64(dg.iter().map(|d| d.n_obs as i64).collect()),
+        )
+        .with(
+            "n_innov_rejected",
+            Column::I64(dg.iter().map(|d| d.n_innov_rejected as i64).collect()),
+        )
+        .with(
+            "n_chi2_rejected",
+            Column::I64(dg.iter().map(|d| d.n_chi2_rejected as i64).collect()),
+        )
+        .with(
+            "rejected",
+            Column::Bool(dg.iter().map(|d| d.rejected).collect()),
+        )
+        .with("nis", Column::F64(dg.iter().map(|d| d.nis).collect()))
+        .with(
+            "dof",
+            Column::I64(dg.iter().map(|d| d.dof as i64).collect()),
+        )
+        .with(
+            "iterations",
+            Column::I64(dg.iter().map(|d| d.iterations as i64).collect()),
+        )
+        .with(
+            "max_innovation",
+            Column::F64(dg.iter().map(|d| d.max_innov).collect()),
+        )
+        .write(&dpath, &prov)?;
+    if !a.quiet {
+        let mut log = String::new();
+        for kind in ["uwb", "milps", "baseline", "baro"] {
+            let ds: Vec<_> = dg.iter().filter(|d| d.kind == kind).collect();
+            if ds.is_empty() {
+                continue;
+            }
+            let used: Vec<_> = ds.iter().filter(|d| !d.rejected && d.dof > 0).collect();
+            let nis = used.iter().map(|d| d.nis).sum::<f64>()
+                / used.iter().map(|d| d.dof).sum::<usize>().max(1) as f64;
+            log.push_str(&format!(
+                "; {kind}: {} updates, {} rejected whole, {} readings by innovation test, {} by χ², NIS per observation {:.2}",
+                ds.len(),
+                ds.len() - used.len(),
+                ds.iter().map(|d| d.n_innov_rejected).sum::<usize>(),
+                ds.iter().map(|d| d.n_chi2_rejected).sum::<usize>(),
+                nis
+            ));
+        }
+        eprintln!(
+            "fuse: {run_name}: {} samples ({bridged} gaps bridged), start from {start_from}; {}{log}; wrote {} and {}",
+            imu.t.len(),
+            if sources.is_empty() { "no observations".to_string() } else { sources.join(", ") },
+            wrote.join(", "),
+            dpath.display()
+        );
     }
     Ok(())
 }
