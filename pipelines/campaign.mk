@@ -40,8 +40,34 @@ $(OUT)/%/fuse/dr+baro.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse $(FU
 $(OUT)/%/fuse/strapdown.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse
 	$(BIN)/fuse $(OUT)/$* --method strapdown --quiet
 
+# the Kalman methods (each with --smooth also writes <run>+smooth.parquet)
+$(OUT)/%/fuse/uwb.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse $(FUSE_CONFIG)
+	$(BIN)/fuse $(OUT)/$* --method uwb --smooth $(FUSE_FLAGS)
+
+$(OUT)/%/fuse/uwb+baro.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse $(FUSE_CONFIG)
+	$(BIN)/fuse $(OUT)/$* --method uwb --baro --smooth $(FUSE_FLAGS)
+
+$(OUT)/%/fuse/milps.parquet: $(OUT)/%/milps/cycles.parquet $(BIN)/fuse $(FUSE_CONFIG)
+	$(BIN)/fuse $(OUT)/$* --method milps --smooth $(FUSE_FLAGS)
+
+$(OUT)/%/fuse/milps+baro.parquet: $(OUT)/%/milps/cycles.parquet $(BIN)/fuse $(FUSE_CONFIG)
+	$(BIN)/fuse $(OUT)/$* --method milps --baro --smooth $(FUSE_FLAGS)
+
+$(OUT)/%/fuse/milps-akf-ll.parquet: $(OUT)/%/milps/cycles.parquet $(BIN)/fuse $(FUSE_CONFIG)
+	$(BIN)/fuse $(OUT)/$* --method milps --filter akf-ll $(FUSE_FLAGS)
+
+$(OUT)/%/fuse/milps-free.parquet: $(OUT)/%/milps/cycles.parquet $(BIN)/fuse $(FUSE_CONFIG)
+	$(BIN)/fuse $(OUT)/$* --method milps --milps-free $(FUSE_FLAGS)
+
+$(OUT)/%/fuse/uwb+baseline.parquet: $(OUT)/%/baselines/baselines.parquet $(BIN)/fuse $(FUSE_CONFIG)
+	$(BIN)/fuse $(OUT)/$* --method uwb+baseline --smooth $(FUSE_FLAGS)
+
+KALMAN = uwb uwb+baro milps milps+baro milps-akf-ll milps-free
+tracks = $(foreach r,dr dr+baro strapdown $(KALMAN) $(if $(filter $(1),$(BASELINE_CAMPAIGNS)),uwb+baseline),$(OUT)/$(1)/fuse/$(r).parquet)
+
 # evaluate reads every fuse/*.parquet of the campaign
-$(OUT)/%/eval/summary.csv: $(OUT)/%/fuse/dr.parquet $(OUT)/%/fuse/dr+baro.parquet $(OUT)/%/fuse/strapdown.parquet $(BIN)/evaluate
+.SECONDEXPANSION:
+$(OUT)/%/eval/summary.csv: $$(call tracks,$$*) $(BIN)/evaluate
 	$(BIN)/evaluate $(OUT)/$* --quiet
 
 $(OUT)/%/baselines/baselines.parquet: $(OUT)/%/fuse/dr.parquet $(BIN)/baseline-lsq

@@ -6,8 +6,8 @@ out=$1; shift
 echo "# Demo campaigns"
 echo
 echo "Simulated with \`simulate\` from \`configs/campaigns/*.toml\` (seed values as defaults, see docs/campaign-config.md),"
-echo "then \`sync\`, \`milps-extract\`, \`fuse\` (dead reckoning) and \`evaluate\` (pipelines/campaign.mk). The Kalman"
-echo "fusion (IMU/UWB, IMU/MILPS) is not in the toolkit yet: its columns of the seed's tables are left out below."
+echo "then \`sync\`, \`milps-extract\`, \`baseline-lsq\` (route 3), \`fuse\` (dead reckoning and the Kalman methods) and"
+echo "\`evaluate\` (pipelines/campaign.mk). Seed values: SPEC section 12 (Tables 7.6–7.16)."
 echo
 echo "| campaign | route | reverse | last crossing (s, reference clock) | crossings | UWB readings | camera events |"
 echo "| --- | --- | --- | --- | --- | --- | --- |"
@@ -61,4 +61,32 @@ echo
 for c in "$@"; do
   log=$out/$c/baselines/lsq.log
   [ -f "$log" ] && echo "- $c: $(sed -E 's/^baseline-lsq: //; s/; wrote .*//' "$log")"
+done
+
+# seed Tables 7.6-7.13: UWB xy, MILPS xy, UWB z, MILPS z, AKF xy, AKF z
+seedk() { case $1 in t1) echo "0.72 0.62 0.57 0.36 0.66 0.36";; t2) echo "0.89 0.67 1.84 0.13 1.10 0.51";; t1r) echo "1.02 0.73 1.53 0.34 0.75 0.82";; t2r) echo "0.74 0.91 0.72 0.35 0.92 0.35";; *) echo "- - - - - -";; esac; }
+echo
+echo "## IMU/UWB and IMU/MILPS (seed Tables 7.6–7.9 and the IKF/AKF comparison 7.10–7.13; MQA, m)"
+echo
+echo "| campaign | UWB xy seed | UWB xy ours | +smooth | UWB z seed | UWB z ours | MILPS xy seed | MILPS xy ours | +smooth | MILPS z seed | MILPS z ours | z_baro ours (UWB / MILPS) | AKF xy seed | AKF xy ours | AKF z seed | AKF z ours | MILPS orientation-free xy |"
+echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+for c in "$@"; do
+  d=$out/$c
+  [ -f "$d/eval/summary.csv" ] || continue
+  case $c in t3|t3r) continue;; esac
+  read -r su sm suz smz sa saz <<< "$(seedk "$c")"
+  echo "| $c | $su | $(val "$d" uwb mqa_xy_m) | $(val "$d" uwb+smooth mqa_xy_m) | $suz | $(val "$d" uwb mqa_z_m) | $sm | $(val "$d" milps mqa_xy_m) | $(val "$d" milps+smooth mqa_xy_m) | $smz | $(val "$d" milps mqa_z_m) | $(val "$d" uwb+baro mqa_z_m) / $(val "$d" milps+baro mqa_z_m) | $sa | $(val "$d" milps/akf-ll mqa_xy_m) | $saz | $(val "$d" milps/akf-ll mqa_z_m) | $(val "$d" milps-free mqa_xy_m) |"
+done
+echo
+echo "## Route 3: baselines (seed Tables 7.15, 7.16; yaw MQA in degrees, xy in m)"
+echo
+echo "| campaign | DR yaw seed | DR yaw ours | UWB+baseline yaw seed | UWB+baseline yaw ours | UWB yaw ours | DR xy seed | DR xy ours | UWB+baseline xy seed | ours | reduction of the DR yaw seed / ours |"
+echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+for c in t3 t3r; do
+  d=$out/$c
+  [ -f "$d/eval/summary.csv" ] || continue
+  case $c in t3) s="14.29 5.20 4.24 1.50";; t3r) s="10.67 4.75 2.72 2.03";; esac
+  read -r sy sb sx sbx <<< "$s"
+  dy=$(val "$d" dr mqa_yaw_deg); by=$(val "$d" uwb+baseline mqa_yaw_deg)
+  echo "| $c | $sy | $dy | $sb | $by | $(val "$d" uwb mqa_yaw_deg) | $sx | $(val "$d" dr mqa_xy_m) | $sbx | $(val "$d" uwb+baseline mqa_xy_m) | $(awk -v a="$sy" -v b="$sb" 'BEGIN{printf "%.1f", a/b}')× / $(awk -v a="$dy" -v b="$by" 'BEGIN{printf "%.1f", a/b}')× |"
 done

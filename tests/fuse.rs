@@ -193,3 +193,162 @@ fn every_fuse_parameter_is_documented_and_the_default_config_is_committed() {
     let h = run_ok("fuse", &["--help"]);
     assert!(String::from_utf8_lossy(&h.stdout).contains("fuse out/t1 --method dr"));
 }
+
+#[test]
+fn kalman_fusion_beats_the_seed_on_t1_and_survives_bad_observations() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = simulate(d.path(), "t1");
+    let c = dir.to_str().unwrap();
+    run_ok("sync", &[c, "-q"]);
+    let sy = dir.join("synced");
+    run_ok(
+        "milps-extract",
+        &[
+            "--imu",
+            sy.join("imu_mobile.parquet").to_str().unwrap(),
+            "--ref",
+            sy.join("imu_ref.parquet").to_str().unwrap(),
+            "--campaign",
+            dir.join("campaign.toml").to_str().unwrap(),
+            "--out",
+            dir.join("milps/cycles.parquet").to_str().unwrap(),
+        ],
+    );
+    run_ok("fuse", &[c, "--method", "uwb", "--smooth", "-q"]);
+    run_ok("fuse", &[c, "--method", "milps", "-q"]);
+    run_ok("fuse", &[c, "--method", "dr", "-q"]);
+    run_ok("evaluate", &[c, "-q", "--plots", "png"]);
+    let s = summary(&dir);
+    let get = |m: &str| s.iter().find(|r| r.0 == m).unwrap().clone();
+    // seed Table 7.6: IMU/UWB 0.72 m, IMU/MILPS 0.62 m, DR 1.38 m
+    let (uwb, sm, milps, dr) = (get("uwb"), get("uwb+smooth"), get("milps"), get("dr"));
+    eprintln!("t1: uwb {uwb:?} uwb+smooth {sm:?} milps {milps:?} dr {dr:?}");
+    assert!(
+        uwb.1 < 0.72 && milps.1 < 0.62,
+        "uwb {} milps {}",
+        uwb.1,
+        milps.1
+    );
+    assert!(uwb.1 < dr.1 && milps.1 < dr.1);
+    assert!(sm.1 < uwb.1, "smoothed {} vs filtered {}", sm.1, uwb.1);
+    let diag = Table::read(&dir.join("fuse/uwb-diag.csv")).unwrap();
+    for col in [
+        "t",
+        "kind",
+        "n_obs",
+        "n_innov_rejected",
+        "n_chi2_rejected",
+        "nis",
+        "dof",
+    ] {
+        assert!(diag.has(col), "{col}");
+    }
+
+    // robustness: UWB only during the first 30 s, every tenth reading gross, a coil missing
+    let uwb_csv = sy.join("uwb.csv");
+    let text = std::fs::read_to_string(&uwb_csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let early: Vec<&str> = std::iter::once(lines[0])
+        .chain(
+            lines[1..]
+                .iter()
+                .filter(|l| l.split(',').next().unwrap().parse::<f64>().unwrap() < 30.0)
+                .copied(),
+        )
+        .collect();
+    std::fs::write(&uwb_csv, early.join("\n") + "\n").unwrap();
+    let o = run_ok(
+        "fuse",
+        &[
+            c,
+            "--method",
+            "uwb",
+            "--out",
+            d.path().join("early.parquet").to_str().unwrap(),
+        ],
+    );
+    let log = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(
+        log.contains("UWB slots") && d.path().join("early.parquet").exists(),
+        "{log}"
+    );
+    let gross: Vec<String> = std::iter::once(lines[0].to_string())
+        .chain(lines[1..].iter().enumerate().map(|(i, l)| {
+            let mut f: Vec<String> = l.split(',').map(|s| s.to_string()).collect();
+            if i % 10 == 0 {
+                let az: f64 = f[4].parse().unwrap();
+                f[4] = format!("{}", az + 0.35);
+            }
+            f.join(",")
+        }))
+        .collect();
+    std::fs::write(&uwb_csv, gross.join("\n") + "\n").unwrap();
+    let out = d.path().join("gross.parquet");
+    let o = run_ok(
+        "fuse",
+        &[c, "--method", "uwb", "--out", out.to_str().unwrap()],
+    );
+    let log = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(
+        log.contains("by innovation test") && log.contains("by χ²"),
+        "{log}"
+    );
+    run_ok(
+        "evaluate",
+        &[
+            c,
+            "-q",
+            "--plots",
+            "png",
+            "--track",
+            out.to_str().unwrap(),
+            "--out",
+            d.path().join("ev").to_str().unwrap(),
+        ],
+    );
+    let s = Table::read(&d.path().join("ev/summary.csv")).unwrap();
+    let xy = s.f64s("mqa_xy_m").unwrap()[0];
+    assert!(xy < 1.0, "with 10 % gross readings: {xy} m");
+    // a coil missing from the cycles
+    let cy = Table::read(&dir.join("milps/cycles.parquet")).unwrap();
+    let coil = cy.strs("coil").unwrap();
+    let keep: Vec<usize> = (0..coil.len()).filter(|&i| coil[i] != "s1").collect();
+    let mut t2 = Table::new();
+    for (n, col) in cy.names.iter().zip(&cy.columns) {
+        let c2 = match col {
+            nlos_io::Column::F64(v) => nlos_io::Column::F64(keep.iter().map(|&i| v[i]).collect()),
+            nlos_io::Column::Str(v) => {
+                nlos_io::Column::Str(keep.iter().map(|&i| v[i].clone()).collect())
+            }
+            nlos_io::Column::I64(v) => nlos_io::Column::I64(keep.iter().map(|&i| v[i]).collect()),
+            other => other.clone(),
+        };
+        t2.push(n, c2);
+    }
+    let cyc = d.path().join("cycles-no-s1.parquet");
+    t2.write(
+        &cyc,
+        &nlos_io::provenance::Provenance::now("test", "0", vec![]),
+    )
+    .unwrap();
+    let o = run_ok(
+        "fuse",
+        &[
+            c,
+            "--method",
+            "milps",
+            "--cycles",
+            cyc.to_str().unwrap(),
+            "--out",
+            d.path().join("nos1.parquet").to_str().unwrap(),
+        ],
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("MILPS cycles"));
+    // no UWB file at all
+    std::fs::remove_file(&uwb_csv).unwrap();
+    let e = run_err("fuse", &[c, "--method", "uwb", "-q"]);
+    assert!(
+        e.contains("uwb.csv") && e.contains("run `sync` first"),
+        "{e}"
+    );
+}
