@@ -352,3 +352,79 @@ fn kalman_fusion_beats_the_seed_on_t1_and_survives_bad_observations() {
         "{e}"
     );
 }
+
+#[test]
+fn with_noise_free_sensors_the_filter_converges_to_the_truth() {
+    // t1 without sensor noise, biases or gross readings (the platform's vibration stays: the
+    // clock ties need it), UWB exact; the filter told so through tiny σ
+    let d = tempfile::tempdir().unwrap();
+    let cfg = d.path().join("t1z.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "name = \"t1z\"\ntestfield_file = \"{}\"\nroute = \"1\"\nseed = 101\n[imu]\nacc_noise_mps2 = 0.0\ngyr_noise_dps = 0.0\nacc_bias_mps2 = 0.0\ngyr_bias_dps = 0.0\nacc_bias_instability_mps2 = 0.0\ngyr_bias_instability_dps = 0.0\n[uwb]\nsigma_aoa_deg = 1e-6\nsigma_tdoa_m = 1e-6\ngross_error_rate = 0.0\n",
+            config("testfield.toml").display()
+        ),
+    )
+    .unwrap();
+    let dir = d.path().join("t1z");
+    run_ok(
+        "simulate",
+        &[
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+            "-q",
+        ],
+    );
+    let c = dir.to_str().unwrap();
+    run_ok("sync", &[c, "-q"]);
+    let exact = d.path().join("exact.toml");
+    std::fs::write(
+        &exact,
+        "[obs]\nsigma_aoa_deg = 0.001\nsigma_tdoa_m = 0.0001\n",
+    )
+    .unwrap();
+    run_ok(
+        "fuse",
+        &[
+            c,
+            "--method",
+            "uwb",
+            "-q",
+            "--config",
+            exact.to_str().unwrap(),
+        ],
+    );
+    let tr = Table::read(&dir.join("truth/trajectory.parquet")).unwrap();
+    let f = Table::read(&dir.join("fuse/uwb.parquet")).unwrap();
+    let g = Table::read(&dir.join("fuse/uwb-diag.csv")).unwrap();
+    let (tt, ft) = (tr.f64s("t").unwrap(), f.f64s("t").unwrap());
+    let fc: Vec<Vec<f64>> = ["x", "y", "z"].iter().map(|c| f.f64s(c).unwrap()).collect();
+    let tc: Vec<Vec<f64>> = ["x", "y", "z"]
+        .iter()
+        .map(|c| tr.f64s(c).unwrap())
+        .collect();
+    let err: Vec<f64> = (0..ft.len())
+        .map(|i| {
+            (0..3)
+                .map(|k| (fc[k][i] - interp(&tt, &tc[k], ft[i])).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(|a, b| a.total_cmp(b));
+        v[v.len() / 2]
+    };
+    let gt = g.f64s("t").unwrap();
+    let at_updates: Vec<f64> = gt
+        .iter()
+        .map(|&t| ft.partition_point(|&x| x < t).min(ft.len() - 1))
+        .map(|i| err[i])
+        .collect();
+    let (mu, mall) = (median(at_updates), median(err.clone()));
+    eprintln!("noise-free t1: median error at the updates {mu:.4} m, over the run {mall:.4} m");
+    assert!(mu < 0.01 && mall < 0.03, "{mu} {mall}");
+}

@@ -349,6 +349,8 @@ pub struct Flags {
     pub curve: bool,
     /// slope physics applied
     pub slope: bool,
+    /// the speed was set by a model (curve, slope, or the straight-line speed restored)
+    pub speed_set: bool,
 }
 
 /// The dead-reckoned track with its covariance.
@@ -528,6 +530,7 @@ impl Predictor {
         let uphill = cfg.slope && pitch < -slope_min && !level;
         let was_special = self.special;
         if (in_curve || downhill || uphill) && self.v_flat > 0.0 {
+            fl.speed_set = true;
             self.special = true; // v_flat stays at its value before
             if in_curve {
                 // (5.35): |v| = ÿ / φ̇z
@@ -562,6 +565,7 @@ impl Predictor {
             }
             self.curve_sums = (0.0, 0.0, 0.0);
             set_speed(x, self.v_flat);
+            fl.speed_set = true;
             self.exit_peak = u[0] != 0.0;
         } else {
             self.v_flat = motion::vel(x).norm();

@@ -70,7 +70,7 @@ pub struct FilterConfig {
     pub eps_x: f64,
     /// AKF window m of innovations (6.10)
     pub akf_m: usize,
-    /// UKF scaling ζ of the sigma points (A.3)
+    /// UKF scaling ζ of the sigma points (A.3): spread sqrt(u + ζ)·σ, u = 10 states; ζ > −10
     pub ukf_zeta: f64,
 }
 
@@ -188,12 +188,17 @@ impl FuseConfig {
             ("obs.sigma_baro_m", self.obs.sigma_baro_m),
             ("obs.baro_interval_s", self.obs.baro_interval_s),
             ("filter.eps_x", self.filter.eps_x),
-            ("filter.ukf_zeta", self.filter.ukf_zeta),
             ("smoother.node_interval_s", self.smoother.node_interval_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(k, "must be a positive number");
             }
+        }
+        if !(self.filter.ukf_zeta.is_finite() && self.filter.ukf_zeta > -10.0) {
+            return bad(
+                "filter.ukf_zeta",
+                "must exceed −10 (u + ζ > 0 for the 10 states)",
+            );
         }
         if self.filter.max_iter == 0 {
             return bad("filter.max_iter", "must be at least 1");
@@ -706,6 +711,8 @@ pub fn run(
                         }
                     }
                 }
+                // a speed set by a model (Flags::speed_set) is left in F: projecting the
+                // along-track rows out made the smoothed IMU/MILPS tracks worse on t2 and t1r
                 f_acc = f * f_acc;
             }
         }

@@ -49,7 +49,7 @@ struct Args {
     /// the filter: ikf (default), ekf, akf-ll, akf-xx, ukf (overrides the config's filter.kind)
     #[arg(long)]
     filter: Option<String>,
-    /// also run the fixed-interval RTS smoother and write <run>+smooth.parquet
+    /// also run the fixed-interval RTS smoother and write <out stem>+smooth.<ext> beside --out
     #[arg(long)]
     smooth: bool,
     /// MILPS as distance and elevation (3.7)–(3.9), without the heading
@@ -820,7 +820,15 @@ fn run_filter(
     let mut wrote = vec![out.display().to_string()];
     if a.smooth {
         let sname = format!("{run_name}+smooth");
-        let sp = out.with_file_name(format!("{file_stem}+smooth.parquet"));
+        let stem = out
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| file_stem.clone());
+        let ext = out
+            .extension()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "parquet".into());
+        let sp = out.with_file_name(format!("{stem}+smooth.{ext}"));
         let prov = provenance("fuse", inputs.clone()).with("nlos.method", &sname);
         track_table(
             &as_track(&fused.smooth_t, &fused.smooth_x, &fused.smooth_sd),
@@ -831,10 +839,13 @@ fn run_filter(
         wrote.push(sp.display().to_string());
     }
     // diagnostics per update
-    let dpath = a
-        .diag
-        .clone()
-        .unwrap_or_else(|| out.with_file_name(format!("{file_stem}-diag.csv")));
+    let dpath = a.diag.clone().unwrap_or_else(|| {
+        let stem = out
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| file_stem.clone());
+        out.with_file_name(format!("{stem}-diag.csv"))
+    });
     let dg = &fused.diag;
     Table::new()
         .with("t", Column::F64(dg.iter().map(|d| d.t).collect()))
