@@ -90,3 +90,18 @@ for c in t3 t3r; do
   dy=$(val "$d" dr mqa_yaw_deg); by=$(val "$d" uwb+baseline mqa_yaw_deg)
   echo "| $c | $sy | $dy | $sb | $by | $(val "$d" uwb mqa_yaw_deg) | $sx | $(val "$d" dr mqa_xy_m) | $sbx | $(val "$d" uwb+baseline mqa_xy_m) | $(awk -v a="$sy" -v b="$sb" 'BEGIN{printf "%.1f", a/b}')× / $(awk -v a="$dy" -v b="$by" 'BEGIN{printf "%.1f", a/b}')× |"
 done
+
+echo
+echo "## Consistency: NIS per observation of the filtered updates (1 is consistent; 95 % band of the χ² mean)"
+echo
+echo "| campaign | UWB NIS | UWB band | MILPS NIS | MILPS band | updates rejected whole (UWB / MILPS) |"
+echo "| --- | --- | --- | --- | --- | --- |"
+nis() { awk -F, 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} $h["rejected"]=="false" && $h["nis"]!="NaN" && $h["nis"]!="" {s+=$h["nis"]; d+=$h["dof"]} END{if(d>0) printf "%.2f %.3f %.3f", s/d, 1-1.96*sqrt(2/d), 1+1.96*sqrt(2/d); else printf "- - -"}' "$1"; }
+rej() { awk -F, 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} {n++; if($h["rejected"]=="true") r++} END{printf "%d/%d", r, n}' "$1"; }
+for c in "$@"; do
+  d=$out/$c/fuse
+  [ -f "$d/uwb-diag.csv" ] || continue
+  read -r un ul uh <<< "$(nis "$d/uwb-diag.csv")"
+  read -r mn ml mh <<< "$(nis "$d/milps-diag.csv")"
+  echo "| $c | $un | $ul–$uh | $mn | $ml–$mh | $(rej "$d/uwb-diag.csv") / $(rej "$d/milps-diag.csv") |"
+done
