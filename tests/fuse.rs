@@ -347,7 +347,10 @@ fn kalman_fusion_beats_the_seed_on_t1_and_survives_bad_observations() {
     // no UWB reading at all: a dead-reckoned track, and the log says so
     std::fs::write(&uwb_csv, format!("{}\n", lines[0])).unwrap();
     let none = d.path().join("none.parquet");
-    let o = run_ok("fuse", &[c, "--method", "uwb", "--out", none.to_str().unwrap()]);
+    let o = run_ok(
+        "fuse",
+        &[c, "--method", "uwb", "--out", none.to_str().unwrap()],
+    );
     let log = String::from_utf8_lossy(&o.stderr).into_owned();
     assert!(none.exists() && log.contains("0 UWB slots"), "{log}");
     // no UWB file: the method cannot run (a pipeline skips it)

@@ -100,6 +100,11 @@ pub struct ObsConfig {
     pub use_tdoa: bool,
     /// σ of a MILPS field component: σ_b = cbrt(d [m]) · this, mGs (Table 7.5: 1)
     pub sigma_b_mgs: f64,
+    /// not in the seed: σ_b² from the extraction's own variances (milps/cycles.parquet var_b*)
+    /// plus `milps_sigma_floor_mgs`², instead of Table 7.5's distance model
+    pub milps_sigma_from_extraction: bool,
+    /// floor added to the extraction's σ, mGs
+    pub milps_sigma_floor_mgs: f64,
     /// MILPS as distance and elevation (3.7)–(3.9), which need no heading, instead of the field
     /// vector through (7.1)
     pub milps_orientation_free: bool,
@@ -119,6 +124,8 @@ impl Default for ObsConfig {
             use_aoa: true,
             use_tdoa: true,
             sigma_b_mgs: 1.0,
+            milps_sigma_from_extraction: false,
+            milps_sigma_floor_mgs: 0.3,
             milps_orientation_free: false,
             sigma_baro_m: 0.15,
             baro_interval_s: 1.0,
@@ -266,6 +273,8 @@ pub enum Event {
         coil: usize,
         /// field at positive polarity, body frame, mGs
         b: Vector3<f64>,
+        /// the extraction's variances of b, mGs²
+        var: Vector3<f64>,
     },
     /// an accepted baseline direction (baselines/baselines.parquet)
     Baseline {
@@ -594,7 +603,9 @@ fn rows_of(
                 }
             }
         }
-        Event::Milps { coil, b, .. } => {
+        Event::Milps {
+            coil, b, var: vb, ..
+        } => {
             let c = &geo.coils[*coil];
             let d = (motion::pos(x) - c.pos).norm();
             // Table 7.5: σ_b = cbrt(d [m]) · 1 mGs
@@ -630,7 +641,11 @@ fn rows_of(
                 for k in 0..3 {
                     rows.push(Row::Field(*coil, k));
                     l.push(b[k]);
-                    var.push(sb * sb);
+                    var.push(if cfg.obs.milps_sigma_from_extraction {
+                        vb[k] + cfg.obs.milps_sigma_floor_mgs.powi(2)
+                    } else {
+                        sb * sb
+                    });
                 }
             }
         }

@@ -704,6 +704,7 @@ fn run_filter(
         let ct = Table::read(&path)?;
         let (t, coil) = (ct.f64s("t")?, ct.strs("coil")?);
         let b = [ct.f64s("bx")?, ct.f64s("by")?, ct.f64s("bz")?];
+        let vb = [ct.f64s("var_bx")?, ct.f64s("var_by")?, ct.f64s("var_bz")?];
         let n0 = events.len();
         for i in 0..t.len() {
             let Some(c) = tf.coils.iter().position(|c| c.id == coil[i]) else {
@@ -718,6 +719,7 @@ fn run_filter(
                 t: t[i],
                 coil: c,
                 b: Vector3::new(b[0][i], b[1][i], b[2][i]),
+                var: Vector3::new(vb[0][i], vb[1][i], vb[2][i]),
             });
         }
         sources.push(format!("{} MILPS cycles", events.len() - n0));
