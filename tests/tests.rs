@@ -8,5 +8,6 @@ mod baseline;
 mod evaluate;
 mod fuse;
 mod milps;
+mod regression;
 mod simulate;
 mod sync;
