@@ -197,23 +197,8 @@ fn every_fuse_parameter_is_documented_and_the_default_config_is_committed() {
 #[test]
 fn kalman_fusion_beats_the_seed_on_t1_and_survives_bad_observations() {
     let d = tempfile::tempdir().unwrap();
-    let dir = simulate(d.path(), "t1");
+    let dir = simulate_synced_milps(d.path(), "t1");
     let c = dir.to_str().unwrap();
-    run_ok("sync", &[c, "-q"]);
-    let sy = dir.join("synced");
-    run_ok(
-        "milps-extract",
-        &[
-            "--imu",
-            sy.join("imu_mobile.parquet").to_str().unwrap(),
-            "--ref",
-            sy.join("imu_ref.parquet").to_str().unwrap(),
-            "--campaign",
-            dir.join("campaign.toml").to_str().unwrap(),
-            "--out",
-            dir.join("milps/cycles.parquet").to_str().unwrap(),
-        ],
-    );
     run_ok("fuse", &[c, "--method", "uwb", "--smooth", "-q"]);
     run_ok("fuse", &[c, "--method", "milps", "-q"]);
     run_ok("fuse", &[c, "--method", "dr", "-q"]);
@@ -245,7 +230,7 @@ fn kalman_fusion_beats_the_seed_on_t1_and_survives_bad_observations() {
     }
 
     // robustness: UWB only during the first 30 s, every tenth reading gross, a coil missing
-    let uwb_csv = sy.join("uwb.csv");
+    let uwb_csv = dir.join("synced/uwb.csv");
     let text = std::fs::read_to_string(&uwb_csv).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     let early: Vec<&str> = std::iter::once(lines[0])

@@ -9,23 +9,8 @@ use nlos_io::Table;
 #[test]
 fn t1_accuracy_matches_the_committed_values() {
     let d = tempfile::tempdir().unwrap();
-    let dir = simulate(d.path(), "t1");
+    let dir = simulate_synced_milps(d.path(), "t1");
     let c = dir.to_str().unwrap();
-    run_ok("sync", &[c, "-q"]);
-    let sy = dir.join("synced");
-    run_ok(
-        "milps-extract",
-        &[
-            "--imu",
-            sy.join("imu_mobile.parquet").to_str().unwrap(),
-            "--ref",
-            sy.join("imu_ref.parquet").to_str().unwrap(),
-            "--campaign",
-            dir.join("campaign.toml").to_str().unwrap(),
-            "--out",
-            dir.join("milps/cycles.parquet").to_str().unwrap(),
-        ],
-    );
     for args in [
         vec!["--method", "dr"],
         vec!["--method", "dr", "--baro"],

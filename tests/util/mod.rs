@@ -85,6 +85,28 @@ pub fn simulate(dir: &Path, name: &str) -> PathBuf {
     out
 }
 
+/// Simulate a campaign, `sync` it and run `milps-extract` on it (into `milps/cycles.parquet`).
+pub fn simulate_synced_milps(dir: &Path, name: &str) -> PathBuf {
+    let out = simulate(dir, name);
+    let c = out.to_str().unwrap();
+    run_ok("sync", &[c, "-q"]);
+    let sy = out.join("synced");
+    run_ok(
+        "milps-extract",
+        &[
+            "--imu",
+            sy.join("imu_mobile.parquet").to_str().unwrap(),
+            "--ref",
+            sy.join("imu_ref.parquet").to_str().unwrap(),
+            "--campaign",
+            out.join("campaign.toml").to_str().unwrap(),
+            "--out",
+            out.join("milps/cycles.parquet").to_str().unwrap(),
+        ],
+    );
+    out
+}
+
 /// Linear interpolation of `y(x)` at `x0` (x sorted).
 pub fn interp(x: &[f64], y: &[f64], x0: f64) -> f64 {
     let i = x.partition_point(|&v| v < x0).clamp(1, x.len() - 1);
