@@ -30,6 +30,9 @@ $(OUT)/%/milps/cycles.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/milps-ext
 
 FUSE_CONFIG ?=
 FUSE_FLAGS = $(if $(FUSE_CONFIG),--config $(FUSE_CONFIG)) --quiet
+# route 3 is the seed's heading experiment (7.4.3): its fuse runs corrupt the extracted z-rate
+ROUTE3_CONFIG ?= configs/fuse-route3.toml
+$(foreach c,$(BASELINE_CAMPAIGNS),$(eval $(OUT)/$(c)/fuse/%: FUSE_CONFIG = $(ROUTE3_CONFIG)))
 
 $(OUT)/%/fuse/dr.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse $(FUSE_CONFIG)
 	$(BIN)/fuse $(OUT)/$* --method dr $(FUSE_FLAGS)

@@ -94,6 +94,11 @@ pub struct DrConfig {
     /// gaps in the IMU stream up to this long are bridged (the step uses the real Δt); a longer
     /// gap stops `fuse` with the time of the gap, s
     pub max_gap_s: f64,
+    /// the seed's route-3 experiment (7.4.3): white noise of this σ added to the *extracted*
+    /// z-rate φ̂z, with its variance added to Q_φφ, so that the heading drifts, °/s (0 = off)
+    pub gyro_z_corruption_dps: f64,
+    /// seed of that noise
+    pub gyro_z_corruption_seed: u64,
     /// barometer (5.3.2.4)
     pub baro: BaroConfig,
 }
@@ -162,6 +167,8 @@ impl Default for DrConfig {
             acc_range_mps2: 98.1,
             gyr_range_dps: 450.0,
             max_gap_s: 0.1,
+            gyro_z_corruption_dps: 0.0,
+            gyro_z_corruption_seed: 743,
             baro: BaroConfig::default(),
         }
     }
@@ -295,6 +302,23 @@ pub fn process(imu: &ImuSlices, cfg: &DrConfig) -> Signals {
     );
     let acc = [0, 1, 2].map(|i| process_channel(&gravity.dynamic[i], n, &pa));
     let acc_raw_var = raw_acc.map(|c| c.var);
+    let mut gyr = gyr;
+    if cfg.gyro_z_corruption_dps > 0.0 {
+        // seed 7.4.3: the extracted z-rate overlaid with noise, its variance adapted
+        let s = cfg.gyro_z_corruption_dps.to_radians();
+        let mut rng = crate::rng::Rng::new(cfg.gyro_z_corruption_seed);
+        for k in 0..m {
+            gyr[2].extracted[k] += rng.gauss(s);
+            // (5.63) enters Q_φφ divided by n where `variance_of_mean` holds
+            gyr[2].var[k] += s
+                * s
+                * if cfg.variance_of_mean {
+                    cfg.window as f64
+                } else {
+                    1.0
+                };
+        }
+    }
     Signals {
         dt,
         gyr,
