@@ -61,8 +61,11 @@ fn bad(path: &Path, fmt: Format, row: usize, col: &str, what: String) -> IoError
 /// One numeric column of a Parquet file (projection: only that column is read).
 fn parquet_column(path: &Path, name: &str) -> Result<Vec<f64>> {
     let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
+    // row groups decoded in parallel, kept as chunks (they are copied once, into `out`)
     let df = pl::ParquetReader::new(file)
         .with_columns(Some(vec![name.to_string()]))
+        .read_parallel(pl::ParallelStrategy::RowGroups)
+        .set_rechunk(false)
         .finish()
         .map_err(|e| IoError::content(path, format!("not a readable Parquet file: {e}")))?;
     let col = &df.columns()[0];
