@@ -2,8 +2,12 @@
 # what it is made from changed, and several campaigns run in parallel (make -j2).
 #   make -f pipelines/campaign.mk OUT=out/sim CAMPAIGNS="t1 t2" -j2
 # Products per campaign (CONTRACT.md): campaign.toml, raw/, truth/ (simulate), synced/ (sync),
-# milps/cycles.parquet and milps/kappa.csv (milps-extract), fuse/{dr,dr+baro,strapdown}.parquet
-# (fuse), eval/summary.csv (evaluate), baselines/baselines.parquet (baseline-lsq, four-tag campaigns).
+# milps/cycles.parquet and milps/kappa.csv (milps-extract), fuse/<run>.parquet (fuse; each run's
+# fuse/<run>.done says "ran" or why it was skipped), baselines/baselines.parquet (baseline-lsq,
+# four-tag campaigns), eval/summary.csv (evaluate).
+# A recorded campaign: put its folder (campaign.toml, raw/) under OUT and name it in CAMPAIGNS; with
+# no configs/campaigns/<name>.toml nothing is simulated, and the runs whose streams are missing
+# are skipped.
 OUT ?= out/sim
 BIN ?= target/release
 CAMPAIGNS ?= t1 t2 t1r t2r t3 t3r
@@ -14,8 +18,7 @@ CONFIGS ?= configs/campaigns
 .SECONDARY:
 # campaigns with the four-tag rectangle (route 3) also get baselines
 BASELINE_CAMPAIGNS ?= $(filter t3 t3r,$(CAMPAIGNS))
-all: $(foreach c,$(CAMPAIGNS),$(OUT)/$(c)/milps/cycles.parquet $(OUT)/$(c)/eval/summary.csv) \
-     $(foreach c,$(BASELINE_CAMPAIGNS),$(OUT)/$(c)/baselines/baselines.parquet)
+all: $(foreach c,$(CAMPAIGNS),$(OUT)/$(c)/eval/summary.csv)
 
 $(OUT)/%/campaign.toml: $(CONFIGS)/%.toml configs/testfield.toml $(BIN)/simulate
 	$(BIN)/simulate --config $< --out $(OUT)/$* --force --quiet
@@ -23,10 +26,12 @@ $(OUT)/%/campaign.toml: $(CONFIGS)/%.toml configs/testfield.toml $(BIN)/simulate
 $(OUT)/%/synced/clock_models.csv: $(OUT)/%/campaign.toml $(BIN)/sync
 	$(BIN)/sync $(OUT)/$* --quiet > /dev/null
 
-$(OUT)/%/milps/cycles.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/milps-extract
-	@mkdir -p $(dir $@)
-	$(BIN)/milps-extract --imu $(OUT)/$*/synced/imu_mobile.parquet --ref $(OUT)/$*/synced/imu_ref.parquet \
-	    --campaign $(OUT)/$*/campaign.toml --out $@ 2> $(OUT)/$*/milps/extract.log || { cat $(OUT)/$*/milps/extract.log >&2; exit 1; }
+# MILPS: the reference IMU is optional (it checks the schedule and gives kappa)
+$(OUT)/%/milps/extract.done: $(OUT)/%/synced/clock_models.csv $(BIN)/milps-extract
+	@mkdir -p $(OUT)/$*/milps
+	pipelines/need.sh $@ $(OUT)/$*/synced/imu_mobile.parquet -- sh -c '$(BIN)/milps-extract --imu $(OUT)/$*/synced/imu_mobile.parquet \
+	    $$( [ -f $(OUT)/$*/synced/imu_ref.parquet ] && echo --ref $(OUT)/$*/synced/imu_ref.parquet ) \
+	    --campaign $(OUT)/$*/campaign.toml --out $(OUT)/$*/milps/cycles.parquet 2> $(OUT)/$*/milps/extract.log || { cat $(OUT)/$*/milps/extract.log >&2; exit 1; }'
 
 FUSE_CONFIG ?=
 FUSE_FLAGS = $(if $(FUSE_CONFIG),--config $(FUSE_CONFIG)) --quiet
@@ -34,45 +39,33 @@ FUSE_FLAGS = $(if $(FUSE_CONFIG),--config $(FUSE_CONFIG)) --quiet
 ROUTE3_CONFIG ?= configs/fuse-route3.toml
 $(foreach c,$(BASELINE_CAMPAIGNS),$(eval $(OUT)/$(c)/fuse/%: FUSE_CONFIG = $(ROUTE3_CONFIG)))
 
-$(OUT)/%/fuse/dr.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse $(FUSE_CONFIG)
-	$(BIN)/fuse $(OUT)/$* --method dr $(FUSE_FLAGS)
+# each run: RUN NAME | fuse flags | what it needs besides the synced mobile IMU
+# (a run whose inputs are missing leaves fuse/<run>.done saying so; the report lists it)
+S = $(OUT)/$*/synced
+define RUN
+$$(OUT)/%/fuse/$(1).done: $$(OUT)/%/synced/clock_models.csv $(3) $$(BIN)/fuse $$(FUSE_CONFIG) $$(ROUTE3_CONFIG)
+	pipelines/need.sh $$@ $$(S)/imu_mobile.parquet $(4) -- $$(BIN)/fuse $$(OUT)/$$* $(2) $$(FUSE_FLAGS)
+endef
+$(eval $(call RUN,dr,--method dr,,))
+$(eval $(call RUN,dr+baro,--method dr --baro,,$$(S)/imu_ref.parquet))
+$(eval $(call RUN,strapdown,--method strapdown,,))
+$(eval $(call RUN,uwb,--method uwb --smooth,,$$(S)/uwb.csv))
+$(eval $(call RUN,uwb+baro,--method uwb --baro --smooth,,$$(S)/uwb.csv $$(S)/imu_ref.parquet))
+$(eval $(call RUN,milps,--method milps --smooth,$$(OUT)/%/milps/extract.done,$$(OUT)/$$*/milps/cycles.parquet))
+$(eval $(call RUN,milps+baro,--method milps --baro --smooth,$$(OUT)/%/milps/extract.done,$$(OUT)/$$*/milps/cycles.parquet $$(S)/imu_ref.parquet))
+$(eval $(call RUN,milps-akf-ll,--method milps --filter akf-ll,$$(OUT)/%/milps/extract.done,$$(OUT)/$$*/milps/cycles.parquet))
+$(eval $(call RUN,milps-free,--method milps --milps-free,$$(OUT)/%/milps/extract.done,$$(OUT)/$$*/milps/cycles.parquet))
+$(eval $(call RUN,uwb+baseline,--method uwb+baseline --smooth,$$(OUT)/%/baselines/lsq.done,$$(S)/uwb.csv $$(OUT)/$$*/baselines/baselines.parquet))
 
-$(OUT)/%/fuse/dr+baro.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse $(FUSE_CONFIG)
-	$(BIN)/fuse $(OUT)/$* --method dr --baro $(FUSE_FLAGS)
-
-$(OUT)/%/fuse/strapdown.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse
-	$(BIN)/fuse $(OUT)/$* --method strapdown --quiet
-
-# the Kalman methods (each with --smooth also writes <run>+smooth.parquet)
-$(OUT)/%/fuse/uwb.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse $(FUSE_CONFIG)
-	$(BIN)/fuse $(OUT)/$* --method uwb --smooth $(FUSE_FLAGS)
-
-$(OUT)/%/fuse/uwb+baro.parquet: $(OUT)/%/synced/clock_models.csv $(BIN)/fuse $(FUSE_CONFIG)
-	$(BIN)/fuse $(OUT)/$* --method uwb --baro --smooth $(FUSE_FLAGS)
-
-$(OUT)/%/fuse/milps.parquet: $(OUT)/%/milps/cycles.parquet $(BIN)/fuse $(FUSE_CONFIG)
-	$(BIN)/fuse $(OUT)/$* --method milps --smooth $(FUSE_FLAGS)
-
-$(OUT)/%/fuse/milps+baro.parquet: $(OUT)/%/milps/cycles.parquet $(BIN)/fuse $(FUSE_CONFIG)
-	$(BIN)/fuse $(OUT)/$* --method milps --baro --smooth $(FUSE_FLAGS)
-
-$(OUT)/%/fuse/milps-akf-ll.parquet: $(OUT)/%/milps/cycles.parquet $(BIN)/fuse $(FUSE_CONFIG)
-	$(BIN)/fuse $(OUT)/$* --method milps --filter akf-ll $(FUSE_FLAGS)
-
-$(OUT)/%/fuse/milps-free.parquet: $(OUT)/%/milps/cycles.parquet $(BIN)/fuse $(FUSE_CONFIG)
-	$(BIN)/fuse $(OUT)/$* --method milps --milps-free $(FUSE_FLAGS)
-
-$(OUT)/%/fuse/uwb+baseline.parquet: $(OUT)/%/baselines/baselines.parquet $(BIN)/fuse $(FUSE_CONFIG)
-	$(BIN)/fuse $(OUT)/$* --method uwb+baseline --smooth $(FUSE_FLAGS)
+$(OUT)/%/baselines/lsq.done: $(OUT)/%/fuse/dr.done $(BIN)/baseline-lsq
+	@mkdir -p $(OUT)/$*/baselines
+	pipelines/need.sh $@ $(S)/uwb.csv $(OUT)/$*/fuse/dr.parquet -- sh -c '$(BIN)/baseline-lsq $(OUT)/$* --track $(OUT)/$*/fuse/dr.parquet 2> $(OUT)/$*/baselines/lsq.log || { cat $(OUT)/$*/baselines/lsq.log >&2; exit 1; }'
 
 KALMAN = uwb uwb+baro milps milps+baro milps-akf-ll milps-free
-tracks = $(foreach r,dr dr+baro strapdown $(KALMAN) $(if $(filter $(1),$(BASELINE_CAMPAIGNS)),uwb+baseline),$(OUT)/$(1)/fuse/$(r).parquet)
+runs = dr dr+baro strapdown $(KALMAN) $(if $(filter $(1),$(BASELINE_CAMPAIGNS)),uwb+baseline)
+stamps = $(foreach r,$(call runs,$(1)),$(OUT)/$(1)/fuse/$(r).done)
 
-# evaluate reads every fuse/*.parquet of the campaign
+# evaluate reads every fuse/*.parquet of the campaign (a recorded campaign without truth/ too)
 .SECONDEXPANSION:
-$(OUT)/%/eval/summary.csv: $$(call tracks,$$*) $(BIN)/evaluate
+$(OUT)/%/eval/summary.csv: $$(call stamps,$$*) $(BIN)/evaluate
 	$(BIN)/evaluate $(OUT)/$* --quiet
-
-$(OUT)/%/baselines/baselines.parquet: $(OUT)/%/fuse/dr.parquet $(BIN)/baseline-lsq
-	@mkdir -p $(dir $@)
-	$(BIN)/baseline-lsq $(OUT)/$* --track $< 2> $(OUT)/$*/baselines/lsq.log || { cat $(OUT)/$*/baselines/lsq.log >&2; exit 1; }

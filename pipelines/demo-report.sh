@@ -15,9 +15,13 @@ for c in "$@"; do
   d=$out/$c
   route=$(grep -m1 '^route' "$d/campaign.toml" | sed 's/.*= *"\(.*\)"/\1/')
   rev=$(grep -m1 '^reverse' "$d/campaign.toml" | sed 's/.*= *//')
-  cross=$(($(wc -l < "$d/truth/crossings.csv") - 1))
-  uwb=$(($(wc -l < "$d/raw/uwb.csv") - 1))
-  dur=$(tail -n 1 "$d/truth/crossings.csv" | cut -d, -f1)
+  rows() { if [ -f "$1" ]; then echo $(($(wc -l < "$1") - 1)); else echo "—"; fi; }
+  if [ -f "$d/truth/crossings.csv" ]; then
+    cross=$(rows "$d/truth/crossings.csv"); dur=$(tail -n 1 "$d/truth/crossings.csv" | cut -d, -f1)
+  else
+    cross=$(grep -c ',control_point,' "$d/raw/camera_events.csv" || true); dur="—"
+  fi
+  uwb=$(rows "$d/raw/uwb.csv")
   cam=$(($(wc -l < "$d/raw/camera_events.csv") - 1))
   echo "| $c | $route | $rev | ${dur} | $cross | $uwb | $cam |"
 done
@@ -29,8 +33,8 @@ echo "| campaign | clock | offset (s) | drift (ppm) | ties | rms residual (ms) |
 echo "| --- | --- | --- | --- | --- | --- | --- | --- |"
 for c in "$@"; do
   d=$out/$c
-  n=$(sed -nE 's/.*: ([0-9]+) cycles written.*/\1/p' "$d/milps/extract.log")
-  k=$(awk -F, '$1=="s1"{printf "%.2f", $2}' "$d/milps/kappa.csv")
+  n=$(sed -nE 's/.*: ([0-9]+) cycles written.*/\1/p' "$d/milps/extract.log" 2>/dev/null || true)
+  k=$(awk -F, '$1=="s1"{printf "%.2f", $2}' "$d/milps/kappa.csv" 2>/dev/null || true)
   tail -n +2 "$d/synced/clock_models.csv" | while IFS=, read -r clock off drift ties rms; do
     printf '| %s | %s | %.6f | %.2f | %s | %s | %s | %s |\n' "$c" "$clock" "$off" "$drift" "$ties" "$(awk -v r="$rms" 'BEGIN{printf "%.2f", r * 1000}')" "$n" "$k"
   done
@@ -105,3 +109,18 @@ for c in "$@"; do
   read -r mn ml mh <<< "$(nis "$d/milps-diag.csv")"
   echo "| $c | $un | $ul–$uh | $mn | $ml–$mh | $(rej "$d/uwb-diag.csv") / $(rej "$d/milps-diag.csv") |"
 done
+
+echo
+echo "## Runs skipped (a stream missing)"
+echo
+n=0
+for c in "$@"; do
+  for f in "$out/$c"/fuse/*.done "$out/$c"/milps/*.done "$out/$c"/baselines/*.done; do
+    [ -f "$f" ] || continue
+    if grep -q '^skipped' "$f"; then
+      echo "- $c $(basename "$f" .done): $(sed 's/^skipped: //' "$f")"; n=$((n + 1))
+    fi
+  done
+done
+[ "$n" -eq 0 ] && echo "None: every campaign has every stream."
+true

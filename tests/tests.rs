@@ -8,6 +8,7 @@ mod baseline;
 mod evaluate;
 mod fuse;
 mod milps;
+mod pipeline;
 mod regression;
 mod simulate;
 mod sync;

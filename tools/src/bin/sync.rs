@@ -72,8 +72,18 @@ fn run() -> anyhow::Result<()> {
     let frame_sigma = (1.0 / fps) / 12f64.sqrt();
     let mut clocks: Vec<Clock> = Vec::new();
 
+    // streams a recorded campaign may lack: their clocks are skipped, the rest is still tied
+    let mut missing: Vec<String> = Vec::new();
+    let uwb_path = dir.join("raw/uwb.csv");
+    let ref_path = dir.join("raw/imu_ref.parquet");
+    for p in [&uwb_path, &ref_path] {
+        if !p.exists() {
+            missing.push(p.display().to_string());
+        }
+    }
+
     // UWB ↔ camera: the slot shown on the filmed screen was running at the frame's time
-    {
+    if uwb_path.exists() {
         let mut warnings = Vec::new();
         let mut ties: Vec<Tie> = Vec::new();
         for i in of_kind("uwb_screen") {
@@ -199,13 +209,17 @@ fn run() -> anyhow::Result<()> {
     }
 
     // reference IMU: every coil flip; the first one is the schedule's first switch-on
-    let ref_path = dir.join("raw/imu_ref.parquet");
-    let rimu = Table::read(&ref_path)?;
-    let rt = rimu.f64s("t")?;
-    nlos_tools::check_increasing(&ref_path, &rt)?;
-    {
+    let rimu = if ref_path.exists() {
+        let t = Table::read(&ref_path)?;
+        nlos_tools::check_increasing(&ref_path, &t.f64s("t")?)?;
+        Some(t)
+    } else {
+        None
+    };
+    if let Some(rimu) = &rimu {
+        let rt = rimu.f64s("t")?;
         let mut warnings = Vec::new();
-        let e = edges(&rimu, &rt)?;
+        let e = edges(rimu, &rt)?;
         if e.len() < 3 {
             bail!(
                 "{}: no coil flips found: the reference IMU cannot be tied",
@@ -244,21 +258,28 @@ fn run() -> anyhow::Result<()> {
         t
     };
     remap(&imu, model("imu_mobile")).write(&out.path("imu_mobile.parquet")?, &prov)?;
-    remap(&rimu, model("imu_ref")).write(&out.path("imu_ref.parquet")?, &prov)?;
-    let uwb = Table::read(&dir.join("raw/uwb.csv"))?;
-    let mut uwb2 = uwb.clone();
-    let slots = uwb.i64s("slot")?;
-    uwb2.names.insert(0, "t".into());
-    uwb2.columns.insert(
-        0,
-        Column::F64(
-            slots
-                .iter()
-                .map(|&s| model("uwb").to_ref(s as f64 * slot_s))
-                .collect(),
-        ),
-    );
-    uwb2.write(&out.path("uwb.csv")?, &prov)?;
+    if let Some(rimu) = &rimu {
+        remap(rimu, model("imu_ref")).write(&out.path("imu_ref.parquet")?, &prov)?;
+    }
+    if uwb_path.exists() {
+        let uwb = Table::read(&uwb_path)?;
+        let mut uwb2 = uwb.clone();
+        let slots = uwb.i64s("slot")?;
+        uwb2.names.insert(0, "t".into());
+        uwb2.columns.insert(
+            0,
+            Column::F64(
+                slots
+                    .iter()
+                    .map(|&s| model("uwb").to_ref(s as f64 * slot_s))
+                    .collect(),
+            ),
+        );
+        uwb2.write(&out.path("uwb.csv")?, &prov)?;
+    }
+    for m in &missing {
+        eprintln!("sync: warning: {m}: no such stream; its clock is skipped and synced/ holds no copy of it");
+    }
     cam.write(&out.path("camera_events.csv")?, &prov)?;
     Table::new()
         .with(
