@@ -29,7 +29,7 @@ fmt:
 demo: build
 	@mkdir -p $(DEMO)
 	@start=$$(date +%s%N); \
-	$(MAKE) --no-print-directory -j2 -f pipelines/campaign.mk OUT=$(DEMO) BIN=$(BIN) CAMPAIGNS="$(CAMPAIGNS)" all; \
+	$(MAKE) --no-print-directory -j2 -f pipelines/campaign.mk OUT=$(DEMO) BIN=$(BIN) CAMPAIGNS="$(CAMPAIGNS)" STATIC=static all; \
 	end=$$(date +%s%N); \
 	pipelines/demo-report.sh $(DEMO) $(CAMPAIGNS) > $(DEMO)/report.md.tmp && mv $(DEMO)/report.md.tmp $(DEMO)/report.md; \
 	{ head -n 1 $(DEMO)/t1/eval/summary.csv; for c in $(CAMPAIGNS); do tail -n +2 $(DEMO)/$$c/eval/summary.csv; done; } > $(DEMO)/summary.csv.tmp && mv $(DEMO)/summary.csv.tmp $(DEMO)/summary.csv; \

@@ -18,7 +18,9 @@ CONFIGS ?= configs/campaigns
 .SECONDARY:
 # campaigns with the four-tag rectangle (route 3) also get baselines
 BASELINE_CAMPAIGNS ?= $(filter t3 t3r,$(CAMPAIGNS))
-all: $(foreach c,$(CAMPAIGNS),$(OUT)/$(c)/eval/summary.csv)
+# STATIC=<name>: also the Allan curves of that simulated campaign's rest (make demo: static)
+STATIC ?=
+all: $(foreach c,$(CAMPAIGNS),$(OUT)/$(c)/eval/summary.csv) $(if $(STATIC),$(OUT)/allan/$(STATIC)-adev.csv)
 
 $(OUT)/%/campaign.toml: $(CONFIGS)/%.toml configs/testfield.toml $(BIN)/simulate
 	$(BIN)/simulate --config $< --out $(OUT)/$* --force --quiet
@@ -69,3 +71,11 @@ stamps = $(foreach r,$(call runs,$(1)),$(OUT)/$(1)/fuse/$(r).done)
 .SECONDEXPANSION:
 $(OUT)/%/eval/summary.csv: $$(call stamps,$$*) $(BIN)/evaluate
 	$(BIN)/evaluate $(OUT)/$* --quiet
+
+# Allan deviation of the mobile IMU at rest (the first 1800 s of configs/campaigns/static.toml, on
+# the IMU's own clock: 10 s to 1790 s lie inside the rest)
+$(OUT)/allan/%-adev.csv: $(OUT)/%/campaign.toml $(BIN)/allan
+	@mkdir -p $(dir $@)
+	$(BIN)/allan $(OUT)/$*/raw/imu_mobile.parquet --columns gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z \
+	    --window 10,1790 --kind oadev --taus log:8 --out $@ --coeffs $(OUT)/allan/$*-coeffs.csv \
+	    --plot $(OUT)/allan/$*-adev.png --plot $(OUT)/allan/$*-adev.svg --quiet > /dev/null

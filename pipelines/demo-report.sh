@@ -124,3 +124,24 @@ for c in "$@"; do
 done
 [ "$n" -eq 0 ] && echo "None: every campaign has every stream."
 true
+
+echo
+echo "## Plots"
+echo
+for c in "$@"; do
+  [ -f "$out/$c/eval/floorplan.png" ] && echo "- $c: [floor plan with the tracks]($c/eval/floorplan.png), [per-point deviations xy]($c/eval/points_xy.png), [z]($c/eval/points_z.png), [error over time]($c/eval/error_time.png)"
+done
+if [ -f "$out/allan/static-adev.png" ]; then
+  echo
+  echo "## Allan curves of a simulated static log (configs/campaigns/static.toml, 1780 s at rest; seed Fig. 3.20)"
+  echo
+  echo "![overlapping Allan deviation](allan/static-adev.png)"
+  echo
+  echo "Simulated: white noise 0.16 °/s and 0.015 m/s² rms at 200 Hz (Table 3.2), i.e. N = 1.97·10⁻⁴ rad/s·√s and"
+  echo "1.06·10⁻³ m/s²·√s, plus a first-order Gauss–Markov bias instability (docs/campaign-config.md)."
+  echo
+  echo "| channel | coefficient | value | unit | read at τ (s) |"
+  echo "| --- | --- | --- | --- | --- |"
+  awk -F, 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} $h["coefficient"] ~ /^(random_walk_N|bias_instability_B|rate_random_walk_K)$/ {v = ($h["identifiable"]=="true") ? sprintf("%.3e", $h["value"]) : "not identifiable"; printf "| %s | %s | %s | %s | %s |\n", $h["channel"], $h["coefficient"], v, $h["unit"], $h["tau_s"]}' "$out/allan/static-coeffs.csv" 2>/dev/null || true
+fi
+true

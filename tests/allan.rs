@@ -350,3 +350,74 @@ fn help_shows_a_worked_example() {
     let o = run_ok("allan", &["--help"]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("Example:"));
 }
+
+#[test]
+fn window_analyses_exactly_the_rows_inside_it() {
+    let d = tempfile::tempdir().unwrap();
+    let mut rng = nlos_core::rng::Rng::new(3);
+    let rows: Vec<(f64, f64)> = (0..4000).map(|i| (i as f64 * 0.01, rng.normal())).collect();
+    let all: String = std::iter::once("t,x".to_string())
+        .chain(rows.iter().map(|(t, x)| format!("{t},{x}")))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let cut: String = std::iter::once("t,x".to_string())
+        .chain(
+            rows.iter()
+                .filter(|(t, _)| (5.0..=30.0).contains(t))
+                .map(|(t, x)| format!("{t},{x}")),
+        )
+        .collect::<Vec<_>>()
+        .join("\n");
+    let (fa, fc) = (
+        write(d.path(), "all.csv", &all),
+        write(d.path(), "cut.csv", &cut),
+    );
+    let (oa, oc) = (d.path().join("a.csv"), d.path().join("c.csv"));
+    run_ok(
+        "allan",
+        &[
+            &fa,
+            "--columns",
+            "x",
+            "--window",
+            "5,30",
+            "--out",
+            oa.to_str().unwrap(),
+            "-q",
+        ],
+    );
+    run_ok(
+        "allan",
+        &[&fc, "--columns", "x", "--out", oc.to_str().unwrap(), "-q"],
+    );
+    assert_eq!(
+        std::fs::read_to_string(&oa).unwrap(),
+        std::fs::read_to_string(&oc).unwrap()
+    );
+    let e = run_err(
+        "allan",
+        &[
+            &fa,
+            "--columns",
+            "x",
+            "--window",
+            "30,5",
+            "--out",
+            oa.to_str().unwrap(),
+        ],
+    );
+    assert!(e.contains("--window"), "{e}");
+    let e = run_err(
+        "allan",
+        &[
+            &fa,
+            "--columns",
+            "x",
+            "--window",
+            "100,200",
+            "--out",
+            oa.to_str().unwrap(),
+        ],
+    );
+    assert!(e.contains("holds 0 rows"), "{e}");
+}

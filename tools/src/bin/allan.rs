@@ -55,6 +55,9 @@ struct Args {
     /// unit of the input signals, for the coefficients (default by column name: acc_* m/s², gyr_* rad/s, mag_* mGs)
     #[arg(long)]
     unit: Option<String>,
+    /// analyse only the rows with T0 ≤ t ≤ T1 (seconds of the t column), e.g. a campaign's rest
+    #[arg(long, value_name = "T0,T1", allow_hyphen_values = true)]
+    window: Option<String>,
     /// print the time spent reading and computing to stderr
     #[arg(long)]
     timing: bool,
@@ -140,13 +143,41 @@ fn run() -> anyhow::Result<()> {
             ),
         }
     }
+    let win: Option<(f64, f64)> = match &a.window {
+        None => None,
+        Some(w) => {
+            let v: Vec<f64> = w
+                .split(',')
+                .map(|x| x.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| anyhow::anyhow!("--window {w}: expected T0,T1 in seconds"))?;
+            if v.len() != 2 || !(v[0] < v[1]) {
+                bail!("--window {w}: expected T0,T1 with T0 < T1");
+            }
+            Some((v[0], v[1]))
+        }
+    };
     let names = column_names(&a.input)?;
+    let mut rows: Option<(usize, usize)> = None;
     let rate = if names.iter().any(|n| n == "t") {
         let mut t = Vec::new();
         for_each_f64_column(&a.input, &["t".to_string()], |_, c| {
             t = c;
             Ok(())
         })?;
+        if let Some((t0, t1)) = win {
+            let i0 = t.partition_point(|&x| x < t0);
+            let i1 = t.partition_point(|&x| x <= t1);
+            if i1 < i0 + 2 {
+                bail!(
+                    "{}: --window {t0},{t1} holds {} rows of the t column",
+                    a.input.display(),
+                    i1.saturating_sub(i0)
+                );
+            }
+            t = t[i0..i1].to_vec();
+            rows = Some((i0, i1));
+        }
         let rt = rate_from_t(&a.input, &t)?;
         if let Some(r) = a.rate {
             if ((r - rt) / rt).abs() > 1e-3 {
@@ -159,6 +190,9 @@ fn run() -> anyhow::Result<()> {
         }
         a.rate.unwrap_or(rt)
     } else {
+        if win.is_some() {
+            bail!("{}: --window needs a t column", a.input.display());
+        }
         a.rate.with_context(|| {
             format!(
                 "{}: no t column; give the sample rate with --rate",
@@ -172,6 +206,14 @@ fn run() -> anyhow::Result<()> {
     let t_start = std::time::Instant::now();
     let mut t_compute = std::time::Duration::ZERO;
     for_each_f64_column(&a.input, &a.columns, |i, y| {
+        let y = match rows {
+            Some((i0, i1)) => {
+                let mut w = Vec::with_capacity(i1 - i0 + 1);
+                w.extend_from_slice(&y[i0..i1]);
+                w
+            }
+            None => y,
+        };
         let t_channel = std::time::Instant::now();
         let name = a.columns[i].clone();
         let max_m = kind.max_m(y.len());
