@@ -151,7 +151,7 @@ fn run() -> anyhow::Result<()> {
                 .map(|x| x.trim().parse::<f64>())
                 .collect::<Result<_, _>>()
                 .map_err(|_| anyhow::anyhow!("--window {w}: expected T0,T1 in seconds"))?;
-            if v.len() != 2 || !(v[0] < v[1]) {
+            if v.len() != 2 || !v.iter().all(|x| x.is_finite()) || v[0] >= v[1] {
                 bail!("--window {w}: expected T0,T1 with T0 < T1");
             }
             Some((v[0], v[1]))
