@@ -16,11 +16,7 @@ fn bench(c: &mut Criterion) {
         .testfield
         .uwb_sensors
         .iter()
-        .map(|s| Sensor {
-            pos: s.pos(),
-            yaw: s.yaw(),
-            pitch: s.pitch(),
-        })
+        .map(Sensor::from)
         .collect();
     let ix = |id: &str| {
         camp.testfield

@@ -25,6 +25,16 @@ pub struct Sensor {
     pub pitch: f64,
 }
 
+impl From<&crate::testfield::UwbSensor> for Sensor {
+    fn from(s: &crate::testfield::UwbSensor) -> Self {
+        Self {
+            pos: s.pos(),
+            yaw: s.yaw(),
+            pitch: s.pitch(),
+        }
+    }
+}
+
 /// What a reading observes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Kind {

@@ -134,15 +134,7 @@ fn run() -> anyhow::Result<()> {
         .map(|t| Vector3::from(t.lever_m))
         .collect();
     let sensor_ids: Vec<String> = tf.uwb_sensors.iter().map(|s| s.id.clone()).collect();
-    let sensors: Vec<Sensor> = tf
-        .uwb_sensors
-        .iter()
-        .map(|s| Sensor {
-            pos: s.pos(),
-            yaw: s.yaw(),
-            pitch: s.pitch(),
-        })
-        .collect();
+    let sensors: Vec<Sensor> = tf.uwb_sensors.iter().map(Sensor::from).collect();
     let sa = a
         .sigma_aoa_deg
         .unwrap_or(cfg.uwb.sigma_aoa_deg)

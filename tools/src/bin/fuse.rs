@@ -617,15 +617,7 @@ fn run_filter(
     let tf = &campaign.testfield;
     let mut inputs = vec![imu_path.display().to_string()];
     let geo = Geometry {
-        sensors: tf
-            .uwb_sensors
-            .iter()
-            .map(|s| nlos_core::baseline::Sensor {
-                pos: s.pos(),
-                yaw: s.yaw(),
-                pitch: s.pitch(),
-            })
-            .collect(),
+        sensors: tf.uwb_sensors.iter().map(Into::into).collect(),
         levers: ccfg
             .platform
             .tags
