@@ -495,6 +495,18 @@ impl Predictor {
 
     /// Propagate state `x` and covariance `q` from sample k−1 to sample k.
     pub fn step(&mut self, sig: &Signals, k: usize, x: &mut State, q: &mut Cov) -> Flags {
+        self.step_with_transition(sig, k, x, q).0
+    }
+
+    /// [`Predictor::step`], also returning the transition matrix the covariance was propagated
+    /// with (the smoother's F).
+    pub fn step_with_transition(
+        &mut self,
+        sig: &Signals,
+        k: usize,
+        x: &mut State,
+        q: &mut Cov,
+    ) -> (Flags, Cov) {
         let cfg = &self.cfg;
         let mut fl = Flags::default();
         let dt = sig.dt[k];
@@ -523,7 +535,8 @@ impl Predictor {
         };
         let var_u = Vector3::new(sig.acc[0].var[k], sig.acc[1].var[k], sig.acc[2].var[k]) * f;
         let var_w = Vector3::new(sig.gyr[0].var[k], sig.gyr[1].var[k], sig.gyr[2].var[k]) * f;
-        *q = motion::propagate_cov(q, x, &w, &u, dt, &var_u, &var_w, cfg.full_jacobian);
+        let f = motion::transition(x, &w, &u, dt, cfg.full_jacobian);
+        *q = motion::propagate_cov_with(q, &f, x, dt, &var_u, &var_w);
         *x = motion::predict(x, &w, &u, dt);
         let qn = quat_normalize(&motion::quat(x));
         x.fixed_rows_mut::<4>(6).copy_from(&qn);
@@ -619,7 +632,7 @@ impl Predictor {
             self.curve_sums = (0.0, 0.0, 0.0);
             fl.zupt = true;
         }
-        fl
+        (fl, f)
     }
 }
 

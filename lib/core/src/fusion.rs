@@ -703,22 +703,11 @@ pub fn run(
     let mut f_acc = Cov::identity();
     out.t.reserve(m);
     for k in 0..m {
-        let x_before = x;
         if k > 0 {
-            pred.step(sig, k, &mut x, &mut p);
+            // the step's transition, as the covariance was propagated with it (ZUPT zeroes the
+            // velocity rows)
+            let (_, mut f) = pred.step_with_transition(sig, k, &mut x, &mut p);
             if smooth {
-                // the step's linearised transition (ZUPT zeroes the velocity rows)
-                let w = Vector3::new(
-                    sig.gyr[0].extracted[k],
-                    sig.gyr[1].extracted[k],
-                    sig.gyr[2].extracted[k],
-                );
-                let u = Vector3::new(
-                    sig.acc[0].extracted[k],
-                    sig.acc[1].extracted[k],
-                    sig.acc[2].extracted[k],
-                );
-                let mut f = motion::jacobian_state(&x_before, &w, &u, sig.dt[k]);
                 if motion::vel(&x).norm() == 0.0 {
                     for r in 3..6 {
                         for c in 0..10 {

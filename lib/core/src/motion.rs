@@ -141,6 +141,16 @@ pub fn a_matrix(x: &State, dt: f64) -> Mat10x3 {
     a
 }
 
+/// The transition matrix of one step: the full Jacobian ([`jacobian_state`]) or, with `full`
+/// false, the seed's Φ (5.30).
+pub fn transition(x: &State, w: &Vector3<f64>, u: &Vector3<f64>, dt: f64, full: bool) -> Cov {
+    if full {
+        jacobian_state(x, w, u, dt)
+    } else {
+        phi(&quat(x), w, dt)
+    }
+}
+
 /// Eq. (5.52): `Q_{k+1} = F Q_k Fᵀ + (B R(q_k)) Q_uu (B R(q_k))ᵀ + A Q_φφ Aᵀ` with diagonal Q_uu
 /// (5.53) and Q_φφ (5.63) given as variances `var_u`, `var_w`. `full` selects the full Jacobian
 /// ([`jacobian_state`]) instead of the seed's Φ (5.30).
@@ -154,19 +164,25 @@ pub fn propagate_cov(
     var_w: &Vector3<f64>,
     full: bool,
 ) -> Cov {
-    let f = if full {
-        jacobian_state(x, w, u, dt)
-    } else {
-        phi(&quat(x), w, dt)
-    };
+    propagate_cov_with(qxx, &transition(x, w, u, dt, full), x, dt, var_u, var_w)
+}
+
+/// Eq. (5.52) with the transition matrix `f` given (see [`transition`]).
+pub fn propagate_cov_with(
+    qxx: &Cov,
+    f: &Cov,
+    x: &State,
+    dt: f64,
+    var_u: &Vector3<f64>,
+    var_w: &Vector3<f64>,
+) -> Cov {
     let br = b_matrix(dt) * rot_matrix(&quat(x));
     let a = a_matrix(x, dt);
     let gu = br * Matrix3::from_diagonal(&var_u.map(|v| v.sqrt()));
     let gw = a * Matrix3::from_diagonal(&var_w.map(|v| v.sqrt()));
-    let mut q = f * qxx * f.transpose() + gu * gu.transpose() + gw * gw.transpose();
+    let q = f * qxx * f.transpose() + gu * gu.transpose() + gw * gw.transpose();
     // keep it exactly symmetric
-    q = (q + q.transpose()) * 0.5;
-    q
+    (q + q.transpose()) * 0.5
 }
 
 #[cfg(test)]
