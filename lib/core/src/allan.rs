@@ -76,12 +76,54 @@ impl Kind {
 
 const SHIFT: u32 = 10;
 const BLOCK: usize = 1 << SHIFT;
+/// Terms per tile of the fused pass: 64 Ki terms = 512 KiB per stretch of prefix sums. Long
+/// stretches keep the hardware prefetcher streaming; measured 25 % faster than 1 Ki-term tiles
+/// on 5·10⁷ samples (docs/benchmarks.md).
+const TILE: usize = BLOCK << 6;
 
 #[inline]
 fn two_sum(a: f64, b: f64) -> (f64, f64) {
     let s = a + b;
     let bb = s - a;
     (s, (a - (s - bb)) + (b - bb))
+}
+
+/// Σ_i (base + c0·a_i + c1·b_i + c2·c_i)² over equal-length stretches, in eight lanes (written
+/// with exact chunks so that the compiler sees no bounds checks and keeps the lanes in vector
+/// registers); `f` sees every term.
+#[inline(always)]
+fn kernel3(
+    a: &[f64],
+    b: &[f64],
+    c: &[f64],
+    base: f64,
+    k: [f64; 3],
+    f: &mut impl FnMut(f64),
+) -> f64 {
+    const L: usize = 8;
+    let n = a.len();
+    let (b, c) = (&b[..n], &c[..n]);
+    let mut lanes = [0.0f64; L];
+    let (mut ia, mut ib, mut ic) = (a.chunks_exact(L), b.chunks_exact(L), c.chunks_exact(L));
+    for ((x, y), z) in (&mut ia).zip(&mut ib).zip(&mut ic) {
+        for l in 0..L {
+            let d = base + (k[0] * x[l] + k[1] * y[l] + k[2] * z[l]);
+            f(d);
+            lanes[l] += d * d;
+        }
+    }
+    for ((x, y), z) in ia
+        .remainder()
+        .iter()
+        .zip(ib.remainder())
+        .zip(ic.remainder())
+    {
+        let d = base + (k[0] * x + k[1] * y + k[2] * z);
+        f(d);
+        lanes[0] += d * d;
+    }
+    ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3]))
+        + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]))
 }
 
 /// Block-anchored prefix sums of a centred signal (see the module doc).
@@ -96,53 +138,93 @@ pub struct Prefix {
 impl Prefix {
     /// Prefix sums of `y − c` with c the mean of the first block (any constant cancels).
     pub fn new(y: &[f64]) -> Self {
-        let mut v = Vec::with_capacity(y.len() + 1);
-        v.extend_from_slice(y);
-        Self::from_vec(v)
+        Self::from_chunks(&[y])
     }
 
-    /// As [`Prefix::new`], built in place in the signal's own buffer (no second allocation; give
-    /// the vector one spare slot of capacity to avoid a reallocation for S_N).
-    pub fn from_vec(mut y: Vec<f64>) -> Self {
-        let n = y.len();
-        let head = &y[..n.min(BLOCK)];
-        let c = if head.is_empty() {
+    /// As [`Prefix::new`] for a signal held in consecutive pieces (the row groups of a Parquet
+    /// column), without first joining them. The blocks' local prefixes are computed in parallel
+    /// (rayon), then the double-double anchors in one sequential scan of the block totals: every
+    /// operation is the one of a sequential build, in the same order, so the result is
+    /// bit-identical whatever the number of threads or the way the signal is cut.
+    pub fn from_chunks(chunks: &[&[f64]]) -> Self {
+        use rayon::prelude::*;
+        let n: usize = chunks.iter().map(|c| c.len()).sum();
+        // start of each piece in the signal
+        let starts: Vec<usize> = chunks
+            .iter()
+            .scan(0usize, |acc, c| {
+                let s0 = *acc;
+                *acc += c.len();
+                Some(s0)
+            })
+            .collect();
+        // visit y[g0..g1) piece by piece
+        let visit = |g0: usize, g1: usize, f: &mut dyn FnMut(&[f64])| {
+            let mut k = starts.partition_point(|&s0| s0 <= g0).saturating_sub(1);
+            let mut g = g0;
+            while g < g1 {
+                let c = chunks[k];
+                let off = g - starts[k];
+                if off < c.len() {
+                    let take = (c.len() - off).min(g1 - g);
+                    f(&c[off..off + take]);
+                    g += take;
+                }
+                k += 1;
+            }
+        };
+        let head = n.min(BLOCK);
+        let c = if head == 0 {
             0.0
         } else {
-            head.iter().sum::<f64>() / head.len() as f64
+            let mut sum = 0.0;
+            visit(0, head, &mut |piece| {
+                for &x in piece {
+                    sum += x;
+                }
+            });
+            sum / head as f64
         };
+        // zeroed allocation: fresh pages, written once below
+        let mut s = vec![0.0f64; n + 1];
+        let totals: Vec<f64> = s[..n]
+            .par_chunks_mut(BLOCK)
+            .enumerate()
+            .with_min_len(64)
+            .map(|(b, out)| {
+                let g0 = b * BLOCK;
+                let mut local = 0.0f64;
+                let mut i = 0;
+                visit(g0, g0 + out.len(), &mut |piece| {
+                    for &x in piece {
+                        out[i] = local;
+                        local += x - c;
+                        i += 1;
+                    }
+                });
+                local
+            })
+            .collect();
         let nb = (n >> SHIFT) + 1;
         let mut a_hi = Vec::with_capacity(nb);
         let mut a_lo = Vec::with_capacity(nb);
         let (mut hi, mut lo) = (0.0f64, 0.0f64);
-        let mut local = 0.0f64;
-        for chunk in y.chunks_mut(BLOCK) {
+        for &local in &totals {
             a_hi.push(hi);
             a_lo.push(lo);
-            local = 0.0;
-            for v in chunk.iter_mut() {
-                let x = *v;
-                *v = local;
-                local += x - c;
-            }
             let (t, e) = two_sum(hi, local);
             let (h2, l2) = two_sum(t, lo + e);
             hi = h2;
             lo = l2;
         }
         if n.is_multiple_of(BLOCK) {
+            // S_N starts a new block: its anchor, local part 0
             a_hi.push(hi);
             a_lo.push(lo);
-            y.push(0.0);
         } else {
-            y.push(local);
+            s[n] = totals[totals.len() - 1];
         }
-        Self {
-            n,
-            s: y,
-            a_hi,
-            a_lo,
-        }
+        Self { n, s, a_hi, a_lo }
     }
 
     /// Number of samples.
@@ -185,6 +267,7 @@ impl Prefix {
     }
 
     /// As `sum_sq` over the terms t ∈ [t0, t1) (j = t·stride).
+    #[inline(always)]
     fn sum_sq_range(
         &self,
         coeffs: &[f64],
@@ -215,29 +298,14 @@ impl Prefix {
                 let mut acc = 0.0f64;
                 match nc {
                     3 => {
-                        let (a, b, c) = (
+                        acc = kernel3(
                             &self.s[j..j + len],
                             &self.s[j + m..j + m + len],
                             &self.s[j + 2 * m..j + 2 * m + len],
+                            base,
+                            [coeffs[0], coeffs[1], coeffs[2]],
+                            &mut f,
                         );
-                        let mut lanes = [0.0f64; 4];
-                        let full = len - len % 4;
-                        for i in (0..full).step_by(4) {
-                            for l in 0..4 {
-                                let d = base
-                                    + (coeffs[0] * a[i + l]
-                                        + coeffs[1] * b[i + l]
-                                        + coeffs[2] * c[i + l]);
-                                f(d);
-                                lanes[l] += d * d;
-                            }
-                        }
-                        for i in full..len {
-                            let d = base + (coeffs[0] * a[i] + coeffs[1] * b[i] + coeffs[2] * c[i]);
-                            f(d);
-                            lanes[0] += d * d;
-                        }
-                        acc = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
                     }
                     4 => {
                         let (a, b, c, e) = (
@@ -296,9 +364,11 @@ impl Prefix {
 }
 
 impl Prefix {
-    /// Σ_j D_j² for several cluster sizes at once over j ∈ [j0, j1) ∩ [0, count_m), block-major:
-    /// each block of the prefix sums is brought into cache once and serves every cluster size
-    /// (stride-1 kinds: oadev, ohdev). `count(m)` is the number of terms of each size.
+    /// Σ_j D_j² for several cluster sizes at once over j ∈ [j0, j1) ∩ [0, count_m), tile-major:
+    /// each tile of `TILE` terms brings its stretches of the prefix sums into cache once and serves
+    /// every cluster size (stride-1 kinds: oadev, ohdev). With octave τ the stretch at j + 2m of one
+    /// size is the stretch at j + m' of the next (m' = 2m), so 2^k-spaced sizes share their reads.
+    /// `count(m)` is the number of terms of each size.
     fn fused_sums(
         &self,
         coeffs: &[f64],
@@ -310,7 +380,7 @@ impl Prefix {
         let mut out = vec![0.0f64; ms.len()];
         let mut j = j0;
         while j < j1 {
-            let end = (j + BLOCK).min(j1);
+            let end = (j + TILE).min(j1);
             for (l, &m) in ms.iter().enumerate() {
                 let stop = end.min(counts[l]);
                 if stop > j {
@@ -342,11 +412,11 @@ pub fn deviations(
         .copied()
         .filter(|&m| m > 0 && m <= kind.max_m(n) && !(kind == Kind::Adev && n / m < 2))
         .collect();
-    // long clusters of the overlapping kinds in one block-major pass (their three or four streams
-    // lie far apart in memory, so sharing them saves bandwidth); short ones, whose streams share
-    // the cache anyway, and the other kinds one τ per task
+    // every cluster size of the overlapping kinds in one tile-major pass: a pass per τ would read
+    // the whole signal from memory once per τ (memory-bound), the fused pass reads each stretch
+    // once for all τ; the other kinds one τ per task
     let (fused, single): (Vec<usize>, Vec<usize>) = match kind {
-        Kind::Oadev | Kind::Ohdev => valid.iter().partition(|&&m| m >= BLOCK),
+        Kind::Oadev | Kind::Ohdev => (valid.clone(), Vec::new()),
         _ => (Vec::new(), valid.clone()),
     };
     let mut points: Vec<Point> = single
@@ -365,7 +435,7 @@ pub fn deviations(
         };
         let counts: Vec<usize> = fused.iter().map(|&m| n + 1 - order * m).collect();
         let max_count = *counts.iter().max().unwrap();
-        const CHUNK: usize = BLOCK << 9;
+        const CHUNK: usize = TILE << 3;
         let chunks: Vec<(usize, usize)> = (0..max_count)
             .step_by(CHUNK)
             .map(|a| (a, (a + CHUNK).min(max_count)))
@@ -986,12 +1056,38 @@ mod tests {
                 pt.m
             );
         }
-        // in-place construction gives the same sums
-        let q = Prefix::from_vec(y.clone());
+        // a signal in pieces (cut anywhere, empty pieces too) gives bit-identical sums
+        let (a, rest) = y.split_at(1000);
+        let (b, c) = rest.split_at(123_457);
+        let q = Prefix::from_chunks(&[a, &[], b, c]);
+        assert_eq!(
+            (q.s.clone(), q.a_hi.clone(), q.a_lo.clone()),
+            (p.s.clone(), p.a_hi.clone(), p.a_lo.clone())
+        );
         assert_eq!(
             deviation(&q, Kind::Oadev, 7, 1.0, 0.683),
             deviation(&p, Kind::Oadev, 7, 1.0, 0.683)
         );
+        // and the same as the sequential definition S_k = Σ_{i<k} (y_i − c), to rounding
+        let c0 = y[..BLOCK].iter().sum::<f64>() / BLOCK as f64;
+        let mut exact = 0.0f64;
+        for (k, &v) in y.iter().enumerate().take(5000) {
+            let sk = q.a_hi[k >> SHIFT] + q.a_lo[k >> SHIFT] + q.s[k];
+            assert!((sk - exact).abs() < 1e-9, "S_{k}: {sk} vs {exact}");
+            exact += v - c0;
+        }
+        for n in [0usize, 1, BLOCK - 1, BLOCK, BLOCK + 1, 3 * BLOCK] {
+            let z: Vec<f64> = y[..n].to_vec();
+            let whole = Prefix::new(&z);
+            let cut = z.len() / 3;
+            let split = Prefix::from_chunks(&[&z[..cut], &z[cut..]]);
+            assert_eq!(whole.s.len(), n + 1);
+            assert_eq!(
+                (whole.s, whole.a_hi, whole.a_lo),
+                (split.s, split.a_hi, split.a_lo),
+                "n = {n}"
+            );
+        }
         assert!(deviations(&p, Kind::Oadev, &[0, 200_000], 0.01, 0.683, &|_| ()).is_empty());
     }
 

@@ -58,10 +58,33 @@ fn bad(path: &Path, fmt: Format, row: usize, col: &str, what: String) -> IoError
     IoError::content(path, format!("{r}, column `{col}`: {what}"))
 }
 
-/// One numeric column of a Parquet file (projection: only that column is read).
-fn parquet_column(path: &Path, name: &str) -> Result<Vec<f64>> {
+/// The first non-finite value of a signal held in pieces, as (index, value); checked in parallel.
+fn first_non_finite(pieces: &[&[f64]]) -> Option<(usize, f64)> {
+    use rayon::prelude::*;
+    let mut start = 0usize;
+    for p in pieces {
+        // blocks of 4096 checked without early exit (vectorised), the first bad block searched
+        let bad = p
+            .par_chunks(4096)
+            .position_first(|b| !b.iter().fold(true, |ok, x| ok & x.is_finite()));
+        if let Some(k) = bad {
+            let i = p[k * 4096..].iter().position(|x| !x.is_finite()).unwrap() + k * 4096;
+            return Some((start + i, p[i]));
+        }
+        start += p.len();
+    }
+    None
+}
+
+/// One numeric column of a Parquet file (projection: only that column is read), handed to `each`
+/// as the pieces polars decoded it into (the row groups; no copy).
+fn with_parquet_column<T>(
+    path: &Path,
+    name: &str,
+    each: impl FnOnce(&[&[f64]]) -> Result<T>,
+) -> Result<T> {
     let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
-    // row groups decoded in parallel, kept as chunks (they are copied once, into `out`)
+    // row groups decoded in parallel, kept as chunks
     let df = pl::ParquetReader::new(file)
         .with_columns(Some(vec![name.to_string()]))
         .read_parallel(pl::ParallelStrategy::RowGroups)
@@ -76,49 +99,53 @@ fn parquet_column(path: &Path, name: &str) -> Result<Vec<f64>> {
         )
     })?;
     let ca = s.f64().map_err(|e| IoError::content(path, e.to_string()))?;
-    // one spare slot: allan builds its prefix sums in place and appends S_N
-    let mut out = Vec::with_capacity(ca.len() + 1);
-    if ca.null_count() == 0 {
+    if ca.null_count() > 0 {
+        let mut row = 0usize;
         for arr in ca.downcast_iter() {
-            out.extend_from_slice(arr.values().as_slice());
-        }
-        if let Some(i) = out.iter().position(|x| !x.is_finite()) {
-            return Err(bad(
-                path,
-                Format::Parquet,
-                i,
-                name,
-                format!("{} is not a finite number", out[i]),
-            ));
-        }
-        return Ok(out);
-    }
-    for arr in ca.downcast_iter() {
-        for v in arr.iter() {
-            match v {
-                Some(x) if x.is_finite() => out.push(*x),
-                Some(x) => {
-                    return Err(bad(
-                        path,
-                        Format::Parquet,
-                        out.len(),
-                        name,
-                        format!("{x} is not a finite number"),
-                    ))
+            for v in arr.iter() {
+                if v.is_none() {
+                    return Err(bad(path, Format::Parquet, row, name, "empty cell".into()));
                 }
-                None => {
-                    return Err(bad(
-                        path,
-                        Format::Parquet,
-                        out.len(),
-                        name,
-                        "empty cell".into(),
-                    ))
-                }
+                row += 1;
             }
         }
     }
-    Ok(out)
+    let pieces: Vec<&[f64]> = ca
+        .downcast_iter()
+        .map(|arr| arr.values().as_slice())
+        .collect();
+    if let Some((i, x)) = first_non_finite(&pieces) {
+        return Err(bad(
+            path,
+            Format::Parquet,
+            i,
+            name,
+            format!("{x} is not a finite number"),
+        ));
+    }
+    each(&pieces)
+}
+
+/// Read numeric columns, each handed to `each` as consecutive pieces (for Parquet the row groups
+/// as decoded, without joining them: a caller that can work on pieces saves a copy of the
+/// column). Every cell is checked as in [`for_each_f64_column`]; for Parquet, memory holds one
+/// column at a time.
+pub fn for_each_f64_column_pieces(
+    path: &Path,
+    names: &[String],
+    mut each: impl FnMut(usize, &[&[f64]]) -> Result<()>,
+) -> Result<()> {
+    match Format::of(path)? {
+        Format::Parquet => {
+            let have = column_names(path)?;
+            check_names(path, &have, names)?;
+            for (i, n) in names.iter().enumerate() {
+                with_parquet_column(path, n, |pieces| each(i, pieces))?;
+            }
+            Ok(())
+        }
+        _ => for_each_f64_column(path, names, |i, c| each(i, &[&c])),
+    }
 }
 
 /// Read numeric columns. For Parquet, `each` is called with each column as soon as it is read (so
@@ -135,7 +162,16 @@ pub fn for_each_f64_column(
     match fmt {
         Format::Parquet => {
             for (i, n) in names.iter().enumerate() {
-                each(i, parquet_column(path, n)?)?;
+                let col = with_parquet_column(path, n, |pieces| {
+                    // one spare slot: a caller may append to the column without reallocating
+                    let mut out =
+                        Vec::with_capacity(pieces.iter().map(|p| p.len()).sum::<usize>() + 1);
+                    for p in pieces {
+                        out.extend_from_slice(p);
+                    }
+                    Ok(out)
+                })?;
+                each(i, col)?;
             }
             Ok(())
         }
@@ -249,5 +285,46 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("row 2, column `a`: empty cell"), "{e}");
+        // a NaN deep in a Parquet column, through the pieces reader: row named
+        let mut v: Vec<f64> = (0..20_000).map(|i| i as f64).collect();
+        v[12_345] = f64::NAN;
+        let t = Table::new().with("a", Column::F64(v.clone()));
+        t.write(&d.path().join("deep.parquet"), &prov).unwrap();
+        let e = for_each_f64_column_pieces(
+            &d.path().join("deep.parquet"),
+            &["a".into()],
+            |_, _| Ok(()),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("row 12346, column `a`") && e.contains("NaN"),
+            "{e}"
+        );
+        // the clean column comes back whole, in order, in pieces that join to it
+        v[12_345] = 0.5;
+        let t = Table::new().with("a", Column::F64(v.clone()));
+        t.write(&d.path().join("clean.parquet"), &prov).unwrap();
+        let mut joined = Vec::new();
+        for_each_f64_column_pieces(&d.path().join("clean.parquet"), &["a".into()], |_, p| {
+            joined = p.concat();
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(joined, v);
+    }
+
+    #[test]
+    fn the_first_non_finite_value_is_found_across_pieces() {
+        let a: Vec<f64> = vec![1.0; 5000];
+        let mut b: Vec<f64> = vec![2.0; 9000];
+        assert_eq!(first_non_finite(&[&a, &b]), None);
+        b[8191] = f64::INFINITY;
+        b[8500] = f64::NAN;
+        assert_eq!(
+            first_non_finite(&[&a, &[], &b]),
+            Some((5000 + 8191, f64::INFINITY))
+        );
+        assert_eq!(first_non_finite(&[&b[8300..]]).map(|(i, _)| i), Some(200));
     }
 }

@@ -4,7 +4,7 @@
 use anyhow::{bail, Context};
 use clap::Parser;
 use nlos_core::allan::{coefficients, deviations, Coefficients, Kind, Point, Prefix, Taus};
-use nlos_io::columns::{column_names, for_each_f64_column};
+use nlos_io::columns::{column_names, for_each_f64_column, for_each_f64_column_pieces};
 use nlos_io::table::Format;
 use nlos_io::{Column, Table};
 use nlos_plot::{LogLog, Series, Style};
@@ -113,6 +113,20 @@ struct Channel {
     coeffs: Coefficients,
 }
 
+/// Rows [i0, i1) of a signal held in consecutive pieces, as pieces (no copy).
+fn rows_of<'a>(pieces: &[&'a [f64]], i0: usize, i1: usize) -> Vec<&'a [f64]> {
+    let mut out = Vec::new();
+    let mut start = 0usize;
+    for p in pieces {
+        let (a, b) = (i0.max(start), i1.min(start + p.len()));
+        if a < b {
+            out.push(&p[a - start..b - start]);
+        }
+        start += p.len();
+    }
+    out
+}
+
 fn run() -> anyhow::Result<()> {
     let a = nlos_tools::parse_args::<Args>("allan");
     let kind = Kind::parse(&a.kind).with_context(|| {
@@ -205,18 +219,15 @@ fn run() -> anyhow::Result<()> {
     let pb = progress(0, "allan", a.quiet);
     let t_start = std::time::Instant::now();
     let mut t_compute = std::time::Duration::ZERO;
-    for_each_f64_column(&a.input, &a.columns, |i, y| {
-        let y = match rows {
-            Some((i0, i1)) => {
-                let mut w = Vec::with_capacity(i1 - i0 + 1);
-                w.extend_from_slice(&y[i0..i1]);
-                w
-            }
-            None => y,
+    for_each_f64_column_pieces(&a.input, &a.columns, |i, pieces| {
+        let pieces = match rows {
+            Some((i0, i1)) => rows_of(pieces, i0, i1),
+            None => pieces.to_vec(),
         };
+        let n: usize = pieces.iter().map(|p| p.len()).sum();
         let t_channel = std::time::Instant::now();
         let name = a.columns[i].clone();
-        let max_m = kind.max_m(y.len());
+        let max_m = kind.max_m(n);
         let ms = taus.cluster_sizes(max_m, tau0);
         if let Taus::List(list) = &taus {
             let need = list
@@ -225,7 +236,7 @@ fn run() -> anyhow::Result<()> {
                 .max()
                 .unwrap_or(1);
             if need > max_m {
-                return Err(nlos_io::IoError::content(&a.input, format!("column `{name}`: {} samples are too few for τ = {} s ({} samples per cluster; at most {max_m} fit)", y.len(), need as f64 * tau0, need)));
+                return Err(nlos_io::IoError::content(&a.input, format!("column `{name}`: {} samples are too few for τ = {} s ({} samples per cluster; at most {max_m} fit)", n, need as f64 * tau0, need)));
             }
         }
         if ms.is_empty() {
@@ -233,7 +244,7 @@ fn run() -> anyhow::Result<()> {
                 &a.input,
                 format!(
                     "column `{name}`: {} samples are too few for any τ of {} (needs at least {})",
-                    y.len(),
+                    n,
                     kind.name(),
                     if kind == Kind::Adev || kind == Kind::Oadev {
                         2
@@ -245,7 +256,7 @@ fn run() -> anyhow::Result<()> {
         }
         pb.inc_length(ms.len() as u64);
         pb.set_message(name.clone());
-        let prefix = Prefix::from_vec(y);
+        let prefix = Prefix::from_chunks(&pieces);
         let points: Vec<Point> =
             deviations(&prefix, kind, &ms, tau0, a.conf, &|k| pb.inc(k as u64));
         drop(prefix);
