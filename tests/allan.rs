@@ -421,3 +421,59 @@ fn window_analyses_exactly_the_rows_inside_it() {
     );
     assert!(e.contains("holds 0 rows"), "{e}");
 }
+
+#[test]
+fn the_same_input_gives_the_same_bytes_whatever_the_thread_count() {
+    // long enough for several fused chunks and every octave τ of both stride-1 kinds
+    let d = tempfile::tempdir().unwrap();
+    let mut x: u64 = 7;
+    let y: Vec<f64> = (0..3_000_000)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            9.81 + ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.03
+        })
+        .collect();
+    let input = d.path().join("acc.parquet");
+    Table::new()
+        .with("acc_z", nlos_io::Column::F64(y))
+        .write(
+            &input,
+            &nlos_io::provenance::Provenance::now("test", "0", vec![]),
+        )
+        .unwrap();
+    for kind in ["oadev", "ohdev", "adev", "mdev"] {
+        let mut outs = Vec::new();
+        for threads in ["1", "2", "3"] {
+            let out = d.path().join(format!("{kind}-{threads}.csv"));
+            let o = std::process::Command::new(bin("allan"))
+                .env("RAYON_NUM_THREADS", threads)
+                .args([
+                    input.to_str().unwrap(),
+                    "--columns",
+                    "acc_z",
+                    "--rate",
+                    "200",
+                    "--kind",
+                    kind,
+                    "--taus",
+                    if kind == "mdev" {
+                        "0.005,0.1,2"
+                    } else {
+                        "octave"
+                    },
+                    "--out",
+                    out.to_str().unwrap(),
+                    "-q",
+                ])
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            outs.push(std::fs::read(&out).unwrap());
+        }
+        assert!(outs[0].len() > 100);
+        assert_eq!(outs[0], outs[1], "{kind}: 1 vs 2 threads");
+        assert_eq!(outs[0], outs[2], "{kind}: 1 vs 3 threads");
+    }
+}
