@@ -203,12 +203,15 @@ fn imu_at_rest_reads_plus_g_on_z_with_the_configured_noise() {
             "{col}: {m} {s}"
         );
     }
-    for col in ["gyr_x", "gyr_y", "gyr_z"] {
+    // the turn-on bias (1σ 0.005 °/s) and instability around the unit's fixed bias
+    let fixed = nlos_core::campaign::Imu::default().gyr_bias_fixed_dps;
+    for (i, col) in ["gyr_x", "gyr_y", "gyr_z"].into_iter().enumerate() {
         let (m, s) = stats(col);
         let sd = 0.16f64.to_radians();
         assert!(
-            m.abs() < 0.03f64.to_radians() && (s - sd).abs() < 0.1 * sd,
-            "{col}: {m} {s}"
+            (m - fixed[i].to_radians()).abs() < 0.03f64.to_radians() && (s - sd).abs() < 0.1 * sd,
+            "{col}: {m} {s} (fixed bias {} °/s)",
+            fixed[i]
         );
     }
 }
@@ -535,6 +538,7 @@ fn bad_input_gets_a_one_line_error_and_no_output_folder() {
         ("missing_testfield", "name = \"x\"\ntestfield_file = \"nope.toml\"\nroute = \"1\"\n".to_string(), "nope.toml"),
         ("unknown_route", format!("name = \"x\"\ntestfield_file = \"{tfs}\"\nroute = \"9\"\n"), "route"),
         ("unknown_coil", format!("name = \"x\"\ntestfield_file = \"{tfs}\"\nroute = \"1\"\n[milps]\ncoil_order = [\"s1\", \"s7\"]\n"), "s7"),
+        ("scale_error", format!("name = \"x\"\ntestfield_file = \"{tfs}\"\nroute = \"1\"\n[imu]\ngyr_scale_error = [0.0, 0.0, 0.7]\n"), "imu.gyr_scale_error"),
     ];
     for (name, text, needle) in &cases {
         let cfg = write(d.path(), &format!("{name}.toml"), text);

@@ -224,8 +224,11 @@ pub struct Imu {
     pub mag_resolution_mgs: f64,
     /// accelerometer turn-on bias, 1σ per axis, m/s²
     pub acc_bias_mps2: f64,
-    /// gyroscope turn-on bias, 1σ per axis, °/s
+    /// gyroscope turn-on bias, 1σ per axis, °/s (drawn anew for every campaign)
     pub gyr_bias_dps: f64,
+    /// gyroscope bias that stays after calibration, the same at every power-up of this unit, per
+    /// axis, °/s
+    pub gyr_bias_fixed_dps: [f64; 3],
     /// bias instability (first-order Gauss–Markov) of the accelerometers, m/s² (seed Fig. 3.20: ≈ 1e-3)
     pub acc_bias_instability_mps2: f64,
     /// bias instability of the gyroscopes, °/s
@@ -236,6 +239,11 @@ pub struct Imu {
     pub gyr_z_extra_noise_dps: f64,
     /// extra constant bias on the gyro z-rate, °/s
     pub gyr_z_extra_bias_dps: f64,
+    /// gyroscope scale-factor error per axis [x, y, z], relative (0.01 = the rate reads 1 % high)
+    pub gyr_scale_error: [f64; 3],
+    /// gyroscope scale-factor asymmetry per axis, relative: positive rates read (1 + error +
+    /// asymmetry)·ω, negative ones (1 + error − asymmetry)·ω
+    pub gyr_scale_asymmetry: [f64; 3],
     /// magnetometer hard-iron offset in the body frame, mGs
     pub mag_offset_mgs: [f64; 3],
     /// barometer offset, mbar
@@ -256,11 +264,14 @@ impl Default for Imu {
             mag_resolution_mgs: 0.1,
             acc_bias_mps2: 0.005,
             gyr_bias_dps: 0.005,
+            gyr_bias_fixed_dps: [0.0, 0.0, -0.1],
             acc_bias_instability_mps2: 1.0e-3,
             gyr_bias_instability_dps: 2.0e-3,
             bias_correlation_s: 100.0,
             gyr_z_extra_noise_dps: 0.0,
             gyr_z_extra_bias_dps: 0.0,
+            gyr_scale_error: [0.0, 0.0, 0.005],
+            gyr_scale_asymmetry: [0.0; 3],
             mag_offset_mgs: [3.0, -2.0, 1.5],
             baro_offset_mbar: 0.0,
             temp_offset_c: 1.5,
@@ -274,6 +285,9 @@ impl Imu {
         Self {
             mag_offset_mgs: [-1.0, 2.5, -0.5],
             temp_offset_c: 0.5,
+            // another unit: the mobile unit's calibration residuals are its own
+            gyr_bias_fixed_dps: [0.0; 3],
+            gyr_scale_error: [0.0; 3],
             ..Self::default()
         }
     }
@@ -601,6 +615,23 @@ impl CampaignConfig {
                 &format!("{name}.bias_correlation_s"),
                 imu.bias_correlation_s,
             )?;
+            for i in 0..3 {
+                let k = imu.gyr_scale_error[i].abs() + imu.gyr_scale_asymmetry[i].abs();
+                if k.is_nan() || k >= 0.5 {
+                    return Err(ConfigError {
+                        key: format!("{name}.gyr_scale_error"),
+                        message: format!(
+                            "|gyr_scale_error| + |gyr_scale_asymmetry| must stay below 0.5 (axis {i}: {k})"
+                        ),
+                    });
+                }
+                if !imu.gyr_bias_fixed_dps[i].is_finite() {
+                    return Err(ConfigError {
+                        key: format!("{name}.gyr_bias_fixed_dps"),
+                        message: "must be finite".into(),
+                    });
+                }
+            }
         }
         let v = &self.vibration;
         positive("vibration.resonance_hz", v.resonance_hz)?;

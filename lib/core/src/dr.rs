@@ -87,6 +87,12 @@ pub struct DrConfig {
     /// not in the seed: σ of the along-track speed whenever a model sets it (entering or leaving
     /// a curve or slope, (5.35), (5.44), (5.46)), m/s (0 = off)
     pub sigma_speed_model_mps: f64,
+    /// not in the seed: σ of the heading error a curve leaves behind, relative to the angle turned
+    /// (a gyro scale-factor error, and a bias, act only inside the rate peaks: the extraction
+    /// zeroes the rates outside them). Added to the quaternion's covariance along the heading when
+    /// a z-rate peak ends, as one error per curve — within a curve the error is fully correlated,
+    /// which no white term of (5.63) describes (0 = off)
+    pub sigma_turn_rel: f64,
     /// accelerometer range, m/s² (Table 3.2: ±98.1); samples at the range are saturated
     pub acc_range_mps2: f64,
     /// gyroscope range, °/s (Table 3.2: ±450)
@@ -164,6 +170,7 @@ impl Default for DrConfig {
             sigma_zupt_mps: 0.002,
             vel_random_walk: 0.05,
             sigma_speed_model_mps: 0.1,
+            sigma_turn_rel: 0.01,
             acc_range_mps2: 98.1,
             gyr_range_dps: 450.0,
             max_gap_s: 0.1,
@@ -479,6 +486,8 @@ pub struct Predictor {
     exit_peak: bool,
     /// least-squares fit of (5.35) over the current curve: Σ ÿ·φ̇z and Σ φ̇z²·Δt
     curve_sums: (f64, f64, f64),
+    /// angle turned in the current z-rate peak, rad
+    turn: f64,
 }
 
 impl Predictor {
@@ -490,6 +499,7 @@ impl Predictor {
             special: false,
             exit_peak: false,
             curve_sums: (0.0, 0.0, 0.0),
+            turn: 0.0,
         }
     }
 
@@ -619,6 +629,14 @@ impl Predictor {
             let mut blk = q.fixed_view_mut::<3, 3>(3, 3);
             blk += add;
         }
+        if w[2] != 0.0 {
+            self.turn += w[2] * dt;
+        } else if self.turn != 0.0 {
+            if cfg.sigma_turn_rel > 0.0 {
+                add_heading_variance(x, q, (cfg.sigma_turn_rel * self.turn).powi(2));
+            }
+            self.turn = 0.0;
+        }
         if cfg.vel_random_walk > 0.0 {
             for i in 3..6 {
                 q[(i, i)] += cfg.vel_random_walk.powi(2) * dt;
@@ -634,6 +652,16 @@ impl Predictor {
         }
         (fl, f)
     }
+}
+
+/// Add `var` (rad²) of heading to the quaternion block of `q`: the error of a rotation δψ about
+/// the body z-axis, q ⊗ (1, 0, 0, δψ/2) — the z part of M_Δq (5.32) — whose derivative is
+/// g = ½·(−q3, q2, −q1, q0); Q += var·g·gᵀ.
+pub fn add_heading_variance(x: &State, q: &mut Cov, var: f64) {
+    let qq = motion::quat(x);
+    let g = Vector4::new(-qq[3], qq[2], -qq[1], qq[0]) * 0.5;
+    let mut blk = q.fixed_view_mut::<4, 4>(6, 6);
+    blk += g * g.transpose() * var;
 }
 
 /// Run the dead reckoning (5.22) with the covariance (5.52) over the processed signals, with the
@@ -835,6 +863,104 @@ mod tests {
             assert!((end[0] - 6.1875).abs() < 0.01 + 8.0 * tol, "x {}", end[0]);
             assert!(end[1].abs() < 1e-12 && end[2].abs() < 1e-12);
         }
+    }
+
+    /// Var(yaw) of a state covariance through the finite-difference gradient of the yaw.
+    fn yaw_var(x: &State, q: &Cov) -> f64 {
+        let mut g = Vector4::zeros();
+        let q0 = motion::quat(x);
+        for i in 0..4 {
+            let h = 1e-7;
+            let (mut a, mut b) = (q0, q0);
+            a[i] += h;
+            b[i] -= h;
+            g[i] =
+                crate::rotation::wrap_pi(crate::rotation::yaw_of(&a) - crate::rotation::yaw_of(&b))
+                    / (2.0 * h);
+        }
+        (g.transpose() * q.fixed_view::<4, 4>(6, 6) * g)[(0, 0)]
+    }
+
+    #[test]
+    fn heading_variance_lies_along_a_body_z_rotation_and_has_the_given_size() {
+        let mut x = State::zeros();
+        let q0 = quat_normalize(&Vector4::new(0.9, 0.05, -0.08, 0.4));
+        x.fixed_rows_mut::<4>(6).copy_from(&q0);
+        // g against the finite difference of the z part of M_Δq (5.32)
+        let eps = 1e-7;
+        let fd = (crate::rotation::m_delta_q(&Vector3::new(0.0, 0.0, eps), 1.0) * q0 - q0) / eps;
+        let mut q = Cov::zeros();
+        add_heading_variance(&x, &mut q, 1.0);
+        let blk = q.fixed_view::<4, 4>(6, 6).into_owned();
+        assert!(
+            (blk - fd * fd.transpose()).amax() < 1e-8,
+            "{blk} vs {}",
+            fd * fd.transpose()
+        );
+        // nearly level: the yaw variance is the variance added
+        let mut x = State::zeros();
+        x.fixed_rows_mut::<4>(6)
+            .copy_from(&quat_from_euler(0.01, -0.02, 0.7));
+        let mut q = Cov::zeros();
+        add_heading_variance(&x, &mut q, 0.03f64.powi(2));
+        assert!(
+            (yaw_var(&x, &q).sqrt() - 0.03).abs() < 1e-4,
+            "{}",
+            yaw_var(&x, &q).sqrt()
+        );
+    }
+
+    #[test]
+    fn a_curve_leaves_its_relative_heading_variance_behind() {
+        // rest 1 s, a 90° turn on the spot at 45°/s for 2 s, rest 1 s; no noise
+        let dt = 0.005;
+        let m = 800;
+        let t: Vec<f64> = (0..m).map(|k| k as f64 * dt).collect();
+        let w = 45f64.to_radians();
+        let gz: Vec<f64> = t
+            .iter()
+            .map(|&t| if (1.0..3.0).contains(&t) { w } else { 0.0 })
+            .collect();
+        let zero = vec![0.0; m];
+        let az = vec![G0; m];
+        let imu = ImuSlices {
+            t: &t,
+            acc: [&zero, &zero, &az],
+            gyr: [&zero, &zero, &gz],
+        };
+        let end_var = |rel: f64| {
+            let cfg = DrConfig {
+                sigma_turn_rel: rel,
+                ..DrConfig::default()
+            };
+            let sig = process(&imu, &cfg);
+            let turned: f64 = sig.gyr[2]
+                .extracted
+                .iter()
+                .zip(&sig.dt)
+                .map(|(w, d)| w * d)
+                .sum();
+            let tr = run(
+                &sig,
+                &t,
+                &Start::at_rest(Vector3::zeros(), 0.0),
+                &cfg,
+                None,
+                |_| {},
+            );
+            (yaw_var(tr.x.last().unwrap(), &tr.cov_end), turned)
+        };
+        let (v0, turned) = end_var(0.0);
+        let (v1, _) = end_var(0.02);
+        assert!(
+            (turned - std::f64::consts::FRAC_PI_2).abs() < 0.05,
+            "turned {turned}"
+        );
+        let added = (v1 - v0).sqrt();
+        assert!(
+            (added / (0.02 * turned) - 1.0).abs() < 0.02,
+            "added σ {added} rad for {turned} rad turned"
+        );
     }
 
     #[test]

@@ -114,6 +114,13 @@ pub struct ObsConfig {
     pub baro_interval_s: f64,
     /// added to the diagonal of a baseline's Σ_rr (a unit vector's covariance is singular along r)
     pub baseline_floor: f64,
+    /// not in the seed: σ of the non-holonomic constraint of a wheeled platform — the velocity in
+    /// the body frame has no lateral and no vertical part, R(q)ᵀ·v = (v, 0, 0) — applied as a
+    /// pseudo-observation; it ties the direction of travel to the heading, so that what an update
+    /// learns about the one corrects the other, m/s (0 = off)
+    pub sigma_nhc_mps: f64,
+    /// the constraint is applied once per this interval, s
+    pub nhc_interval_s: f64,
 }
 
 impl Default for ObsConfig {
@@ -130,6 +137,8 @@ impl Default for ObsConfig {
             sigma_baro_m: 0.15,
             baro_interval_s: 1.0,
             baseline_floor: 1e-6,
+            sigma_nhc_mps: 0.0,
+            nhc_interval_s: 0.1,
         }
     }
 }
@@ -292,6 +301,11 @@ pub enum Event {
         /// height
         z: f64,
     },
+    /// the non-holonomic constraint (lateral and vertical body velocity zero), added by [`run`]
+    Nhc {
+        /// time, s
+        t: f64,
+    },
 }
 
 impl Event {
@@ -301,7 +315,8 @@ impl Event {
             Event::Uwb { t, .. }
             | Event::Milps { t, .. }
             | Event::Baseline { t, .. }
-            | Event::Baro { t, .. } => *t,
+            | Event::Baro { t, .. }
+            | Event::Nhc { t } => *t,
         }
     }
     /// Its kind's name (diagnostics).
@@ -311,6 +326,7 @@ impl Event {
             Event::Milps { .. } => "milps",
             Event::Baseline { .. } => "baseline",
             Event::Baro { .. } => "baro",
+            Event::Nhc { .. } => "nhc",
         }
     }
 }
@@ -334,6 +350,8 @@ pub enum Row {
     Direction(usize),
     /// the height z
     Height,
+    /// a component of the velocity in the body frame, (R(q)ᵀ·v)_axis
+    BodyVel(usize),
 }
 
 /// The observation model of an update: rows evaluated on the 10-state vector.
@@ -347,6 +365,19 @@ pub struct Obs<'a> {
 fn tag_pos(x: &DVector<f64>, lever: &Vector3<f64>) -> (Vector3<f64>, Vector4<f64>) {
     let q = Vector4::new(x[6], x[7], x[8], x[9]);
     (Vector3::new(x[0], x[1], x[2]) + rot_matrix(&q) * lever, q)
+}
+
+/// ∂(R(q)ᵀ·b)/∂q for a fixed vector b (3 × 4): Rᵀ(q) = R(q*) with q* = (q0, −q1, −q2, −q3), so the
+/// derivative is ∂(R(p)·b)/∂p at p = q*, times diag(1, −1, −1, −1).
+fn d_rot_t_times(q: &Vector4<f64>, b: &Vector3<f64>) -> nalgebra::Matrix3x4<f64> {
+    let qc = Vector4::new(q[0], -q[1], -q[2], -q[3]);
+    let mut dq = d_rot_times(&qc, b);
+    for col in 1..4 {
+        for r in 0..3 {
+            dq[(r, col)] = -dq[(r, col)];
+        }
+    }
+    dq
 }
 
 /// The dipole field (3.3)–(3.5) of a coil at `p` and its Jacobian ∂b/∂p:
@@ -398,6 +429,10 @@ impl Model for Obs<'_> {
                     baseline_direction(&Vector4::new(x[6], x[7], x[8], x[9]))[axis]
                 }
                 Row::Height => x[2],
+                Row::BodyVel(axis) => {
+                    let q = Vector4::new(x[6], x[7], x[8], x[9]);
+                    (rot_matrix(&q).transpose() * Vector3::new(x[3], x[4], x[5]))[axis]
+                }
             }),
         )
     }
@@ -450,14 +485,7 @@ impl Model for Obs<'_> {
                     let (b, jb) = coil_field_jac(&p, &g.coils[c]);
                     let rt = rot_matrix(&q).transpose();
                     let dp = (rt * jb).row(axis).into_owned();
-                    // Rᵀ b = R(q*) b: ∂/∂q = ∂(R(p) b)/∂p at p = q*, times diag(1, −1, −1, −1)
-                    let qc = Vector4::new(q[0], -q[1], -q[2], -q[3]);
-                    let mut dq = d_rot_times(&qc, &b);
-                    for col in 1..4 {
-                        for r in 0..3 {
-                            dq[(r, col)] = -dq[(r, col)];
-                        }
-                    }
+                    let dq = d_rot_t_times(&q, &b);
                     for k in 0..3 {
                         h[(i, k)] = dp[k];
                     }
@@ -491,6 +519,18 @@ impl Model for Obs<'_> {
                     }
                 }
                 Row::Height => h[(i, 2)] = 1.0,
+                Row::BodyVel(axis) => {
+                    let q = Vector4::new(x[6], x[7], x[8], x[9]);
+                    let v = Vector3::new(x[3], x[4], x[5]);
+                    let rt = rot_matrix(&q).transpose();
+                    let dq = d_rot_t_times(&q, &v);
+                    for k in 0..3 {
+                        h[(i, 3 + k)] = rt[(axis, k)];
+                    }
+                    for k in 0..4 {
+                        h[(i, 6 + k)] = dq[(axis, k)];
+                    }
+                }
             }
         }
         h
@@ -661,6 +701,13 @@ fn rows_of(
             l.push(*z);
             var.push(cfg.obs.sigma_baro_m.powi(2));
         }
+        Event::Nhc { .. } => {
+            for axis in [1, 2] {
+                rows.push(Row::BodyVel(axis));
+                l.push(0.0);
+                var.push(cfg.obs.sigma_nhc_mps.powi(2));
+            }
+        }
     }
     (rows, l, var)
 }
@@ -689,6 +736,27 @@ pub fn run(
         .copy_from(&quat_normalize(&start.q));
     let mut p = crate::dr::initial_cov(&cfg.dr);
     let mut pred = Predictor::new(&cfg.dr, start.vel.norm());
+    // the non-holonomic constraint as events every nhc_interval_s, merged in time order (after
+    // a real event at the same time)
+    let with_nhc: Vec<Event>;
+    let events = if cfg.obs.sigma_nhc_mps > 0.0 && cfg.obs.nhc_interval_s > 0.0 {
+        let (t0, t1) = (t[0], t[m - 1]);
+        let n = ((t1 - t0) / cfg.obs.nhc_interval_s).floor() as usize;
+        let mut merged = Vec::with_capacity(events.len() + n + 1);
+        let mut it = events.iter().peekable();
+        for i in 1..=n {
+            let tn = t0 + i as f64 * cfg.obs.nhc_interval_s;
+            while let Some(e) = it.next_if(|e| e.t() <= tn) {
+                merged.push(e.clone());
+            }
+            merged.push(Event::Nhc { t: tn });
+        }
+        merged.extend(it.cloned());
+        with_nhc = merged;
+        &with_nhc[..]
+    } else {
+        events
+    };
     let mut ev = 0usize;
     while ev < events.len() && events[ev].t() < t[0] {
         ev += 1;
@@ -975,6 +1043,9 @@ mod tests {
             Row::Direction(1),
             Row::Direction(2),
             Row::Height,
+            Row::BodyVel(0),
+            Row::BodyVel(1),
+            Row::BodyVel(2),
         ];
         let m = Obs { rows, geo: &g };
         let h = m.jacobian(&x);
@@ -996,6 +1067,50 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn the_non_holonomic_constraint_reads_the_body_velocity_and_pulls_it_onto_the_heading() {
+        let g = geo();
+        // heading 30°, moving at 0.5 m/s along 40°: the body frame sees a lateral 0.5·sin 10°
+        let q = quat_from_euler(0.0, 0.0, 30f64.to_radians());
+        let dir = 40f64.to_radians();
+        let x = DVector::from_vec(vec![
+            1.0,
+            2.0,
+            0.0,
+            0.5 * dir.cos(),
+            0.5 * dir.sin(),
+            0.0,
+            q[0],
+            q[1],
+            q[2],
+            q[3],
+        ]);
+        let m = Obs {
+            rows: vec![Row::BodyVel(0), Row::BodyVel(1), Row::BodyVel(2)],
+            geo: &g,
+        };
+        let v = m.value(&x);
+        let d = 10f64.to_radians();
+        assert!((v[0] - 0.5 * d.cos()).abs() < 1e-12 && (v[1] - 0.5 * d.sin()).abs() < 1e-12);
+        assert!(v[2].abs() < 1e-12);
+        // one update with the constraint moves the velocity direction towards the heading
+        let rows = vec![Row::BodyVel(1), Row::BodyVel(2)];
+        let obs = Obs { rows, geo: &g };
+        let mut p = DMatrix::<f64>::identity(10, 10) * 1e-4;
+        for i in 3..6 {
+            p[(i, i)] = 0.01;
+        }
+        let l = DVector::from_vec(vec![0.0, 0.0]);
+        let r = DMatrix::<f64>::identity(2, 2) * 0.05f64.powi(2);
+        let u = crate::kalman::ikf_update(&x, &p, &l, &r, &obs, 10, 1e-12).unwrap();
+        let after = u.x[4].atan2(u.x[3]);
+        assert!(
+            after < dir - 0.5 * d && after > 30f64.to_radians() - 1e-3,
+            "{}",
+            after.to_degrees()
+        );
     }
 
     #[test]

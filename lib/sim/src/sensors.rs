@@ -516,8 +516,12 @@ pub fn simulate(
             if i == 2 && gz_extra > 0.0 {
                 gn += noise.rng.gauss(gz_extra);
             }
-            let gb = noise.gyr_bias[i] + noise.gyr_gm[i].next(&mut noise.rng);
-            mobile.gyr[i].push(kin.omega_body[i] + vib_g[i] + gb + gn);
+            let gb = noise.gyr_bias[i]
+                + imu.gyr_bias_fixed_dps[i].to_radians()
+                + noise.gyr_gm[i].next(&mut noise.rng);
+            let w = kin.omega_body[i];
+            let sf = 1.0 + imu.gyr_scale_error[i] + imu.gyr_scale_asymmetry[i] * w.signum();
+            mobile.gyr[i].push(w * sf + vib_g[i] + gb + gn);
             let mn = noise.rng.gauss(imu.mag_noise_mgs);
             mobile.mag[i].push(quantise(
                 b[i] + imu.mag_offset_mgs[i] + mn,
