@@ -360,7 +360,7 @@ fn with_noise_free_sensors_the_filter_converges_to_the_truth() {
     std::fs::write(
         &cfg,
         format!(
-            "name = \"t1z\"\ntestfield_file = \"{}\"\nroute = \"1\"\nseed = 101\n[imu]\nacc_noise_mps2 = 0.0\ngyr_noise_dps = 0.0\nacc_bias_mps2 = 0.0\ngyr_bias_dps = 0.0\nacc_bias_instability_mps2 = 0.0\ngyr_bias_instability_dps = 0.0\n[uwb]\nsigma_aoa_deg = 1e-6\nsigma_tdoa_m = 1e-6\ngross_error_rate = 0.0\n",
+            "name = \"t1z\"\ntestfield_file = \"{}\"\nroute = \"1\"\nseed = 101\n[imu]\nacc_noise_mps2 = 0.0\ngyr_noise_dps = 0.0\nacc_bias_mps2 = 0.0\ngyr_bias_dps = 0.0\nacc_bias_instability_mps2 = 0.0\ngyr_bias_instability_dps = 0.0\ngyr_bias_fixed_dps = [0.0, 0.0, 0.0]\ngyr_scale_error = [0.0, 0.0, 0.0]\n[uwb]\nsigma_aoa_deg = 1e-6\nsigma_tdoa_m = 1e-6\ngross_error_rate = 0.0\n",
             config("testfield.toml").display()
         ),
     )
