@@ -68,6 +68,8 @@ pub struct FilterConfig {
     pub max_iter: usize,
     /// IKF convergence ε_x on the state correction
     pub eps_x: f64,
+    /// not in the seed: halve an IKF step until the MAP cost decreases (`kalman::ikf_update`)
+    pub line_search: bool,
     /// AKF window m of innovations (6.10)
     pub akf_m: usize,
     /// UKF scaling ζ of the sigma points (A.3): spread sqrt(u + ζ)·σ, u = 10 states; ζ > −10
@@ -80,6 +82,7 @@ impl Default for FilterConfig {
             kind: FilterKind::Ikf,
             max_iter: 10,
             eps_x: 1e-6,
+            line_search: true,
             akf_m: 10,
             ukf_zeta: 1.0,
         }
@@ -881,7 +884,7 @@ pub fn run(
                 pd_use *= akf_lambda;
             }
             let upd: Option<Update> = match cfg.filter.kind {
-                FilterKind::Ekf => ikf_update(&xd, &pd_use, &lk, &rk, &sub, 1, 0.0),
+                FilterKind::Ekf => ikf_update(&xd, &pd_use, &lk, &rk, &sub, 1, 0.0, false),
                 FilterKind::Ukf => ukf_update(&xd, &pd_use, &lk, &rk, &sub, cfg.filter.ukf_zeta),
                 _ => ikf_update(
                     &xd,
@@ -891,6 +894,7 @@ pub fn run(
                     &sub,
                     cfg.filter.max_iter,
                     cfg.filter.eps_x,
+                    cfg.filter.line_search,
                 ),
             };
             let Some(u) = upd else {
@@ -1104,7 +1108,7 @@ mod tests {
         }
         let l = DVector::from_vec(vec![0.0, 0.0]);
         let r = DMatrix::<f64>::identity(2, 2) * 0.05f64.powi(2);
-        let u = crate::kalman::ikf_update(&x, &p, &l, &r, &obs, 10, 1e-12).unwrap();
+        let u = crate::kalman::ikf_update(&x, &p, &l, &r, &obs, 10, 1e-12, true).unwrap();
         let after = u.x[4].atan2(u.x[3]);
         assert!(
             after < dir - 0.5 * d && after > 30f64.to_radians() - 1e-3,

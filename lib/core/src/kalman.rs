@@ -52,7 +52,10 @@ pub fn joseph(
 /// Iterated Kalman filter update (6.2)–(6.9): `H_j = ∂f/∂x(x_j)`, `x_0 = x⁻`,
 /// `K_j = Q⁻ H_jᵀ (Q_ll + H_j Q⁻ H_jᵀ)⁻¹`, `x_{j+1} = x⁻ + K_j (l − f(x_j) − H_j (x⁻ − x_j))` until
 /// `|x_{j+1} − x_j| < eps_x` or `max_iter`; `Q⁺ = (I − K H) Q⁻` in Joseph form. `max_iter = 1` is
-/// the EKF. `None` if the innovation covariance is singular.
+/// the EKF. Beyond the seed, with `damped` each step x_j → x_{j+1} is halved until the MAP cost
+/// `(x − x⁻)ᵀQ⁻⁻¹(x − x⁻) + (l − f(x))ᵀQ_ll⁻¹(l − f(x))` decreases (the iterations are Gauss–Newton on
+/// that cost, which overshoots where f is far from linear; not for the EKF). `None` if the
+/// innovation covariance is singular.
 pub fn ikf_update(
     x: &DVector<f64>,
     p: &DMatrix<f64>,
@@ -61,6 +64,7 @@ pub fn ikf_update(
     model: &dyn Model,
     max_iter: usize,
     eps_x: f64,
+    damped: bool,
 ) -> Option<Update> {
     let h0 = model.jacobian(x);
     let s0 = &h0 * p * h0.transpose() + r;
@@ -69,6 +73,20 @@ pub fn ikf_update(
     let mut k = DMatrix::<f64>::zeros(x.len(), l.len());
     let mut h = h0.clone();
     let mut it = 0;
+    // the MAP cost the iterations minimise, for the step control (not for the EKF case)
+    let inv = |m: &DMatrix<f64>| m.clone().cholesky().map(|c| c.inverse());
+    let weights = if damped && max_iter > 1 {
+        inv(p).zip(inv(r))
+    } else {
+        None
+    };
+    let cost = |xx: &DVector<f64>| {
+        weights.as_ref().map(|(pi, ri)| {
+            let dx = xx - x;
+            let v = model.residual(l, xx);
+            dx.dot(&(pi * &dx)) + v.dot(&(ri * &v))
+        })
+    };
     for j in 0..max_iter.max(1) {
         it = j + 1;
         h = model.jacobian(&xj);
@@ -76,7 +94,18 @@ pub fn ikf_update(
         let si = s.clone().cholesky()?.inverse();
         k = p * h.transpose() * si;
         let v = model.residual(l, &xj) - &h * (x - &xj);
-        let xn = x + &k * v;
+        let mut xn = x + &k * v;
+        // step control: the Gauss–Newton step may overshoot where f is far from linear (a coil's
+        // 1/r³ field); halve it until the MAP cost (x − x⁻)ᵀQ⁻⁻¹(x − x⁻) + vᵀQ_ll⁻¹v decreases
+        if let (Some(c0), Some(mut c1)) = (cost(&xj), cost(&xn)) {
+            let dir = &xn - &xj;
+            let mut a = 1.0;
+            while c1 > c0 && a > 1e-3 {
+                a *= 0.5;
+                xn = &xj + &dir * a;
+                c1 = cost(&xn).unwrap_or(f64::INFINITY);
+            }
+        }
         let step = (&xn - &xj).amax();
         xj = xn;
         if step < eps_x {
@@ -310,6 +339,43 @@ mod tests {
     use super::*;
     use crate::rng::Rng;
 
+    /// A dipole-like observation f(x) = 1/x³ of a scalar.
+    struct InvCube;
+    impl Model for InvCube {
+        fn value(&self, x: &DVector<f64>) -> DVector<f64> {
+            DVector::from_vec(vec![x[0].powi(-3)])
+        }
+        fn jacobian(&self, x: &DVector<f64>) -> DMatrix<f64> {
+            DMatrix::from_element(1, 1, -3.0 * x[0].powi(-4))
+        }
+    }
+
+    #[test]
+    fn the_iterated_update_finds_the_map_of_a_strongly_nonlinear_observation() {
+        // prior 2.5 ± 1, reading 1/x³ = 1 (x = 1) to 1 %: far out the field is flat, the
+        // undamped Gauss–Newton steps overshoot to where it is steep and oscillate (they end at
+        // x ≈ 2.47); the damped ones reach the MAP
+        let x = DVector::from_vec(vec![2.5]);
+        let p = DMatrix::from_element(1, 1, 1.0);
+        let l = DVector::from_vec(vec![1.0]);
+        let r = DMatrix::from_element(1, 1, (0.01f64).powi(2));
+        let u = ikf_update(&x, &p, &l, &r, &InvCube, 50, 1e-12, true).unwrap();
+        let cost = |v: f64| (v - 2.5).powi(2) + ((1.0 - v.powi(-3)) / 0.01).powi(2);
+        // the MAP by brute force on a fine grid
+        let best = (1..300_000)
+            .map(|i| 0.5 + i as f64 * 2e-5)
+            .min_by(|a, b| cost(*a).total_cmp(&cost(*b)))
+            .unwrap();
+        assert!((u.x[0] - best).abs() < 1e-4, "ikf {} vs MAP {best}", u.x[0]);
+        assert!(cost(u.x[0]) <= cost(2.5));
+        let plain = ikf_update(&x, &p, &l, &r, &InvCube, 50, 1e-12, false).unwrap();
+        assert!((plain.x[0] - best).abs() > 0.5, "undamped {}", plain.x[0]);
+        // the EKF (one iteration) is left undamped: it equals the textbook step
+        let e = ikf_update(&x, &p, &l, &r, &InvCube, 1, 1e-12, true).unwrap();
+        let ekf = ekf_update(&x, &p, &l, &r, &InvCube).unwrap();
+        assert!((e.x[0] - ekf.x[0]).abs() < 1e-12);
+    }
+
     /// A nonlinear range-bearing model of a 2D point.
     struct RangeBearing {
         s: [f64; 2],
@@ -351,10 +417,10 @@ mod tests {
         let truth = DVector::from_vec(vec![3.6, 1.5]);
         let l = m.value(&truth);
         let r = DMatrix::from_diagonal(&DVector::from_vec(vec![1e-4, 1e-6]));
-        let a = ikf_update(&x, &p, &l, &r, &m, 1, 0.0).unwrap();
+        let a = ikf_update(&x, &p, &l, &r, &m, 1, 0.0, true).unwrap();
         let b = ekf_update(&x, &p, &l, &r, &m).unwrap();
         assert!((&a.x - &b.x).amax() < 1e-14 && (&a.p - &b.p).amax() < 1e-14);
-        let c = ikf_update(&x, &p, &l, &r, &m, 20, 1e-12).unwrap();
+        let c = ikf_update(&x, &p, &l, &r, &m, 20, 1e-12, true).unwrap();
         assert!((&c.x - &truth).norm() < (&a.x - &truth).norm());
         assert!((&c.x - &truth).norm() < 0.01, "{}", c.x);
         assert!(c.iterations > 1);
@@ -366,7 +432,7 @@ mod tests {
         let p = DMatrix::from_row_slice(3, 3, &[2.0, 0.3, 0.1, 0.3, 1.0, -0.2, 0.1, -0.2, 0.5]);
         let l = DVector::from_vec(vec![0.7, -2.1]);
         let r = DMatrix::from_diagonal(&DVector::from_vec(vec![0.1, 0.2]));
-        let a = ikf_update(&x, &p, &l, &r, &Lin, 10, 1e-12).unwrap();
+        let a = ikf_update(&x, &p, &l, &r, &Lin, 10, 1e-12, true).unwrap();
         for zeta in [0.5, 1.0, 3.0] {
             let b = ukf_update(&x, &p, &l, &r, &Lin, zeta).unwrap();
             assert!((&a.x - &b.x).amax() < 1e-10, "ζ = {zeta}");
