@@ -42,6 +42,9 @@ pub struct DrConfig {
     /// also reset roll and pitch of the state's quaternion where the sensor is level (not in the
     /// seed: it keeps the velocity horizontal on the flat)
     pub level_attitude: bool,
+    /// not in the seed: with `level_attitude`, carry the re-laid velocity's dependence on the
+    /// heading into the covariance (`level_state_cov`)
+    pub level_attitude_cov: bool,
     /// zero-velocity update (5.3.2.1)
     pub zupt: bool,
     /// ZUPT threshold on the windowed variances (5.4) of all three raw accelerations, m²/s⁴
@@ -151,6 +154,7 @@ impl Default for DrConfig {
             level_dt_s: 0.5,
             level_window_s: 1.0,
             level_attitude: true,
+            level_attitude_cov: false,
             zupt: true,
             zupt_eps: 1e-3,
             centripetal: true,
@@ -442,6 +446,28 @@ fn level_state(x: &mut State) {
     x.fixed_rows_mut::<3>(3).copy_from(&nv);
 }
 
+/// The covariance of [`level_state`]'s velocity: the new velocity |v|·(cos ψ, sin ψ, 0) is a
+/// function of the speed and of the heading in q, so Q ← J Q Jᵀ with J the identity but for the
+/// velocity rows ∂v_new/∂x (by central differences of `level_state`). The velocity's direction
+/// then carries the heading's variance and its correlations: what an update learns about where the
+/// platform went reaches the heading. Roll and pitch are left as they are in Q. Returns J.
+fn level_state_cov(x: &State, q: &mut Cov) -> Cov {
+    let mut j = Cov::identity();
+    for c in 3..10 {
+        let h = 1e-6;
+        let (mut a, mut b) = (*x, *x);
+        a[c] += h;
+        b[c] -= h;
+        level_state(&mut a);
+        level_state(&mut b);
+        for r in 3..6 {
+            j[(r, c)] = (a[r] - b[r]) / (2.0 * h);
+        }
+    }
+    *q = j * *q * j.transpose();
+    j
+}
+
 /// Zero the velocity, with a small σ and no correlations.
 fn zero_velocity(x: &mut State, q: &mut Cov, sigma: f64) {
     x.fixed_rows_mut::<3>(3).fill(0.0);
@@ -545,7 +571,7 @@ impl Predictor {
         };
         let var_u = Vector3::new(sig.acc[0].var[k], sig.acc[1].var[k], sig.acc[2].var[k]) * f;
         let var_w = Vector3::new(sig.gyr[0].var[k], sig.gyr[1].var[k], sig.gyr[2].var[k]) * f;
-        let f = motion::transition(x, &w, &u, dt, cfg.full_jacobian);
+        let mut f = motion::transition(x, &w, &u, dt, cfg.full_jacobian);
         *q = motion::propagate_cov_with(q, &f, x, dt, &var_u, &var_w);
         *x = motion::predict(x, &w, &u, dt);
         let qn = quat_normalize(&motion::quat(x));
@@ -559,6 +585,11 @@ impl Predictor {
         let pitch = sig.gravity.pitch[k];
         let level = sig.gravity.level[k];
         if level && cfg.level_attitude {
+            if cfg.level_attitude_cov && motion::vel(x).norm() > 1e-6 {
+                // part of this step's transition: the smoother's F is J·F
+                let j = level_state_cov(x, q);
+                f = j * f;
+            }
             level_state(x);
         }
         // modifications (5.3.2)
@@ -908,6 +939,51 @@ mod tests {
             "{}",
             yaw_var(&x, &q).sqrt()
         );
+    }
+
+    #[test]
+    fn the_re_laid_velocity_takes_the_heading_variance_and_correlation() {
+        // level, heading 40°, moving 0.8 m/s along it; yaw σ 2°, velocity σ 0.01 m/s per axis
+        let psi = 40f64.to_radians();
+        let mut x = State::zeros();
+        x.fixed_rows_mut::<4>(6)
+            .copy_from(&quat_from_euler(0.0, 0.0, psi));
+        x[3] = 0.8 * psi.cos();
+        x[4] = 0.8 * psi.sin();
+        let mut q = Cov::zeros();
+        for i in 3..6 {
+            q[(i, i)] = 1e-4;
+        }
+        let s_psi = 2f64.to_radians();
+        add_heading_variance(&x, &mut q, s_psi * s_psi);
+        let before = q;
+        let j = level_state_cov(&x, &mut q);
+        assert_eq!(q, j * before * j.transpose());
+        // lateral unit vector and the yaw gradient
+        let lat = Vector3::new(-psi.sin(), psi.cos(), 0.0);
+        let along = Vector3::new(psi.cos(), psi.sin(), 0.0);
+        let pv = q.fixed_view::<3, 3>(3, 3).into_owned();
+        let var_lat = (lat.transpose() * pv * lat)[(0, 0)];
+        let var_along = (along.transpose() * pv * along)[(0, 0)];
+        // the lateral velocity is 0.8·δψ: variance 0.8²σψ², the old lateral 1e-4 gone
+        assert!(
+            (var_lat / (0.64 * s_psi * s_psi) - 1.0).abs() < 1e-3,
+            "{var_lat}"
+        );
+        assert!((var_along / 1e-4 - 1.0).abs() < 1e-3, "{var_along}");
+        // and it is fully correlated with the heading
+        let yv = yaw_var(&x, &q);
+        let mut g = Vector4::zeros();
+        let q0 = motion::quat(&x);
+        for i in 0..4 {
+            let (mut a, mut b) = (q0, q0);
+            a[i] += 1e-7;
+            b[i] -= 1e-7;
+            g[i] = (crate::rotation::yaw_of(&a) - crate::rotation::yaw_of(&b)) / 2e-7;
+        }
+        let cov_lat_yaw = (lat.transpose() * q.fixed_view::<3, 4>(3, 6) * g)[(0, 0)];
+        let rho = cov_lat_yaw / (var_lat * yv).sqrt();
+        assert!((rho - 1.0).abs() < 1e-3, "correlation {rho}");
     }
 
     #[test]
