@@ -810,6 +810,16 @@ pub fn nees_diag(err: &Vector3<f64>, sd: &[f64; 3]) -> (f64, f64) {
 mod tests {
     use super::*;
 
+    /// m samples at 200 Hz of a signal that is `v` inside `when` (s) and 0 elsewhere: (t, signal)
+    fn pulse(m: usize, when: std::ops::Range<f64>, v: f64) -> (Vec<f64>, Vec<f64>) {
+        let t: Vec<f64> = (0..m).map(|k| k as f64 * 0.005).collect();
+        let y = t
+            .iter()
+            .map(|t| if when.contains(t) { v } else { 0.0 })
+            .collect();
+        (t, y)
+    }
+
     fn still(m: usize, noise: f64) -> (Vec<f64>, [Vec<f64>; 3], [Vec<f64>; 3]) {
         let t: Vec<f64> = (0..m).map(|k| k as f64 * 0.005).collect();
         let mut rng = crate::rng::Rng::new(7);
@@ -853,13 +863,8 @@ mod tests {
     #[test]
     fn a_straight_run_integrates_the_extracted_acceleration_peak() {
         // rest 2 s, accelerate 1.5 m/s² for 0.5 s, cruise 0.75 m/s for 8 s: no noise
-        let dt = 0.005;
-        let m = 2100;
-        let t: Vec<f64> = (0..m).map(|k| k as f64 * dt).collect();
-        let ax: Vec<f64> = t
-            .iter()
-            .map(|&t| if (2.0..2.5).contains(&t) { 1.5 } else { 0.0 })
-            .collect();
+        let (t, ax) = pulse(2100, 2.0..2.5, 1.5);
+        let m = t.len();
         let zero = vec![0.0; m];
         let az = vec![G0; m];
         let imu = ImuSlices {
@@ -989,14 +994,8 @@ mod tests {
     #[test]
     fn a_curve_leaves_its_relative_heading_variance_behind() {
         // rest 1 s, a 90° turn on the spot at 45°/s for 2 s, rest 1 s; no noise
-        let dt = 0.005;
-        let m = 800;
-        let t: Vec<f64> = (0..m).map(|k| k as f64 * dt).collect();
-        let w = 45f64.to_radians();
-        let gz: Vec<f64> = t
-            .iter()
-            .map(|&t| if (1.0..3.0).contains(&t) { w } else { 0.0 })
-            .collect();
+        let (t, gz) = pulse(800, 1.0..3.0, 45f64.to_radians());
+        let m = t.len();
         let zero = vec![0.0; m];
         let az = vec![G0; m];
         let imu = ImuSlices {
