@@ -61,6 +61,8 @@ fn truth_gives_zero_and_a_shift_gives_exactly_its_deviation() {
     let dir = simulate(d.path(), "t1");
     track_from_truth(&dir, "exact", [0.0; 3], |_| true, &[]);
     track_from_truth(&dir, "shifted", [0.3, -0.4, 0.12], |_| true, &[]);
+    // a strapdown-like run kilometres off: evaluated, but left out of the plots and said so
+    track_from_truth(&dir, "far", [3000.0, 0.0, 0.0], |_| true, &[]);
     run_ok("evaluate", &[dir.to_str().unwrap(), "-q"]);
     let s = Table::read(&dir.join("eval/summary.csv")).unwrap();
     assert_eq!(
@@ -116,6 +118,11 @@ fn truth_gives_zero_and_a_shift_gives_exactly_its_deviation() {
             && (report.contains("| shifted | shifted | 23 | 0.500 | 0.120 |")
                 || report.contains("| shifted | shifted | 23 | 0.501 | 0.120 |")
                 || report.contains("| shifted | shifted | 23 | 0.499 | 0.120 |")),
+        "{report}"
+    );
+    assert!(
+        report.contains("Left out of the plots (off the scale, not drawn: far 3000 m)")
+            && !report.contains("not drawn: shifted"),
         "{report}"
     );
 }

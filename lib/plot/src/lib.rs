@@ -77,7 +77,7 @@ fn finite_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
 
 /// Colour of a palette index.
 pub fn color(i: usize) -> RGBColor {
-    const P: [RGBColor; 8] = [
+    const P: [RGBColor; 16] = [
         RGBColor(31, 119, 180),
         RGBColor(255, 127, 14),
         RGBColor(44, 160, 44),
@@ -86,6 +86,14 @@ pub fn color(i: usize) -> RGBColor {
         RGBColor(140, 86, 75),
         RGBColor(227, 119, 194),
         RGBColor(127, 127, 127),
+        RGBColor(188, 189, 34),
+        RGBColor(23, 190, 207),
+        RGBColor(0, 0, 128),
+        RGBColor(0, 0, 0),
+        RGBColor(128, 0, 0),
+        RGBColor(0, 128, 128),
+        RGBColor(255, 187, 0),
+        RGBColor(102, 51, 153),
     ];
     P[i % P.len()]
 }

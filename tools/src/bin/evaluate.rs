@@ -142,6 +142,25 @@ struct Summary {
     nan_rows: usize,
 }
 
+/// The runs whose xy MQA exceeds 20 times the median of all runs (and 5 m): drawn with the others
+/// they would leave nothing else visible.
+fn off_scale(rows: &[Summary]) -> std::collections::HashSet<String> {
+    let mut xy: Vec<f64> = rows
+        .iter()
+        .filter_map(|r| r.xy)
+        .filter(|v| v.is_finite())
+        .collect();
+    if xy.len() < 2 {
+        return Default::default();
+    }
+    xy.sort_by(|a, b| a.total_cmp(b));
+    let limit = (20.0 * xy[xy.len() / 2]).max(5.0);
+    rows.iter()
+        .filter(|r| r.xy.is_some_and(|v| v > limit))
+        .map(|r| r.run.clone())
+        .collect()
+}
+
 fn summary_table(rows: &[Summary]) -> Table {
     Table::new()
         .with(
@@ -447,11 +466,24 @@ fn evaluate_campaign(dir: &Path, a: &Args) -> anyhow::Result<Vec<Summary>> {
         }
     }
 
-    // plots
+    // plots; a run far off the others' scale (plain strapdown: kilometres) would flatten every
+    // other bar and curve, so it is left out of the plots and named in their titles
+    let off = off_scale(&summaries);
+    let off_note = if off.is_empty() {
+        String::new()
+    } else {
+        let names: Vec<String> = summaries
+            .iter()
+            .filter(|s| off.contains(&s.run))
+            .map(|s| format!("{} {:.0} m", s.method, s.xy.unwrap_or(f64::NAN)))
+            .collect();
+        format!(" (off the scale, not drawn: {})", names.join(", "))
+    };
     let visits: Vec<String> = crossings.iter().map(|c| c.point.clone()).collect();
     let per_method = |f: &dyn Fn(&Deviation) -> f64| -> Vec<(String, Vec<f64>)> {
         summaries
             .iter()
+            .filter(|s| !off.contains(&s.run))
             .map(|s| {
                 let v = points
                     .iter()
@@ -463,19 +495,19 @@ fn evaluate_campaign(dir: &Path, a: &Args) -> anyhow::Result<Vec<Summary>> {
             .collect()
     };
     let bars_xy = Bars {
-        title: format!("{}: horizontal deviation per crossing", cfg.name),
+        title: format!("{}: horizontal deviation per crossing{off_note}", cfg.name),
         y_label: "|dxy| (m)".into(),
         categories: visits.clone(),
         series: per_method(&|d| d.dxy),
     };
     let bars_z = Bars {
-        title: format!("{}: height deviation per crossing", cfg.name),
+        title: format!("{}: height deviation per crossing{off_note}", cfg.name),
         y_label: "dz (m)".into(),
         categories: visits,
         series: per_method(&|d| d.d[2]),
     };
     let mut fp = FloorPlan {
-        title: format!("{}: tracks on the floor plan", cfg.name),
+        title: format!("{}: tracks on the floor plan{off_note}", cfg.name),
         corridors: tf
             .floor_plan
             .corridors
@@ -503,7 +535,10 @@ fn evaluate_campaign(dir: &Path, a: &Args) -> anyhow::Result<Vec<Summary>> {
             tr.pos.iter().step_by(20).map(|p| (p[0], p[1])).collect(),
         ));
     }
-    for (i, (_, method, track)) in loaded.iter().enumerate() {
+    for (i, (run, method, track)) in loaded.iter().enumerate() {
+        if off.contains(run) {
+            continue;
+        }
         fp.tracks.push((
             method.clone(),
             i,
@@ -533,6 +568,7 @@ fn evaluate_campaign(dir: &Path, a: &Args) -> anyhow::Result<Vec<Summary>> {
     if let Some(tr) = &truth {
         let series: Vec<(String, Vec<f64>, Vec<f64>)> = loaded
             .iter()
+            .filter(|(run, _, _)| !off.contains(run))
             .map(|(_, m, track)| {
                 let e: Vec<f64> = track
                     .t
@@ -548,7 +584,7 @@ fn evaluate_campaign(dir: &Path, a: &Args) -> anyhow::Result<Vec<Summary>> {
             })
             .collect();
         let ts = TimeSeries {
-            title: format!("{}: horizontal error against the truth", cfg.name),
+            title: format!("{}: horizontal error against the truth{off_note}", cfg.name),
             x_label: "t (s, reference clock)".into(),
             y_label: "|error xy| (m)".into(),
             series,
@@ -654,6 +690,13 @@ fn evaluate_campaign(dir: &Path, a: &Args) -> anyhow::Result<Vec<Summary>> {
     }
     if a.plots.iter().any(|e| e == "png") {
         writeln!(r, "\n## Plots\n").unwrap();
+        if !off.is_empty() {
+            writeln!(
+                r,
+                "Left out of the plots{off_note}: an xy MQA above 20 times the median of the runs.\n"
+            )
+            .unwrap();
+        }
         for n in &plot_names {
             writeln!(r, "![{n}]({n}.png)\n").unwrap();
         }
