@@ -901,8 +901,8 @@ mod tests {
         }
     }
 
-    /// Var(yaw) of a state covariance through the finite-difference gradient of the yaw.
-    fn yaw_var(x: &State, q: &Cov) -> f64 {
+    /// ∂yaw/∂q of a state by central differences.
+    fn yaw_grad(x: &State) -> Vector4<f64> {
         let mut g = Vector4::zeros();
         let q0 = motion::quat(x);
         for i in 0..4 {
@@ -914,6 +914,12 @@ mod tests {
                 crate::rotation::wrap_pi(crate::rotation::yaw_of(&a) - crate::rotation::yaw_of(&b))
                     / (2.0 * h);
         }
+        g
+    }
+
+    /// Var(yaw) of a state covariance through the finite-difference gradient of the yaw.
+    fn yaw_var(x: &State, q: &Cov) -> f64 {
+        let g = yaw_grad(x);
         (g.transpose() * q.fixed_view::<4, 4>(6, 6) * g)[(0, 0)]
     }
 
@@ -978,14 +984,7 @@ mod tests {
         assert!((var_along / 1e-4 - 1.0).abs() < 1e-3, "{var_along}");
         // and it is fully correlated with the heading
         let yv = yaw_var(&x, &q);
-        let mut g = Vector4::zeros();
-        let q0 = motion::quat(&x);
-        for i in 0..4 {
-            let (mut a, mut b) = (q0, q0);
-            a[i] += 1e-7;
-            b[i] -= 1e-7;
-            g[i] = (crate::rotation::yaw_of(&a) - crate::rotation::yaw_of(&b)) / 2e-7;
-        }
+        let g = yaw_grad(&x);
         let cov_lat_yaw = (lat.transpose() * q.fixed_view::<3, 4>(3, 6) * g)[(0, 0)];
         let rho = cov_lat_yaw / (var_lat * yv).sqrt();
         assert!((rho - 1.0).abs() < 1e-3, "correlation {rho}");

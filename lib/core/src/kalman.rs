@@ -87,6 +87,8 @@ pub fn ikf_update(
             dx.dot(&(pi * &dx)) + v.dot(&(ri * &v))
         })
     };
+    // the cost at x_j, carried from the step that reached it
+    let mut c_xj = cost(x);
     for j in 0..max_iter.max(1) {
         it = j + 1;
         h = model.jacobian(&xj);
@@ -97,7 +99,7 @@ pub fn ikf_update(
         let mut xn = x + &k * v;
         // step control: the Gauss–Newton step may overshoot where f is far from linear (a coil's
         // 1/r³ field); halve it until the MAP cost (x − x⁻)ᵀQ⁻⁻¹(x − x⁻) + vᵀQ_ll⁻¹v decreases
-        if let (Some(c0), Some(mut c1)) = (cost(&xj), cost(&xn)) {
+        if let (Some(c0), Some(mut c1)) = (c_xj, cost(&xn)) {
             let dir = &xn - &xj;
             let mut a = 1.0;
             while c1 > c0 && a > 1e-3 {
@@ -105,6 +107,7 @@ pub fn ikf_update(
                 xn = &xj + &dir * a;
                 c1 = cost(&xn).unwrap_or(f64::INFINITY);
             }
+            c_xj = Some(c1);
         }
         let step = (&xn - &xj).amax();
         xj = xn;
