@@ -96,6 +96,11 @@ pub struct DrConfig {
     /// a z-rate peak ends, as one error per curve — within a curve the error is fully correlated,
     /// which no white term of (5.63) describes (0 = off)
     pub sigma_turn_rel: f64,
+    /// not in the seed: a heading random walk, °/√s, added along a body-z rotation while the
+    /// platform moves (0 = off)
+    pub heading_random_walk_dps: f64,
+    /// not in the seed: a horizontal position random walk across the heading, m/√s (0 = off)
+    pub lateral_random_walk_mps: f64,
     /// accelerometer range, m/s² (Table 3.2: ±98.1); samples at the range are saturated
     pub acc_range_mps2: f64,
     /// gyroscope range, °/s (Table 3.2: ±450)
@@ -154,7 +159,7 @@ impl Default for DrConfig {
             level_dt_s: 0.5,
             level_window_s: 1.0,
             level_attitude: true,
-            level_attitude_cov: false,
+            level_attitude_cov: true,
             zupt: true,
             zupt_eps: 1e-3,
             centripetal: true,
@@ -175,6 +180,8 @@ impl Default for DrConfig {
             vel_random_walk: 0.05,
             sigma_speed_model_mps: 0.1,
             sigma_turn_rel: 0.01,
+            heading_random_walk_dps: 0.0,
+            lateral_random_walk_mps: 0.05,
             acc_range_mps2: 98.1,
             gyr_range_dps: 450.0,
             max_gap_s: 0.1,
@@ -667,6 +674,17 @@ impl Predictor {
                 add_heading_variance(x, q, (cfg.sigma_turn_rel * self.turn).powi(2));
             }
             self.turn = 0.0;
+        }
+        let moving = motion::vel(x).norm() > 1e-6;
+        if cfg.heading_random_walk_dps > 0.0 && moving {
+            add_heading_variance(x, q, cfg.heading_random_walk_dps.to_radians().powi(2) * dt);
+        }
+        if cfg.lateral_random_walk_mps > 0.0 && moving {
+            let n = Vector3::new(-r[1], r[0], 0.0);
+            let n = n / n.norm().max(1e-12);
+            let add = n * n.transpose() * (cfg.lateral_random_walk_mps.powi(2) * dt);
+            let mut blk = q.fixed_view_mut::<3, 3>(0, 0);
+            blk += add;
         }
         if cfg.vel_random_walk > 0.0 {
             for i in 3..6 {

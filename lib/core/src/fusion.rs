@@ -108,6 +108,10 @@ pub struct ObsConfig {
     pub milps_sigma_from_extraction: bool,
     /// floor added to the extraction's σ, mGs
     pub milps_sigma_floor_mgs: f64,
+    /// with `milps_sigma_from_extraction`: a σ relative to the measured |b| added in quadrature —
+    /// the platform moves through the 1/r³ field during a cycle and the linear trend removal
+    /// leaves an error that grows with the field (measured: 1–3 % of |b| above 30 mGs)
+    pub milps_sigma_rel: f64,
     /// MILPS as distance and elevation (3.7)–(3.9), which need no heading, instead of the field
     /// vector through (7.1)
     pub milps_orientation_free: bool,
@@ -134,8 +138,9 @@ impl Default for ObsConfig {
             use_aoa: true,
             use_tdoa: true,
             sigma_b_mgs: 1.0,
-            milps_sigma_from_extraction: false,
+            milps_sigma_from_extraction: true,
             milps_sigma_floor_mgs: 0.3,
+            milps_sigma_rel: 0.02,
             milps_orientation_free: false,
             sigma_baro_m: 0.15,
             baro_interval_s: 1.0,
@@ -167,7 +172,7 @@ impl Default for OutlierConfig {
         Self {
             aoa_metric_m: 3.0,
             tdoa_innovation_m: 0.0,
-            milps_jump_m: 1.5,
+            milps_jump_m: 3.0,
             chi2: true,
             alpha: 0.01,
         }
@@ -681,11 +686,12 @@ fn rows_of(
                     var.push(vp);
                 }
             } else {
+                let rel2 = (cfg.obs.milps_sigma_rel * b.norm()).powi(2);
                 for k in 0..3 {
                     rows.push(Row::Field(*coil, k));
                     l.push(b[k]);
                     var.push(if cfg.obs.milps_sigma_from_extraction {
-                        vb[k] + cfg.obs.milps_sigma_floor_mgs.powi(2)
+                        vb[k] + cfg.obs.milps_sigma_floor_mgs.powi(2) + rel2
                     } else {
                         sb * sb
                     });

@@ -220,6 +220,84 @@ pub fn extract(
     (cycles, skipped)
 }
 
+/// Rotation compensation (the seed's outlook 8.2: "model the earth-field change under rotation"):
+/// every magnetometer sample of a slot is rotated into the body frame at the slot's flip, with the
+/// attitude integrated from the gyro of the same stream. A field fixed in the room (the earth's,
+/// the mains') is then constant across the slot however the platform turns, and the coil's field
+/// is the one the sensor would see at the flip's orientation — the body frame of the cycle's
+/// centre that `cycles.parquet` and `truth/milps.parquet` are in. What stays is linear in time
+/// (the position's drift, a gyro bias, the rotated hard-iron offset) and goes with the trend.
+///
+/// The attitude is q_k = q_{k−1} ∘ Δq(ω̄ Δt) with ω̄ the mean of the two samples' rates (rad/s)
+/// and Δq exact ([`crate::rotation::quat_from_rotvec`]); a sample j of the slot with flip f
+/// becomes R(q_f)ᵀ R(q_j) m_j, q_f interpolated to the flip inside its step. Samples outside
+/// every slot are returned unchanged; a NaN rate makes its slot's samples NaN (so the slot is
+/// skipped, with the reason, by [`extract`]) and leaves the other slots as they are.
+pub fn derotate(
+    t: &[f64],
+    gyr: [&[f64]; 3],
+    mag: [&[f64]; 3],
+    sched: &Schedule,
+) -> [Vec<f64>; 3] {
+    use crate::rotation::{quat_from_rotvec, quat_identity, quat_mul, quat_normalize, rot_matrix};
+    use nalgebra::Vector3;
+    let n = t.len();
+    let mut out = [mag[0].to_vec(), mag[1].to_vec(), mag[2].to_vec()];
+    if n < 2 || sched.half_period <= 0.0 {
+        return out;
+    }
+    let w = |k: usize| Vector3::new(gyr[0][k], gyr[1][k], gyr[2][k]);
+    // the step k−1 → k
+    let step = |k: usize, frac: f64| {
+        let wm = (w(k - 1) + w(k)) * 0.5;
+        quat_from_rotvec(&(wm * ((t[k] - t[k - 1]) * frac)))
+    };
+    // a step with a NaN rate is not taken (the attitude holds) and marks its sample: the slot
+    // that holds it is returned as NaN, the slots after it are unaffected
+    let mut q = Vec::with_capacity(n);
+    let mut bad = vec![false; n];
+    q.push(quat_identity());
+    bad[0] = !w(0).iter().all(|v| v.is_finite());
+    for k in 1..n {
+        let d = step(k, 1.0);
+        if d.iter().all(|v| v.is_finite()) {
+            q.push(quat_normalize(&quat_mul(&q[k - 1], &d)));
+        } else {
+            bad[k] = true;
+            q.push(q[k - 1]);
+        }
+    }
+    let h2 = 2.0 * sched.half_period;
+    let k0 = (((t[0] - sched.first_slot_start) / h2).floor() as i64).max(0);
+    let k1 = ((t[n - 1] - sched.first_slot_start) / h2).ceil() as i64;
+    for k in k0..=k1 {
+        let (_, s, f, e) = sched.slot(k);
+        let i0 = t.partition_point(|&x| x < s);
+        let i1 = t.partition_point(|&x| x < e);
+        if i0 >= i1 {
+            continue;
+        }
+        let i_f = t.partition_point(|&x| x < f).clamp(1, n - 1);
+        let frac = ((f - t[i_f - 1]) / (t[i_f] - t[i_f - 1])).clamp(0.0, 1.0);
+        let qf = quat_mul(&q[i_f - 1], &step(i_f, frac));
+        let rft = rot_matrix(&qf).transpose();
+        if bad[i0..i1].iter().any(|&b| b) {
+            for o in out.iter_mut() {
+                o[i0..i1].fill(f64::NAN);
+            }
+            continue;
+        }
+        for j in i0..i1 {
+            let m = Vector3::new(mag[0][j], mag[1][j], mag[2][j]);
+            let r = rft * rot_matrix(&q[j]) * m;
+            for ax in 0..3 {
+                out[ax][j] = r[ax];
+            }
+        }
+    }
+    out
+}
+
 /// Detected switching grid: switching instants (every Δt_u) at `phase + k·half_period`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Grid {
@@ -355,6 +433,8 @@ pub fn detect_grid(
 mod tests {
     use super::*;
     use crate::rng::Rng;
+    use crate::rotation::{quat_from_rotvec, rot_matrix};
+    use nalgebra::Vector3;
 
     /// times, three magnetometer axes, the schedule, the coil fields
     type Synthetic = (Vec<f64>, [Vec<f64>; 3], Schedule, Vec<[f64; 3]>);
@@ -442,5 +522,73 @@ mod tests {
         let off = ((g.phase - 1.0) / 0.5 - ((g.phase - 1.0) / 0.5).round()) * 0.5;
         assert!(off.abs() < 0.005, "phase {} (offset {off})", g.phase);
         assert!(g.edges > 60);
+    }
+
+    #[test]
+    fn derotation_holds_a_room_fixed_field_still_while_the_platform_turns() {
+        // a platform swinging about a tilted axis at up to 60 °/s (rate 60·sin(2πt/3) °/s): the
+        // earth field turns in the body frame by hundreds of mGs per slot, not linearly; the coil
+        // fields are given in the body frame at each flip
+        let sched = Schedule {
+            n_coils: 3,
+            first_slot_start: 1.0,
+            half_period: 0.5,
+            positive_first: true,
+        };
+        let coil = [
+            Vector3::new(12.0, -3.0, 7.5),
+            Vector3::new(-0.8, 0.4, 2.0),
+            Vector3::new(0.3, 0.1, -0.6),
+        ];
+        let earth = Vector3::new(150.0, 120.0, -440.0);
+        let axis = Vector3::new(0.2, 0.0, 1.0).normalize();
+        let (amp, per) = (60f64.to_radians(), 3.0);
+        let om = std::f64::consts::TAU / per;
+        let rate = |t: f64| amp * (om * t).sin();
+        let angle = |t: f64| amp / om * (1.0 - (om * t).cos());
+        let att = |t: f64| rot_matrix(&quat_from_rotvec(&(axis * angle(t))));
+        let mut r = Rng::new(9);
+        let (mut t, mut g, mut m) = (Vec::new(), [vec![], vec![], vec![]], [vec![], vec![], vec![]]);
+        for k in 0..(40 * 200) {
+            let tt = 0.003 + k as f64 / 200.0;
+            t.push(tt);
+            // body → room after time tt of constant rates
+            let rb = att(tt);
+            let x = (tt - sched.first_slot_start) / sched.half_period;
+            let j = x.floor() as i64;
+            let mut b = rb.transpose() * earth;
+            if j >= 0 {
+                // the coil field, fixed in the body frame of the slot's flip, seen from tt
+                let slot = j / 2;
+                let (c, _, f, _) = sched.slot(slot);
+                let pol = if j % 2 == 0 { 1.0 } else { -1.0 };
+                let rf = att(f);
+                b += rb.transpose() * rf * coil[c] * pol;
+            }
+            for ax in 0..3 {
+                g[ax].push(axis[ax] * rate(tt));
+                m[ax].push(b[ax] + r.gauss(0.45));
+            }
+        }
+        let mr = derotate(&t, [&g[0], &g[1], &g[2]], [&m[0], &m[1], &m[2]], &sched);
+        let (cyc, skipped) = extract(&t, [&mr[0], &mr[1], &mr[2]], &sched, 0.02, 20, Method::Trend);
+        assert!(skipped.is_empty() && cyc.len() == 38, "{skipped:?}");
+        let worst = cyc
+            .iter()
+            .flat_map(|c| (0..3).map(move |ax| ((c.b[ax] - coil[c.coil][ax]) / c.var[ax].sqrt()).abs()))
+            .fold(0.0f64, f64::max);
+        assert!(worst < 4.0, "worst {worst}σ");
+        // without the derotation the turn leaves errors of many mGs
+        let (raw, _) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, Method::Trend);
+        let bad = raw
+            .iter()
+            .map(|c| (Vector3::from(c.b) - coil[c.coil]).norm())
+            .fold(0.0f64, f64::max);
+        assert!(bad > 5.0, "{bad}");
+        // a NaN rate takes its slot out, with a reason
+        g[2][3000] = f64::NAN;
+        let mr = derotate(&t, [&g[0], &g[1], &g[2]], [&m[0], &m[1], &m[2]], &sched);
+        let (c2, sk) = extract(&t, [&mr[0], &mr[1], &mr[2]], &sched, 0.02, 20, Method::Trend);
+        assert!(c2.len() == 37 && sk.len() == 1 && sk[0].reason.contains("NaN"), "{sk:?}");
     }
 }

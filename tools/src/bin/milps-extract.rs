@@ -47,8 +47,10 @@ struct Args {
     /// map --ref's t onto the reference clock: OFFSET_S,DRIFT_PPM
     #[arg(long, allow_hyphen_values = true)]
     ref_clock: Option<String>,
-    /// trend (the seed's trend removal) or plain (raw cluster means)
-    #[arg(long, default_value = "trend")]
+    /// derotate (each slot's samples rotated into the body frame at its flip with the stream's
+    /// gyro, then the seed's trend removal), trend (the seed's trend removal) or plain (raw
+    /// cluster means)
+    #[arg(long, default_value = "derotate")]
     method: String,
     /// samples this close to a switching instant are left out, s
     #[arg(long, default_value_t = 0.02)]
@@ -88,8 +90,16 @@ fn clock(spec: &Option<String>, what: &str) -> anyhow::Result<(f64, f64)> {
     }
 }
 
-/// t (mapped onto the reference clock) and the three magnetometer axes; t must increase strictly.
-fn read_mag(path: &Path, clk: (f64, f64)) -> anyhow::Result<(Vec<f64>, [Vec<f64>; 3])> {
+/// The three axes of a magnetometer, or of a gyro.
+type Axes = [Vec<f64>; 3];
+
+/// t (mapped onto the reference clock), the three magnetometer axes and, with `gyro`, the rates
+/// on the same rows; t must increase strictly.
+fn read_mag(
+    path: &Path,
+    clk: (f64, f64),
+    gyro: bool,
+) -> anyhow::Result<(Vec<f64>, Axes, Option<Axes>)> {
     let t = Table::read(path)?;
     let time = t.f64s("t")?;
     if time.len() < 2 {
@@ -102,19 +112,29 @@ fn read_mag(path: &Path, clk: (f64, f64)) -> anyhow::Result<(Vec<f64>, [Vec<f64>
         t.f64s_with_nan("mag_y")?,
         t.f64s_with_nan("mag_z")?,
     ];
+    let g = if gyro {
+        Some([
+            t.f64s_with_nan("gyr_x")?,
+            t.f64s_with_nan("gyr_y")?,
+            t.f64s_with_nan("gyr_z")?,
+        ])
+    } else {
+        None
+    };
     let tr = time
         .iter()
         .map(|&x| clk.0 + (1.0 + clk.1 * 1e-6) * x)
         .collect();
-    Ok((tr, m))
+    Ok((tr, m, g))
 }
 
 fn run() -> anyhow::Result<()> {
     let a = nlos_tools::parse_args::<Args>("milps-extract");
-    let method = match a.method.as_str() {
-        "trend" => Method::Trend,
-        "plain" => Method::Plain,
-        m => bail!("--method {m}: expected trend or plain"),
+    let (method, derotate) = match a.method.as_str() {
+        "derotate" => (Method::Trend, true),
+        "trend" => (Method::Trend, false),
+        "plain" => (Method::Plain, false),
+        m => bail!("--method {m}: expected derotate, trend or plain"),
     };
     if !(a.guard >= 0.0 && a.guard.is_finite()) {
         bail!("--guard {} must be zero or positive", a.guard);
@@ -156,7 +176,7 @@ fn run() -> anyhow::Result<()> {
     // the reference IMU: the switching grid it sees, the schedule, and the coil constants
     let mut kappa_rows: Vec<(String, f64, f64, f64, usize)> = Vec::new();
     if let Some(rp) = &a.reference {
-        let (rt, rm) = read_mag(rp, clock(&a.ref_clock, "--ref-clock")?)?;
+        let (rt, rm, _) = read_mag(rp, clock(&a.ref_clock, "--ref-clock")?, false)?;
         let rpos = tf
             .reference_position()
             .map_err(|e| anyhow::anyhow!("{}: {e}", a.campaign.display()))?;
@@ -284,8 +304,17 @@ fn run() -> anyhow::Result<()> {
         }
     }
 
-    let (t, mag) = read_mag(&a.imu, clock(&a.clock, "--clock")?)?;
+    let (t, mut mag, gyr) = read_mag(&a.imu, clock(&a.clock, "--clock")?, derotate)?;
     let t_extract = std::time::Instant::now();
+    if let Some(g) = gyr {
+        // the rates are on the magnetometer's rows (one IMU); a NaN rate skips its slot
+        mag = nlos_core::milps::derotate(
+            &t,
+            [&g[0], &g[1], &g[2]],
+            [&mag[0], &mag[1], &mag[2]],
+            &sched,
+        );
+    }
     let (cycles, skipped) = extract(
         &t,
         [&mag[0], &mag[1], &mag[2]],
