@@ -424,5 +424,9 @@ fn with_noise_free_sensors_the_filter_converges_to_the_truth() {
         .collect();
     let (mu, mall) = (median(at_updates), median(err.clone()));
     eprintln!("noise-free t1: median error at the updates {mu:.4} m, over the run {mall:.4} m");
-    assert!(mu < 0.01 && mall < 0.03, "{mu} {mall}");
+    // at the updates the filter sits on the truth (0.8 mm measured); over the run the median
+    // also holds the UWB gaps — 14 % of t1 is more than 5 s from an update, where the dead
+    // reckoning runs alone (52 mm measured since the heading is estimated, `dr.level_attitude_cov`;
+    // 7 mm before, when the fused heading was the DR's)
+    assert!(mu < 0.01 && mall < 0.08, "{mu} {mall}");
 }

@@ -30,7 +30,7 @@ fn extracted_fields_match_the_truth_and_trend_removal_helps_while_moving() {
     let d = tempfile::tempdir().unwrap();
     let dir = simulate(d.path(), "t1");
     let mut results = Vec::new();
-    for method in ["trend", "plain"] {
+    for method in ["derotate", "trend", "plain"] {
         let out = dir.join(format!("milps/{method}.parquet"));
         let o = run_ok(
             "milps-extract",
@@ -101,7 +101,7 @@ fn extracted_fields_match_the_truth_and_trend_removal_helps_while_moving() {
         let moving: Vec<f64> = err[1].iter().chain(&err[2]).copied().collect();
         let mean_moving = moving.iter().sum::<f64>() / moving.len() as f64;
         eprintln!(
-            "{method:>5}   moving: {:>3} cycles, mean |error| {mean_moving:.3} mGs",
+            "{method:>8}   moving: {:>3} cycles, mean |error| {mean_moving:.3} mGs",
             moving.len()
         );
         results.push((method, 3, mean_moving, mean_moving));
@@ -109,7 +109,7 @@ fn extracted_fields_match_the_truth_and_trend_removal_helps_while_moving() {
             let n = err[c].len();
             let (m50, m95) = (pct(&mut err[c], 0.5), pct(&mut err[c], 0.95));
             let (r50, r95) = (pct(&mut rel[c], 0.5), pct(&mut rel[c], 0.95));
-            eprintln!("{method:>5} {name:>8}: {n:>3} cycles, |error| median {m50:.3} mGs, p95 {m95:.3} mGs; relative median {r50:.3}, p95 {r95:.3}");
+            eprintln!("{method:>8} {name:>8}: {n:>3} cycles, |error| median {m50:.3} mGs, p95 {m95:.3} mGs; relative median {r50:.3}, p95 {r95:.3}");
             results.push((method, c, m50, m95));
         }
     }
@@ -139,6 +139,20 @@ fn extracted_fields_match_the_truth_and_trend_removal_helps_while_moving() {
         "moving: trend {:?} vs plain {:?}",
         get("trend", 3),
         get("plain", 3)
+    );
+    // the rotation compensation (the default): in curves the earth field no longer turns through
+    // the cycle, so the curve errors fall well below the trend method's, and the mean while moving
+    assert!(
+        get("derotate", 2).2 < get("trend", 2).2 / 3.0 && get("derotate", 2).3 < get("trend", 2).3,
+        "curves: derotate {:?} vs trend {:?}",
+        get("derotate", 2),
+        get("trend", 2)
+    );
+    assert!(
+        get("derotate", 3).2 < get("trend", 3).2 / 2.0,
+        "moving: derotate {:?} vs trend {:?}",
+        get("derotate", 3),
+        get("trend", 3)
     );
     // kappa from the reference IMU at p14: the strongest coil there (s1) within 1 %
     let k = Table::read(&dir.join("milps/kappa.csv")).unwrap();
@@ -200,17 +214,23 @@ fn bad_input_is_reported() {
         s.push_str(&format!("{},1,2,3\n", 1.0 + k as f64 * 0.005));
     }
     let short = write("short.csv", &s);
-    let err = run_err(
-        "milps-extract",
-        &[
-            "--imu",
-            short.to_str().unwrap(),
-            "--campaign",
-            camp.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ],
+    let args = [
+        "--imu",
+        short.to_str().unwrap(),
+        "--campaign",
+        camp.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    // the default derotation needs the gyro on the same rows
+    let err = run_err("milps-extract", &args);
+    assert!(
+        err.contains("gyr_x") && err.contains("--method trend"),
+        "{err}"
     );
+    let mut trend = args.to_vec();
+    trend.extend(["--method", "trend"]);
+    let err = run_err("milps-extract", &trend);
     assert!(err.contains("no switching cycle"), "{err}");
     let err = run_err(
         "milps-extract",

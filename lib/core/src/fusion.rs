@@ -72,6 +72,9 @@ pub struct FilterConfig {
     pub line_search: bool,
     /// AKF window m of innovations (6.10)
     pub akf_m: usize,
+    /// not in the seed: the AKF's λ is held at or above this (1: the adaptation only inflates
+    /// the noise the model gives; 0: the seed's, which lets ten innovations shrink it)
+    pub akf_min_lambda: f64,
     /// UKF scaling ζ of the sigma points (A.3): spread sqrt(u + ζ)·σ, u = 10 states; ζ > −10
     pub ukf_zeta: f64,
 }
@@ -84,6 +87,7 @@ impl Default for FilterConfig {
             eps_x: 1e-6,
             line_search: true,
             akf_m: 10,
+            akf_min_lambda: 1.0,
             ukf_zeta: 1.0,
         }
     }
@@ -139,7 +143,7 @@ impl Default for ObsConfig {
             use_tdoa: true,
             sigma_b_mgs: 1.0,
             milps_sigma_from_extraction: true,
-            milps_sigma_floor_mgs: 0.3,
+            milps_sigma_floor_mgs: 0.05,
             milps_sigma_rel: 0.02,
             milps_orientation_free: false,
             sigma_baro_m: 0.15,
@@ -368,11 +372,19 @@ pub struct Obs<'a> {
     pub rows: Vec<Row>,
     /// geometry
     pub geo: &'a Geometry,
+    /// how far the state's time is past the observation's, s: the update runs at the first IMU
+    /// sample at or after the event, and the position the observation saw is p − v·lag
+    pub lag: f64,
 }
 
-fn tag_pos(x: &DVector<f64>, lever: &Vector3<f64>) -> (Vector3<f64>, Vector4<f64>) {
+/// The platform's position at the observation's time, p − v·lag.
+fn pos_at(x: &DVector<f64>, lag: f64) -> Vector3<f64> {
+    Vector3::new(x[0] - x[3] * lag, x[1] - x[4] * lag, x[2] - x[5] * lag)
+}
+
+fn tag_pos(x: &DVector<f64>, lever: &Vector3<f64>, lag: f64) -> (Vector3<f64>, Vector4<f64>) {
     let q = Vector4::new(x[6], x[7], x[8], x[9]);
-    (Vector3::new(x[0], x[1], x[2]) + rot_matrix(&q) * lever, q)
+    (pos_at(x, lag) + rot_matrix(&q) * lever, q)
 }
 
 /// ∂(R(q)ᵀ·b)/∂q for a fixed vector b (3 × 4): Rᵀ(q) = R(q*) with q* = (q0, −q1, −q2, −q3), so the
@@ -412,31 +424,31 @@ impl Model for Obs<'_> {
             self.rows.len(),
             self.rows.iter().map(|row| match *row {
                 Row::Azimuth(t, s) => {
-                    let (p, _) = tag_pos(x, &g.levers[t]);
+                    let (p, _) = tag_pos(x, &g.levers[t], self.lag);
                     crate::obs::aoa_azimuth(&p, &g.sensors[s].pos, g.sensors[s].yaw)
                 }
                 Row::Elevation(t, s) => {
-                    let (p, _) = tag_pos(x, &g.levers[t]);
+                    let (p, _) = tag_pos(x, &g.levers[t], self.lag);
                     crate::obs::aoa_elevation(&p, &g.sensors[s].pos, g.sensors[s].pitch)
                 }
                 Row::Tdoa(t, s, r) => {
-                    let (p, _) = tag_pos(x, &g.levers[t]);
+                    let (p, _) = tag_pos(x, &g.levers[t], self.lag);
                     (p - g.sensors[s].pos).norm() - (p - g.sensors[r].pos).norm()
                 }
                 Row::Field(c, axis) => {
-                    let (p, q) = tag_pos(x, &Vector3::zeros());
+                    let (p, q) = tag_pos(x, &Vector3::zeros(), self.lag);
                     let (b, _) = coil_field_jac(&p, &g.coils[c]);
                     (rot_matrix(&q).transpose() * b)[axis]
                 }
-                Row::CoilDistance(c) => (Vector3::new(x[0], x[1], x[2]) - g.coils[c].pos).norm(),
+                Row::CoilDistance(c) => (pos_at(x, self.lag) - g.coils[c].pos).norm(),
                 Row::CoilElevation(c) => {
-                    let d = Vector3::new(x[0], x[1], x[2]) - g.coils[c].pos;
+                    let d = pos_at(x, self.lag) - g.coils[c].pos;
                     (d[2].abs() / d.norm()).asin()
                 }
                 Row::Direction(axis) => {
                     baseline_direction(&Vector4::new(x[6], x[7], x[8], x[9]))[axis]
                 }
-                Row::Height => x[2],
+                Row::Height => x[2] - x[5] * self.lag,
                 Row::BodyVel(axis) => {
                     let q = Vector4::new(x[6], x[7], x[8], x[9]);
                     (rot_matrix(&q).transpose() * Vector3::new(x[3], x[4], x[5]))[axis]
@@ -450,11 +462,17 @@ impl Model for Obs<'_> {
         let mut h = DMatrix::<f64>::zeros(self.rows.len(), 10);
         for (i, row) in self.rows.iter().enumerate() {
             // gradient with respect to a point p_tag = p + R(q)·lever: ∂/∂p = gr, ∂/∂q = grᵀ·∂(R lever)/∂q
-            let put_point = |gr: Vector3<f64>, lever: &Vector3<f64>, h: &mut DMatrix<f64>| {
-                let q = Vector4::new(x[6], x[7], x[8], x[9]);
+            // a gradient gr with respect to the position at the observation's time, p − v·lag
+            let lag = self.lag;
+            let put_pos = |gr: &Vector3<f64>, h: &mut DMatrix<f64>| {
                 for k in 0..3 {
                     h[(i, k)] = gr[k];
+                    h[(i, 3 + k)] = -lag * gr[k];
                 }
+            };
+            let put_point = |gr: Vector3<f64>, lever: &Vector3<f64>, h: &mut DMatrix<f64>| {
+                let q = Vector4::new(x[6], x[7], x[8], x[9]);
+                put_pos(&gr, h);
                 let dq = gr.transpose() * d_rot_times(&q, lever);
                 for k in 0..4 {
                     h[(i, 6 + k)] = dq[k];
@@ -462,7 +480,7 @@ impl Model for Obs<'_> {
             };
             match *row {
                 Row::Azimuth(t, s) => {
-                    let (p, _) = tag_pos(x, &g.levers[t]);
+                    let (p, _) = tag_pos(x, &g.levers[t], self.lag);
                     let gr = crate::baseline::model_gradient(
                         &crate::baseline::Kind::Azimuth(s),
                         &p,
@@ -471,7 +489,7 @@ impl Model for Obs<'_> {
                     put_point(gr, &g.levers[t], &mut h);
                 }
                 Row::Elevation(t, s) => {
-                    let (p, _) = tag_pos(x, &g.levers[t]);
+                    let (p, _) = tag_pos(x, &g.levers[t], self.lag);
                     let gr = crate::baseline::model_gradient(
                         &crate::baseline::Kind::Elevation(s),
                         &p,
@@ -480,7 +498,7 @@ impl Model for Obs<'_> {
                     put_point(gr, &g.levers[t], &mut h);
                 }
                 Row::Tdoa(t, s, r) => {
-                    let (p, _) = tag_pos(x, &g.levers[t]);
+                    let (p, _) = tag_pos(x, &g.levers[t], self.lag);
                     let gr = crate::baseline::model_gradient(
                         &crate::baseline::Kind::Tdoa(s, r),
                         &p,
@@ -489,35 +507,28 @@ impl Model for Obs<'_> {
                     put_point(gr, &g.levers[t], &mut h);
                 }
                 Row::Field(c, axis) => {
-                    let (p, q) = tag_pos(x, &Vector3::zeros());
+                    let (p, q) = tag_pos(x, &Vector3::zeros(), self.lag);
                     let (b, jb) = coil_field_jac(&p, &g.coils[c]);
                     let rt = rot_matrix(&q).transpose();
                     let dp = (rt * jb).row(axis).into_owned();
                     let dq = d_rot_t_times(&q, &b);
-                    for k in 0..3 {
-                        h[(i, k)] = dp[k];
-                    }
+                    put_pos(&dp.transpose(), &mut h);
                     for k in 0..4 {
                         h[(i, 6 + k)] = dq[(axis, k)];
                     }
                 }
                 Row::CoilDistance(c) => {
-                    let d = Vector3::new(x[0], x[1], x[2]) - g.coils[c].pos;
-                    let u = d / d.norm();
-                    for k in 0..3 {
-                        h[(i, k)] = u[k];
-                    }
+                    let d = pos_at(x, lag) - g.coils[c].pos;
+                    put_pos(&(d / d.norm()), &mut h);
                 }
                 Row::CoilElevation(c) => {
                     // φ = asin(|dz|/r): ∂φ/∂d = (sgn(dz) e_z r² − |dz| d) / (r² ρ), ρ = horizontal distance
-                    let d = Vector3::new(x[0], x[1], x[2]) - g.coils[c].pos;
+                    let d = pos_at(x, lag) - g.coils[c].pos;
                     let r2 = d.norm_squared();
                     let rho = (d[0] * d[0] + d[1] * d[1]).sqrt();
                     let sz = d[2].signum();
                     let gr = (Vector3::z() * (sz * r2) - d * d[2].abs()) / (r2 * rho);
-                    for k in 0..3 {
-                        h[(i, k)] = gr[k];
-                    }
+                    put_pos(&gr, &mut h);
                 }
                 Row::Direction(axis) => {
                     let q = Vector4::new(x[6], x[7], x[8], x[9]);
@@ -526,7 +537,7 @@ impl Model for Obs<'_> {
                         h[(i, 6 + k)] = dq[(axis, k)];
                     }
                 }
-                Row::Height => h[(i, 2)] = 1.0,
+                Row::Height => put_pos(&Vector3::z(), &mut h),
                 Row::BodyVel(axis) => {
                     let q = Vector4::new(x[6], x[7], x[8], x[9]);
                     let v = Vector3::new(x[3], x[4], x[5]);
@@ -821,9 +832,11 @@ pub fn run(
             }
             let xd = dv(&x);
             let pd = dm(&p);
+            let lag = t[k] - e.t();
             let full = Obs {
                 rows: rows.clone(),
                 geo,
+                lag,
             };
             let ld = DVector::from_vec(l.clone());
             let v0 = full.residual(&ld, &xd);
@@ -834,7 +847,7 @@ pub fn run(
                     Row::Azimuth(tg, s) | Row::Elevation(tg, s)
                         if cfg.outliers.aoa_metric_m > 0.0 =>
                     {
-                        let (pt, _) = tag_pos(&xd, &geo.levers[tg]);
+                        let (pt, _) = tag_pos(&xd, &geo.levers[tg], lag);
                         v0[i].abs().tan() * (pt - geo.sensors[s].pos).norm()
                             > cfg.outliers.aoa_metric_m
                     }
@@ -859,6 +872,7 @@ pub fn run(
                 let sub = Obs {
                     rows: keep.iter().map(|&i| rows[i]).collect(),
                     geo,
+                    lag,
                 };
                 let h = sub.jacobian(&xd);
                 let r = DMatrix::from_diagonal(&DVector::from_iterator(
@@ -879,6 +893,7 @@ pub fn run(
             let sub = Obs {
                 rows: keep.iter().map(|&i| rows[i]).collect(),
                 geo,
+                lag,
             };
             let lk = DVector::from_iterator(keep.len(), keep.iter().map(|&i| l[i]));
             let rk = DMatrix::from_diagonal(&DVector::from_iterator(
@@ -926,9 +941,15 @@ pub fn run(
             if e.kind() == "milps"
                 && matches!(cfg.filter.kind, FilterKind::AkfLl | FilterKind::AkfXx)
             {
-                // (6.10)–(6.13): λ = tr(Q̂_vv) / tr(Q_vv) over the last m innovations
+                // (6.10)–(6.13): λ = tr(Q̂_vv) / tr(Q_vv) over the last m innovations, with Q_vv
+                // the model's own H Q⁻ Hᵀ + Q_ll: the update's was computed with the current λ
+                // (on Q_ll or on Q⁻), and a ratio against that would undo λ at every step
                 if u.innov.len() == 3 || cfg.obs.milps_orientation_free {
-                    akf_hist.push((u.innov.clone(), u.s.clone()));
+                    let s_model = match cfg.filter.kind {
+                        FilterKind::AkfLl => &u.s - &rk * (1.0 - 1.0 / akf_lambda),
+                        _ => (&u.s - &rk) / akf_lambda + &rk,
+                    };
+                    akf_hist.push((u.innov.clone(), s_model));
                     if akf_hist.len() > cfg.filter.akf_m {
                         akf_hist.remove(0);
                     }
@@ -938,7 +959,7 @@ pub fn run(
                             / akf_hist.len() as f64;
                         let th: f64 = akf_hist.iter().map(|(_, s)| s.trace()).sum::<f64>()
                             / akf_hist.len() as f64;
-                        akf_lambda = (est / th).max(1e-3);
+                        akf_lambda = (est / th).max(cfg.filter.akf_min_lambda).max(1e-3);
                     }
                 }
             }
@@ -1057,7 +1078,12 @@ mod tests {
             Row::BodyVel(1),
             Row::BodyVel(2),
         ];
-        let m = Obs { rows, geo: &g };
+        // the state 4 ms past the observation: the position rows also depend on the velocity
+        let m = Obs {
+            rows,
+            geo: &g,
+            lag: 0.004,
+        };
         let h = m.jacobian(&x);
         let eps = 1e-6;
         for c in 0..10 {
@@ -1100,6 +1126,7 @@ mod tests {
         let m = Obs {
             rows: vec![Row::BodyVel(0), Row::BodyVel(1), Row::BodyVel(2)],
             geo: &g,
+            lag: 0.0,
         };
         let v = m.value(&x);
         let d = 10f64.to_radians();
@@ -1107,7 +1134,11 @@ mod tests {
         assert!(v[2].abs() < 1e-12);
         // one update with the constraint moves the velocity direction towards the heading
         let rows = vec![Row::BodyVel(1), Row::BodyVel(2)];
-        let obs = Obs { rows, geo: &g };
+        let obs = Obs {
+            rows,
+            geo: &g,
+            lag: 0.0,
+        };
         let mut p = DMatrix::<f64>::identity(10, 10) * 1e-4;
         for i in 3..6 {
             p[(i, i)] = 0.01;

@@ -233,12 +233,7 @@ pub fn extract(
 /// becomes R(q_f)ᵀ R(q_j) m_j, q_f interpolated to the flip inside its step. Samples outside
 /// every slot are returned unchanged; a NaN rate makes its slot's samples NaN (so the slot is
 /// skipped, with the reason, by [`extract`]) and leaves the other slots as they are.
-pub fn derotate(
-    t: &[f64],
-    gyr: [&[f64]; 3],
-    mag: [&[f64]; 3],
-    sched: &Schedule,
-) -> [Vec<f64>; 3] {
+pub fn derotate(t: &[f64], gyr: [&[f64]; 3], mag: [&[f64]; 3], sched: &Schedule) -> [Vec<f64>; 3] {
     use crate::rotation::{quat_from_rotvec, quat_identity, quat_mul, quat_normalize, rot_matrix};
     use nalgebra::Vector3;
     let n = t.len();
@@ -548,7 +543,11 @@ mod tests {
         let angle = |t: f64| amp / om * (1.0 - (om * t).cos());
         let att = |t: f64| rot_matrix(&quat_from_rotvec(&(axis * angle(t))));
         let mut r = Rng::new(9);
-        let (mut t, mut g, mut m) = (Vec::new(), [vec![], vec![], vec![]], [vec![], vec![], vec![]]);
+        let (mut t, mut g, mut m) = (
+            Vec::new(),
+            [vec![], vec![], vec![]],
+            [vec![], vec![], vec![]],
+        );
         for k in 0..(40 * 200) {
             let tt = 0.003 + k as f64 / 200.0;
             t.push(tt);
@@ -571,11 +570,20 @@ mod tests {
             }
         }
         let mr = derotate(&t, [&g[0], &g[1], &g[2]], [&m[0], &m[1], &m[2]], &sched);
-        let (cyc, skipped) = extract(&t, [&mr[0], &mr[1], &mr[2]], &sched, 0.02, 20, Method::Trend);
+        let (cyc, skipped) = extract(
+            &t,
+            [&mr[0], &mr[1], &mr[2]],
+            &sched,
+            0.02,
+            20,
+            Method::Trend,
+        );
         assert!(skipped.is_empty() && cyc.len() == 38, "{skipped:?}");
         let worst = cyc
             .iter()
-            .flat_map(|c| (0..3).map(move |ax| ((c.b[ax] - coil[c.coil][ax]) / c.var[ax].sqrt()).abs()))
+            .flat_map(|c| {
+                (0..3).map(move |ax| ((c.b[ax] - coil[c.coil][ax]) / c.var[ax].sqrt()).abs())
+            })
             .fold(0.0f64, f64::max);
         assert!(worst < 4.0, "worst {worst}σ");
         // without the derotation the turn leaves errors of many mGs
@@ -588,7 +596,17 @@ mod tests {
         // a NaN rate takes its slot out, with a reason
         g[2][3000] = f64::NAN;
         let mr = derotate(&t, [&g[0], &g[1], &g[2]], [&m[0], &m[1], &m[2]], &sched);
-        let (c2, sk) = extract(&t, [&mr[0], &mr[1], &mr[2]], &sched, 0.02, 20, Method::Trend);
-        assert!(c2.len() == 37 && sk.len() == 1 && sk[0].reason.contains("NaN"), "{sk:?}");
+        let (c2, sk) = extract(
+            &t,
+            [&mr[0], &mr[1], &mr[2]],
+            &sched,
+            0.02,
+            20,
+            Method::Trend,
+        );
+        assert!(
+            c2.len() == 37 && sk.len() == 1 && sk[0].reason.contains("NaN"),
+            "{sk:?}"
+        );
     }
 }

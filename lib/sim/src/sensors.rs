@@ -478,35 +478,55 @@ pub fn simulate(
     let gz_extra = imu.gyr_z_extra_noise_dps.to_radians();
     let mut shock_i = 0usize;
     let shock_win = 6.0 * vib.shock_decay_s;
+    // the platform's vibration is a small rotation angle θ (a resonance of bounded rms), and the
+    // gyro reads its rate dθ/dt: a structure shakes about its rest attitude and does not drift
+    // away, so the vibration rates integrate to nothing, and the magnetometer and accelerometer
+    // see the same rotation (rate rms ≈ 2π f₀ · angle rms = gyr_rms_dps)
+    let om0 = std::f64::consts::TAU * vib.resonance_hz;
+    let om_s = std::f64::consts::TAU * vib.shock_hz;
+    let mut prev_ang: Option<(f64, [f64; 3])> = None;
     for (k, &(tc, tr)) in samples.iter().enumerate() {
         let kin: Kinematics = motion.at(tr);
         let r: Matrix3<f64> = rot_matrix(&kin.q);
         let rt = r.transpose();
-        let f = rt * (kin.acc + Vector3::new(0.0, 0.0, G0));
         let scale = (kin.speed / cfg.motion.speed_mps).min(3.0);
         let mut vib_a = [0.0; 3];
-        let mut vib_g = [0.0; 3];
+        let mut ang = [0.0; 3];
         for i in 0..3 {
             vib_a[i] = res[i].next(&mut vib_rng) * vib.acc_rms_mps2[i] * scale;
-            vib_g[i] = res[3 + i].next(&mut vib_rng) * vib.gyr_rms_dps[i].to_radians() * scale;
+            ang[i] = res[3 + i].next(&mut vib_rng) * vib.gyr_rms_dps[i].to_radians() / om0 * scale;
         }
+        let mut vib_g = match prev_ang {
+            Some((tp, pa)) if tr > tp => [0, 1, 2].map(|i| (ang[i] - pa[i]) / (tr - tp)),
+            _ => [0.0; 3],
+        };
+        prev_ang = Some((tr, ang));
         while shock_i < shocks.len() && shocks[shock_i].t + shock_win < tr {
             shock_i += 1;
         }
         let mut j = shock_i;
+        let mut shock_ang = 0.0;
         while j < shocks.len() && shocks[j].t <= tr {
             let dt = tr - shocks[j].t;
             if dt < shock_win {
-                let osc = (-dt / vib.shock_decay_s).exp()
-                    * (std::f64::consts::TAU * vib.shock_hz * dt).sin()
-                    * shocks[j].amp;
+                let e = (-dt / vib.shock_decay_s).exp() * shocks[j].amp;
+                let (sn, cs) = (om_s * dt).sin_cos();
+                let osc = e * sn;
                 vib_a[2] += vib.shock_mps2 * osc;
                 vib_a[0] += 0.4 * vib.shock_mps2 * osc;
-                vib_g[1] += vib.shock_dps.to_radians() * osc;
+                // pitch angle (shock_dps/ω)·e^(−t/τ)·sin ωt and its rate
+                let a = vib.shock_dps.to_radians() / om_s;
+                shock_ang += a * osc;
+                vib_g[1] += a * e * (om_s * cs - sn / vib.shock_decay_s);
             }
             j += 1;
         }
-        let b = rt * field_local(&kin.pos, tr);
+        ang[1] += shock_ang;
+        // the body frame turned by the small vibration angle: v_body ← v − θ × v
+        let theta = Vector3::new(ang[0], ang[1], ang[2]);
+        let shake = |v: Vector3<f64>| v - theta.cross(&v);
+        let f = shake(rt * (kin.acc + Vector3::new(0.0, 0.0, G0)));
+        let b = shake(rt * field_local(&kin.pos, tr));
         mobile.t.push(tc);
         for i in 0..3 {
             let an = noise.rng.gauss(imu.acc_noise_mps2);

@@ -113,11 +113,12 @@ fn read_mag(
         t.f64s_with_nan("mag_z")?,
     ];
     let g = if gyro {
-        Some([
-            t.f64s_with_nan("gyr_x")?,
-            t.f64s_with_nan("gyr_y")?,
-            t.f64s_with_nan("gyr_z")?,
-        ])
+        let col = |c: &str| {
+            t.f64s_with_nan(c).with_context(|| {
+                "--method derotate needs the stream's gyro; --method trend does without".to_string()
+            })
+        };
+        Some([col("gyr_x")?, col("gyr_y")?, col("gyr_z")?])
     } else {
         None
     };
