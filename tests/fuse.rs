@@ -354,7 +354,7 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
 #[test]
 fn with_noise_free_sensors_the_filter_converges_to_the_truth() {
     // t1 without sensor noise, biases or gross readings (the platform's vibration stays: the
-    // clock ties need it), UWB exact; the filter told so through tiny σ
+    // clock ties need it), UWB exact; the filter told σ of a few mm (the clock limit, below)
     let d = tempfile::tempdir().unwrap();
     let cfg = d.path().join("t1z.toml");
     std::fs::write(
@@ -381,7 +381,7 @@ fn with_noise_free_sensors_the_filter_converges_to_the_truth() {
     let exact = d.path().join("exact.toml");
     std::fs::write(
         &exact,
-        "[obs]\nsigma_aoa_deg = 0.001\nsigma_tdoa_m = 0.0001\n",
+        "[obs]\nsigma_aoa_deg = 0.05\nsigma_tdoa_m = 0.005\n",
     )
     .unwrap();
     run_ok(
@@ -424,9 +424,8 @@ fn with_noise_free_sensors_the_filter_converges_to_the_truth() {
         .collect();
     let (mu, mall) = (median(at_updates), median(err.clone()));
     eprintln!("noise-free t1: median error at the updates {mu:.4} m, over the run {mall:.4} m");
-    // at the updates the filter sits on the truth (0.8 mm measured); over the run the median
-    // also holds the UWB gaps — 14 % of t1 is more than 5 s from an update, where the dead
-    // reckoning runs alone (52 mm measured since the heading is estimated, `dr.level_attitude_cov`;
-    // 7 mm before, when the fused heading was the DR's)
-    assert!(mu < 0.01 && mall < 0.08, "{mu} {mall}");
+    // the readings are exact, but the clocks are `sync`'s estimates (the mobile IMU's is 2.8 ms
+    // off the truth here, 1.4 mm at walking speed), so the filter is told σ of a few mm: with
+    // σ = 0.001° / 0.1 mm it fits the clock error and χ² drops 615 exact readings
+    assert!(mu < 0.01 && mall < 0.03, "{mu} {mall}");
 }

@@ -144,8 +144,11 @@ fn plain_strapdown_of_the_raw_imu_drifts_metres_within_seconds() {
         errs.push((p - m.at(tr[i]).pos).norm());
     }
     eprintln!("plain strapdown from the true state at t = 25 s (route 1, seed 7): error {:.2} m after 10 s, {:.2} m after 20 s", errs[0], errs[1]);
+    // metres within seconds, growing faster than linearly (measured 0.61 m and 8.2 m; 3.5 and
+    // 15.0 m while the simulated vibration rates still integrated to an attitude drift that the
+    // magnetometer and the accelerometers did not share)
     assert!(
-        errs[0] > 1.0 && errs[1] > errs[0],
+        errs[0] > 0.3 && errs[1] > 3.0 && errs[1] > 4.0 * errs[0],
         "strapdown errors {errs:?}"
     );
     // and integrating the truth's own specific force does not drift: the error is the noise
