@@ -453,25 +453,46 @@ fn level_state(x: &mut State) {
     x.fixed_rows_mut::<3>(3).copy_from(&nv);
 }
 
-/// The covariance of [`level_state`]'s velocity: the new velocity |v|·(cos ψ, sin ψ, 0) is a
-/// function of the speed and of the heading in q, so Q ← J Q Jᵀ with J the identity but for the
-/// velocity rows ∂v_new/∂x (by central differences of `level_state`). The velocity's direction
-/// then carries the heading's variance and its correlations: what an update learns about where the
-/// platform went reaches the heading. Roll and pitch are left as they are in Q. Returns J.
+/// The covariance of [`level_state`]'s velocity: the new velocity ±|v|·(cos ψ, sin ψ, 0) is a
+/// function of the speed and of the heading ψ = atan2(r₂, r₁) of r = R(q)·e_x, so Q ← J Q Jᵀ with J
+/// the identity but for the velocity rows: ∂v_new/∂v = ±d·vᵀ/|v| (d = (cos ψ, sin ψ, 0)) and
+/// ∂v_new/∂q = ±|v|·d⊥·∂ψ/∂q, d⊥ = (−sin ψ, cos ψ, 0), ∂ψ/∂q = (r₁·∂r₂/∂q − r₂·∂r₁/∂q)/(r₁² + r₂²)
+/// with ∂r/∂q of [`motion::d_rot_times`] (checked against central differences of `level_state`).
+/// The velocity's direction then carries the heading's variance and its correlations: what an
+/// update learns about where the platform went reaches the heading. Roll and pitch are left as
+/// they are in Q. Returns J.
 fn level_state_cov(x: &State, q: &mut Cov) -> Cov {
+    let j = level_state_jacobian(x);
+    // J differs from I only in the velocity rows A = J[3..6, :]: J Q Jᵀ replaces rows 3..6 by
+    // A Q and then columns 3..6 by (J Q) Aᵀ (600 products instead of 2000)
+    let a = j.fixed_rows::<3>(3).into_owned();
+    let aq = a * *q;
+    q.fixed_rows_mut::<3>(3).copy_from(&aq);
+    let qat = *q * a.transpose();
+    q.fixed_columns_mut::<3>(3).copy_from(&qat);
+    j
+}
+
+fn level_state_jacobian(x: &State) -> Cov {
+    let qq = motion::quat(x);
+    let r = crate::rotation::baseline_direction(&qq);
+    let v = motion::vel(x);
+    let speed = v.norm();
+    let sign = if v.dot(&r) < 0.0 { -1.0 } else { 1.0 };
+    let h2 = r[0] * r[0] + r[1] * r[1];
     let mut j = Cov::identity();
-    for c in 3..10 {
-        let h = 1e-6;
-        let (mut a, mut b) = (*x, *x);
-        a[c] += h;
-        b[c] -= h;
-        level_state(&mut a);
-        level_state(&mut b);
-        for r in 3..6 {
-            j[(r, c)] = (a[r] - b[r]) / (2.0 * h);
-        }
+    if speed <= 0.0 || h2 <= 0.0 {
+        return j;
     }
-    *q = j * *q * j.transpose();
+    let yaw = r[1].atan2(r[0]);
+    let d = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+    let dp = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
+    let dr = motion::d_rot_times(&qq, &Vector3::x());
+    let dyaw = (dr.row(1) * r[0] - dr.row(0) * r[1]) / h2;
+    let jv = d * v.transpose() * (sign / speed);
+    let jq = dp * dyaw * (sign * speed);
+    j.fixed_view_mut::<3, 3>(3, 3).copy_from(&jv);
+    j.fixed_view_mut::<3, 4>(3, 6).copy_from(&jq);
     j
 }
 
@@ -987,7 +1008,34 @@ mod tests {
         add_heading_variance(&x, &mut q, s_psi * s_psi);
         let before = q;
         let j = level_state_cov(&x, &mut q);
-        assert_eq!(q, j * before * j.transpose());
+        assert!((q - j * before * j.transpose()).amax() < 1e-15);
+        // J against central differences of level_state, here and at a tilted, reversed state
+        let mut tilted = x;
+        tilted
+            .fixed_rows_mut::<4>(6)
+            .copy_from(&(quat_from_euler(0.1, -0.2, 2.5) * 1.1));
+        tilted[3] = -0.3;
+        tilted[4] = -0.5;
+        tilted[5] = 0.05;
+        for st in [x, tilted] {
+            let ja = level_state_jacobian(&st);
+            for c in 3..10 {
+                let h = 1e-6;
+                let (mut a, mut b) = (st, st);
+                a[c] += h;
+                b[c] -= h;
+                level_state(&mut a);
+                level_state(&mut b);
+                for r in 3..6 {
+                    let fd = (a[r] - b[r]) / (2.0 * h);
+                    assert!(
+                        (fd - ja[(r, c)]).abs() < 1e-6,
+                        "row {r} col {c}: {fd} vs {}",
+                        ja[(r, c)]
+                    );
+                }
+            }
+        }
         // lateral unit vector and the yaw gradient
         let lat = Vector3::new(-psi.sin(), psi.cos(), 0.0);
         let along = Vector3::new(psi.cos(), psi.sin(), 0.0);
