@@ -569,15 +569,19 @@ mod tests {
                 m[ax].push(b[ax] + r.gauss(0.45));
             }
         }
-        let mr = derotate(&t, [&g[0], &g[1], &g[2]], [&m[0], &m[1], &m[2]], &sched);
-        let (cyc, skipped) = extract(
-            &t,
-            [&mr[0], &mr[1], &mr[2]],
-            &sched,
-            0.02,
-            20,
-            Method::Trend,
-        );
+        // derotate with the rates g, then the trend method
+        let derotated = |g: &[Vec<f64>; 3]| {
+            let mr = derotate(&t, [&g[0], &g[1], &g[2]], [&m[0], &m[1], &m[2]], &sched);
+            extract(
+                &t,
+                [&mr[0], &mr[1], &mr[2]],
+                &sched,
+                0.02,
+                20,
+                Method::Trend,
+            )
+        };
+        let (cyc, skipped) = derotated(&g);
         assert!(skipped.is_empty() && cyc.len() == 38, "{skipped:?}");
         let worst = cyc
             .iter()
@@ -595,15 +599,7 @@ mod tests {
         assert!(bad > 5.0, "{bad}");
         // a NaN rate takes its slot out, with a reason
         g[2][3000] = f64::NAN;
-        let mr = derotate(&t, [&g[0], &g[1], &g[2]], [&m[0], &m[1], &m[2]], &sched);
-        let (c2, sk) = extract(
-            &t,
-            [&mr[0], &mr[1], &mr[2]],
-            &sched,
-            0.02,
-            20,
-            Method::Trend,
-        );
+        let (c2, sk) = derotated(&g);
         assert!(
             c2.len() == 37 && sk.len() == 1 && sk[0].reason.contains("NaN"),
             "{sk:?}"
