@@ -205,13 +205,16 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
     run_ok("evaluate", &[c, "-q", "--plots", "png"]);
     let s = summary(&dir);
     let get = |m: &str| s.iter().find(|r| r.0 == m).unwrap().clone();
-    // seed Table 7.6: IMU/UWB 0.72 m, IMU/MILPS 0.62 m, DR 1.38 m. Since the simulator's gyro
-    // carries the calibration residuals that make its DR as hard as the seed's (docs/
-    // campaign-config.md), IMU/MILPS no longer reaches the seed's 0.62 m on t1 (0.78 m measured):
-    // asserted is that it halves the DR error
+    // seed Table 7.6: IMU/UWB 0.72 m, IMU/MILPS 0.62 m, DR 1.38 m (measured here: 0.22, 0.32,
+    // 2.01 m); both filters also halve the DR error
     let (uwb, sm, milps, dr) = (get("uwb"), get("uwb+smooth"), get("milps"), get("dr"));
     eprintln!("t1: uwb {uwb:?} uwb+smooth {sm:?} milps {milps:?} dr {dr:?}");
-    assert!(uwb.1 < 0.72, "uwb {}", uwb.1);
+    assert!(
+        uwb.1 < 0.72 && milps.1 < 0.62,
+        "uwb {} milps {}",
+        uwb.1,
+        milps.1
+    );
     assert!(
         uwb.1 < 0.5 * dr.1 && milps.1 < 0.5 * dr.1,
         "uwb {} milps {} dr {}",
@@ -298,6 +301,79 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
     let s = Table::read(&d.path().join("ev/summary.csv")).unwrap();
     let xy = s.f64s("mqa_xy_m").unwrap()[0];
     assert!(xy < 1.0, "with 10 % gross readings: {xy} m");
+    // every tenth MILPS cycle with two components 30 mGs off: χ² drops them, and a cycle that
+    // loses more than one component is rejected whole (outliers.milps_max_dropped = 1)
+    let mut cg = Table::read(&dir.join("milps/cycles.parquet")).unwrap();
+    let n_cy = cg.f64s("t").unwrap().len();
+    for col in ["bx", "by"] {
+        set(&mut cg, col, |v| {
+            for (i, b) in v.iter_mut().enumerate() {
+                if i % 10 == 5 {
+                    *b += 30.0;
+                }
+            }
+        });
+    }
+    let cgp = d.path().join("cycles-gross.parquet");
+    cg.write(
+        &cgp,
+        &nlos_io::provenance::Provenance::now("test", "0", vec![]),
+    )
+    .unwrap();
+    let gm = d.path().join("gross-milps.parquet");
+    run_ok(
+        "fuse",
+        &[
+            c,
+            "--method",
+            "milps",
+            "--cycles",
+            cgp.to_str().unwrap(),
+            "--out",
+            gm.to_str().unwrap(),
+            "-q",
+        ],
+    );
+    let gd = Table::read(&d.path().join("gross-milps-diag.csv")).unwrap();
+    let (gt, gchi, grej) = (
+        gd.f64s("t").unwrap(),
+        gd.f64s("n_chi2_rejected").unwrap(),
+        gd.strs("rejected").unwrap(),
+    );
+    let ct = cg.f64s("t").unwrap();
+    let bad: Vec<usize> = (0..gt.len())
+        .filter(|&i| (0..n_cy).any(|k| k % 10 == 5 && (ct[k] - gt[i]).abs() < 1e-9))
+        .collect();
+    let two = bad.iter().filter(|&&i| gchi[i] >= 2.0).count();
+    let kept = bad
+        .iter()
+        .filter(|&&i| gchi[i] >= 2.0 && grej[i] != "true")
+        .count();
+    eprintln!(
+        "gross MILPS: {} corrupted cycles, {two} lost two or more components, {kept} of those kept",
+        bad.len()
+    );
+    assert!(
+        two > bad.len() / 2 && kept == 0,
+        "{two} of {}, {kept} kept",
+        bad.len()
+    );
+    run_ok(
+        "evaluate",
+        &[
+            c,
+            "-q",
+            "--plots",
+            "png",
+            "--track",
+            gm.to_str().unwrap(),
+            "--out",
+            d.path().join("evm").to_str().unwrap(),
+        ],
+    );
+    let s = Table::read(&d.path().join("evm/summary.csv")).unwrap();
+    let xy = s.f64s("mqa_xy_m").unwrap()[0];
+    assert!(xy < 0.62, "IMU/MILPS with 10 % gross cycles: {xy} m");
     // a coil missing from the cycles
     let cy = Table::read(&dir.join("milps/cycles.parquet")).unwrap();
     let coil = cy.strs("coil").unwrap();

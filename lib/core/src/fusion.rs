@@ -165,6 +165,11 @@ pub struct OutlierConfig {
     pub tdoa_innovation_m: f64,
     /// MILPS plausibility: reject the whole update if |x⁺ − x⁻| ≥ this, m (seed: 3); 0 = off
     pub milps_jump_m: f64,
+    /// not in the seed: a MILPS cycle of which χ² data snooping drops more than this many of its
+    /// three components is rejected whole — the three are one reading of one field vector, and
+    /// the one left after dropping two constrains a single direction where, next to a coil, the
+    /// linearisation is poor (3 = never)
+    pub milps_max_dropped: usize,
     /// global χ² test with data snooping (6.14)–(6.21) on every update
     pub chi2: bool,
     /// its significance level α (seed: 1–7.5 %)
@@ -177,6 +182,7 @@ impl Default for OutlierConfig {
             aoa_metric_m: 3.0,
             tdoa_innovation_m: 0.0,
             milps_jump_m: 3.0,
+            milps_max_dropped: 1,
             chi2: true,
             alpha: 0.01,
         }
@@ -884,6 +890,9 @@ pub fn run(
                 let (kept, dropped) = chi2_snooping(&v, &s, cfg.outliers.alpha);
                 d.n_chi2_rejected = dropped.len();
                 keep = kept.iter().map(|&j| keep[j]).collect();
+                if e.kind() == "milps" && dropped.len() > cfg.outliers.milps_max_dropped {
+                    keep.clear();
+                }
             }
             if keep.is_empty() {
                 d.rejected = true;
