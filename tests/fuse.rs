@@ -76,6 +76,37 @@ fn dead_reckoning_is_metre_class_and_strapdown_far_worse() {
         for f in ["dr-rates.png", "dr-acc.png", "dr-height.png"] {
             assert!(dir.join("fuse").join(f).exists(), "{f}");
         }
+        if name == "t2r" {
+            // dr.brake_after_roll: after each ramp the platform rolls down, the braking peak is
+            // integrated back to the flat speed instead of the flat speed being set at once
+            let cfg = d.path().join("brake.toml");
+            std::fs::write(&cfg, "[dr]\nbrake_after_roll = true\n").unwrap();
+            let out = d.path().join("brake.parquet");
+            let o = [c, "--method", "dr", "-q", "--config", cfg.to_str().unwrap()];
+            let mut args = o.to_vec();
+            args.extend(["--out", out.to_str().unwrap()]);
+            run_ok("fuse", &args);
+            let ev = d.path().join("ev-brake");
+            run_ok(
+                "evaluate",
+                &[
+                    c,
+                    "-q",
+                    "--plots",
+                    "png",
+                    "--track",
+                    out.to_str().unwrap(),
+                    "--out",
+                    ev.to_str().unwrap(),
+                ],
+            );
+            let b = Table::read(&ev.join("summary.csv"))
+                .unwrap()
+                .f64s("mqa_xy_m")
+                .unwrap()[0];
+            eprintln!("t2r: DR xy {} m, with brake_after_roll {b} m", dr.1);
+            assert!(b < 0.8 * dr.1, "brake_after_roll {b} m vs {} m", dr.1);
+        }
     }
 }
 

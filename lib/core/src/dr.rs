@@ -59,6 +59,11 @@ pub struct DrConfig {
     pub centripetal_keep: bool,
     /// shortest curve whose speed is kept, s
     pub centripetal_min_s: f64,
+    /// not in the seed: after a ramp down which the platform rolled ((5.44)), integrate the
+    /// braking peak that follows down to the flat speed instead of setting the flat speed at once
+    pub brake_after_roll: bool,
+    /// the braking ends at the flat speed, or after this long, s
+    pub brake_max_s: f64,
     /// slope physics (5.44)/(5.46)
     pub slope: bool,
     /// the platform is on a slope where |pitch| exceeds this, degrees
@@ -166,6 +171,8 @@ impl Default for DrConfig {
             centripetal_min_mps2: 0.15,
             centripetal_keep: true,
             centripetal_min_s: 1.0,
+            brake_after_roll: false,
+            brake_max_s: 3.0,
             slope: true,
             slope_min_deg: 3.0,
             alpha_max_deg: 13.0,
@@ -542,6 +549,11 @@ pub struct Predictor {
     curve_sums: (f64, f64, f64),
     /// angle turned in the current z-rate peak, rad
     turn: f64,
+    /// the current slope phase let the platform roll ((5.44), pitch above α_max)
+    rolled: bool,
+    /// after a roll: the flat speed the braking peak brings the platform back to, and how long
+    /// the braking has lasted, s
+    brake: Option<(f64, f64)>,
 }
 
 impl Predictor {
@@ -554,6 +566,8 @@ impl Predictor {
             exit_peak: false,
             curve_sums: (0.0, 0.0, 0.0),
             turn: 0.0,
+            rolled: false,
+            brake: None,
         }
     }
 
@@ -647,11 +661,22 @@ impl Predictor {
                 fl.curve = true;
             } else if downhill {
                 let alpha_max = cfg.alpha_max_deg.to_radians();
-                if pitch > alpha_max {
-                    // (5.44): |v|_{k+1} = |v|_k + (g0 sin(pitch) − μ g0 cos(pitch))·Δt
+                let rolling = self.rolled && cfg.brake_after_roll && speed_before > self.v_flat;
+                if pitch > alpha_max || rolling {
+                    // (5.44): |v|_{k+1} = |v|_k + (g0 sin(pitch) − μ g0 cos(pitch))·Δt; below
+                    // α_max (beyond the seed: once rolling) friction slows it, to the flat speed
                     let mu = alpha_max.tan();
                     let a = G0 * pitch.sin() - mu * G0 * pitch.cos();
-                    set_speed(x, speed_before + a * dt);
+                    let v = speed_before + a * dt;
+                    set_speed(
+                        x,
+                        if pitch > alpha_max {
+                            v
+                        } else {
+                            v.max(self.v_flat)
+                        },
+                    );
+                    self.rolled = true;
                 } else {
                     set_speed(x, self.v_flat);
                 }
@@ -670,9 +695,27 @@ impl Predictor {
                 self.v_flat = sa / sw;
             }
             self.curve_sums = (0.0, 0.0, 0.0);
-            set_speed(x, self.v_flat);
-            fl.speed_set = true;
-            self.exit_peak = u[0] != 0.0;
+            let rolled = std::mem::take(&mut self.rolled);
+            if cfg.brake_after_roll && rolled && motion::vel(x).norm() > self.v_flat {
+                // beyond the seed: after rolling down a ramp the platform brakes back to its
+                // flat speed, which the accelerometer's peak measures: integrate it
+                self.brake = Some((self.v_flat, 0.0));
+            } else {
+                set_speed(x, self.v_flat);
+                fl.speed_set = true;
+                self.exit_peak = u[0] != 0.0;
+            }
+        } else if let Some((vf, tb)) = self.brake {
+            let tb = tb + dt;
+            if motion::vel(x).norm() <= vf || tb > cfg.brake_max_s {
+                set_speed(x, vf);
+                fl.speed_set = true;
+                self.brake = None;
+                // the rest of the braking peak is not a speed change on the flat
+                self.exit_peak = u[0] != 0.0;
+            } else {
+                self.brake = Some((vf, tb));
+            }
         } else {
             self.v_flat = motion::vel(x).norm();
         }
@@ -718,6 +761,8 @@ impl Predictor {
             self.special = false;
             self.exit_peak = false;
             self.curve_sums = (0.0, 0.0, 0.0);
+            self.brake = None;
+            self.rolled = false;
             fl.zupt = true;
         }
         (fl, f)
