@@ -649,6 +649,7 @@ impl Predictor {
         let downhill = cfg.slope && pitch > slope_min && !level;
         let uphill = cfg.slope && pitch < -slope_min && !level;
         let was_special = self.special;
+        let mut brake_ended = false;
         if (in_curve || downhill || uphill) && self.v_flat > 0.0 {
             fl.speed_set = true;
             self.special = true; // v_flat stays at its value before
@@ -713,6 +714,7 @@ impl Predictor {
                 self.brake = None;
                 // the rest of the braking peak is not a speed change on the flat
                 self.exit_peak = u[0] != 0.0;
+                brake_ended = true;
             } else {
                 self.brake = Some((vf, tb));
             }
@@ -726,7 +728,7 @@ impl Predictor {
         // the covariance of what the modifications do: a speed set by a model at the transitions,
         // and a velocity random walk throughout
         let r = crate::rotation::baseline_direction(&motion::quat(x));
-        if was_special != self.special && cfg.sigma_speed_model_mps > 0.0 {
+        if (was_special != self.special || brake_ended) && cfg.sigma_speed_model_mps > 0.0 {
             let add = r * r.transpose() * cfg.sigma_speed_model_mps.powi(2);
             let mut blk = q.fixed_view_mut::<3, 3>(3, 3);
             blk += add;
