@@ -536,3 +536,84 @@ fn with_noise_free_sensors_the_filter_converges_to_the_truth() {
     // σ = 0.001° / 0.1 mm it fits the clock error and χ² drops 615 exact readings
     assert!(mu < 0.01 && mall < 0.03, "{mu} {mall}");
 }
+
+#[test]
+fn the_gyro_z_bias_state_finds_a_simulated_bias() {
+    // t1 with a gyro z bias of −0.5 °/s and no scale-factor error; IMU/UWB with and without
+    // filter.gyro_z_bias
+    let d = tempfile::tempdir().unwrap();
+    let cfg = d.path().join("t1b.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "name = \"t1b\"\ntestfield_file = \"{}\"\nroute = \"1\"\nseed = 101\n[imu]\ngyr_bias_fixed_dps = [0.0, 0.0, -0.5]\ngyr_scale_error = [0.0, 0.0, 0.0]\n",
+            config("testfield.toml").display()
+        ),
+    )
+    .unwrap();
+    let dir = d.path().join("t1b");
+    let (ds, cs) = (dir.to_str().unwrap(), cfg.to_str().unwrap());
+    run_ok("simulate", &["--config", cs, "--out", ds, "-q"]);
+    run_ok("sync", &[ds, "-q"]);
+    let mut yaw = Vec::new();
+    for on in [true, false] {
+        let fc = d.path().join(format!("bias-{on}.toml"));
+        std::fs::write(&fc, format!("[filter]\ngyro_z_bias = {on}\n")).unwrap();
+        let out = d.path().join(format!("bias-{on}.parquet"));
+        let o = run_ok(
+            "fuse",
+            &[
+                ds,
+                "--method",
+                "uwb",
+                "--config",
+                fc.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        );
+        let log = String::from_utf8_lossy(&o.stderr).into_owned();
+        if on {
+            // "gyro z bias -0.2499 ± 0.1389 °/s"
+            let s = log.split("gyro z bias ").nth(1).expect(&log);
+            let v: Vec<f64> = s
+                .split([' ', '±'])
+                .filter_map(|w| w.parse().ok())
+                .take(2)
+                .collect();
+            let (b, sd) = (v[0], v[1]);
+            eprintln!("estimated gyro z bias {b} ± {sd} °/s (simulated −0.5)");
+            assert!(
+                b < -sd && (b + 0.5).abs() < 2.5 * sd && sd < 0.2,
+                "{b} ± {sd}"
+            );
+        } else {
+            assert!(!log.contains("gyro z bias"), "{log}");
+        }
+        let ev = d.path().join(format!("ev-{on}"));
+        run_ok(
+            "evaluate",
+            &[
+                ds,
+                "-q",
+                "--plots",
+                "png",
+                "--track",
+                out.to_str().unwrap(),
+                "--out",
+                ev.to_str().unwrap(),
+            ],
+        );
+        yaw.push(
+            Table::read(&ev.join("summary.csv"))
+                .unwrap()
+                .f64s("mqa_yaw_deg")
+                .unwrap()[0],
+        );
+    }
+    eprintln!(
+        "yaw MQA with the bias state {} deg, without {} deg",
+        yaw[0], yaw[1]
+    );
+    assert!(yaw[0] < yaw[1], "{yaw:?}");
+}

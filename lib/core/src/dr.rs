@@ -554,6 +554,11 @@ pub struct Predictor {
     /// after a roll: the flat speed the braking peak brings the platform back to, and how long
     /// the braking has lasted, s
     brake: Option<(f64, f64)>,
+    /// gyro z bias subtracted from the extracted z-rate inside its peaks (the Kalman filter's
+    /// estimate; 0 for the plain dead reckoning), rad/s
+    pub gyro_z_bias: f64,
+    /// of the last step: ∂x_k/∂b, the state's sensitivity to that bias (zero outside the peaks)
+    pub last_bias_jacobian: motion::StateVec,
 }
 
 impl Predictor {
@@ -568,6 +573,8 @@ impl Predictor {
             turn: 0.0,
             rolled: false,
             brake: None,
+            gyro_z_bias: 0.0,
+            last_bias_jacobian: motion::StateVec::zeros(),
         }
     }
 
@@ -588,10 +595,16 @@ impl Predictor {
         let cfg = &self.cfg;
         let mut fl = Flags::default();
         let dt = sig.dt[k];
+        let wz = sig.gyr[2].extracted[k];
+        // the extraction zeroes the rate outside its peaks, and a bias with it
         let w = Vector3::new(
             sig.gyr[0].extracted[k],
             sig.gyr[1].extracted[k],
-            sig.gyr[2].extracted[k],
+            if wz != 0.0 {
+                wz - self.gyro_z_bias
+            } else {
+                0.0
+            },
         );
         let mut u = Vector3::new(
             sig.acc[0].extracted[k],
@@ -614,6 +627,12 @@ impl Predictor {
         let var_u = Vector3::new(sig.acc[0].var[k], sig.acc[1].var[k], sig.acc[2].var[k]) * f;
         let var_w = Vector3::new(sig.gyr[0].var[k], sig.gyr[1].var[k], sig.gyr[2].var[k]) * f;
         let mut f = motion::transition(x, &w, &u, dt, cfg.full_jacobian);
+        // ∂x_k/∂b = −∂f/∂φ̇z (5.62) inside a z-rate peak; the modifications below map it on
+        let mut gb = if wz != 0.0 {
+            -motion::a_matrix(x, dt).column(2).into_owned()
+        } else {
+            motion::StateVec::zeros()
+        };
         *q = motion::propagate_cov_with(q, &f, x, dt, &var_u, &var_w);
         *x = motion::predict(x, &w, &u, dt);
         let qn = quat_normalize(&motion::quat(x));
@@ -631,6 +650,7 @@ impl Predictor {
                 // part of this step's transition: the smoother's F is J·F
                 let j = level_state_cov(x, q);
                 f = j * f;
+                gb = j * gb;
             }
             level_state(x);
         }
@@ -766,7 +786,9 @@ impl Predictor {
             self.brake = None;
             self.rolled = false;
             fl.zupt = true;
+            gb.fixed_rows_mut::<3>(3).fill(0.0);
         }
+        self.last_bias_jacobian = gb;
         (fl, f)
     }
 }

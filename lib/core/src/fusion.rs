@@ -77,6 +77,13 @@ pub struct FilterConfig {
     pub akf_min_lambda: f64,
     /// UKF scaling ζ of the sigma points (A.3): spread sqrt(u + ζ)·σ, u = 10 states; ζ > −10
     pub ukf_zeta: f64,
+    /// the seed's outlook (8.2): estimate the gyro z bias as an 11th state (subtracted from the
+    /// extracted z-rate inside its peaks, where the extraction lets a bias act)
+    pub gyro_z_bias: bool,
+    /// its initial σ, °/s
+    pub sigma_gyro_z_bias_dps: f64,
+    /// its random walk, °/s/√s
+    pub gyro_z_bias_rw_dps: f64,
 }
 
 impl Default for FilterConfig {
@@ -89,6 +96,9 @@ impl Default for FilterConfig {
             akf_m: 10,
             akf_min_lambda: 1.0,
             ukf_zeta: 1.0,
+            gyro_z_bias: false,
+            sigma_gyro_z_bias_dps: 0.2,
+            gyro_z_bias_rw_dps: 1e-3,
         }
     }
 }
@@ -465,7 +475,8 @@ impl Model for Obs<'_> {
 
     fn jacobian(&self, x: &DVector<f64>) -> DMatrix<f64> {
         let g = self.geo;
-        let mut h = DMatrix::<f64>::zeros(self.rows.len(), 10);
+        // as wide as the state (a bias state after the ten has no observation column)
+        let mut h = DMatrix::<f64>::zeros(self.rows.len(), x.len());
         for (i, row) in self.rows.iter().enumerate() {
             // gradient with respect to a point p_tag = p + R(q)·lever: ∂/∂p = gr, ∂/∂q = grᵀ·∂(R lever)/∂q
             // a gradient gr with respect to the position at the observation's time, p − v·lag
@@ -614,6 +625,8 @@ pub struct FusedTrack {
     pub smooth_sd: Vec<[f64; 3]>,
     /// per update
     pub diag: Vec<Diag>,
+    /// with `filter.gyro_z_bias`: the bias estimate and its σ at the end, rad/s
+    pub gyro_z_bias: Option<(f64, f64)>,
 }
 
 struct Node {
@@ -762,6 +775,12 @@ pub fn run(
         .copy_from(&quat_normalize(&start.q));
     let mut p = crate::dr::initial_cov(&cfg.dr);
     let mut pred = Predictor::new(&cfg.dr, start.vel.norm());
+    // the gyro z bias state (filter.gyro_z_bias): estimate, variance, cross-covariance with x
+    let with_bias = cfg.filter.gyro_z_bias;
+    let mut bz = 0.0f64;
+    let mut pbb = cfg.filter.sigma_gyro_z_bias_dps.to_radians().powi(2);
+    let mut cxb = motion::StateVec::zeros();
+    let q_b = cfg.filter.gyro_z_bias_rw_dps.to_radians().powi(2);
     // the non-holonomic constraint as events every nhc_interval_s, merged in time order (after
     // a real event at the same time)
     let with_nhc: Vec<Event>;
@@ -800,7 +819,22 @@ pub fn run(
         if k > 0 {
             // the step's transition, as the covariance was propagated with it (ZUPT zeroes the
             // velocity rows)
-            let (_, mut f) = pred.step_with_transition(sig, k, &mut x, &mut p);
+            pred.gyro_z_bias = bz;
+            let (fl, mut f) = pred.step_with_transition(sig, k, &mut x, &mut p);
+            if with_bias {
+                // x_k = f(x_{k−1}, φ̇ − b): δx_k = F δx_{k−1} + g δb, so P += F C gᵀ + g Cᵀ Fᵀ +
+                // g σ_b² gᵀ and C ← F C + g σ_b² (a ZUPT's velocity knows nothing of either)
+                let mut fz = f;
+                if fl.zupt {
+                    fz.fixed_rows_mut::<3>(3).fill(0.0);
+                }
+                let g = pred.last_bias_jacobian;
+                let fc = fz * cxb;
+                let add = fc * g.transpose() + g * fc.transpose() + g * g.transpose() * pbb;
+                p += (add + add.transpose()) * 0.5;
+                cxb = fc + g * pbb;
+                pbb += q_b * sig.dt[k];
+            }
             if smooth {
                 if motion::vel(&x).norm() == 0.0 {
                     for r in 3..6 {
@@ -836,8 +870,19 @@ pub fn run(
                 out.diag.push(d);
                 continue;
             }
-            let xd = dv(&x);
-            let pd = dm(&p);
+            let (xd, pd) = if with_bias {
+                let mut xa = DVector::zeros(11);
+                xa.rows_mut(0, 10).copy_from(&dv(&x));
+                xa[10] = bz;
+                let mut pa = DMatrix::zeros(11, 11);
+                pa.view_mut((0, 0), (10, 10)).copy_from(&dm(&p));
+                pa.view_mut((0, 10), (10, 1)).copy_from(&cxb);
+                pa.view_mut((10, 0), (1, 10)).copy_from(&cxb.transpose());
+                pa[(10, 10)] = pbb;
+                (xa, pa)
+            } else {
+                (dv(&x), dm(&p))
+            };
             let lag = t[k] - e.t();
             let full = Obs {
                 rows: rows.clone(),
@@ -972,8 +1017,16 @@ pub fn run(
                     }
                 }
             }
-            x = to_state(&u.x);
-            p = to_cov(&u.p);
+            if with_bias {
+                x = to_state(&u.x.rows(0, 10).into_owned());
+                p = to_cov(&u.p.view((0, 0), (10, 10)).into_owned());
+                bz = u.x[10];
+                cxb = motion::StateVec::from_iterator((0..10).map(|i| u.p[(i, 10)]));
+                pbb = u.p[(10, 10)];
+            } else {
+                x = to_state(&u.x);
+                p = to_cov(&u.p);
+            }
             let qn = quat_normalize(&motion::quat(&x));
             x.fixed_rows_mut::<4>(6).copy_from(&qn);
             updated = true;
@@ -997,6 +1050,9 @@ pub fn run(
         if k % 8192 == 0 {
             progress(k);
         }
+    }
+    if with_bias {
+        out.gyro_z_bias = Some((bz, pbb.sqrt()));
     }
     if smooth && !nodes.is_empty() {
         let n = nodes.len();

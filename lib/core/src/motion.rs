@@ -10,6 +10,8 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3, Vector4};
 
 /// The state vector (5.21).
 pub type State = SVector<f64, 10>;
+/// A 10-vector in the state's space (a column of a Jacobian, a cross-covariance).
+pub type StateVec = SVector<f64, 10>;
 /// A 10 × 10 covariance (cofactor) matrix.
 pub type Cov = SMatrix<f64, 10, 10>;
 /// A 10 × 3 input Jacobian.

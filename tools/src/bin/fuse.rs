@@ -896,6 +896,13 @@ fn run_filter(
                 nis
             ));
         }
+        if let Some((b, sd)) = fused.gyro_z_bias {
+            log.push_str(&format!(
+                "; gyro z bias {:+.4} ± {:.4} °/s",
+                b.to_degrees(),
+                sd.to_degrees()
+            ));
+        }
         eprintln!(
             "fuse: {run_name}: {} samples ({bridged} gaps bridged), start from {start_from}; {}{log}; wrote {} and {}",
             imu.t.len(),
