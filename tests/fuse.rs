@@ -18,6 +18,24 @@ fn summary(dir: &Path) -> Vec<(String, f64, f64, f64)> {
         .collect()
 }
 
+/// `evaluate` one track of campaign `c` into `out`; its summary row.
+fn evaluate_track(c: &str, track: &Path, out: &Path) -> Table {
+    run_ok(
+        "evaluate",
+        &[
+            c,
+            "-q",
+            "--plots",
+            "png",
+            "--track",
+            track.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    Table::read(&out.join("summary.csv")).unwrap()
+}
+
 #[test]
 fn dead_reckoning_is_metre_class_and_strapdown_far_worse() {
     let d = tempfile::tempdir().unwrap();
@@ -86,22 +104,7 @@ fn dead_reckoning_is_metre_class_and_strapdown_far_worse() {
             let mut args = o.to_vec();
             args.extend(["--out", out.to_str().unwrap()]);
             run_ok("fuse", &args);
-            let ev = d.path().join("ev-brake");
-            run_ok(
-                "evaluate",
-                &[
-                    c,
-                    "-q",
-                    "--plots",
-                    "png",
-                    "--track",
-                    out.to_str().unwrap(),
-                    "--out",
-                    ev.to_str().unwrap(),
-                ],
-            );
-            let b = Table::read(&ev.join("summary.csv"))
-                .unwrap()
+            let b = evaluate_track(c, &out, &d.path().join("ev-brake"))
                 .f64s("mqa_xy_m")
                 .unwrap()[0];
             eprintln!("t2r: DR xy {} m, with brake_after_roll {b} m", dr.1);
@@ -316,20 +319,7 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
         log.contains("by innovation test") && log.contains("by χ²"),
         "{log}"
     );
-    run_ok(
-        "evaluate",
-        &[
-            c,
-            "-q",
-            "--plots",
-            "png",
-            "--track",
-            out.to_str().unwrap(),
-            "--out",
-            d.path().join("ev").to_str().unwrap(),
-        ],
-    );
-    let s = Table::read(&d.path().join("ev/summary.csv")).unwrap();
+    let s = evaluate_track(c, &out, &d.path().join("ev"));
     let xy = s.f64s("mqa_xy_m").unwrap()[0];
     assert!(xy < 1.0, "with 10 % gross readings: {xy} m");
     // every tenth MILPS cycle with two components 30 mGs off: χ² drops them, and a cycle that
@@ -389,20 +379,7 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
         "{two} of {}, {kept} kept",
         bad.len()
     );
-    run_ok(
-        "evaluate",
-        &[
-            c,
-            "-q",
-            "--plots",
-            "png",
-            "--track",
-            gm.to_str().unwrap(),
-            "--out",
-            d.path().join("evm").to_str().unwrap(),
-        ],
-    );
-    let s = Table::read(&d.path().join("evm/summary.csv")).unwrap();
+    let s = evaluate_track(c, &gm, &d.path().join("evm"));
     let xy = s.f64s("mqa_xy_m").unwrap()[0];
     assert!(xy < 0.62, "IMU/MILPS with 10 % gross cycles: {xy} m");
     // a coil missing from the cycles
@@ -591,25 +568,7 @@ fn the_gyro_z_bias_state_finds_a_simulated_bias() {
             assert!(!log.contains("gyro z bias"), "{log}");
         }
         let ev = d.path().join(format!("ev-{on}"));
-        run_ok(
-            "evaluate",
-            &[
-                ds,
-                "-q",
-                "--plots",
-                "png",
-                "--track",
-                out.to_str().unwrap(),
-                "--out",
-                ev.to_str().unwrap(),
-            ],
-        );
-        yaw.push(
-            Table::read(&ev.join("summary.csv"))
-                .unwrap()
-                .f64s("mqa_yaw_deg")
-                .unwrap()[0],
-        );
+        yaw.push(evaluate_track(ds, &out, &ev).f64s("mqa_yaw_deg").unwrap()[0]);
     }
     eprintln!(
         "yaw MQA with the bias state {} deg, without {} deg",
