@@ -196,6 +196,23 @@ fn bad_imu_input_is_named_by_row_and_time() {
     std::fs::write(&cfg, "[dr]\nwindw = 51\n").unwrap();
     let e = run_err("fuse", &[c, "-q", "--config", cfg.to_str().unwrap()]);
     assert!(e.contains("windw"), "{e}");
+    // the new σ and random walks: named when out of range
+    for (text, key) in [
+        (
+            "[filter]\nsigma_gyro_z_bias_dps = 0.0\n",
+            "filter.sigma_gyro_z_bias_dps",
+        ),
+        ("[obs]\nmilps_sigma_rel = -0.01\n", "obs.milps_sigma_rel"),
+        (
+            "[dr]\nlateral_random_walk_mps = -1.0\n",
+            "dr.lateral_random_walk_mps",
+        ),
+        ("[dr]\nbrake_max_s = 0.0\n", "dr.brake_max_s"),
+    ] {
+        std::fs::write(&cfg, text).unwrap();
+        let e = run_err("fuse", &[c, "-q", "--config", cfg.to_str().unwrap()]);
+        assert!(e.contains(key), "{key}: {e}");
+    }
 }
 
 #[test]

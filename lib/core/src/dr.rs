@@ -242,6 +242,9 @@ impl DrConfig {
                 return bad(k, "must be a positive number");
             }
         }
+        if !(self.brake_max_s.is_finite() && self.brake_max_s > 0.0) {
+            return bad("dr.brake_max_s", "must be a positive number");
+        }
         if !(0.0..1.0).contains(&self.flank) {
             return bad("dr.flank", "must lie in [0, 1)");
         }

@@ -124,7 +124,7 @@ pub struct ObsConfig {
     pub milps_sigma_floor_mgs: f64,
     /// with `milps_sigma_from_extraction`: a σ relative to the measured |b| added in quadrature —
     /// the platform moves through the 1/r³ field during a cycle and the linear trend removal
-    /// leaves an error that grows with the field (measured: 1–3 % of |b| above 30 mGs)
+    /// leaves an error that grows with the field (measured: 0.4–2 % of |b| above 10 mGs)
     pub milps_sigma_rel: f64,
     /// MILPS as distance and elevation (3.7)–(3.9), which need no heading, instead of the field
     /// vector through (7.1)
@@ -232,10 +232,32 @@ impl FuseConfig {
             ("obs.sigma_baro_m", self.obs.sigma_baro_m),
             ("obs.baro_interval_s", self.obs.baro_interval_s),
             ("filter.eps_x", self.filter.eps_x),
+            (
+                "filter.sigma_gyro_z_bias_dps",
+                self.filter.sigma_gyro_z_bias_dps,
+            ),
             ("smoother.node_interval_s", self.smoother.node_interval_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(k, "must be a positive number");
+            }
+        }
+        for (k, v) in [
+            ("obs.milps_sigma_floor_mgs", self.obs.milps_sigma_floor_mgs),
+            ("obs.milps_sigma_rel", self.obs.milps_sigma_rel),
+            ("filter.gyro_z_bias_rw_dps", self.filter.gyro_z_bias_rw_dps),
+            ("filter.akf_min_lambda", self.filter.akf_min_lambda),
+            (
+                "dr.lateral_random_walk_mps",
+                self.dr.lateral_random_walk_mps,
+            ),
+            (
+                "dr.heading_random_walk_dps",
+                self.dr.heading_random_walk_dps,
+            ),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(k, "must be zero or a positive number");
             }
         }
         if !(self.filter.ukf_zeta.is_finite() && self.filter.ukf_zeta > -10.0) {
