@@ -12,7 +12,7 @@ use crate::inertial::{
 use crate::motion::{self, Cov, State};
 use crate::rotation::{quat_from_euler, quat_from_rotvec, quat_mul, quat_normalize, rot_matrix};
 use crate::G0;
-use nalgebra::{Vector3, Vector4};
+use nalgebra::{SMatrix, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the inertial processing and dead reckoning, with the seed's values as defaults
@@ -470,17 +470,21 @@ fn level_state(x: &mut State) {
 /// with ∂r/∂q of [`motion::d_rot_times`] (checked against central differences of `level_state`).
 /// The velocity's direction then carries the heading's variance and its correlations: what an
 /// update learns about where the platform went reaches the heading. Roll and pitch are left as
-/// they are in Q. Returns J.
-fn level_state_cov(x: &State, q: &mut Cov) -> Cov {
-    let j = level_state_jacobian(x);
-    // J differs from I only in the velocity rows A = J[3..6, :]: J Q Jᵀ replaces rows 3..6 by
-    // A Q and then columns 3..6 by (J Q) Aᵀ (600 products instead of 2000)
-    let a = j.fixed_rows::<3>(3).into_owned();
-    let aq = a * *q;
-    q.fixed_rows_mut::<3>(3).copy_from(&aq);
+/// they are in Q. J differs from I only in its velocity rows A = J[3..6, :], which are returned:
+/// J·M of any M replaces M's rows 3..6 by A·M ([`apply_velocity_rows`]).
+fn level_state_cov(x: &State, q: &mut Cov) -> SMatrix<f64, 3, 10> {
+    let a = level_state_jacobian(x).fixed_rows::<3>(3).into_owned();
+    // J Q Jᵀ: rows 3..6 become A Q, then columns 3..6 become (J Q) Aᵀ (600 products, not 2000)
+    apply_velocity_rows(&a, q);
     let qat = *q * a.transpose();
     q.fixed_columns_mut::<3>(3).copy_from(&qat);
-    j
+    a
+}
+
+/// M ← J·M for the J of [`level_state_cov`], given its velocity rows `a`.
+fn apply_velocity_rows<const C: usize>(a: &SMatrix<f64, 3, 10>, m: &mut SMatrix<f64, 10, C>) {
+    let am = a * *m;
+    m.fixed_rows_mut::<3>(3).copy_from(&am);
 }
 
 fn level_state_jacobian(x: &State) -> Cov {
@@ -557,10 +561,11 @@ pub struct Predictor {
     /// after a roll: the flat speed the braking peak brings the platform back to, and how long
     /// the braking has lasted, s
     brake: Option<(f64, f64)>,
-    /// gyro z bias subtracted from the extracted z-rate inside its peaks (the Kalman filter's
-    /// estimate; 0 for the plain dead reckoning), rad/s
-    pub gyro_z_bias: f64,
-    /// of the last step: ∂x_k/∂b, the state's sensitivity to that bias (zero outside the peaks)
+    /// gyro z bias subtracted from the extracted z-rate inside its peaks, rad/s: the Kalman
+    /// filter's estimate, `None` without a bias state (nothing subtracted, no sensitivity kept)
+    pub gyro_z_bias: Option<f64>,
+    /// with a bias: ∂x_k/∂b of the last step, the state's sensitivity to it (zero outside the
+    /// peaks)
     pub last_bias_jacobian: motion::StateVec,
 }
 
@@ -576,7 +581,7 @@ impl Predictor {
             turn: 0.0,
             rolled: false,
             brake: None,
-            gyro_z_bias: 0.0,
+            gyro_z_bias: None,
             last_bias_jacobian: motion::StateVec::zeros(),
         }
     }
@@ -604,7 +609,7 @@ impl Predictor {
             sig.gyr[0].extracted[k],
             sig.gyr[1].extracted[k],
             if wz != 0.0 {
-                wz - self.gyro_z_bias
+                wz - self.gyro_z_bias.unwrap_or(0.0)
             } else {
                 0.0
             },
@@ -631,7 +636,7 @@ impl Predictor {
         let var_w = Vector3::new(sig.gyr[0].var[k], sig.gyr[1].var[k], sig.gyr[2].var[k]) * f;
         let mut f = motion::transition(x, &w, &u, dt, cfg.full_jacobian);
         // ∂x_k/∂b = −∂f/∂φ̇z (5.62) inside a z-rate peak; the modifications below map it on
-        let mut gb = if wz != 0.0 {
+        let mut gb = if wz != 0.0 && self.gyro_z_bias.is_some() {
             -motion::a_matrix(x, dt).column(2).into_owned()
         } else {
             motion::StateVec::zeros()
@@ -651,9 +656,9 @@ impl Predictor {
         if level && cfg.level_attitude {
             if cfg.level_attitude_cov && motion::vel(x).norm() > 1e-6 {
                 // part of this step's transition: the smoother's F is J·F
-                let j = level_state_cov(x, q);
-                f = j * f;
-                gb = j * gb;
+                let a = level_state_cov(x, q);
+                apply_velocity_rows(&a, &mut f);
+                apply_velocity_rows(&a, &mut gb);
             }
             level_state(x);
         }
@@ -1079,7 +1084,9 @@ mod tests {
         let s_psi = 2f64.to_radians();
         add_heading_variance(&x, &mut q, s_psi * s_psi);
         let before = q;
-        let j = level_state_cov(&x, &mut q);
+        let a = level_state_cov(&x, &mut q);
+        let j = level_state_jacobian(&x);
+        assert_eq!(a, j.fixed_rows::<3>(3).into_owned());
         assert!((q - j * before * j.transpose()).amax() < 1e-15);
         // J against central differences of level_state, here and at a tilted, reversed state
         let mut tilted = x;

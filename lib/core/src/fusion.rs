@@ -841,7 +841,7 @@ pub fn run(
         if k > 0 {
             // the step's transition, as the covariance was propagated with it (ZUPT zeroes the
             // velocity rows)
-            pred.gyro_z_bias = bz;
+            pred.gyro_z_bias = with_bias.then_some(bz);
             let (fl, mut f) = pred.step_with_transition(sig, k, &mut x, &mut p);
             if with_bias {
                 // x_k = f(x_{k−1}, φ̇ − b): δx_k = F δx_{k−1} + g δb, so P += F C gᵀ + g Cᵀ Fᵀ +
