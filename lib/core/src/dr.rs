@@ -101,9 +101,6 @@ pub struct DrConfig {
     /// a z-rate peak ends, as one error per curve — within a curve the error is fully correlated,
     /// which no white term of (5.63) describes (0 = off)
     pub sigma_turn_rel: f64,
-    /// not in the seed: a heading random walk, °/√s, added along a body-z rotation while the
-    /// platform moves (0 = off)
-    pub heading_random_walk_dps: f64,
     /// not in the seed: a horizontal position random walk across the heading, m/√s (0 = off)
     pub lateral_random_walk_mps: f64,
     /// accelerometer range, m/s² (Table 3.2: ±98.1); samples at the range are saturated
@@ -187,7 +184,6 @@ impl Default for DrConfig {
             vel_random_walk: 0.05,
             sigma_speed_model_mps: 0.1,
             sigma_turn_rel: 0.01,
-            heading_random_walk_dps: 0.0,
             lateral_random_walk_mps: 0.05,
             acc_range_mps2: 98.1,
             gyr_range_dps: 450.0,
@@ -769,11 +765,7 @@ impl Predictor {
             }
             self.turn = 0.0;
         }
-        let moving = motion::vel(x).norm() > 1e-6;
-        if cfg.heading_random_walk_dps > 0.0 && moving {
-            add_heading_variance(x, q, cfg.heading_random_walk_dps.to_radians().powi(2) * dt);
-        }
-        if cfg.lateral_random_walk_mps > 0.0 && moving {
+        if cfg.lateral_random_walk_mps > 0.0 && motion::vel(x).norm() > 1e-6 {
             let n = Vector3::new(-r[1], r[0], 0.0);
             let n = n / n.norm().max(1e-12);
             let add = n * n.transpose() * (cfg.lateral_random_walk_mps.powi(2) * dt);

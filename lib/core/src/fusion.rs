@@ -251,10 +251,6 @@ impl FuseConfig {
                 "dr.lateral_random_walk_mps",
                 self.dr.lateral_random_walk_mps,
             ),
-            (
-                "dr.heading_random_walk_dps",
-                self.dr.heading_random_walk_dps,
-            ),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(k, "must be zero or a positive number");
