@@ -3,7 +3,7 @@
 
 use crate::util::*;
 use nlos_io::{Column, Table};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 fn summary(dir: &Path) -> Vec<(String, f64, f64, f64)> {
     let s = Table::read(&dir.join("eval/summary.csv")).unwrap();
@@ -452,33 +452,35 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
     );
 }
 
+/// Route 1 with seed 101 (t1) and `extra` TOML appended, simulated into `dir/<name>` and synced.
+fn synced_t1_variant(dir: &Path, name: &str, extra: &str) -> PathBuf {
+    let cfg = dir.join(format!("{name}.toml"));
+    std::fs::write(
+        &cfg,
+        format!(
+            "name = \"{name}\"\ntestfield_file = \"{}\"\nroute = \"1\"\nseed = 101\n{extra}",
+            config("testfield.toml").display()
+        ),
+    )
+    .unwrap();
+    let out = dir.join(name);
+    let (o, c) = (out.to_str().unwrap(), cfg.to_str().unwrap());
+    run_ok("simulate", &["--config", c, "--out", o, "-q"]);
+    run_ok("sync", &[o, "-q"]);
+    out
+}
+
 #[test]
 fn with_noise_free_sensors_the_filter_converges_to_the_truth() {
     // t1 without sensor noise, biases or gross readings (the platform's vibration stays: the
     // clock ties need it), UWB exact; the filter told σ of a few mm (the clock limit, below)
     let d = tempfile::tempdir().unwrap();
-    let cfg = d.path().join("t1z.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "name = \"t1z\"\ntestfield_file = \"{}\"\nroute = \"1\"\nseed = 101\n[imu]\nacc_noise_mps2 = 0.0\ngyr_noise_dps = 0.0\nacc_bias_mps2 = 0.0\ngyr_bias_dps = 0.0\nacc_bias_instability_mps2 = 0.0\ngyr_bias_instability_dps = 0.0\ngyr_bias_fixed_dps = [0.0, 0.0, 0.0]\ngyr_scale_error = [0.0, 0.0, 0.0]\n[uwb]\nsigma_aoa_deg = 1e-6\nsigma_tdoa_m = 1e-6\ngross_error_rate = 0.0\n",
-            config("testfield.toml").display()
-        ),
-    )
-    .unwrap();
-    let dir = d.path().join("t1z");
-    run_ok(
-        "simulate",
-        &[
-            "--config",
-            cfg.to_str().unwrap(),
-            "--out",
-            dir.to_str().unwrap(),
-            "-q",
-        ],
+    let dir = synced_t1_variant(
+        d.path(),
+        "t1z",
+        "[imu]\nacc_noise_mps2 = 0.0\ngyr_noise_dps = 0.0\nacc_bias_mps2 = 0.0\ngyr_bias_dps = 0.0\nacc_bias_instability_mps2 = 0.0\ngyr_bias_instability_dps = 0.0\ngyr_bias_fixed_dps = [0.0, 0.0, 0.0]\ngyr_scale_error = [0.0, 0.0, 0.0]\n[uwb]\nsigma_aoa_deg = 1e-6\nsigma_tdoa_m = 1e-6\ngross_error_rate = 0.0\n",
     );
     let c = dir.to_str().unwrap();
-    run_ok("sync", &[c, "-q"]);
     let exact = d.path().join("exact.toml");
     std::fs::write(
         &exact,
@@ -536,19 +538,12 @@ fn the_gyro_z_bias_state_finds_a_simulated_bias() {
     // t1 with a gyro z bias of −0.5 °/s and no scale-factor error; IMU/UWB with and without
     // filter.gyro_z_bias
     let d = tempfile::tempdir().unwrap();
-    let cfg = d.path().join("t1b.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "name = \"t1b\"\ntestfield_file = \"{}\"\nroute = \"1\"\nseed = 101\n[imu]\ngyr_bias_fixed_dps = [0.0, 0.0, -0.5]\ngyr_scale_error = [0.0, 0.0, 0.0]\n",
-            config("testfield.toml").display()
-        ),
-    )
-    .unwrap();
-    let dir = d.path().join("t1b");
-    let (ds, cs) = (dir.to_str().unwrap(), cfg.to_str().unwrap());
-    run_ok("simulate", &["--config", cs, "--out", ds, "-q"]);
-    run_ok("sync", &[ds, "-q"]);
+    let dir = synced_t1_variant(
+        d.path(),
+        "t1b",
+        "[imu]\ngyr_bias_fixed_dps = [0.0, 0.0, -0.5]\ngyr_scale_error = [0.0, 0.0, 0.0]\n",
+    );
+    let ds = dir.to_str().unwrap();
     let mut yaw = Vec::new();
     for on in [true, false] {
         let fc = d.path().join(format!("bias-{on}.toml"));
