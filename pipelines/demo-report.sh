@@ -111,6 +111,19 @@ for c in "$@"; do
 done
 
 echo
+echo "Split by the observations' own share of Q_vv (diag column obs_share; ≥ 0.9: the σ of the"
+echo "observations is tested, < 0.9: the prior's covariance is), NIS per observation (updates):"
+echo
+echo "| campaign | UWB ≥ 0.9 | UWB < 0.9 | MILPS ≥ 0.9 | MILPS < 0.9 |"
+echo "| --- | --- | --- | --- | --- |"
+nis_share() { awk -F, -v hi="$2" 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} $h["rejected"]=="false" && $h["nis"]!="NaN" && $h["nis"]!="" && (($h["obs_share"]>=0.9)==hi) {s+=$h["nis"]; d+=$h["dof"]; n++} END{if(d>0) printf "%.2f (%d)", s/d, n; else printf "-"}' "$1"; }
+for c in "$@"; do
+  d=$out/$c/fuse
+  [ -f "$d/uwb-diag.csv" ] || continue
+  echo "| $c | $(nis_share "$d/uwb-diag.csv" 1) | $(nis_share "$d/uwb-diag.csv" 0) | $(nis_share "$d/milps-diag.csv" 1) | $(nis_share "$d/milps-diag.csv" 0) |"
+done
+
+echo
 echo "## Runs skipped (a stream missing)"
 echo
 n=0

@@ -283,9 +283,34 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
         "n_chi2_rejected",
         "nis",
         "dof",
+        "obs_share",
     ] {
         assert!(diag.has(col), "{col}");
     }
+    // the observations' share of Q_vv = H Q⁻ Hᵀ + Q_ll is in (0, 1] wherever an update was
+    // used, and the UWB updates on t1 are mostly dominated by the prior (AoA σ of 0.8° is a
+    // few cm at these ranges): measured 347 of 387 below 0.9
+    let (nis, share) = (
+        diag.f64s_with_nan("nis").unwrap(),
+        diag.f64s_with_nan("obs_share").unwrap(),
+    );
+    let used: Vec<f64> = nis
+        .iter()
+        .zip(&share)
+        .filter(|(n, _)| n.is_finite())
+        .map(|(_, s)| *s)
+        .collect();
+    assert!(!used.is_empty());
+    assert!(
+        used.iter().all(|s| *s > 0.0 && *s <= 1.0 + 1e-12),
+        "obs_share outside (0, 1]"
+    );
+    let prior_dominated = used.iter().filter(|s| **s < 0.9).count();
+    assert!(
+        2 * prior_dominated > used.len(),
+        "{prior_dominated} of {} below 0.9",
+        used.len()
+    );
 
     // robustness: UWB only during the first 30 s, every tenth reading gross, a coil missing
     let uwb_csv = dir.join("synced/uwb.csv");

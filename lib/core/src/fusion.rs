@@ -620,6 +620,11 @@ pub struct Diag {
     pub nis: f64,
     /// observations used
     pub dof: usize,
+    /// the observations' own share of their innovation covariance, tr(Q_vv⁻¹ Q_ll)/dof with
+    /// Q_vv = H Q⁻ Hᵀ + Q_ll: 1 where the prior adds nothing, towards 0 where the prior's
+    /// uncertainty dominates (a low NIS there says the prior is pessimistic, near 1 that the
+    /// observations' σ is)
+    pub obs_share: f64,
     /// filter iterations
     pub iterations: usize,
     /// largest |innovation| used (rad or m or mGs)
@@ -881,6 +886,7 @@ pub fn run(
                 rejected: false,
                 nis: f64::NAN,
                 dof: 0,
+                obs_share: f64::NAN,
                 iterations: 0,
                 max_innov: f64::NAN,
             };
@@ -1006,6 +1012,11 @@ pub fn run(
             }
             if let Some(ch) = u.s.clone().cholesky() {
                 d.nis = u.innov.dot(&ch.solve(&u.innov));
+                let si = ch.inverse();
+                d.obs_share = (0..keep.len())
+                    .map(|i| rk[(i, i)] * si[(i, i)])
+                    .sum::<f64>()
+                    / keep.len() as f64;
             }
             d.dof = keep.len();
             d.iterations = u.iterations;

@@ -869,6 +869,10 @@ fn run_filter(
             Column::I64(dg.iter().map(|d| d.dof as i64).collect()),
         )
         .with(
+            "obs_share",
+            Column::F64(dg.iter().map(|d| d.obs_share).collect()),
+        )
+        .with(
             "iterations",
             Column::I64(dg.iter().map(|d| d.iterations as i64).collect()),
         )
