@@ -208,6 +208,11 @@ fn bad_imu_input_is_named_by_row_and_time() {
             "dr.lateral_random_walk_mps",
         ),
         ("[dr]\nbrake_max_s = 0.0\n", "dr.brake_max_s"),
+        ("[filter]\nfailure_prob = 1.0\n", "filter.failure_prob"),
+        (
+            "[filter]\nfailure_sigma_pos_m = -0.5\n",
+            "filter.failure_sigma_pos_m",
+        ),
     ] {
         std::fs::write(&cfg, text).unwrap();
         let e = run_err("fuse", &[c, "-q", "--config", cfg.to_str().unwrap()]);
@@ -310,6 +315,63 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
         2 * prior_dominated > used.len(),
         "{prior_dominated} of {} below 0.9",
         used.len()
+    );
+
+    // filter.failure_prob: the two-hypothesis update with the smaller random walks of
+    // docs/fuse.md. Measured on make demo's t1: NIS per observation 0.98 and xy 0.19 m, against
+    // 0.91 and 0.22 m with the defaults; the failure hypothesis outweighs the other 6 times
+    let nis_of = |t: &Table| {
+        let (n, k) = (t.f64s_with_nan("nis").unwrap(), t.i64s("dof").unwrap());
+        let used = n.iter().zip(&k).filter(|(n, _)| n.is_finite());
+        let (sn, sk) = used.fold((0.0, 0i64), |(a, b), (n, k)| (a + n, b + k));
+        sn / sk as f64
+    };
+    let nis_default = nis_of(&diag);
+    let two = d.path().join("two-hypothesis.toml");
+    std::fs::write(
+        &two,
+        "[filter]\nfailure_prob = 0.02\n[dr]\nvel_random_walk = 0.01\nlateral_random_walk_mps = 0.02\n",
+    )
+    .unwrap();
+    let two_track = d.path().join("two-hypothesis.parquet");
+    run_ok(
+        "fuse",
+        &[
+            c,
+            "--method",
+            "uwb",
+            "--config",
+            two.to_str().unwrap(),
+            "--out",
+            two_track.to_str().unwrap(),
+            "-q",
+        ],
+    );
+    let td = Table::read(&d.path().join("two-hypothesis-diag.csv")).unwrap();
+    let nis_two = nis_of(&td);
+    let pf: Vec<f64> = td
+        .f64s_with_nan("p_failure")
+        .unwrap()
+        .into_iter()
+        .filter(|p| p.is_finite())
+        .collect();
+    let two_xy = evaluate_track(c, &two_track, &d.path().join("ev-two"))
+        .f64s("mqa_xy_m")
+        .unwrap()[0];
+    eprintln!("t1 two-hypothesis: NIS {nis_two:.3} (defaults {nis_default:.3}), xy {two_xy:.3} m, failure taken {} times", pf.iter().filter(|p| **p > 0.5).count());
+    assert!(
+        (0.94..=1.06).contains(&nis_two) && nis_default < 0.94,
+        "NIS {nis_two} (defaults {nis_default})"
+    );
+    assert!(!pf.is_empty() && pf.iter().all(|p| (0.0..=1.0).contains(p)));
+    assert!(
+        pf.iter().any(|p| *p > 0.5),
+        "the failure hypothesis never taken"
+    );
+    assert!(
+        two_xy < uwb.1 && two_xy < 0.3,
+        "xy {two_xy} (defaults {})",
+        uwb.1
     );
 
     // robustness: UWB only during the first 30 s, every tenth reading gross, a coil missing

@@ -84,6 +84,17 @@ pub struct FilterConfig {
     pub sigma_gyro_z_bias_dps: f64,
     /// its random walk, °/s/√s
     pub gyro_z_bias_rw_dps: f64,
+    /// not in the seed: prior probability that the DR failed since the last update (0 = off).
+    /// Each UWB or MILPS update is then done twice, on the prior and on the prior widened by
+    /// `failure_sigma_pos_m` / `failure_sigma_vel_mps`; the two posteriors are weighted by their
+    /// likelihoods (`Attempt::loglik`) and merged into one Gaussian (moment matching) — a
+    /// two-component prior for the DR's heavy-tailed errors, which a single random walk can only
+    /// cover by being too wide most of the time
+    pub failure_prob: f64,
+    /// the failure hypothesis' extra horizontal position σ, m
+    pub failure_sigma_pos_m: f64,
+    /// the failure hypothesis' extra horizontal velocity σ, m/s
+    pub failure_sigma_vel_mps: f64,
 }
 
 impl Default for FilterConfig {
@@ -99,6 +110,9 @@ impl Default for FilterConfig {
             gyro_z_bias: false,
             sigma_gyro_z_bias_dps: 0.2,
             gyro_z_bias_rw_dps: 1e-3,
+            failure_prob: 0.0,
+            failure_sigma_pos_m: 0.5,
+            failure_sigma_vel_mps: 0.5,
         }
     }
 }
@@ -251,6 +265,14 @@ impl FuseConfig {
                 "dr.lateral_random_walk_mps",
                 self.dr.lateral_random_walk_mps,
             ),
+            (
+                "filter.failure_sigma_pos_m",
+                self.filter.failure_sigma_pos_m,
+            ),
+            (
+                "filter.failure_sigma_vel_mps",
+                self.filter.failure_sigma_vel_mps,
+            ),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(k, "must be zero or a positive number");
@@ -267,6 +289,9 @@ impl FuseConfig {
         }
         if self.filter.akf_m == 0 {
             return bad("filter.akf_m", "must be at least 1");
+        }
+        if !(self.filter.failure_prob >= 0.0 && self.filter.failure_prob < 1.0) {
+            return bad("filter.failure_prob", "must lie in [0, 1)");
         }
         if !(self.outliers.alpha > 0.0 && self.outliers.alpha < 1.0) {
             return bad("outliers.alpha", "must lie in (0, 1)");
@@ -625,6 +650,8 @@ pub struct Diag {
     /// uncertainty dominates (a low NIS there says the prior is pessimistic, near 1 that the
     /// observations' σ is)
     pub obs_share: f64,
+    /// with `filter.failure_prob`: the failure hypothesis' posterior weight (NaN without)
+    pub p_failure: f64,
     /// filter iterations
     pub iterations: usize,
     /// largest |innovation| used (rad or m or mGs)
@@ -774,6 +801,161 @@ fn rows_of(
     (rows, l, var)
 }
 
+/// What one update needs besides its prior.
+struct UpdateCtx<'a> {
+    cfg: &'a FuseConfig,
+    geo: &'a Geometry,
+    rows: &'a [Row],
+    l: &'a [f64],
+    var: &'a [f64],
+    /// the prior residuals of all rows
+    v0: &'a DVector<f64>,
+    kind: &'static str,
+    lag: f64,
+    /// AKF (Q_ll) factor on the variances
+    scale_ll: f64,
+    akf_lambda: f64,
+    /// the prior position, for the MILPS plausibility test
+    prior_pos: Vector3<f64>,
+    /// compute `Attempt::loglik` (only the two-hypothesis update needs it)
+    with_loglik: bool,
+}
+
+/// One update of a prior: χ² data snooping on the rows that passed the innovation tests
+/// (`keep0`), the MILPS rules, the filter's update.
+struct Attempt {
+    /// the update, `None` when it was rejected whole
+    u: Option<Update>,
+    /// rows used
+    keep: Vec<usize>,
+    n_chi2_rejected: usize,
+    /// Q_ll of the rows used
+    rk: DMatrix<f64>,
+    /// ln of the likelihood of `keep0`'s readings under this prior: the rows used by Laplace's
+    /// approximation at the solution, each dropped row by ln α − ½ (c + ln Q_vv,ii + ln 2π) with
+    /// c = χ²₁,₁₋α — the density at the test's bound, times the test's rate of dropping a good
+    /// reading (without the ln α, a wrong prior that drops three of eight readings and fits the
+    /// rest outweighs the failure hypothesis that fits all eight)
+    loglik: f64,
+}
+
+fn attempt(c: &UpdateCtx, xd: &DVector<f64>, pd: &DMatrix<f64>, keep0: &[usize]) -> Attempt {
+    let cfg = c.cfg;
+    let obs = |idx: &[usize]| Obs {
+        rows: idx.iter().map(|&i| c.rows[i]).collect(),
+        geo: c.geo,
+        lag: c.lag,
+    };
+    let diag_r = |idx: &[usize]| {
+        DMatrix::from_diagonal(&DVector::from_iterator(
+            idx.len(),
+            idx.iter().map(|&i| c.var[i] * c.scale_ll),
+        ))
+    };
+    let ln2pi = (2.0 * std::f64::consts::PI).ln();
+    // Q_vv of keep0 under this prior: the χ² test's and the dropped rows' likelihood
+    let (s0, v) = if keep0.is_empty() {
+        (DMatrix::zeros(0, 0), DVector::zeros(0))
+    } else {
+        let h = obs(keep0).jacobian(xd);
+        (
+            &h * pd * h.transpose() + diag_r(keep0),
+            DVector::from_iterator(keep0.len(), keep0.iter().map(|&i| c.v0[i])),
+        )
+    };
+    let mut keep: Vec<usize> = keep0.to_vec();
+    let mut n_chi2 = 0;
+    if cfg.outliers.chi2 && !keep.is_empty() {
+        let (kept, dropped) = chi2_snooping(&v, &s0, cfg.outliers.alpha);
+        n_chi2 = dropped.len();
+        keep = kept.iter().map(|&j| keep0[j]).collect();
+        if c.kind == "milps" && dropped.len() > cfg.outliers.milps_max_dropped {
+            keep.clear();
+        }
+    }
+    let c1 = crate::stats::chi2_quantile(1.0 - cfg.outliers.alpha, 1.0);
+    let ln_alpha = cfg.outliers.alpha.ln();
+    let dropped_ll = |used: &[usize]| -> f64 {
+        keep0
+            .iter()
+            .enumerate()
+            .filter(|(_, i)| !used.contains(i))
+            .map(|(j, _)| ln_alpha - 0.5 * (c1 + s0[(j, j)].max(1e-300).ln() + ln2pi))
+            .sum()
+    };
+    let rejected = |n_chi2| Attempt {
+        u: None,
+        keep: Vec::new(),
+        n_chi2_rejected: n_chi2,
+        rk: DMatrix::zeros(0, 0),
+        loglik: dropped_ll(&[]),
+    };
+    if keep.is_empty() {
+        return rejected(n_chi2);
+    }
+    let sub = obs(&keep);
+    let lk = DVector::from_iterator(keep.len(), keep.iter().map(|&i| c.l[i]));
+    let rk = diag_r(&keep);
+    let mut pd_use = pd.clone();
+    if matches!(cfg.filter.kind, FilterKind::AkfXx) && c.kind == "milps" {
+        pd_use *= c.akf_lambda;
+    }
+    let upd: Option<Update> = match cfg.filter.kind {
+        FilterKind::Ekf => ikf_update(xd, &pd_use, &lk, &rk, &sub, 1, 0.0, false),
+        FilterKind::Ukf => ukf_update(xd, &pd_use, &lk, &rk, &sub, cfg.filter.ukf_zeta),
+        _ => ikf_update(
+            xd,
+            &pd_use,
+            &lk,
+            &rk,
+            &sub,
+            cfg.filter.max_iter,
+            cfg.filter.eps_x,
+            cfg.filter.line_search,
+        ),
+    };
+    let Some(u) = upd else {
+        return rejected(n_chi2);
+    };
+    let jump = (Vector3::new(u.x[0], u.x[1], u.x[2]) - c.prior_pos).norm();
+    if c.kind == "milps" && cfg.outliers.milps_jump_m > 0.0 && jump >= cfg.outliers.milps_jump_m {
+        return rejected(n_chi2);
+    }
+    if !c.with_loglik {
+        return Attempt {
+            loglik: f64::NAN,
+            u: Some(u),
+            keep,
+            n_chi2_rejected: n_chi2,
+            rk,
+        };
+    }
+    // Laplace's approximation of ln p(l) at the update's solution x̂ (exact for a linear model):
+    // −½ [(x̂ − x⁻)ᵀ Q⁻⁻¹ (x̂ − x⁻) + v(x̂)ᵀ Q_ll⁻¹ v(x̂) + ln det(H(x̂) Q⁻ H(x̂)ᵀ + Q_ll) + n ln 2π] —
+    // at x⁻ a coil's 1/r³ field hides how well a shifted position would explain the cycle
+    let (Some(cp), Some(cs)) = (pd_use.clone().cholesky(), {
+        let hx = sub.jacobian(&u.x);
+        (&hx * &pd_use * hx.transpose() + &rk).cholesky()
+    }) else {
+        return rejected(n_chi2);
+    };
+    let dx = &u.x - xd;
+    let vx = sub.residual(&lk, &u.x);
+    let cost = dx.dot(&cp.solve(&dx))
+        + (0..keep.len())
+            .map(|i| vx[i] * vx[i] / rk[(i, i)])
+            .sum::<f64>();
+    let ln_det: f64 = 2.0 * cs.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
+    let gauss = -0.5 * (cost + ln_det + keep.len() as f64 * ln2pi);
+    Attempt {
+        loglik: gauss + dropped_ll(&keep),
+        u: Some(u),
+        keep,
+        n_chi2_rejected: n_chi2,
+        rk,
+    }
+}
+
 /// Run the filter over the processed IMU signals and the time-sorted `events`; with `smooth`,
 /// also the RTS smoother over the nodes. `progress` is called with the sample index.
 pub fn run(
@@ -871,7 +1053,7 @@ pub fn run(
                 f_acc = f * f_acc;
             }
         }
-        let (xp, pp) = (x, p);
+        let (xp, mut pp) = (x, p);
         let mut updated = false;
         while ev < events.len() && events[ev].t() <= t[k] {
             let e = &events[ev];
@@ -887,6 +1069,7 @@ pub fn run(
                 nis: f64::NAN,
                 dof: 0,
                 obs_share: f64::NAN,
+                p_failure: f64::NAN,
                 iterations: 0,
                 max_innov: f64::NAN,
             };
@@ -937,93 +1120,109 @@ pub fn run(
                     keep.push(i);
                 }
             }
-            // χ² with data snooping
+            // χ² with data snooping, the MILPS rules and the update, on the prior and (with
+            // filter.failure_prob) on the failure hypothesis' wider prior
             let scale_ll = if matches!(cfg.filter.kind, FilterKind::AkfLl) && e.kind() == "milps" {
                 akf_lambda
             } else {
                 1.0
             };
-            if cfg.outliers.chi2 && !keep.is_empty() {
-                let sub = Obs {
-                    rows: keep.iter().map(|&i| rows[i]).collect(),
-                    geo,
-                    lag,
-                };
-                let h = sub.jacobian(&xd);
-                let r = DMatrix::from_diagonal(&DVector::from_iterator(
-                    keep.len(),
-                    keep.iter().map(|&i| var[i] * scale_ll),
-                ));
-                let s = &h * &pd * h.transpose() + r;
-                let v = DVector::from_iterator(keep.len(), keep.iter().map(|&i| v0[i]));
-                let (kept, dropped) = chi2_snooping(&v, &s, cfg.outliers.alpha);
-                d.n_chi2_rejected = dropped.len();
-                keep = kept.iter().map(|&j| keep[j]).collect();
-                if e.kind() == "milps" && dropped.len() > cfg.outliers.milps_max_dropped {
-                    keep.clear();
+            let ctx = UpdateCtx {
+                cfg,
+                geo,
+                rows: &rows,
+                l: &l,
+                var: &var,
+                v0: &v0,
+                kind: e.kind(),
+                lag,
+                scale_ll,
+                akf_lambda,
+                prior_pos: motion::pos(&x),
+                with_loglik: cfg.filter.failure_prob > 0.0,
+            };
+            let nominal = attempt(&ctx, &xd, &pd, &keep);
+            let pf = cfg.filter.failure_prob;
+            let failure = (pf > 0.0 && matches!(e.kind(), "uwb" | "milps") && !keep.is_empty())
+                .then(|| {
+                    let mut pw = pd.clone();
+                    for (i, sd) in [
+                        (0, cfg.filter.failure_sigma_pos_m),
+                        (1, cfg.filter.failure_sigma_pos_m),
+                        (3, cfg.filter.failure_sigma_vel_mps),
+                        (4, cfg.filter.failure_sigma_vel_mps),
+                    ] {
+                        pw[(i, i)] += sd * sd;
+                    }
+                    let a = attempt(&ctx, &xd, &pw, &keep);
+                    (a, pw)
+                });
+            // the merged posterior (moment matching) and the hypothesis the diagnostics follow
+            let (post, a, w_f) = match failure {
+                None => {
+                    let post = nominal.u.as_ref().map(|u| (u.x.clone(), u.p.clone()));
+                    (post, nominal, f64::NAN)
+                }
+                Some((fa, pw)) => {
+                    let lr = (pf.ln() + fa.loglik) - ((1.0 - pf).ln() + nominal.loglik);
+                    let w = 1.0 / (1.0 + (-lr).exp());
+                    let post = if nominal.u.is_none() && fa.u.is_none() {
+                        // neither was used: the prior stays, widened by the failure's weight
+                        (w > 1e-12).then(|| (xd.clone(), &pd * (1.0 - w) + &pw * w))
+                    } else {
+                        let (xn, pn) = nominal.u.as_ref().map_or((&xd, &pd), |u| (&u.x, &u.p));
+                        let (xf, pff) = fa.u.as_ref().map_or((&xd, &pw), |u| (&u.x, &u.p));
+                        let xm = xn * (1.0 - w) + xf * w;
+                        let (dn, df) = (xn - &xm, xf - &xm);
+                        let pm = (pn + &dn * dn.transpose()) * (1.0 - w)
+                            + (pff + &df * df.transpose()) * w;
+                        Some((xm, (&pm + pm.transpose()) * 0.5))
+                    };
+                    (post, if w > 0.5 { fa } else { nominal }, w)
+                }
+            };
+            d.p_failure = w_f;
+            if smooth && w_f > 0.0 {
+                // for the smoother the failure hypothesis is process noise w·J at this sample:
+                // without it the backward pass reads the jump as a consistent drift and spreads
+                // it over the span before
+                for (i, sd) in [
+                    (0, cfg.filter.failure_sigma_pos_m),
+                    (1, cfg.filter.failure_sigma_pos_m),
+                    (3, cfg.filter.failure_sigma_vel_mps),
+                    (4, cfg.filter.failure_sigma_vel_mps),
+                ] {
+                    pp[(i, i)] += w_f * sd * sd;
                 }
             }
-            if keep.is_empty() {
-                d.rejected = true;
-                out.diag.push(d);
-                continue;
-            }
-            let sub = Obs {
-                rows: keep.iter().map(|&i| rows[i]).collect(),
-                geo,
-                lag,
-            };
-            let lk = DVector::from_iterator(keep.len(), keep.iter().map(|&i| l[i]));
-            let rk = DMatrix::from_diagonal(&DVector::from_iterator(
-                keep.len(),
-                keep.iter().map(|&i| var[i] * scale_ll),
-            ));
-            let mut pd_use = pd.clone();
-            if matches!(cfg.filter.kind, FilterKind::AkfXx) && e.kind() == "milps" {
-                pd_use *= akf_lambda;
-            }
-            let upd: Option<Update> = match cfg.filter.kind {
-                FilterKind::Ekf => ikf_update(&xd, &pd_use, &lk, &rk, &sub, 1, 0.0, false),
-                FilterKind::Ukf => ukf_update(&xd, &pd_use, &lk, &rk, &sub, cfg.filter.ukf_zeta),
-                _ => ikf_update(
-                    &xd,
-                    &pd_use,
-                    &lk,
-                    &rk,
-                    &sub,
-                    cfg.filter.max_iter,
-                    cfg.filter.eps_x,
-                    cfg.filter.line_search,
-                ),
-            };
-            let Some(u) = upd else {
+            d.n_chi2_rejected = a.n_chi2_rejected;
+            let Some((xu, pu)) = post else {
                 d.rejected = true;
                 out.diag.push(d);
                 continue;
             };
-            let jump = (Vector3::new(u.x[0], u.x[1], u.x[2]) - motion::pos(&x)).norm();
-            if e.kind() == "milps"
-                && cfg.outliers.milps_jump_m > 0.0
-                && jump >= cfg.outliers.milps_jump_m
-            {
+            let keep = a.keep;
+            let rk = a.rk;
+            if let Some(u) = &a.u {
+                if let Some(ch) = u.s.clone().cholesky() {
+                    d.nis = u.innov.dot(&ch.solve(&u.innov));
+                    let si = ch.inverse();
+                    d.obs_share = (0..keep.len())
+                        .map(|i| rk[(i, i)] * si[(i, i)])
+                        .sum::<f64>()
+                        / keep.len() as f64;
+                }
+                d.dof = keep.len();
+                d.iterations = u.iterations;
+                d.max_innov = u.innov.amax();
+            } else {
                 d.rejected = true;
-                out.diag.push(d);
-                continue;
             }
-            if let Some(ch) = u.s.clone().cholesky() {
-                d.nis = u.innov.dot(&ch.solve(&u.innov));
-                let si = ch.inverse();
-                d.obs_share = (0..keep.len())
-                    .map(|i| rk[(i, i)] * si[(i, i)])
-                    .sum::<f64>()
-                    / keep.len() as f64;
-            }
-            d.dof = keep.len();
-            d.iterations = u.iterations;
-            d.max_innov = u.innov.amax();
-            if e.kind() == "milps"
-                && matches!(cfg.filter.kind, FilterKind::AkfLl | FilterKind::AkfXx)
-            {
+            if let (Some(u), true) = (
+                &a.u,
+                e.kind() == "milps"
+                    && matches!(cfg.filter.kind, FilterKind::AkfLl | FilterKind::AkfXx),
+            ) {
                 // (6.10)–(6.13): λ = tr(Q̂_vv) / tr(Q_vv) over the last m innovations, with Q_vv
                 // the model's own H Q⁻ Hᵀ + Q_ll: the update's was computed with the current λ
                 // (on Q_ll or on Q⁻), and a ratio against that would undo λ at every step
@@ -1047,14 +1246,14 @@ pub fn run(
                 }
             }
             if with_bias {
-                x = to_state(&u.x.rows(0, 10).into_owned());
-                p = to_cov(&u.p.view((0, 0), (10, 10)).into_owned());
-                bz = u.x[10];
-                cxb = motion::StateVec::from_iterator((0..10).map(|i| u.p[(i, 10)]));
-                pbb = u.p[(10, 10)];
+                x = to_state(&xu.rows(0, 10).into_owned());
+                p = to_cov(&pu.view((0, 0), (10, 10)).into_owned());
+                bz = xu[10];
+                cxb = motion::StateVec::from_iterator((0..10).map(|i| pu[(i, 10)]));
+                pbb = pu[(10, 10)];
             } else {
-                x = to_state(&u.x);
-                p = to_cov(&u.p);
+                x = to_state(&xu);
+                p = to_cov(&pu);
             }
             let qn = quat_normalize(&motion::quat(&x));
             x.fixed_rows_mut::<4>(6).copy_from(&qn);
@@ -1148,6 +1347,85 @@ mod tests {
                 kappa: 1.0e3,
             }],
         }
+    }
+
+    #[test]
+    fn the_update_likelihood_is_the_exact_gaussian_for_a_linear_model_and_prices_dropped_rows() {
+        // two heights (linear in z, with a lag through v_z): Laplace's approximation is exact
+        let g = geo();
+        let cfg = FuseConfig::default();
+        let rows = vec![Row::Height, Row::Height];
+        let lag = 0.01;
+        let xd = DVector::from_vec(vec![1.0, 2.0, 0.3, 0.5, 0.0, 0.02, 1.0, 0.0, 0.0, 0.0]);
+        let mut pd = DMatrix::<f64>::identity(10, 10) * 0.01;
+        pd[(2, 2)] = 0.04;
+        pd[(2, 5)] = 0.001;
+        pd[(5, 2)] = 0.001;
+        let var = vec![0.01, 0.02];
+        let h = DMatrix::from_fn(2, 10, |_, c| match c {
+            2 => 1.0,
+            5 => -lag,
+            _ => 0.0,
+        });
+        let gauss = |l: &[f64], idx: &[usize]| {
+            let z = xd[2] - xd[5] * lag;
+            let v = DVector::from_iterator(idx.len(), idx.iter().map(|&i| l[i] - z));
+            let hs = DMatrix::from_fn(idx.len(), 10, |r, c| h[(idx[r], c)]);
+            let s =
+                &hs * &pd * hs.transpose()
+                    + DMatrix::from_fn(idx.len(), idx.len(), |a, b| {
+                        if a == b {
+                            var[idx[a]]
+                        } else {
+                            0.0
+                        }
+                    });
+            let n = idx.len() as f64;
+            -0.5 * (v.dot(&s.clone().lu().solve(&v).unwrap())
+                + s.determinant().ln()
+                + n * (2.0 * std::f64::consts::PI).ln())
+        };
+        let run = |l: &[f64]| {
+            let full = Obs {
+                rows: rows.clone(),
+                geo: &g,
+                lag,
+            };
+            let v0 = full.residual(&DVector::from_vec(l.to_vec()), &xd);
+            let ctx = UpdateCtx {
+                cfg: &cfg,
+                geo: &g,
+                rows: &rows,
+                l,
+                var: &var,
+                v0: &v0,
+                kind: "baro",
+                lag,
+                scale_ll: 1.0,
+                akf_lambda: 1.0,
+                prior_pos: Vector3::new(xd[0], xd[1], xd[2]),
+                with_loglik: true,
+            };
+            attempt(&ctx, &xd, &pd, &[0, 1])
+        };
+        let l = [0.35, 0.18];
+        let a = run(&l);
+        assert_eq!(a.keep, vec![0, 1]);
+        assert!(
+            (a.loglik - gauss(&l, &[0, 1])).abs() < 1e-9,
+            "{} vs {}",
+            a.loglik,
+            gauss(&l, &[0, 1])
+        );
+        // a gross second height: χ² drops it, and it counts ln α − ½ (c + ln Q_vv,22 + ln 2π)
+        let l = [0.35, 5.0];
+        let a = run(&l);
+        assert_eq!((a.keep.clone(), a.n_chi2_rejected), (vec![0], 1));
+        let c1 = crate::stats::chi2_quantile(1.0 - cfg.outliers.alpha, 1.0);
+        let s22 = (h.row(1) * &pd * h.row(1).transpose())[(0, 0)] + var[1];
+        let want = gauss(&l, &[0])
+            + (cfg.outliers.alpha.ln() - 0.5 * (c1 + s22.ln() + (2.0 * std::f64::consts::PI).ln()));
+        assert!((a.loglik - want).abs() < 1e-9, "{} vs {want}", a.loglik);
     }
 
     #[test]

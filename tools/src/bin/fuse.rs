@@ -873,6 +873,10 @@ fn run_filter(
             Column::F64(dg.iter().map(|d| d.obs_share).collect()),
         )
         .with(
+            "p_failure",
+            Column::F64(dg.iter().map(|d| d.p_failure).collect()),
+        )
+        .with(
             "iterations",
             Column::I64(dg.iter().map(|d| d.iterations as i64).collect()),
         )
