@@ -30,8 +30,13 @@ fn extracted_fields_match_the_truth_and_trend_removal_helps_while_moving() {
     let d = tempfile::tempdir().unwrap();
     let dir = simulate(d.path(), "t1");
     let mut results = Vec::new();
-    for method in ["derotate", "trend", "plain"] {
+    let mut hard_iron_log = String::new();
+    for method in ["derotate", "hard-iron", "trend", "plain"] {
         let out = dir.join(format!("milps/{method}.parquet"));
+        let (m, hi) = match method {
+            "hard-iron" => ("derotate", "auto"),
+            m => (m, "none"),
+        };
         let o = run_ok(
             "milps-extract",
             &[
@@ -44,13 +49,18 @@ fn extracted_fields_match_the_truth_and_trend_removal_helps_while_moving() {
                 "--campaign",
                 dir.join("campaign.toml").to_str().unwrap(),
                 "--method",
-                method,
+                m,
+                "--hard-iron",
+                hi,
                 "--out",
                 out.to_str().unwrap(),
             ],
         );
         let log = String::from_utf8_lossy(&o.stderr);
         assert!(!log.contains("warning"), "{log}");
+        if method == "hard-iron" {
+            hard_iron_log = log.into_owned();
+        }
         let got = Table::read(&out).unwrap();
         let truth = Table::read(&dir.join("truth/milps.parquet")).unwrap();
         let tr = Table::read(&dir.join("truth/trajectory.parquet")).unwrap();
@@ -154,6 +164,34 @@ fn extracted_fields_match_the_truth_and_trend_removal_helps_while_moving() {
         get("derotate", 3),
         get("trend", 3)
     );
+    // --hard-iron auto: the sphere fit finds the simulated offset's x and y (3.0, −2.0 mGs), and
+    // in curves, where the rotated offset is not linear in time, the cycles' errors fall
+    // (measured median / p95: 0.142 / 0.375 mGs without, 0.119 / 0.309 mGs with)
+    let line = hard_iron_log
+        .lines()
+        .find(|l| l.contains("hard-iron offset x"))
+        .unwrap_or_else(|| panic!("{hard_iron_log}"));
+    let num = |key: &str| -> f64 {
+        let i = line.find(key).unwrap() + key.len();
+        line[i..]
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let (hx, hy) = (num("offset x "), num(", y "));
+    eprintln!("{line}");
+    assert!((hx - 3.0).abs() < 0.2 && (hy + 2.0).abs() < 0.2, "{line}");
+    assert!(
+        get("hard-iron", 2).3 < get("derotate", 2).3
+            && get("hard-iron", 3).2 < get("derotate", 3).2,
+        "curves p95 and moving mean: hard-iron {:?} {:?} vs derotate {:?} {:?}",
+        get("hard-iron", 2),
+        get("hard-iron", 3),
+        get("derotate", 2),
+        get("derotate", 3)
+    );
     // kappa from the reference IMU at p14: the strongest coil there (s1) within 1 %
     let k = Table::read(&dir.join("milps/kappa.csv")).unwrap();
     let i = k
@@ -232,6 +270,23 @@ fn bad_input_is_reported() {
     trend.extend(["--method", "trend"]);
     let err = run_err("milps-extract", &trend);
     assert!(err.contains("no switching cycle"), "{err}");
+    // --hard-iron: only with the derotation, and X,Y,Z or auto
+    let mut hi = trend.clone();
+    hi.extend(["--hard-iron", "auto"]);
+    let err = run_err("milps-extract", &hi);
+    assert!(
+        err.contains("--hard-iron auto: needs --method derotate"),
+        "{err}"
+    );
+    let raw = dir.join("raw/imu_mobile.parquet");
+    let mut hi = args.to_vec();
+    hi[1] = raw.to_str().unwrap();
+    hi.extend(["--hard-iron", "1,2"]);
+    let err = run_err("milps-extract", &hi);
+    assert!(
+        err.contains("--hard-iron 1,2: expected none, auto or X,Y,Z"),
+        "{err}"
+    );
     let err = run_err(
         "milps-extract",
         &[

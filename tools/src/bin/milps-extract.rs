@@ -52,6 +52,11 @@ struct Args {
     /// cluster means)
     #[arg(long, default_value = "derotate")]
     method: String,
+    /// with derotate: the magnetometer's hard-iron offset, subtracted before the rotation:
+    /// none, auto (x and y from a sphere fit to the stream's own samples, printed; z, which a
+    /// platform turning about z cannot show, stays 0) or X,Y,Z in mGs
+    #[arg(long, default_value = "none", allow_hyphen_values = true)]
+    hard_iron: String,
     /// samples this close to a switching instant are left out, s
     #[arg(long, default_value_t = 0.02)]
     guard: f64,
@@ -307,6 +312,41 @@ fn run() -> anyhow::Result<()> {
 
     let (t, mut mag, gyr) = read_mag(&a.imu, clock(&a.clock, "--clock")?, derotate)?;
     let t_extract = std::time::Instant::now();
+    if a.hard_iron != "none" {
+        if gyr.is_none() {
+            bail!("--hard-iron {}: needs --method derotate (without rotation compensation a constant offset cancels in the cycles)", a.hard_iron);
+        }
+        let h = if a.hard_iron == "auto" {
+            let f = nlos_core::milps::hard_iron_fit([&mag[0], &mag[1], &mag[2]]).with_context(
+                || format!("{}: --hard-iron auto: the sphere fit failed (too few finite samples, or the platform did not turn)", a.imu.display()),
+            )?;
+            eprintln!(
+                "milps-extract: hard-iron offset x {:.2} ± {:.2}, y {:.2} ± {:.2} mGs (z not fitted), sphere radius {:.1} mGs, rms {:.2} mGs from {} samples",
+                f.offset[0], f.sd[0], f.offset[1], f.sd[1], f.radius, f.rms, f.used
+            );
+            f.offset
+        } else {
+            let v: Vec<f64> = a
+                .hard_iron
+                .split(',')
+                .map(|x| x.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .ok()
+                .filter(|v: &Vec<f64>| v.len() == 3 && v.iter().all(|x| x.is_finite()))
+                .with_context(|| {
+                    format!(
+                        "--hard-iron {}: expected none, auto or X,Y,Z in mGs",
+                        a.hard_iron
+                    )
+                })?;
+            [v[0], v[1], v[2]]
+        };
+        for ax in 0..3 {
+            for m in mag[ax].iter_mut() {
+                *m -= h[ax];
+            }
+        }
+    }
     if let Some(g) = gyr {
         // the rates are on the magnetometer's rows (one IMU); a NaN rate skips its slot
         mag = nlos_core::milps::derotate(
