@@ -100,7 +100,9 @@ echo "## Consistency: NIS per observation of the filtered updates (1 is consiste
 echo
 echo "| campaign | UWB NIS | UWB band | MILPS NIS | MILPS band | updates rejected whole (UWB / MILPS) |"
 echo "| --- | --- | --- | --- | --- | --- |"
-nis() { awk -F, 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} $h["rejected"]=="false" && $h["nis"]!="NaN" && $h["nis"]!="" {s+=$h["nis"]; d+=$h["dof"]} END{if(d>0) printf "%.2f %.3f %.3f", s/d, 1-1.96*sqrt(2/d), 1+1.96*sqrt(2/d); else printf "- - -"}' "$1"; }
+# an update whose NIS was used: not rejected, NIS defined
+used='$h["rejected"]=="false" && $h["nis"]!="NaN" && $h["nis"]!=""'
+nis() { awk -F, 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} '"$used"' {s+=$h["nis"]; d+=$h["dof"]} END{if(d>0) printf "%.2f %.3f %.3f", s/d, 1-1.96*sqrt(2/d), 1+1.96*sqrt(2/d); else printf "- - -"}' "$1"; }
 rej() { awk -F, 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} {n++; if($h["rejected"]=="true") r++} END{printf "%d/%d", r, n}' "$1"; }
 for c in "$@"; do
   d=$out/$c/fuse
@@ -116,7 +118,7 @@ echo "observations is tested, < 0.9: the prior's covariance is), NIS per observa
 echo
 echo "| campaign | UWB ≥ 0.9 | UWB < 0.9 | MILPS ≥ 0.9 | MILPS < 0.9 |"
 echo "| --- | --- | --- | --- | --- |"
-nis_share() { awk -F, -v hi="$2" 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} $h["rejected"]=="false" && $h["nis"]!="NaN" && $h["nis"]!="" && (($h["obs_share"]>=0.9)==hi) {s+=$h["nis"]; d+=$h["dof"]; n++} END{if(d>0) printf "%.2f (%d)", s/d, n; else printf "-"}' "$1"; }
+nis_share() { awk -F, -v hi="$2" 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} '"$used"' && (($h["obs_share"]>=0.9)==hi) {s+=$h["nis"]; d+=$h["dof"]; n++} END{if(d>0) printf "%.2f (%d)", s/d, n; else printf "-"}' "$1"; }
 for c in "$@"; do
   d=$out/$c/fuse
   [ -f "$d/uwb-diag.csv" ] || continue

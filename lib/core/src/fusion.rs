@@ -97,6 +97,17 @@ pub struct FilterConfig {
     pub failure_sigma_vel_mps: f64,
 }
 
+impl FilterConfig {
+    /// The failure hypothesis' widening J of the prior: (state index, variance) for x, y, v_x, v_y.
+    pub fn failure_widening(&self) -> [(usize, f64); 4] {
+        let (p, v) = (
+            self.failure_sigma_pos_m.powi(2),
+            self.failure_sigma_vel_mps.powi(2),
+        );
+        [(0, p), (1, p), (3, v), (4, v)]
+    }
+}
+
 impl Default for FilterConfig {
     fn default() -> Self {
         Self {
@@ -853,8 +864,9 @@ fn attempt(c: &UpdateCtx, xd: &DVector<f64>, pd: &DMatrix<f64>, keep0: &[usize])
         ))
     };
     let ln2pi = (2.0 * std::f64::consts::PI).ln();
-    // Q_vv of keep0 under this prior: the χ² test's and the dropped rows' likelihood
-    let (s0, v) = if keep0.is_empty() {
+    // Q_vv of keep0 under this prior: the χ² test's and the dropped rows' likelihood (neither
+    // wanted: not computed)
+    let (s0, v) = if keep0.is_empty() || !(cfg.outliers.chi2 || c.with_loglik) {
         (DMatrix::zeros(0, 0), DVector::zeros(0))
     } else {
         let h = obs(keep0).jacobian(xd);
@@ -888,7 +900,11 @@ fn attempt(c: &UpdateCtx, xd: &DVector<f64>, pd: &DMatrix<f64>, keep0: &[usize])
         keep: Vec::new(),
         n_chi2_rejected: n_chi2,
         rk: DMatrix::zeros(0, 0),
-        loglik: dropped_ll(&[]),
+        loglik: if c.with_loglik {
+            dropped_ll(&[])
+        } else {
+            f64::NAN
+        },
     };
     if keep.is_empty() {
         return rejected(n_chi2);
@@ -1146,13 +1162,8 @@ pub fn run(
             let failure = (pf > 0.0 && matches!(e.kind(), "uwb" | "milps") && !keep.is_empty())
                 .then(|| {
                     let mut pw = pd.clone();
-                    for (i, sd) in [
-                        (0, cfg.filter.failure_sigma_pos_m),
-                        (1, cfg.filter.failure_sigma_pos_m),
-                        (3, cfg.filter.failure_sigma_vel_mps),
-                        (4, cfg.filter.failure_sigma_vel_mps),
-                    ] {
-                        pw[(i, i)] += sd * sd;
+                    for (i, var) in cfg.filter.failure_widening() {
+                        pw[(i, i)] += var;
                     }
                     let a = attempt(&ctx, &xd, &pw, &keep);
                     (a, pw)
@@ -1186,13 +1197,8 @@ pub fn run(
                 // for the smoother the failure hypothesis is process noise w·J at this sample:
                 // without it the backward pass reads the jump as a consistent drift and spreads
                 // it over the span before
-                for (i, sd) in [
-                    (0, cfg.filter.failure_sigma_pos_m),
-                    (1, cfg.filter.failure_sigma_pos_m),
-                    (3, cfg.filter.failure_sigma_vel_mps),
-                    (4, cfg.filter.failure_sigma_vel_mps),
-                ] {
-                    pp[(i, i)] += w_f * sd * sd;
+                for (i, var) in cfg.filter.failure_widening() {
+                    pp[(i, i)] += w_f * var;
                 }
             }
             d.n_chi2_rejected = a.n_chi2_rejected;

@@ -78,15 +78,17 @@ struct Args {
     window: String,
 }
 
+/// A comma-separated list of numbers, `None` if one does not parse.
+fn numbers(s: &str) -> Option<Vec<f64>> {
+    s.split(',').map(|x| x.trim().parse::<f64>().ok()).collect()
+}
+
 fn clock(spec: &Option<String>, what: &str) -> anyhow::Result<(f64, f64)> {
     match spec {
         None => Ok((0.0, 0.0)),
         Some(s) => {
-            let v: Vec<f64> = s
-                .split(',')
-                .map(|x| x.trim().parse::<f64>())
-                .collect::<Result<_, _>>()
-                .map_err(|_| anyhow::anyhow!("{what} {s}: expected OFFSET_S,DRIFT_PPM"))?;
+            let v = numbers(s)
+                .ok_or_else(|| anyhow::anyhow!("{what} {s}: expected OFFSET_S,DRIFT_PPM"))?;
             if v.len() != 2 || v.iter().any(|x| !x.is_finite()) {
                 bail!("{what} {s}: expected OFFSET_S,DRIFT_PPM");
             }
@@ -326,13 +328,8 @@ fn run() -> anyhow::Result<()> {
             );
             f.offset
         } else {
-            let v: Vec<f64> = a
-                .hard_iron
-                .split(',')
-                .map(|x| x.trim().parse::<f64>())
-                .collect::<Result<_, _>>()
-                .ok()
-                .filter(|v: &Vec<f64>| v.len() == 3 && v.iter().all(|x| x.is_finite()))
+            let v = numbers(&a.hard_iron)
+                .filter(|v| v.len() == 3 && v.iter().all(|x| x.is_finite()))
                 .with_context(|| {
                     format!(
                         "--hard-iron {}: expected none, auto or X,Y,Z in mGs",
@@ -517,12 +514,8 @@ fn run() -> anyhow::Result<()> {
     );
 
     if let Some(pp) = &a.plot {
-        let w: Vec<f64> = a
-            .window
-            .split(',')
-            .map(|x| x.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .map_err(|_| anyhow::anyhow!("--window {}: expected T0,T1", a.window))?;
+        let w = numbers(&a.window)
+            .ok_or_else(|| anyhow::anyhow!("--window {}: expected T0,T1", a.window))?;
         if w.len() != 2 || w[1] <= w[0] {
             bail!("--window {}: expected T0,T1 with T1 > T0", a.window);
         }
