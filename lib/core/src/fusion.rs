@@ -11,6 +11,7 @@ use crate::motion::{self, d_rot_times, Cov, State};
 use crate::rotation::{baseline_direction, quat_normalize, rot_matrix, wrap_pi};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3, Vector4};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Everything `fuse` can be told in its TOML file (`--config`); every key has the seed's value as
 /// its default (docs/fuse.md lists them).
@@ -151,6 +152,13 @@ pub struct ObsConfig {
     /// the platform moves through the 1/r³ field during a cycle and the linear trend removal
     /// leaves an error that grows with the field (measured: 0.4–2 % of |b| above 10 mGs)
     pub milps_sigma_rel: f64,
+    /// not in the seed: the MILPS field model is the extraction applied to the coil's field
+    /// along the slot (the platform moving at the state's velocity through ± the half period
+    /// about the flip, [`crate::milps::slot_weights`]) instead of the field at the flip. The
+    /// trend removal takes out what is linear in time; near a coil the field's curvature over
+    /// the slot is not, and the cycle carries it (measured: 0.6–1 % of |b| at (v·Δt_u/r)² below
+    /// 0.01, up to 9 % above 0.05). Needs the cycles' n_pos and n_neg
+    pub milps_slot_model: bool,
     /// MILPS as distance and elevation (3.7)–(3.9), which need no heading, instead of the field
     /// vector through (7.1)
     pub milps_orientation_free: bool,
@@ -180,6 +188,7 @@ impl Default for ObsConfig {
             milps_sigma_from_extraction: true,
             milps_sigma_floor_mgs: 0.05,
             milps_sigma_rel: 0.02,
+            milps_slot_model: false,
             milps_orientation_free: false,
             sigma_baro_m: 0.15,
             baro_interval_s: 1.0,
@@ -366,6 +375,9 @@ pub enum Event {
         b: Vector3<f64>,
         /// the extraction's variances of b, mGs²
         var: Vector3<f64>,
+        /// the extraction's (τ, weight) over the slot ([`crate::milps::slot_weights`]); with
+        /// `obs.milps_slot_model` the field model sums the coil's field over them
+        slot: Option<Arc<[(f64, f64)]>>,
     },
     /// an accepted baseline direction (baselines/baselines.parquet)
     Baseline {
@@ -445,6 +457,9 @@ pub struct Obs<'a> {
     /// how far the state's time is past the observation's, s: the update runs at the first IMU
     /// sample at or after the event, and the position the observation saw is p − v·lag
     pub lag: f64,
+    /// the MILPS slot's (τ, weight): a `Field` row is then Σ w · c(p + v τ) with p the position
+    /// at the flip, instead of c(p) ([`ObsConfig::milps_slot_model`])
+    pub slot: Option<&'a [(f64, f64)]>,
 }
 
 /// The platform's position at the observation's time, p − v·lag.
@@ -487,9 +502,48 @@ pub fn coil_field_jac(p: &Vector3<f64>, c: &CoilGeom) -> (Vector3<f64>, Matrix3<
     (b, j)
 }
 
+/// The field a cycle's extraction reports for a platform at `p` at the flip moving at `v`:
+/// b = Σ_j w_j c(p + v τ_j) over the slot's (τ_j, w_j), with ∂b/∂p = Σ w_j J_j and
+/// ∂b/∂v = Σ w_j τ_j J_j (J the dipole's Jacobian (3.3)–(3.5) at each sample's position).
+pub fn slot_field_jac(
+    p: &Vector3<f64>,
+    v: &Vector3<f64>,
+    c: &CoilGeom,
+    slot: &[(f64, f64)],
+) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>) {
+    let (mut b, mut jp, mut jv) = (Vector3::zeros(), Matrix3::zeros(), Matrix3::zeros());
+    for &(tau, w) in slot {
+        let (bj, jj) = coil_field_jac(&(p + v * tau), c);
+        b += bj * w;
+        jp += jj * w;
+        jv += jj * (w * tau);
+    }
+    (b, jp, jv)
+}
+
+impl Obs<'_> {
+    /// A `Field` row's coil field at the IMU in the room frame and its derivatives by the
+    /// state's position and velocity (the lag included), with the slot model or at the flip.
+    fn field(&self, x: &DVector<f64>, c: usize) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>) {
+        let p = pos_at(x, self.lag);
+        let coil = &self.geo.coils[c];
+        let (b, jp, jv) = match self.slot {
+            Some(slot) => slot_field_jac(&p, &Vector3::new(x[3], x[4], x[5]), coil, slot),
+            None => {
+                let (b, j) = coil_field_jac(&p, coil);
+                (b, j, Matrix3::zeros())
+            }
+        };
+        // the position at the flip is x_pos − v·lag
+        (b, jp, jv - jp * self.lag)
+    }
+}
+
 impl Model for Obs<'_> {
     fn value(&self, x: &DVector<f64>) -> DVector<f64> {
         let g = self.geo;
+        // the three rows of a cycle share one field (a slot's sum is worth computing once)
+        let mut field: Option<(usize, Vector3<f64>)> = None;
         DVector::from_iterator(
             self.rows.len(),
             self.rows.iter().map(|row| match *row {
@@ -506,8 +560,15 @@ impl Model for Obs<'_> {
                     (p - g.sensors[s].pos).norm() - (p - g.sensors[r].pos).norm()
                 }
                 Row::Field(c, axis) => {
-                    let (p, q) = tag_pos(x, &Vector3::zeros(), self.lag);
-                    let (b, _) = coil_field_jac(&p, &g.coils[c]);
+                    let b = match field {
+                        Some((fc, b)) if fc == c => b,
+                        _ => {
+                            let b = self.field(x, c).0;
+                            field = Some((c, b));
+                            b
+                        }
+                    };
+                    let q = Vector4::new(x[6], x[7], x[8], x[9]);
                     (rot_matrix(&q).transpose() * b)[axis]
                 }
                 Row::CoilDistance(c) => (pos_at(x, self.lag) - g.coils[c].pos).norm(),
@@ -531,6 +592,8 @@ impl Model for Obs<'_> {
         let g = self.geo;
         // as wide as the state (a bias state after the ten has no observation column)
         let mut h = DMatrix::<f64>::zeros(self.rows.len(), x.len());
+        type Field = (Vector3<f64>, Matrix3<f64>, Matrix3<f64>);
+        let mut field: Option<(usize, Field)> = None;
         for (i, row) in self.rows.iter().enumerate() {
             // gradient with respect to a point p_tag = p + R(q)·lever: ∂/∂p = gr, ∂/∂q = grᵀ·∂(R lever)/∂q
             // a gradient gr with respect to the position at the observation's time, p − v·lag
@@ -578,12 +641,22 @@ impl Model for Obs<'_> {
                     put_point(gr, &g.levers[t], &mut h);
                 }
                 Row::Field(c, axis) => {
-                    let (p, q) = tag_pos(x, &Vector3::zeros(), self.lag);
-                    let (b, jb) = coil_field_jac(&p, &g.coils[c]);
+                    let (b, jp, jv) = match field {
+                        Some((fc, f)) if fc == c => f,
+                        _ => {
+                            let f = self.field(x, c);
+                            field = Some((c, f));
+                            f
+                        }
+                    };
+                    let q = Vector4::new(x[6], x[7], x[8], x[9]);
                     let rt = rot_matrix(&q).transpose();
-                    let dp = (rt * jb).row(axis).into_owned();
+                    let (dp, dv) = (rt * jp, rt * jv);
                     let dq = d_rot_t_times(&q, &b);
-                    put_pos(&dp.transpose(), &mut h);
+                    for k in 0..3 {
+                        h[(i, k)] = dp[(axis, k)];
+                        h[(i, 3 + k)] = dv[(axis, k)];
+                    }
                     for k in 0..4 {
                         h[(i, 6 + k)] = dq[(axis, k)];
                     }
@@ -830,6 +903,8 @@ struct UpdateCtx<'a> {
     prior_pos: Vector3<f64>,
     /// compute `Attempt::loglik` (only the two-hypothesis update needs it)
     with_loglik: bool,
+    /// the MILPS slot model's (τ, weight), see [`Obs::slot`]
+    slot: Option<&'a [(f64, f64)]>,
 }
 
 /// One update of a prior: χ² data snooping on the rows that passed the innovation tests
@@ -856,6 +931,7 @@ fn attempt(c: &UpdateCtx, xd: &DVector<f64>, pd: &DMatrix<f64>, keep0: &[usize])
         rows: idx.iter().map(|&i| c.rows[i]).collect(),
         geo: c.geo,
         lag: c.lag,
+        slot: c.slot,
     };
     let diag_r = |idx: &[usize]| {
         DMatrix::from_diagonal(&DVector::from_iterator(
@@ -1107,10 +1183,15 @@ pub fn run(
                 (dv(&x), dm(&p))
             };
             let lag = t[k] - e.t();
+            let slot = match e {
+                Event::Milps { slot: Some(w), .. } if cfg.obs.milps_slot_model => Some(&w[..]),
+                _ => None,
+            };
             let full = Obs {
                 rows: rows.clone(),
                 geo,
                 lag,
+                slot,
             };
             let ld = DVector::from_vec(l.clone());
             let v0 = full.residual(&ld, &xd);
@@ -1156,6 +1237,7 @@ pub fn run(
                 akf_lambda,
                 prior_pos: motion::pos(&x),
                 with_loglik: cfg.filter.failure_prob > 0.0,
+                slot,
             };
             let nominal = attempt(&ctx, &xd, &pd, &keep);
             let pf = cfg.filter.failure_prob;
@@ -1396,6 +1478,7 @@ mod tests {
                 rows: rows.clone(),
                 geo: &g,
                 lag,
+                slot: None,
             };
             let v0 = full.residual(&DVector::from_vec(l.to_vec()), &xd);
             let ctx = UpdateCtx {
@@ -1411,6 +1494,7 @@ mod tests {
                 akf_lambda: 1.0,
                 prior_pos: Vector3::new(xd[0], xd[1], xd[2]),
                 with_loglik: true,
+                slot: None,
             };
             attempt(&ctx, &xd, &pd, &[0, 1])
         };
@@ -1456,31 +1540,90 @@ mod tests {
             Row::BodyVel(1),
             Row::BodyVel(2),
         ];
-        // the state 4 ms past the observation: the position rows also depend on the velocity
-        let m = Obs {
-            rows,
-            geo: &g,
-            lag: 0.004,
-        };
-        let h = m.jacobian(&x);
-        let eps = 1e-6;
-        for c in 0..10 {
-            let mut a = x.clone();
-            let mut b = x.clone();
-            a[c] += eps;
-            b[c] -= eps;
-            let fd = (m.value(&a) - m.value(&b)) / (2.0 * eps);
-            for r in 0..fd.len() {
-                let tol = 1e-6 * (1.0 + fd[r].abs());
-                assert!(
-                    (fd[r] - h[(r, c)]).abs() < tol,
-                    "row {r} ({:?}) col {c}: {} vs {}",
-                    m.rows[r],
-                    fd[r],
-                    h[(r, c)]
-                );
+        // the state 4 ms past the observation: the position rows also depend on the velocity;
+        // with a slot (the trend extraction's weights) the field rows depend on it through τ too
+        let w = crate::milps::slot_weights(crate::milps::Method::Trend, 92, 91, 0.5, 0.005, true);
+        for slot in [None, Some(&w[..])] {
+            let m = Obs {
+                rows: rows.clone(),
+                geo: &g,
+                lag: 0.004,
+                slot,
+            };
+            let h = m.jacobian(&x);
+            let eps = 1e-6;
+            for c in 0..10 {
+                let mut a = x.clone();
+                let mut b = x.clone();
+                a[c] += eps;
+                b[c] -= eps;
+                let fd = (m.value(&a) - m.value(&b)) / (2.0 * eps);
+                for r in 0..fd.len() {
+                    let tol = 1e-6 * (1.0 + fd[r].abs());
+                    assert!(
+                        (fd[r] - h[(r, c)]).abs() < tol,
+                        "row {r} ({:?}) col {c}: {} vs {}",
+                        m.rows[r],
+                        fd[r],
+                        h[(r, c)]
+                    );
+                }
             }
         }
+    }
+
+    #[test]
+    fn the_slot_model_is_the_flip_field_at_rest_and_differs_by_the_curvature_in_motion() {
+        let g = geo();
+        let q = quat_from_euler(0.05, -0.1, 0.8);
+        let rows = vec![Row::Field(0, 0), Row::Field(0, 1), Row::Field(0, 2)];
+        let w = crate::milps::slot_weights(crate::milps::Method::Trend, 92, 92, 0.5, 0.005, true);
+        let at = |vx: f64, slot| {
+            // passing the coil at 0.9 m horizontal distance
+            let c = g.coils[0].pos;
+            let x = DVector::from_vec(vec![
+                c[0] - 0.1,
+                c[1] + 0.9,
+                0.3,
+                vx,
+                0.0,
+                0.0,
+                q[0],
+                q[1],
+                q[2],
+                q[3],
+            ]);
+            Obs {
+                rows: rows.clone(),
+                geo: &g,
+                lag: 0.0,
+                slot,
+            }
+            .value(&x)
+        };
+        let rest = (at(0.0, Some(&w[..])) - at(0.0, None)).amax();
+        assert!(rest < 1e-9 * at(0.0, None).amax(), "at rest: {rest}");
+        // moving at 0.5 m/s: the extraction of the field along the pass is not its value at
+        // the flip, by a part per cent (the curvature), and the sum's second-order estimate
+        // ½ Σ w τ² · d²b/dτ² agrees
+        let (flip, slot) = (at(0.5, None), at(0.5, Some(&w[..])));
+        let rel = (&slot - &flip).norm() / flip.norm();
+        assert!((1e-4..0.1).contains(&rel), "relative difference {rel}");
+        let h = 1e-3;
+        let c = g.coils[0].pos;
+        let f = |tau: f64| {
+            let p = Vector3::new(c[0] - 0.1 + 0.5 * tau, c[1] + 0.9, 0.3);
+            rot_matrix(&q).transpose() * coil_field_jac(&p, &g.coils[0]).0
+        };
+        let d2 = (f(h) - f(0.0) * 2.0 + f(-h)) / (h * h);
+        let d2 = DVector::from_column_slice(d2.as_slice());
+        let m2: f64 = w.iter().map(|(tau, w)| w * tau * tau).sum();
+        let second = &d2 * (0.5 * m2);
+        let diff = &slot - &flip;
+        assert!(
+            (&diff - &second).norm() < 0.3 * second.norm(),
+            "slot − flip {diff:?} against ½ Σwτ² b'' {second:?}"
+        );
     }
 
     #[test]
@@ -1505,6 +1648,7 @@ mod tests {
             rows: vec![Row::BodyVel(0), Row::BodyVel(1), Row::BodyVel(2)],
             geo: &g,
             lag: 0.0,
+            slot: None,
         };
         let v = m.value(&x);
         let d = 10f64.to_radians();
@@ -1516,6 +1660,7 @@ mod tests {
             rows,
             geo: &g,
             lag: 0.0,
+            slot: None,
         };
         let mut p = DMatrix::<f64>::identity(10, 10) * 1e-4;
         for i in 3..6 {

@@ -15,6 +15,14 @@
 //! line and var(s) = (σ²₊/S₊ + σ²₋/S₋)/4 the variance of the mean slope (S = Σ(t − t̄)²). The
 //! slope term dominates at 200 Hz: trend removal costs precision at rest and pays only while the
 //! field really drifts.
+//!
+//! σ² above is the white-noise one only when the residuals are uncorrelated. A periodic
+//! disturbance (the 50 Hz mains) averages out of a cluster's mean over whole periods but still
+//! adds a²/2 to the residuals' scatter, so that σ² overstates the mean's variance. With a block
+//! length (`var_block_s`, one or more whole periods) σ² is instead the batch-means estimate
+//! `B · Σ r̄_k² / (K − d)`: the residuals r are averaged over K consecutive full blocks of B samples
+//! each, d = 2 for a line (1 for a mean). For white noise it has the same expectation as the sample
+//! scatter; what cancels within a block (the mains, over whole periods) no longer counts.
 
 /// The switching schedule, on the clock of the stream it is applied to.
 #[derive(Debug, Clone, PartialEq)]
@@ -81,31 +89,48 @@ pub struct Skipped {
     pub reason: String,
 }
 
-/// Least-squares line through (x, y): (mean of y, slope, x̄, residual variance, Σ(x − x̄)²).
-fn line_fit(x: &[f64], y: &[f64]) -> (f64, f64, f64, f64, f64) {
+/// The per-sample variance of residuals `r` about a fit with `d` parameters: the sample scatter
+/// Σr²/(n − d) for `block` ≤ 1, else the batch-means estimate B·Σr̄²/(K − d) over the K full blocks
+/// of B = `block` consecutive samples (the trailing partial block is left out). With fewer than
+/// d + 2 full blocks the sample scatter is used.
+fn scatter(r: &[f64], d: usize, block: usize) -> f64 {
+    let n = r.len();
+    let k = if block > 1 { n / block } else { 0 };
+    if k >= d + 2 {
+        let s: f64 = r
+            .chunks_exact(block)
+            .map(|c| (c.iter().sum::<f64>() / block as f64).powi(2))
+            .sum();
+        block as f64 * s / (k - d) as f64
+    } else if n > d {
+        r.iter().map(|v| v * v).sum::<f64>() / (n - d) as f64
+    } else {
+        f64::NAN
+    }
+}
+
+/// Least-squares line through (x, y): (mean of y, slope, x̄, residual variance per sample
+/// ([`scatter`] with d = 2), Σ(x − x̄)²).
+fn line_fit(x: &[f64], y: &[f64], block: usize) -> (f64, f64, f64, f64, f64) {
     let n = x.len() as f64;
     let mx = x.iter().sum::<f64>() / n;
     let my = y.iter().sum::<f64>() / n;
     let sxx: f64 = x.iter().map(|v| (v - mx).powi(2)).sum();
     let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
     let slope = if sxx > 0.0 { sxy / sxx } else { 0.0 };
-    let res: f64 = x
+    let res: Vec<f64> = x
         .iter()
         .zip(y)
-        .map(|(a, b)| (b - my - slope * (a - mx)).powi(2))
-        .sum();
-    (
-        my,
-        slope,
-        mx,
-        if n > 2.0 { res / (n - 2.0) } else { f64::NAN },
-        sxx,
-    )
+        .map(|(a, b)| b - my - slope * (a - mx))
+        .collect();
+    (my, slope, mx, scatter(&res, 2, block), sxx)
 }
 
 /// Extract every slot (from slot 0 on, the first switch-on) that lies inside the stream. `t` must increase strictly; samples within
 /// `guard` of a switching instant are left out; a cluster needs `min_samples`; a slot containing a
-/// gap (a step over 1.5 × the median step) or a NaN is skipped with the reason.
+/// gap (a step over 1.5 × the median step) or a NaN is skipped with the reason. `var_block_s` > 0
+/// takes σ² from the means of blocks of that length (rounded to whole samples of the median step;
+/// see the module's doc), 0 from the samples' scatter.
 pub fn extract(
     t: &[f64],
     mag: [&[f64]; 3],
@@ -113,6 +138,7 @@ pub fn extract(
     guard: f64,
     min_samples: usize,
     method: Method,
+    var_block_s: f64,
 ) -> (Vec<Cycle>, Vec<Skipped>) {
     let mut cycles = Vec::new();
     let mut skipped = Vec::new();
@@ -122,6 +148,11 @@ pub fn extract(
     let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
     steps.sort_by(|a, b| a.partial_cmp(b).unwrap());
     let med = steps[steps.len() / 2];
+    let block = if var_block_s > 0.0 && med > 0.0 {
+        (var_block_s / med).round() as usize
+    } else {
+        1
+    };
     let h2 = 2.0 * sched.half_period;
     // slot 0 is the first: the coils are off before it
     let k0 = (((t[0] - sched.first_slot_start) / h2).ceil() as i64).max(0);
@@ -188,8 +219,8 @@ pub fn extract(
             let yp: Vec<f64> = pos.iter().map(|&j| mag[ax][j]).collect();
             let xn: Vec<f64> = neg.iter().map(|&j| t[j] - f).collect();
             let yn: Vec<f64> = neg.iter().map(|&j| mag[ax][j]).collect();
-            let (mp, sp, cp, vp, sxp) = line_fit(&xp, &yp);
-            let (mn, sn, cn, vn, sxn) = line_fit(&xn, &yn);
+            let (mp, sp, cp, vp, sxp) = line_fit(&xp, &yp, block);
+            let (mn, sn, cn, vn, sxn) = line_fit(&xn, &yn, block);
             match method {
                 Method::Trend => {
                     let sl = (sp + sn) / 2.0;
@@ -208,7 +239,7 @@ pub fn extract(
                 Method::Plain => {
                     out.b[ax] = (mp - mn) / 2.0;
                     let var = |y: &[f64], m: f64| {
-                        y.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (y.len() - 1) as f64
+                        scatter(&y.iter().map(|v| v - m).collect::<Vec<_>>(), 1, block)
                     };
                     out.var[ax] =
                         (var(&yp, mp) / yp.len() as f64 + var(&yn, mn) / yn.len() as f64) / 4.0;
@@ -218,6 +249,127 @@ pub fn extract(
         cycles.push(out);
     }
     (cycles, skipped)
+}
+
+/// The extraction as a linear functional of the coil's own field along the slot: `b = Σ_j w_j ·
+/// c(τ_j)` for a coil field c(τ) that the platform sees at time τ from the flip (the polarity is
+/// folded into w). Returns (τ_j, w_j) for every sample of the two clusters, taken as `n_pos` and
+/// `n_neg` samples `dt` apart centred in their halves (the guard is the same at both ends).
+///
+/// With y_j = ±c(τ_j) + e(t_j), [`extract`]'s `Trend` gives, for a sample of the positive cluster,
+/// ∂b/∂y_j = ½ [1/n₊ − ½ (t̄₊ − t̄₋)(τ_j − t̄₊)/S₊], for one of the negative cluster
+/// ∂b/∂y_j = ½ [−1/n₋ − ½ (t̄₊ − t̄₋)(τ_j − t̄₋)/S₋] (so that w_j = −∂b/∂y_j there); `Plain` gives
+/// 1/(2n₊) and 1/(2n₋). Σ w_j = 1 and Σ w_j τ_j = 0: a field constant or linear in time comes out
+/// as its value at the flip, and what is left is the field's curvature over the slot — the error
+/// a moving platform's cycle carries near a coil that the field at the flip does not model.
+pub fn slot_weights(
+    method: Method,
+    n_pos: usize,
+    n_neg: usize,
+    half_period: f64,
+    dt: f64,
+    positive_first: bool,
+) -> Vec<(f64, f64)> {
+    let sign = if positive_first { -1.0 } else { 1.0 };
+    let taus = |n: usize, centre: f64| -> Vec<f64> {
+        (0..n)
+            .map(|j| centre + (j as f64 - (n as f64 - 1.0) / 2.0) * dt)
+            .collect()
+    };
+    let (tp, tn) = (
+        taus(n_pos, sign * half_period / 2.0),
+        taus(n_neg, -sign * half_period / 2.0),
+    );
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let (cp, cn) = (mean(&tp), mean(&tn));
+    let sxx = |v: &[f64], c: f64| v.iter().map(|x| (x - c).powi(2)).sum::<f64>();
+    let (sp, sn) = (sxx(&tp, cp), sxx(&tn, cn));
+    let mut out = Vec::with_capacity(n_pos + n_neg);
+    // the positive cluster's line term enters with −, the negative's with + (w = −∂b/∂y there)
+    for (v, c, s, n, pol) in [(&tp, cp, sp, n_pos, 1.0), (&tn, cn, sn, n_neg, -1.0)] {
+        for &tau in v.iter() {
+            let w = match method {
+                Method::Plain => 0.5 / n as f64,
+                Method::Trend => {
+                    let lever = if s > 0.0 { (tau - c) / s } else { 0.0 };
+                    0.5 * (1.0 / n as f64 - pol * 0.5 * (cp - cn) * lever)
+                }
+            };
+            out.push((tau, w));
+        }
+    }
+    out
+}
+
+/// The variance the derotation's own gyro noise adds to a cycle, per unit of (rate noise σ ×
+/// ambient field)². [`derotate`] integrates the rates from the flip outwards, so that a sample at
+/// τ carries the rotation error δθ(τ), a random walk from 0 with variance σ²·dt·|τ| (σ the rate
+/// noise per sample, rad/s; independent on the two sides of the flip); the error of the sample
+/// is δθ × m̄ with m̄ the ambient field (the earth's, in the flip's body frame), and the cycle's
+/// error Σ_j a_j (δθ_j × m̄) with a_j the extraction's weights (±`slot`'s). Returns
+/// V = dt · Σ_{j,k on one side} w_j w_k min(|τ_j|, |τ_k|); the component a of b then has the
+/// added variance V · Σ_c ([m̄]×)²_ac σ_c².
+pub fn derotation_noise_factor(slot: &[(f64, f64)], dt: f64) -> f64 {
+    let mut v = 0.0;
+    for side in [-1.0f64, 1.0] {
+        let mut pts: Vec<(f64, f64)> = slot
+            .iter()
+            .filter(|(tau, _)| tau.signum() == side)
+            .map(|&(tau, w)| (tau.abs(), w))
+            .collect();
+        // min(τ_j, τ_k) = ∫ 1[s < τ_j] 1[s < τ_k] ds, so Σ_jk w_j w_k min(τ_j, τ_k) =
+        // Σ_i (τ_i − τ_{i−1}) (Σ_{k ≥ i} w_k)² with the τ sorted
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut tail: f64 = pts.iter().map(|p| p.1).sum();
+        let mut prev = 0.0;
+        for &(tau, w) in &pts {
+            v += (tau - prev) * tail * tail;
+            prev = tau;
+            tail -= w;
+        }
+    }
+    v * dt
+}
+
+/// The added variance of each component of a cycle from the derotation's rate noise `sigma`
+/// (rad/s per sample, per gyro axis) with the ambient field `m` (mGs, the flip's body frame) and
+/// the factor of [`derotation_noise_factor`].
+pub fn derotation_noise_var(factor: f64, m: [f64; 3], sigma: [f64; 3]) -> [f64; 3] {
+    // [m]× = [[0, −m_z, m_y], [m_z, 0, −m_x], [−m_y, m_x, 0]]
+    let s2 = sigma.map(|s| s * s);
+    [
+        factor * (m[2] * m[2] * s2[1] + m[1] * m[1] * s2[2]),
+        factor * (m[2] * m[2] * s2[0] + m[0] * m[0] * s2[2]),
+        factor * (m[1] * m[1] * s2[0] + m[0] * m[0] * s2[1]),
+    ]
+}
+
+/// The white noise of a rate stream, per sample: in windows of `w` samples the σ of the first
+/// differences / √2, and of those the 5th percentile — the quietest windows, at rest, where the
+/// motion adds nothing. A window's own estimate scatters by 1/√(2(w − 1)) of itself, so that the
+/// 5th percentile of windows of pure noise sits 1.645/√(2(w − 1)) low; the result is divided by
+/// 1 − that (the stream needs a twentieth of its windows at rest, or a noise that dominates the
+/// motion everywhere; with more at rest the percentile lies further inside the rest windows' own
+/// spread and the result up to 1/(1 − 1.645/√(2(w − 1))) high, 9 % at w = 200). `None` with fewer
+/// than one full window.
+pub fn white_noise_sigma(x: &[f64], w: usize) -> Option<f64> {
+    let w = w.max(8);
+    let d: Vec<f64> = x.windows(2).map(|p| p[1] - p[0]).collect();
+    let mut per: Vec<f64> = d
+        .chunks_exact(w)
+        .filter(|c| c.iter().all(|v| v.is_finite()))
+        .map(|c| {
+            let m = c.iter().sum::<f64>() / w as f64;
+            let var = c.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (w - 1) as f64;
+            (var / 2.0).sqrt()
+        })
+        .collect();
+    if per.is_empty() {
+        return None;
+    }
+    per.sort_by(f64::total_cmp);
+    let low = 1.0 - 1.645 / (2.0 * (w - 1) as f64).sqrt();
+    Some(per[per.len() / 20] / low)
 }
 
 /// Rotation compensation (the seed's outlook 8.2: "model the earth-field change under rotation"):
@@ -500,7 +652,7 @@ pub fn detect_grid(
         .iter()
         .map(|&e| ((e - edges[0]) / approx_half_period).round())
         .collect();
-    let (mean_e, slope, mean_k, var, _) = line_fit(&k, &edges);
+    let (mean_e, slope, mean_k, var, _) = line_fit(&k, &edges, 1);
     let phase = mean_e - slope * mean_k;
     Some(Grid {
         phase,
@@ -555,7 +707,15 @@ mod tests {
     #[test]
     fn square_wave_with_trend_and_earth_field_is_recovered_within_the_noise() {
         let (t, m, sched, coil) = synthetic([0.8, -1.5, 2.0], 0.45, &[]);
-        let (cyc, skipped) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, Method::Trend);
+        let (cyc, skipped) = extract(
+            &t,
+            [&m[0], &m[1], &m[2]],
+            &sched,
+            0.02,
+            20,
+            Method::Trend,
+            0.0,
+        );
         assert!(skipped.is_empty(), "{skipped:?}");
         assert_eq!(cyc.len(), 38);
         let mut worst: f64 = 0.0;
@@ -570,9 +730,259 @@ mod tests {
         // 114 values: within 4σ of their own variance
         assert!(worst < 4.0, "worst {worst}σ");
         // without trend removal the trend biases every cycle: b is off by slope·Δt_u/2
-        let (plain, _) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, Method::Plain);
+        let (plain, _) = extract(
+            &t,
+            [&m[0], &m[1], &m[2]],
+            &sched,
+            0.02,
+            20,
+            Method::Plain,
+            0.0,
+        );
         let bias = (plain[5].b[2] - coil[plain[5].coil][2]).abs();
         assert!((bias - 2.0 * 0.5 / 2.0).abs() < 0.15, "plain bias {bias}");
+    }
+
+    #[test]
+    fn block_means_over_whole_mains_periods_take_the_mains_out_of_the_variance() {
+        // white noise 0.45 plus a 50 Hz mains of amplitude 0.5 (4 samples a period at 200 Hz):
+        // the mains cancels in every cluster mean over whole periods but adds 0.5²/2 to the scatter
+        let white = 0.45f64.powi(2);
+        let expect = white / (white + 0.5f64.powi(2) / 2.0);
+        // Plain on a signal without trend (a trend is a correlated residual for Plain, and block
+        // means rightly count it B times)
+        for (method, trend) in [(Method::Trend, [0.8, -1.5, 2.0]), (Method::Plain, [0.0; 3])] {
+            let (t, mut m, sched, coil) = synthetic(trend, 0.45, &[]);
+            for (i, &tt) in t.iter().enumerate() {
+                for (ax, ph) in [0.3, 1.9, 4.0].iter().enumerate() {
+                    m[ax][i] += 0.5 * (std::f64::consts::TAU * 50.0 * tt + ph).sin();
+                }
+            }
+            let (scat, _) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, method, 0.0);
+            let (blk, _) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, method, 0.02);
+            assert_eq!(scat.len(), blk.len());
+            let (mut ratio, mut z2_scat, mut z2_blk, mut n) = (0.0, 0.0, 0.0, 0.0);
+            for (a, b) in scat.iter().zip(&blk) {
+                assert_eq!(a.b, b.b, "the block length changes the variance only");
+                for ax in 0..3 {
+                    let e = a.b[ax] - coil[a.coil][ax];
+                    ratio += b.var[ax] / a.var[ax];
+                    z2_scat += e * e / a.var[ax];
+                    z2_blk += e * e / b.var[ax];
+                    n += 1.0;
+                }
+            }
+            let (ratio, z2_scat, z2_blk) = (ratio / n, z2_scat / n, z2_blk / n);
+            assert!(
+                (ratio - expect).abs() < 0.1,
+                "{method:?}: variance ratio {ratio}, expected {expect}"
+            );
+            assert!(
+                // 114 values of a t² with about 20 degrees of freedom: mean 1.1, σ about 0.15
+                (0.75..1.45).contains(&z2_blk) && z2_scat < 0.75 * z2_blk,
+                "{method:?}: mean z² {z2_blk} with blocks, {z2_scat} from the scatter"
+            );
+        }
+        // white noise alone: both estimates agree on average
+        let (t, m, sched, _) = synthetic([0.8, -1.5, 2.0], 0.45, &[]);
+        let (scat, _) = extract(
+            &t,
+            [&m[0], &m[1], &m[2]],
+            &sched,
+            0.02,
+            20,
+            Method::Trend,
+            0.0,
+        );
+        let (blk, _) = extract(
+            &t,
+            [&m[0], &m[1], &m[2]],
+            &sched,
+            0.02,
+            20,
+            Method::Trend,
+            0.02,
+        );
+        let ratio: f64 = scat
+            .iter()
+            .zip(&blk)
+            .flat_map(|(a, b)| (0..3).map(move |ax| b.var[ax] / a.var[ax]))
+            .sum::<f64>()
+            / (3 * scat.len()) as f64;
+        assert!((ratio - 1.0).abs() < 0.1, "white-noise ratio {ratio}");
+    }
+
+    #[test]
+    fn slot_weights_are_the_extraction_as_a_linear_functional() {
+        // a coil field curved in time, no earth field, no noise: extract's b equals Σ w c(τ) to
+        // rounding, for both methods and both polarity orders; samples half a step off the flips
+        // make both clusters symmetric in their halves
+        let c = |tau: f64| {
+            [
+                (3.0 * tau).sin() + 2.0,
+                tau.powi(3) - 0.5 * tau * tau,
+                (0.7 * tau).exp(),
+            ]
+        };
+        for positive_first in [true, false] {
+            let sched = Schedule {
+                n_coils: 1,
+                first_slot_start: 1.0,
+                half_period: 0.5,
+                positive_first,
+            };
+            let mut t = Vec::new();
+            let mut m = [Vec::new(), Vec::new(), Vec::new()];
+            for k in 0..2000 {
+                let tt = 0.0025 + k as f64 * 0.005;
+                let x = (tt - 1.0) / 0.5;
+                let j = x.floor() as i64;
+                let first = j.rem_euclid(2) == 0;
+                let pol = if j < 0 {
+                    0.0
+                } else if first == positive_first {
+                    1.0
+                } else {
+                    -1.0
+                };
+                // the field relative to the slot's flip
+                let flip = 1.0 + 0.5 * (2 * j.div_euclid(2) + 1) as f64;
+                t.push(tt);
+                for ax in 0..3 {
+                    m[ax].push(pol * c(tt - flip)[ax]);
+                }
+            }
+            for method in [Method::Trend, Method::Plain] {
+                let (cyc, skipped) =
+                    extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, method, 0.0);
+                assert!(skipped.is_empty() && cyc.len() >= 4, "{skipped:?}");
+                for cy in &cyc {
+                    let w = slot_weights(method, cy.n.0, cy.n.1, 0.5, 0.005, positive_first);
+                    assert_eq!(w.len(), cy.n.0 + cy.n.1);
+                    let sum: f64 = w.iter().map(|(_, w)| w).sum();
+                    let first: f64 = w.iter().map(|(tau, w)| tau * w).sum();
+                    assert!(
+                        (sum - 1.0).abs() < 1e-12 && first.abs() < 1e-12,
+                        "{sum} {first}"
+                    );
+                    for ax in 0..3 {
+                        let model: f64 = w.iter().map(|&(tau, w)| w * c(tau)[ax]).sum();
+                        assert!(
+                            (model - cy.b[ax]).abs() < 1e-10,
+                            "{method:?} positive_first {positive_first} axis {ax}: {model} vs {}",
+                            cy.b[ax]
+                        );
+                    }
+                    // and the curvature is really there (the even part of c): the flip's value differs
+                    assert!((cy.b[1] - c(0.0)[1]).abs() > 1e-3, "{}", cy.b[1]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_derotation_noise_variance_matches_a_monte_carlo_of_noisy_gyro_rates() {
+        // at rest, no magnetometer noise, a gyro with white noise on z only: every cycle's error
+        // is the derotation's; its mean square over many cycles against the predicted variance
+        let sched = Schedule {
+            n_coils: 1,
+            first_slot_start: 1.0,
+            half_period: 0.5,
+            positive_first: true,
+        };
+        let (dt, sz) = (0.005, 3f64.to_radians());
+        let earth = [150.0, 120.0, -440.0];
+        let coil = [2.0, -1.0, 0.5];
+        let mut r = Rng::new(11);
+        let n = 2 * 200 * 400;
+        let t: Vec<f64> = (0..n).map(|k| 0.0025 + k as f64 * dt).collect();
+        let mut m = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+        for (k, &tt) in t.iter().enumerate() {
+            let j = ((tt - 1.0) / 0.5).floor() as i64;
+            let pol = if j < 0 {
+                0.0
+            } else if j % 2 == 0 {
+                1.0
+            } else {
+                -1.0
+            };
+            for ax in 0..3 {
+                m[ax][k] = earth[ax] + pol * coil[ax];
+            }
+        }
+        let gz: Vec<f64> = (0..n).map(|_| r.gauss(sz)).collect();
+        let zero = vec![0.0; n];
+        let md = derotate(&t, [&zero, &zero, &gz], [&m[0], &m[1], &m[2]], &sched);
+        let (cyc, _) = extract(
+            &t,
+            [&md[0], &md[1], &md[2]],
+            &sched,
+            0.02,
+            20,
+            Method::Trend,
+            0.0,
+        );
+        assert!(cyc.len() > 350);
+        let w = slot_weights(Method::Trend, cyc[0].n.0, cyc[0].n.1, 0.5, dt, true);
+        let pred = derotation_noise_var(derotation_noise_factor(&w, dt), earth, [0.0, 0.0, sz]);
+        assert!(pred[2] == 0.0 && pred[0] > 0.0);
+        for ax in 0..2 {
+            let ms: f64 = cyc
+                .iter()
+                .map(|c| (c.b[ax] - coil[ax]).powi(2))
+                .sum::<f64>()
+                / cyc.len() as f64;
+            // about 400 cycles: the mean square within ±20 % of its expectation
+            assert!(
+                (ms / pred[ax] - 1.0).abs() < 0.2,
+                "axis {ax}: mean square {ms} against predicted {}",
+                pred[ax]
+            );
+        }
+        // the factor equals the direct double sum
+        let direct: f64 = w
+            .iter()
+            .flat_map(|&(a, wa)| {
+                w.iter().map(move |&(b, wb)| {
+                    if a.signum() == b.signum() {
+                        wa * wb * a.abs().min(b.abs())
+                    } else {
+                        0.0
+                    }
+                })
+            })
+            .sum::<f64>()
+            * dt;
+        let f = derotation_noise_factor(&w, dt);
+        assert!((f - direct).abs() < 1e-12 * direct.abs(), "{f} vs {direct}");
+    }
+
+    #[test]
+    fn the_white_noise_of_a_rate_stream_is_found_under_motion() {
+        let mut r = Rng::new(5);
+        let s = 0.16f64.to_radians();
+        // turns of up to 30°/s with a vibration while moving, at rest a tenth of the time, and
+        // white noise of 0.16°/s throughout
+        let x: Vec<f64> = (0..100_000)
+            .map(|k| {
+                let tt = k as f64 * 0.005;
+                let moving = (tt as i64) % 50 >= 5;
+                let motion = if moving {
+                    0.5 * (0.3 * tt).sin().max(0.0)
+                        + 0.02 * (std::f64::consts::TAU * 23.0 * tt).sin()
+                } else {
+                    0.0
+                };
+                motion + r.gauss(s)
+            })
+            .collect();
+        let est = white_noise_sigma(&x, 200).unwrap();
+        assert!(est > s * 0.97 && est < s * 1.13, "{est} against {s}");
+        // pure noise everywhere: the bias correction holds
+        let y: Vec<f64> = (0..100_000).map(|_| r.gauss(0.05)).collect();
+        let est = white_noise_sigma(&y, 200).unwrap();
+        assert!((est / 0.05 - 1.0).abs() < 0.05, "{est} against 0.05");
+        assert!(white_noise_sigma(&x[..100], 200).is_none());
     }
 
     #[test]
@@ -580,11 +990,27 @@ mod tests {
         let drop: Vec<usize> = (1000..1010).collect();
         let (t, mut m, sched, _) = synthetic([0.0; 3], 0.45, &drop);
         m[1][3000] = f64::NAN;
-        let (cyc, skipped) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, Method::Trend);
+        let (cyc, skipped) = extract(
+            &t,
+            [&m[0], &m[1], &m[2]],
+            &sched,
+            0.02,
+            20,
+            Method::Trend,
+            0.0,
+        );
         assert_eq!(skipped.len(), 2, "{skipped:?}");
         assert!(skipped[0].reason.contains("gap") && skipped[1].reason.contains("NaN"));
         assert_eq!(cyc.len(), 36);
-        let (_, skipped) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.2, 70, Method::Trend);
+        let (_, skipped) = extract(
+            &t,
+            [&m[0], &m[1], &m[2]],
+            &sched,
+            0.2,
+            70,
+            Method::Trend,
+            0.0,
+        );
         assert!(
             skipped
                 .iter()
@@ -696,6 +1122,7 @@ mod tests {
                 0.02,
                 20,
                 Method::Trend,
+                0.0,
             )
         };
         let (cyc, skipped) = derotated(&g);
@@ -708,7 +1135,15 @@ mod tests {
             .fold(0.0f64, f64::max);
         assert!(worst < 4.0, "worst {worst}σ");
         // without the derotation the turn leaves errors of many mGs
-        let (raw, _) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, Method::Trend);
+        let (raw, _) = extract(
+            &t,
+            [&m[0], &m[1], &m[2]],
+            &sched,
+            0.02,
+            20,
+            Method::Trend,
+            0.0,
+        );
         let bad = raw
             .iter()
             .map(|c| (Vector3::from(c.b) - coil[c.coil]).norm())

@@ -5,12 +5,17 @@ use clap::Parser;
 use nalgebra::{Vector3, Vector4};
 use nlos_core::dr::{self, BaroInput, DrTrack, ImuSlices, Signals, Start};
 use nlos_core::fusion::{self, CoilGeom, Event, FilterKind, FuseConfig, Geometry, UwbReading};
+use nlos_core::milps;
 use nlos_core::rotation::yaw_of;
 use nlos_io::config::{load_campaign, load_toml};
 use nlos_io::{Column, Table};
 use nlos_plot::TimeSeries;
 use nlos_tools::{main_with, progress, provenance};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// One cycle's slot model: (τ, weight) per sample ([`milps::slot_weights`]).
+type Slot = Arc<[(f64, f64)]>;
 
 const EXAMPLE: &str = "\
 Example:
@@ -599,6 +604,55 @@ fn run() -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The slot model of every cycle (`obs.milps_slot_model`): the extraction's weights per cluster
+/// size, for the trend methods or for plain where every slope column is 0. The sizes come from
+/// the cycles' n_pos and n_neg; where a table lacks them, from the half period less
+/// milps-extract's default guard of 0.02 s at each end (said on stderr).
+fn slot_models(
+    ct: &Table,
+    path: &Path,
+    rows: usize,
+    dt: f64,
+    m: &nlos_core::campaign::Milps,
+) -> Vec<Slot> {
+    let counts: Vec<(usize, usize)> = match (ct.i64s("n_pos"), ct.i64s("n_neg")) {
+        (Ok(a), Ok(b)) => a
+            .iter()
+            .zip(&b)
+            .map(|(&a, &b)| (a.max(0) as usize, b.max(0) as usize))
+            .collect(),
+        _ => {
+            let n = ((m.half_period_s - 0.04) / dt).round().max(1.0) as usize;
+            eprintln!(
+                "fuse: {}: no n_pos/n_neg columns; the slot model takes {n} samples per half",
+                path.display()
+            );
+            vec![(n, n); rows]
+        }
+    };
+    let plain = ["slope_x", "slope_y", "slope_z"]
+        .iter()
+        .all(|c| ct.f64s(c).is_ok_and(|v| v.iter().all(|&x| x == 0.0)));
+    let method = if plain {
+        milps::Method::Plain
+    } else {
+        milps::Method::Trend
+    };
+    let positive_first = matches!(m.positive_half, nlos_core::campaign::PositiveHalf::First);
+    let mut cache: std::collections::HashMap<(usize, usize), Slot> = Default::default();
+    counts
+        .into_iter()
+        .map(|(a, b)| {
+            cache
+                .entry((a, b))
+                .or_insert_with(|| {
+                    milps::slot_weights(method, a, b, m.half_period_s, dt, positive_first).into()
+                })
+                .clone()
+        })
+        .collect()
+}
+
 /// The Kalman methods: events from the campaign's products, the filter, the smoother, outputs.
 fn run_filter(
     a: &Args,
@@ -698,6 +752,10 @@ fn run_filter(
         let b = [ct.f64s("bx")?, ct.f64s("by")?, ct.f64s("bz")?];
         let vb = [ct.f64s("var_bx")?, ct.f64s("var_by")?, ct.f64s("var_bz")?];
         let n0 = events.len();
+        let slots = cfg
+            .obs
+            .milps_slot_model
+            .then(|| slot_models(&ct, &path, t.len(), dr::median_dt(&imu.t), &ccfg.milps));
         for i in 0..t.len() {
             let Some(c) = tf.coils.iter().position(|c| c.id == coil[i]) else {
                 bail!(
@@ -712,6 +770,7 @@ fn run_filter(
                 coil: c,
                 b: Vector3::new(b[0][i], b[1][i], b[2][i]),
                 var: Vector3::new(vb[0][i], vb[1][i], vb[2][i]),
+                slot: slots.as_ref().map(|w| w[i].clone()),
             });
         }
         sources.push(format!("{} MILPS cycles", events.len() - n0));

@@ -63,6 +63,16 @@ struct Args {
     /// fewest samples per half-slot cluster
     #[arg(long, default_value_t = 20)]
     min_samples: usize,
+    /// each cycle's variance from the means of blocks this long, s: one or more whole periods of
+    /// a periodic disturbance (0.02 for 50 Hz mains, 1/60 for 60 Hz), which then no longer
+    /// inflates it; 0 takes it from the samples' scatter
+    #[arg(long, default_value_t = 0.0)]
+    var_block: f64,
+    /// with derotate: the gyro's white rate noise per sample, °/s, whose integration into the
+    /// derotation adds to each cycle's variance: auto (estimated from the stream's own rates,
+    /// printed), none, X or X,Y,Z
+    #[arg(long, default_value = "auto")]
+    gyro_noise: String,
     /// the switching schedule: config (the campaign's) or detect (from the reference IMU's flips,
     /// identified by the modelled coil fields at the reference point)
     #[arg(long, default_value = "config")]
@@ -144,6 +154,9 @@ fn run() -> anyhow::Result<()> {
         "plain" => (Method::Plain, false),
         m => bail!("--method {m}: expected derotate, trend or plain"),
     };
+    if !(a.var_block >= 0.0 && a.var_block.is_finite()) {
+        bail!("--var-block {} must be zero or positive", a.var_block);
+    }
     if !(a.guard >= 0.0 && a.guard.is_finite()) {
         bail!("--guard {} must be zero or positive", a.guard);
     }
@@ -232,6 +245,7 @@ fn run() -> anyhow::Result<()> {
                                 a.guard,
                                 a.min_samples,
                                 Method::Plain,
+                                a.var_block,
                             );
                             let score: f64 = rc
                                 .iter()
@@ -288,6 +302,7 @@ fn run() -> anyhow::Result<()> {
             a.guard,
             a.min_samples,
             Method::Plain,
+            a.var_block,
         );
         for (ci, coil) in coils.iter().enumerate() {
             // measured = κ · unit field in the reference IMU's frame: least squares per cycle, then the mean
@@ -344,6 +359,34 @@ fn run() -> anyhow::Result<()> {
             }
         }
     }
+    // the derotation's rate noise, rad/s per sample and axis
+    let gyro_sigma: Option<[f64; 3]> = match (&gyr, a.gyro_noise.as_str()) {
+        (None, _) | (_, "none") => None,
+        (Some(g), "auto") => {
+            // windows of 1 s
+            let w = (1.0 / nlos_core::dr::median_dt(&t).max(1e-6)).round() as usize;
+            let est =
+                [0, 1, 2].map(|ax| nlos_core::milps::white_noise_sigma(&g[ax], w).unwrap_or(0.0));
+            eprintln!(
+                "milps-extract: gyro white noise (auto) x {:.3}, y {:.3}, z {:.3} °/s per sample",
+                est[0].to_degrees(),
+                est[1].to_degrees(),
+                est[2].to_degrees()
+            );
+            Some(est)
+        }
+        (Some(_), spec) => {
+            let v = numbers(spec)
+                .filter(|v| (v.len() == 1 || v.len() == 3) && v.iter().all(|x| x.is_finite() && *x >= 0.0))
+                .with_context(|| format!("--gyro-noise {spec}: expected auto, none, X or X,Y,Z in °/s (zero or positive)"))?;
+            let v: Vec<f64> = v.iter().map(|x| x.to_radians()).collect();
+            Some(if v.len() == 1 {
+                [v[0]; 3]
+            } else {
+                [v[0], v[1], v[2]]
+            })
+        }
+    };
     if let Some(g) = gyr {
         // the rates are on the magnetometer's rows (one IMU); a NaN rate skips its slot
         mag = nlos_core::milps::derotate(
@@ -353,14 +396,42 @@ fn run() -> anyhow::Result<()> {
             &sched,
         );
     }
-    let (cycles, skipped) = extract(
+    let (mut cycles, skipped) = extract(
         &t,
         [&mag[0], &mag[1], &mag[2]],
         &sched,
         a.guard,
         a.min_samples,
         method,
+        a.var_block,
     );
+    if let Some(sg) = gyro_sigma {
+        // the ambient field of each slot (its mean: the coil's two halves cancel) and the
+        // extraction's factor per cluster size
+        let dt = nlos_core::dr::median_dt(&t);
+        let mut factors: std::collections::HashMap<(usize, usize), f64> = Default::default();
+        for c in cycles.iter_mut() {
+            let (_, s, _, e) = sched.slot(c.slot);
+            let (i0, i1) = (t.partition_point(|&x| x < s), t.partition_point(|&x| x < e));
+            let mean =
+                [0, 1, 2].map(|ax| mag[ax][i0..i1].iter().sum::<f64>() / (i1 - i0).max(1) as f64);
+            let f = *factors.entry(c.n).or_insert_with(|| {
+                let w = nlos_core::milps::slot_weights(
+                    method,
+                    c.n.0,
+                    c.n.1,
+                    sched.half_period,
+                    dt,
+                    sched.positive_first,
+                );
+                nlos_core::milps::derotation_noise_factor(&w, dt)
+            });
+            let add = nlos_core::milps::derotation_noise_var(f, mean, sg);
+            for ax in 0..3 {
+                c.var[ax] += add[ax];
+            }
+        }
+    }
     let extract_ms = t_extract.elapsed().as_secs_f64() * 1e3;
     if cycles.is_empty() {
         bail!(
