@@ -261,7 +261,7 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
     run_ok("evaluate", &[c, "-q", "--plots", "png"]);
     let s = summary(&dir);
     let get = |m: &str| s.iter().find(|r| r.0 == m).unwrap().clone();
-    // seed Table 7.6: IMU/UWB 0.72 m, IMU/MILPS 0.62 m, DR 1.38 m (measured here: 0.22, 0.32,
+    // seed Table 7.6: IMU/UWB 0.72 m, IMU/MILPS 0.62 m, DR 1.38 m (measured here: 0.22, 0.28,
     // 2.01 m); both filters also halve the DR error
     let (uwb, sm, milps, dr) = (get("uwb"), get("uwb+smooth"), get("milps"), get("dr"));
     eprintln!("t1: uwb {uwb:?} uwb+smooth {sm:?} milps {milps:?} dr {dr:?}");
@@ -317,16 +317,24 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
         used.len()
     );
 
+    // consistency of the defaults: t1's UWB and MILPS NIS per observation inside their 95 %
+    // bands 1 ± 1.96·√(2/Σdof) (make demo: UWB 1.03 in 0.942–1.058, MILPS 0.98 in 0.926–1.074).
     // filter.failure_prob: the two-hypothesis update with the smaller random walks of
-    // docs/fuse.md. Measured on make demo's t1: NIS per observation 0.98 and xy 0.19 m, against
-    // 0.91 and 0.22 m with the defaults; the failure hypothesis outweighs the other 6 times
+    // docs/fuse.md stays consistent too (make demo's t1: NIS 1.01, xy 0.19 m) and takes the
+    // failure hypothesis where the prior fails
     let nis_of = |t: &Table| {
         let (n, k) = (t.f64s_with_nan("nis").unwrap(), t.i64s("dof").unwrap());
         let used = n.iter().zip(&k).filter(|(n, _)| n.is_finite());
         let (sn, sk) = used.fold((0.0, 0i64), |(a, b), (n, k)| (a + n, b + k));
-        sn / sk as f64
+        (sn / sk as f64, 1.96 * (2.0 / sk as f64).sqrt())
     };
-    let nis_default = nis_of(&diag);
+    let (nis_default, band) = nis_of(&diag);
+    let (nis_milps, band_milps) = nis_of(&Table::read(&dir.join("fuse/milps-diag.csv")).unwrap());
+    eprintln!("t1 NIS: UWB {nis_default:.3} ± {band:.3}, MILPS {nis_milps:.3} ± {band_milps:.3}");
+    assert!(
+        (nis_default - 1.0).abs() <= band && (nis_milps - 1.0).abs() <= band_milps,
+        "NIS UWB {nis_default} (band 1 ± {band:.3}), MILPS {nis_milps} (1 ± {band_milps:.3})"
+    );
     let two = d.path().join("two-hypothesis.toml");
     std::fs::write(
         &two,
@@ -348,7 +356,6 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
         ],
     );
     let td = Table::read(&d.path().join("two-hypothesis-diag.csv")).unwrap();
-    let nis_two = nis_of(&td);
     let pf: Vec<f64> = td
         .f64s_with_nan("p_failure")
         .unwrap()
@@ -358,10 +365,11 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
     let two_xy = evaluate_track(c, &two_track, &d.path().join("ev-two"))
         .f64s("mqa_xy_m")
         .unwrap()[0];
+    let (nis_two, _) = nis_of(&td);
     eprintln!("t1 two-hypothesis: NIS {nis_two:.3} (defaults {nis_default:.3}), xy {two_xy:.3} m, failure taken {} times", pf.iter().filter(|p| **p > 0.5).count());
     assert!(
-        (0.94..=1.06).contains(&nis_two) && nis_default < 0.94,
-        "NIS {nis_two} (defaults {nis_default})"
+        (nis_two - 1.0).abs() <= band,
+        "NIS {nis_two} with the option, band 1 ± {band:.3}"
     );
     assert!(!pf.is_empty() && pf.iter().all(|p| (0.0..=1.0).contains(p)));
     assert!(

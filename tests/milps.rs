@@ -31,31 +31,47 @@ fn extracted_fields_match_the_truth_and_trend_removal_helps_while_moving() {
     let dir = simulate(d.path(), "t1");
     let mut results = Vec::new();
     let mut hard_iron_log = String::new();
-    for method in ["derotate", "hard-iron", "trend", "plain"] {
+    // the median z² = e²/var_b of the components below 10 mGs, per method
+    let mut z2_median = Vec::new();
+    for method in ["derotate", "hard-iron", "trend", "plain", "scatter"] {
         let out = dir.join(format!("milps/{method}.parquet"));
         let (m, hi) = match method {
             "hard-iron" => ("derotate", "auto"),
+            "scatter" => ("derotate", "none"),
             m => (m, "none"),
         };
-        let o = run_ok(
-            "milps-extract",
-            &[
-                "--imu",
-                dir.join("raw/imu_mobile.parquet").to_str().unwrap(),
-                &format!("--clock={}", clock(&dir, "imu_mobile")),
-                "--ref",
-                dir.join("raw/imu_ref.parquet").to_str().unwrap(),
-                &format!("--ref-clock={}", clock(&dir, "imu_ref")),
-                "--campaign",
-                dir.join("campaign.toml").to_str().unwrap(),
-                "--method",
-                m,
-                "--hard-iron",
-                hi,
-                "--out",
-                out.to_str().unwrap(),
-            ],
+        // scatter: the cycle variance from the samples' scatter and without the derotation's
+        // gyro noise (before --var-block and --gyro-noise)
+        let extra: &[&str] = if method == "scatter" {
+            &["--var-block", "0", "--gyro-noise", "none"]
+        } else {
+            &[]
+        };
+        let (imu, rf, camp) = (
+            dir.join("raw/imu_mobile.parquet"),
+            dir.join("raw/imu_ref.parquet"),
+            dir.join("campaign.toml"),
         );
+        let clk = format!("--clock={}", clock(&dir, "imu_mobile"));
+        let rclk = format!("--ref-clock={}", clock(&dir, "imu_ref"));
+        let mut a = vec![
+            "--imu",
+            imu.to_str().unwrap(),
+            &clk,
+            "--ref",
+            rf.to_str().unwrap(),
+            &rclk,
+            "--campaign",
+            camp.to_str().unwrap(),
+            "--method",
+            m,
+            "--hard-iron",
+            hi,
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        a.extend(extra);
+        let o = run_ok("milps-extract", &a);
         let log = String::from_utf8_lossy(&o.stderr);
         assert!(!log.contains("warning"), "{log}");
         if method == "hard-iron" {
@@ -86,6 +102,16 @@ fn extracted_fields_match_the_truth_and_trend_removal_helps_while_moving() {
             wt.len(),
             "{method}: every cycle of the recording is extracted"
         );
+        let var: Vec<Vec<f64>> = ["var_bx", "var_by", "var_bz"]
+            .iter()
+            .map(|c| got.f64s(c).unwrap())
+            .collect();
+        let (gr, wr, vr) = (&g, &w, &var);
+        let mut z2: Vec<f64> = (0..gt.len())
+            .filter(|&i| (w[0][i].powi(2) + w[1][i].powi(2) + w[2][i].powi(2)).sqrt() < 10.0)
+            .flat_map(|i| (0..3).map(move |ax| (gr[ax][i] - wr[ax][i]).powi(2) / vr[ax][i]))
+            .collect();
+        z2_median.push((method, pct(&mut z2, 0.5)));
         let mut err = [Vec::new(), Vec::new(), Vec::new()];
         let mut rel = [Vec::new(), Vec::new(), Vec::new()];
         for i in 0..gt.len() {
@@ -124,6 +150,16 @@ fn extracted_fields_match_the_truth_and_trend_removal_helps_while_moving() {
         }
     }
     let get = |m: &str, c: usize| *results.iter().find(|r| r.0 == m && r.1 == c).unwrap();
+    // the cycles' variances (components below 10 mGs, against truth/milps.parquet): with the
+    // defaults the median z² is near χ²₁'s 0.455; from the samples' scatter, which the 50 Hz mains
+    // inflates (it averages out of the cluster means over whole periods, not out of the scatter),
+    // it is well below (measured on t1: 0.46 against 0.37)
+    let zm = |m: &str| z2_median.iter().find(|r| r.0 == m).unwrap().1;
+    eprintln!("median z²: {z2_median:?}");
+    assert!(
+        (0.38..0.6).contains(&zm("derotate")) && zm("scatter") < 0.85 * zm("derotate"),
+        "median z²: {z2_median:?}"
+    );
     // at rest both are at the noise level (0.45 mGs / sqrt(~90) per half, per axis); the slope
     // estimate costs the trend method about a factor 2 there
     assert!(get("plain", 0).2 < 0.2 && get("trend", 0).2 < 0.4);
@@ -287,6 +323,24 @@ fn bad_input_is_reported() {
         err.contains("--hard-iron 1,2: expected none, auto or X,Y,Z"),
         "{err}"
     );
+    // --gyro-noise and --var-block: bad values are named
+    for (flag, msg) in [
+        (
+            "--gyro-noise=fast",
+            "--gyro-noise fast: expected auto, none, X or X,Y,Z",
+        ),
+        (
+            "--gyro-noise=0.2,-1,0.2",
+            "--gyro-noise 0.2,-1,0.2: expected",
+        ),
+        ("--var-block=-1", "--var-block -1 must be zero or positive"),
+    ] {
+        let mut a = args.to_vec();
+        a[1] = raw.to_str().unwrap();
+        a.push(flag);
+        let err = run_err("milps-extract", &a);
+        assert!(err.contains(msg), "{flag}: {err}");
+    }
     let err = run_err(
         "milps-extract",
         &[

@@ -186,9 +186,9 @@ impl Default for ObsConfig {
             use_tdoa: true,
             sigma_b_mgs: 1.0,
             milps_sigma_from_extraction: true,
-            milps_sigma_floor_mgs: 0.05,
-            milps_sigma_rel: 0.02,
-            milps_slot_model: false,
+            milps_sigma_floor_mgs: 0.0,
+            milps_sigma_rel: 0.01,
+            milps_slot_model: true,
             milps_orientation_free: false,
             sigma_baro_m: 0.15,
             baro_interval_s: 1.0,
@@ -228,7 +228,7 @@ impl Default for OutlierConfig {
             milps_jump_m: 3.0,
             milps_max_dropped: 1,
             chi2: true,
-            alpha: 0.01,
+            alpha: 0.0003,
         }
     }
 }

@@ -66,7 +66,7 @@ struct Args {
     /// each cycle's variance from the means of blocks this long, s: one or more whole periods of
     /// a periodic disturbance (0.02 for 50 Hz mains, 1/60 for 60 Hz), which then no longer
     /// inflates it; 0 takes it from the samples' scatter
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.02)]
     var_block: f64,
     /// with derotate: the gyro's white rate noise per sample, °/s, whose integration into the
     /// derotation adds to each cycle's variance: auto (estimated from the stream's own rates,
