@@ -150,14 +150,18 @@ pub struct ObsConfig {
     pub milps_sigma_floor_mgs: f64,
     /// with `milps_sigma_from_extraction`: a σ relative to the measured |b| added in quadrature —
     /// the platform moves through the 1/r³ field during a cycle and the linear trend removal
-    /// leaves an error that grows with the field (measured: 0.4–2 % of |b| above 10 mGs)
+    /// leaves an error that grows with the field (measured: 0.4–2 % of |b| above 10 mGs against
+    /// the field at the flip); with `milps_slot_model` what a constant velocity through the slot
+    /// leaves of it
     pub milps_sigma_rel: f64,
     /// not in the seed: the MILPS field model is the extraction applied to the coil's field
     /// along the slot (the platform moving at the state's velocity through ± the half period
     /// about the flip, [`crate::milps::slot_weights`]) instead of the field at the flip. The
     /// trend removal takes out what is linear in time; near a coil the field's curvature over
     /// the slot is not, and the cycle carries it (measured: 0.6–1 % of |b| at (v·Δt_u/r)² below
-    /// 0.01, up to 9 % above 0.05). Needs the cycles' n_pos and n_neg
+    /// 0.01, up to 9 % above 0.05). The slot's samples come from the cycles' n_pos and n_neg
+    /// (`fuse` falls back to the half period less milps-extract's default guard without them).
+    /// The orientation-free rows (`milps_orientation_free`) keep the flip's geometry
     pub milps_slot_model: bool,
     /// MILPS as distance and elevation (3.7)–(3.9), which need no heading, instead of the field
     /// vector through (7.1)

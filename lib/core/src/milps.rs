@@ -672,6 +672,25 @@ mod tests {
     /// times, three magnetometer axes, the schedule, the coil fields
     type Synthetic = (Vec<f64>, [Vec<f64>; 3], Schedule, Vec<[f64; 3]>);
 
+    /// [`extract`] with the tests' guard (0.02 s) and cluster minimum (20).
+    fn ext(
+        t: &[f64],
+        m: &[Vec<f64>; 3],
+        sched: &Schedule,
+        method: Method,
+        var_block_s: f64,
+    ) -> (Vec<Cycle>, Vec<Skipped>) {
+        extract(
+            t,
+            [&m[0], &m[1], &m[2]],
+            sched,
+            0.02,
+            20,
+            method,
+            var_block_s,
+        )
+    }
+
     fn synthetic(trend: [f64; 3], noise: f64, drop: &[usize]) -> Synthetic {
         let sched = Schedule {
             n_coils: 3,
@@ -707,15 +726,7 @@ mod tests {
     #[test]
     fn square_wave_with_trend_and_earth_field_is_recovered_within_the_noise() {
         let (t, m, sched, coil) = synthetic([0.8, -1.5, 2.0], 0.45, &[]);
-        let (cyc, skipped) = extract(
-            &t,
-            [&m[0], &m[1], &m[2]],
-            &sched,
-            0.02,
-            20,
-            Method::Trend,
-            0.0,
-        );
+        let (cyc, skipped) = ext(&t, &m, &sched, Method::Trend, 0.0);
         assert!(skipped.is_empty(), "{skipped:?}");
         assert_eq!(cyc.len(), 38);
         let mut worst: f64 = 0.0;
@@ -730,15 +741,7 @@ mod tests {
         // 114 values: within 4σ of their own variance
         assert!(worst < 4.0, "worst {worst}σ");
         // without trend removal the trend biases every cycle: b is off by slope·Δt_u/2
-        let (plain, _) = extract(
-            &t,
-            [&m[0], &m[1], &m[2]],
-            &sched,
-            0.02,
-            20,
-            Method::Plain,
-            0.0,
-        );
+        let (plain, _) = ext(&t, &m, &sched, Method::Plain, 0.0);
         let bias = (plain[5].b[2] - coil[plain[5].coil][2]).abs();
         assert!((bias - 2.0 * 0.5 / 2.0).abs() < 0.15, "plain bias {bias}");
     }
@@ -758,8 +761,8 @@ mod tests {
                     m[ax][i] += 0.5 * (std::f64::consts::TAU * 50.0 * tt + ph).sin();
                 }
             }
-            let (scat, _) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, method, 0.0);
-            let (blk, _) = extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, method, 0.02);
+            let (scat, _) = ext(&t, &m, &sched, method, 0.0);
+            let (blk, _) = ext(&t, &m, &sched, method, 0.02);
             assert_eq!(scat.len(), blk.len());
             let (mut ratio, mut z2_scat, mut z2_blk, mut n) = (0.0, 0.0, 0.0, 0.0);
             for (a, b) in scat.iter().zip(&blk) {
@@ -785,24 +788,8 @@ mod tests {
         }
         // white noise alone: both estimates agree on average
         let (t, m, sched, _) = synthetic([0.8, -1.5, 2.0], 0.45, &[]);
-        let (scat, _) = extract(
-            &t,
-            [&m[0], &m[1], &m[2]],
-            &sched,
-            0.02,
-            20,
-            Method::Trend,
-            0.0,
-        );
-        let (blk, _) = extract(
-            &t,
-            [&m[0], &m[1], &m[2]],
-            &sched,
-            0.02,
-            20,
-            Method::Trend,
-            0.02,
-        );
+        let (scat, _) = ext(&t, &m, &sched, Method::Trend, 0.0);
+        let (blk, _) = ext(&t, &m, &sched, Method::Trend, 0.02);
         let ratio: f64 = scat
             .iter()
             .zip(&blk)
@@ -853,8 +840,7 @@ mod tests {
                 }
             }
             for method in [Method::Trend, Method::Plain] {
-                let (cyc, skipped) =
-                    extract(&t, [&m[0], &m[1], &m[2]], &sched, 0.02, 20, method, 0.0);
+                let (cyc, skipped) = ext(&t, &m, &sched, method, 0.0);
                 assert!(skipped.is_empty() && cyc.len() >= 4, "{skipped:?}");
                 for cy in &cyc {
                     let w = slot_weights(method, cy.n.0, cy.n.1, 0.5, 0.005, positive_first);
@@ -913,15 +899,7 @@ mod tests {
         let gz: Vec<f64> = (0..n).map(|_| r.gauss(sz)).collect();
         let zero = vec![0.0; n];
         let md = derotate(&t, [&zero, &zero, &gz], [&m[0], &m[1], &m[2]], &sched);
-        let (cyc, _) = extract(
-            &t,
-            [&md[0], &md[1], &md[2]],
-            &sched,
-            0.02,
-            20,
-            Method::Trend,
-            0.0,
-        );
+        let (cyc, _) = ext(&t, &md, &sched, Method::Trend, 0.0);
         assert!(cyc.len() > 350);
         let w = slot_weights(Method::Trend, cyc[0].n.0, cyc[0].n.1, 0.5, dt, true);
         let pred = derotation_noise_var(derotation_noise_factor(&w, dt), earth, [0.0, 0.0, sz]);
@@ -990,15 +968,7 @@ mod tests {
         let drop: Vec<usize> = (1000..1010).collect();
         let (t, mut m, sched, _) = synthetic([0.0; 3], 0.45, &drop);
         m[1][3000] = f64::NAN;
-        let (cyc, skipped) = extract(
-            &t,
-            [&m[0], &m[1], &m[2]],
-            &sched,
-            0.02,
-            20,
-            Method::Trend,
-            0.0,
-        );
+        let (cyc, skipped) = ext(&t, &m, &sched, Method::Trend, 0.0);
         assert_eq!(skipped.len(), 2, "{skipped:?}");
         assert!(skipped[0].reason.contains("gap") && skipped[1].reason.contains("NaN"));
         assert_eq!(cyc.len(), 36);
@@ -1115,15 +1085,7 @@ mod tests {
         // derotate with the rates g, then the trend method
         let derotated = |g: &[Vec<f64>; 3]| {
             let mr = derotate(&t, [&g[0], &g[1], &g[2]], [&m[0], &m[1], &m[2]], &sched);
-            extract(
-                &t,
-                [&mr[0], &mr[1], &mr[2]],
-                &sched,
-                0.02,
-                20,
-                Method::Trend,
-                0.0,
-            )
+            ext(&t, &mr, &sched, Method::Trend, 0.0)
         };
         let (cyc, skipped) = derotated(&g);
         assert!(skipped.is_empty() && cyc.len() == 38, "{skipped:?}");
@@ -1135,15 +1097,7 @@ mod tests {
             .fold(0.0f64, f64::max);
         assert!(worst < 4.0, "worst {worst}σ");
         // without the derotation the turn leaves errors of many mGs
-        let (raw, _) = extract(
-            &t,
-            [&m[0], &m[1], &m[2]],
-            &sched,
-            0.02,
-            20,
-            Method::Trend,
-            0.0,
-        );
+        let (raw, _) = ext(&t, &m, &sched, Method::Trend, 0.0);
         let bad = raw
             .iter()
             .map(|c| (Vector3::from(c.b) - coil[c.coil]).norm())

@@ -365,8 +365,11 @@ fn run() -> anyhow::Result<()> {
         (Some(g), "auto") => {
             // windows of 1 s
             let w = (1.0 / nlos_core::dr::median_dt(&t).max(1e-6)).round() as usize;
-            let est =
-                [0, 1, 2].map(|ax| nlos_core::milps::white_noise_sigma(&g[ax], w).unwrap_or(0.0));
+            let est = [0, 1, 2].map(|ax| nlos_core::milps::white_noise_sigma(&g[ax], w));
+            if est.iter().any(|e| e.is_none()) {
+                eprintln!("milps-extract: warning: --gyro-noise auto needs a second of gyro samples without a NaN; the derotation's noise is left out where it cannot be estimated");
+            }
+            let est = est.map(|e| e.unwrap_or(0.0));
             eprintln!(
                 "milps-extract: gyro white noise (auto) x {:.3}, y {:.3}, z {:.3} °/s per sample",
                 est[0].to_degrees(),
