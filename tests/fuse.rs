@@ -529,6 +529,46 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
         ],
     );
     assert!(String::from_utf8_lossy(&o.stderr).contains("MILPS cycles"));
+    // cycles with only the contract's columns (no n_pos/n_neg): the slot model takes the half
+    // period less the default guard, says so, and the track stays below the seed's figure
+    let mut bare = Table::new();
+    for (n, col) in cy.names.iter().zip(&cy.columns) {
+        if ["t", "coil", "bx", "by", "bz", "var_bx", "var_by", "var_bz"].contains(&n.as_str()) {
+            bare.push(n, col.clone());
+        }
+    }
+    let bare_p = d.path().join("cycles-bare.csv");
+    bare.write(
+        &bare_p,
+        &nlos_io::provenance::Provenance::now("test", "0", vec![]),
+    )
+    .unwrap();
+    let bare_track = d.path().join("bare.parquet");
+    let o = run_ok(
+        "fuse",
+        &[
+            c,
+            "--method",
+            "milps",
+            "--cycles",
+            bare_p.to_str().unwrap(),
+            "--out",
+            bare_track.to_str().unwrap(),
+        ],
+    );
+    let log = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(
+        log.contains("no n_pos/n_neg columns; the slot model takes 92 samples per half"),
+        "{log}"
+    );
+    let xy = evaluate_track(c, &bare_track, &d.path().join("ev-bare"))
+        .f64s("mqa_xy_m")
+        .unwrap()[0];
+    eprintln!("IMU/MILPS from cycles without n_pos/n_neg: {xy:.3} m");
+    assert!(
+        xy < 0.62,
+        "IMU/MILPS from cycles without n_pos/n_neg: {xy} m"
+    );
     // no UWB reading at all: a dead-reckoned track, and the log says so
     std::fs::write(&uwb_csv, format!("{}\n", lines[0])).unwrap();
     let none = d.path().join("none.parquet");
