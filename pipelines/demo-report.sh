@@ -102,7 +102,8 @@ echo "| campaign | UWB NIS | UWB band | MILPS NIS | MILPS band | updates rejecte
 echo "| --- | --- | --- | --- | --- | --- |"
 # an update whose NIS was used: not rejected, NIS defined
 used='$h["rejected"]=="false" && $h["nis"]!="NaN" && $h["nis"]!=""'
-nis() { awk -F, 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} '"$used"' {s+=$h["nis"]; d+=$h["dof"]} END{if(d>0) printf "%.2f %.3f %.3f", s/d, 1-1.96*sqrt(2/d), 1+1.96*sqrt(2/d); else printf "- - -"}' "$1"; }
+# over one diag file, or pooled over several (each with its header)
+nis() { awk -F, 'FNR==1{for(i=1;i<=NF;i++)h[$i]=i; next} '"$used"' {s+=$h["nis"]; d+=$h["dof"]} END{if(d>0) printf "%.2f %.3f %.3f", s/d, 1-1.96*sqrt(2/d), 1+1.96*sqrt(2/d); else printf "- - -"}' "$@"; }
 rej() { awk -F, 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} {n++; if($h["rejected"]=="true") r++} END{printf "%d/%d", r, n}' "$1"; }
 for c in "$@"; do
   d=$out/$c/fuse
@@ -111,6 +112,22 @@ for c in "$@"; do
   read -r mn ml mh <<< "$(nis "$d/milps-diag.csv")"
   echo "| $c | $un | $ul–$uh | $mn | $ml–$mh | $(rej "$d/uwb-diag.csv") / $(rej "$d/milps-diag.csv") |"
 done
+# pooled per observation type: the routes 1–2 campaigns, and every campaign
+pool() {
+  local uf=() mf=() c
+  for c in "$@"; do
+    [ -f "$out/$c/fuse/uwb-diag.csv" ] && [ -f "$out/$c/fuse/milps-diag.csv" ] || continue
+    uf+=("$out/$c/fuse/uwb-diag.csv"); mf+=("$out/$c/fuse/milps-diag.csv")
+  done
+  [ "${#uf[@]}" -gt 0 ] || return 0
+  read -r un ul uh <<< "$(nis "${uf[@]}")"
+  read -r mn ml mh <<< "$(nis "${mf[@]}")"
+  echo "| pooled: $POOL_NAME | $un | $ul–$uh | $mn | $ml–$mh | |"
+}
+routes12=()
+for c in "$@"; do case $c in t1|t2|t1r|t2r) routes12+=("$c");; esac; done
+[ "${#routes12[@]}" -gt 1 ] && POOL_NAME="${routes12[*]}" pool "${routes12[@]}"
+[ "$#" -gt "${#routes12[@]}" ] && POOL_NAME="all" pool "$@"
 
 echo
 echo "Split by the observations' own share of Q_vv (diag column obs_share; ≥ 0.9: the σ of the"
