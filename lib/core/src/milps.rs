@@ -145,9 +145,7 @@ pub fn extract(
     if t.len() < 2 {
         return (cycles, skipped);
     }
-    let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
-    steps.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    let med = steps[steps.len() / 2];
+    let med = crate::dr::median_dt(t);
     let block = if var_block_s > 0.0 && med > 0.0 {
         (var_block_s / med).round() as usize
     } else {
@@ -342,6 +340,43 @@ pub fn derotation_noise_var(factor: f64, m: [f64; 3], sigma: [f64; 3]) -> [f64; 
         factor * (m[2] * m[2] * s2[0] + m[0] * m[0] * s2[2]),
         factor * (m[1] * m[1] * s2[0] + m[0] * m[0] * s2[1]),
     ]
+}
+
+/// Adds to every cycle's variance what the derotation's rate noise `sigma` (rad/s per sample
+/// and gyro axis) puts into it ([`derotation_noise_factor`], [`derotation_noise_var`]), with the
+/// slot's mean of the derotated stream `mag` as the ambient field (the coil's two halves cancel in
+/// it) and the weights of the extraction `method` on the median step of `t`.
+pub fn add_derotation_noise(
+    cycles: &mut [Cycle],
+    t: &[f64],
+    mag: [&[f64]; 3],
+    sched: &Schedule,
+    method: Method,
+    sigma: [f64; 3],
+) {
+    let dt = crate::dr::median_dt(t);
+    let mut factors: std::collections::HashMap<(usize, usize), f64> = Default::default();
+    for c in cycles.iter_mut() {
+        let (_, s, _, e) = sched.slot(c.slot);
+        let (i0, i1) = (t.partition_point(|&x| x < s), t.partition_point(|&x| x < e));
+        let mean =
+            [0, 1, 2].map(|ax| mag[ax][i0..i1].iter().sum::<f64>() / (i1 - i0).max(1) as f64);
+        let f = *factors.entry(c.n).or_insert_with(|| {
+            let w = slot_weights(
+                method,
+                c.n.0,
+                c.n.1,
+                sched.half_period,
+                dt,
+                sched.positive_first,
+            );
+            derotation_noise_factor(&w, dt)
+        });
+        let add = derotation_noise_var(f, mean, sigma);
+        for ax in 0..3 {
+            c.var[ax] += add[ax];
+        }
+    }
 }
 
 /// The white noise of a rate stream, per sample: in windows of `w` samples the σ of the first
@@ -902,7 +937,29 @@ mod tests {
         let (cyc, _) = ext(&t, &md, &sched, Method::Trend, 0.0);
         assert!(cyc.len() > 350);
         let w = slot_weights(Method::Trend, cyc[0].n.0, cyc[0].n.1, 0.5, dt, true);
-        let pred = derotation_noise_var(derotation_noise_factor(&w, dt), earth, [0.0, 0.0, sz]);
+        // the variance add_derotation_noise gives each cycle (the slot's mean field is the earth's)
+        let mut with = cyc.clone();
+        add_derotation_noise(
+            &mut with,
+            &t,
+            [&md[0], &md[1], &md[2]],
+            &sched,
+            Method::Trend,
+            [0.0, 0.0, sz],
+        );
+        let pred = [0, 1, 2].map(|ax| {
+            with.iter()
+                .zip(&cyc)
+                .map(|(a, b)| a.var[ax] - b.var[ax])
+                .sum::<f64>()
+                / cyc.len() as f64
+        });
+        let direct_pred =
+            derotation_noise_var(derotation_noise_factor(&w, dt), earth, [0.0, 0.0, sz]);
+        assert!(
+            (pred[0] / direct_pred[0] - 1.0).abs() < 0.01,
+            "{pred:?} vs {direct_pred:?}"
+        );
         assert!(pred[2] == 0.0 && pred[0] > 0.0);
         for ax in 0..2 {
             let ms: f64 = cyc

@@ -360,11 +360,12 @@ fn run() -> anyhow::Result<()> {
         }
     }
     // the derotation's rate noise, rad/s per sample and axis
+    let dt = nlos_core::dr::median_dt(&t);
     let gyro_sigma: Option<[f64; 3]> = match (&gyr, a.gyro_noise.as_str()) {
         (None, _) | (_, "none") => None,
         (Some(g), "auto") => {
             // windows of 1 s
-            let w = (1.0 / nlos_core::dr::median_dt(&t).max(1e-6)).round() as usize;
+            let w = (1.0 / dt.max(1e-6)).round() as usize;
             let est = [0, 1, 2].map(|ax| nlos_core::milps::white_noise_sigma(&g[ax], w));
             if est.iter().any(|e| e.is_none()) {
                 eprintln!("milps-extract: warning: --gyro-noise auto needs a second of gyro samples without a NaN; the derotation's noise is left out where it cannot be estimated");
@@ -409,31 +410,14 @@ fn run() -> anyhow::Result<()> {
         a.var_block,
     );
     if let Some(sg) = gyro_sigma {
-        // the ambient field of each slot (its mean: the coil's two halves cancel) and the
-        // extraction's factor per cluster size
-        let dt = nlos_core::dr::median_dt(&t);
-        let mut factors: std::collections::HashMap<(usize, usize), f64> = Default::default();
-        for c in cycles.iter_mut() {
-            let (_, s, _, e) = sched.slot(c.slot);
-            let (i0, i1) = (t.partition_point(|&x| x < s), t.partition_point(|&x| x < e));
-            let mean =
-                [0, 1, 2].map(|ax| mag[ax][i0..i1].iter().sum::<f64>() / (i1 - i0).max(1) as f64);
-            let f = *factors.entry(c.n).or_insert_with(|| {
-                let w = nlos_core::milps::slot_weights(
-                    method,
-                    c.n.0,
-                    c.n.1,
-                    sched.half_period,
-                    dt,
-                    sched.positive_first,
-                );
-                nlos_core::milps::derotation_noise_factor(&w, dt)
-            });
-            let add = nlos_core::milps::derotation_noise_var(f, mean, sg);
-            for ax in 0..3 {
-                c.var[ax] += add[ax];
-            }
-        }
+        nlos_core::milps::add_derotation_noise(
+            &mut cycles,
+            &t,
+            [&mag[0], &mag[1], &mag[2]],
+            &sched,
+            method,
+            sg,
+        );
     }
     let extract_ms = t_extract.elapsed().as_secs_f64() * 1e3;
     if cycles.is_empty() {
