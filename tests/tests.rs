@@ -4,6 +4,7 @@
 mod util;
 
 mod allan;
+mod bad_input;
 mod baseline;
 mod evaluate;
 mod fuse;

@@ -1,6 +1,6 @@
 //! The simulated campaign as the files of CONTRACT.md.
 
-use nlos_io::atomic::OutputDir;
+use nlos_io::outputs::OutputDir;
 use nlos_io::provenance::Provenance;
 use nlos_io::{Column, Table};
 use nlos_sim::sensors::{Campaign, ImuStream};

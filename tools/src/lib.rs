@@ -10,6 +10,7 @@
 //! to print.
 #![deny(missing_docs)]
 
+pub mod camera;
 pub mod campaign_files;
 pub mod cycles;
 pub mod uwb;
@@ -25,8 +26,8 @@ pub fn main_with(tool: &str, run: impl FnOnce() -> anyhow::Result<()>) -> std::p
     match run() {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            let msg = format!("{e:#}").replace('\n', " ");
-            eprintln!("{tool}: error: {msg}");
+            let msg = compact_numbers(&format!("{e:#}").replace('\n', " "));
+            eprintln!("{tool}: error: {}", clip(&msg, 400));
             std::process::ExitCode::from(1)
         }
     }
@@ -85,7 +86,25 @@ pub fn progress(len: u64, msg: &str, quiet: bool) -> ProgressBar {
 /// A `t` column must increase strictly: the first duplicated or unsorted row is named.
 pub fn check_increasing(path: &std::path::Path, t: &[f64]) -> anyhow::Result<()> {
     if let Some(i) = (1..t.len()).find(|&i| t[i] <= t[i - 1]) {
-        anyhow::bail!("{}: row {}, column `t`: {} is not after {} (times must increase strictly: a duplicated or unsorted row)", path.display(), i + 1, t[i], t[i - 1]);
+        anyhow::bail!("{}: row {}, column `t`: {} is not after {} (times must increase strictly: a duplicated or unsorted row)", path.display(), i + 1, num(t[i]), num(t[i - 1]));
+    }
+    Ok(())
+}
+
+/// Declare a campaign folder's inputs: the folder is protected (no output may be or contain it),
+/// `campaign.toml` and each of the sub-folders `reads` that exists are inputs (no output may lie
+/// in them).
+pub fn campaign_inputs(
+    outs: &mut nlos_io::outputs::Outputs,
+    dir: &std::path::Path,
+    reads: &[&str],
+) -> anyhow::Result<()> {
+    outs.protect(dir)?.input(&dir.join("campaign.toml"))?;
+    for r in reads {
+        let p = dir.join(r);
+        if p.exists() {
+            outs.input(&p)?;
+        }
     }
     Ok(())
 }
@@ -93,4 +112,84 @@ pub fn check_increasing(path: &std::path::Path, t: &[f64]) -> anyhow::Result<()>
 /// Provenance of an output of `tool` made from `inputs`.
 pub fn provenance(tool: &str, inputs: Vec<String>) -> Provenance {
     Provenance::now(tool, VERSION, inputs)
+}
+
+/// A number for a message: at most six significant digits, in exponent form outside 1e-4..1e7
+/// (a value of 1e308 must not become a line of 300 digits).
+pub fn num(x: f64) -> String {
+    if !x.is_finite() || x == 0.0 {
+        return format!("{x}");
+    }
+    let e = x.abs().log10().floor() as i32;
+    let trim = |s: String| -> String {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
+    if (-4..=6).contains(&e) {
+        let dec = (5 - e).max(0) as usize;
+        trim(format!("{x:.dec$}"))
+    } else {
+        let s = format!("{x:.5e}");
+        let (m, ex) = s.split_once('e').unwrap_or((&s, "0"));
+        format!("{}e{ex}", trim(m.to_string()))
+    }
+}
+
+/// `s` cut to at most `max` characters (with an ellipsis).
+pub fn clip(s: &str, max: usize) -> String {
+    if s.chars().count() <= max {
+        return s.to_string();
+    }
+    let mut out: String = s.chars().take(max.saturating_sub(1)).collect();
+    out.push('…');
+    out
+}
+
+/// Every number of more than 12 characters in a message written compactly ([`num`]).
+pub fn compact_numbers(msg: &str) -> String {
+    let is_num_char = |c: char| c.is_ascii_digit() || matches!(c, '.' | 'e' | 'E' | '-' | '+');
+    let mut out = String::with_capacity(msg.len());
+    let mut token = String::new();
+    let flush = |token: &mut String, out: &mut String| {
+        let long = token.chars().filter(|c| c.is_ascii_digit()).count() > 12;
+        match token.parse::<f64>() {
+            Ok(v) if long => out.push_str(&num(v)),
+            _ => out.push_str(token),
+        }
+        token.clear();
+    };
+    for c in msg.chars() {
+        if is_num_char(c) && (c.is_ascii_digit() || !token.is_empty() || c == '-' || c == '.') {
+            token.push(c);
+        } else {
+            flush(&mut token, &mut out);
+            out.push(c);
+        }
+    }
+    flush(&mut token, &mut out);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_are_short() {
+        assert_eq!(num(1e308), "1e308");
+        assert_eq!(num(-2.5e-7), "-2.5e-7");
+        assert_eq!(num(0.30000000000000004), "0.3");
+        assert_eq!(num(123.456789), "123.457");
+        assert_eq!(num(-2000007.0), "-2000007");
+        let long = format!("x: {} is bad", 1e308f64);
+        assert_eq!(compact_numbers(&long), "x: 1e308 is bad");
+        assert_eq!(
+            compact_numbers("row 12, t1-summary.csv: 0.5"),
+            "row 12, t1-summary.csv: 0.5"
+        );
+        assert_eq!(clip("abcdef", 4), "abc…");
+    }
 }

@@ -653,6 +653,18 @@ impl CampaignConfig {
             self.environment.pressure_drift_period_s,
         )?;
         positive("milps.half_period_s", self.milps.half_period_s)?;
+        if self.milps.coil_order.is_empty() {
+            return Err(ConfigError {
+                key: "milps.coil_order".into(),
+                message: "names no coil (list the coils in switching order)".into(),
+            });
+        }
+        if !self.milps.first_slot_start_s.is_finite() {
+            return Err(ConfigError {
+                key: "milps.first_slot_start_s".into(),
+                message: "must be finite".into(),
+            });
+        }
         non_negative("milps.rise_time_s", self.milps.rise_time_s)?;
         for id in &self.milps.coil_order {
             if !tf.coils.iter().any(|c| &c.id == id) {

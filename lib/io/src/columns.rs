@@ -16,14 +16,14 @@ pub fn column_names(path: &Path) -> Result<Vec<String>> {
         return Err(IoError::content(path, "no such file"));
     }
     match fmt {
-        Format::Parquet => {
+        Format::Parquet => crate::guard::no_panic(path, || {
             let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
             let mut r = pl::ParquetReader::new(file);
             let schema = r
                 .schema()
                 .map_err(|e| IoError::content(path, format!("not a readable Parquet file: {e}")))?;
             Ok(schema.iter_names().map(|n| n.to_string()).collect())
-        }
+        }),
         _ => {
             let mut r = csv_reader(path, fmt)?;
             let h = r
@@ -85,12 +85,14 @@ fn with_parquet_column<T>(
 ) -> Result<T> {
     let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
     // row groups decoded in parallel, kept as chunks
-    let df = pl::ParquetReader::new(file)
-        .with_columns(Some(vec![name.to_string()]))
-        .read_parallel(pl::ParallelStrategy::RowGroups)
-        .set_rechunk(false)
-        .finish()
-        .map_err(|e| IoError::content(path, format!("not a readable Parquet file: {e}")))?;
+    let df = crate::guard::no_panic(path, || {
+        pl::ParquetReader::new(file)
+            .with_columns(Some(vec![name.to_string()]))
+            .read_parallel(pl::ParallelStrategy::RowGroups)
+            .set_rechunk(false)
+            .finish()
+            .map_err(|e| IoError::content(path, format!("not a readable Parquet file: {e}")))
+    })?;
     let col = &df.columns()[0];
     let s = col.cast(&pl::DataType::Float64).map_err(|_| {
         IoError::content(

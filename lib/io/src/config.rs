@@ -22,7 +22,16 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
 /// Parse TOML text into `T`; errors read `<name>: line L, column C: <message>`.
 pub fn parse_toml<T: DeserializeOwned>(text: &str, name: &str) -> Result<T> {
     toml::from_str(text).map_err(|e| {
-        let msg = e.message().trim().replace('\n', " ");
+        let mut msg = e.message().trim().replace('\n', " ");
+        // serde lists every field it expected: keep the first few
+        if let Some(k) = msg.find(", expected one of") {
+            let list: Vec<&str> = msg[k + 17..].split(", ").take(4).collect();
+            msg = format!(
+                "{}, expected one of {}, …",
+                &msg[..k],
+                list.join(", ").trim()
+            );
+        }
         match e.span() {
             Some(sp) => {
                 let (l, c) = line_col(text, sp.start);

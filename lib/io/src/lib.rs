@@ -8,6 +8,9 @@
 //!   the file, row and column of the first bad one (empty cell, NaN, text in a number column).
 //! - [`atomic`]: outputs are complete or absent: files are written under a temporary name in the
 //!   same folder and renamed; output folders are built aside and moved into place.
+//! - [`outputs`]: a run's outputs as one transaction: checked against the inputs and the
+//!   campaign folder before anything is computed, staged, and moved into place together; an
+//!   existing output is replaced only if the same tool wrote it (a marker).
 //! - [`provenance`]: the key-value metadata every Parquet output carries (tool, version, creation
 //!   time, inputs). `SOURCE_DATE_EPOCH` fixes the creation time for byte-reproducible outputs.
 //! - [`config`]: TOML loading with one-line errors that name the file, the line and the key; the
@@ -20,6 +23,8 @@
 pub mod atomic;
 pub mod columns;
 pub mod config;
+pub mod guard;
+pub mod outputs;
 pub mod provenance;
 pub mod table;
 

@@ -130,6 +130,42 @@ impl Table {
         self.columns.push(col);
     }
 
+    /// The table without the rows `drop` (0-based, sorted or not).
+    pub fn without_rows(&self, drop: &[usize]) -> Table {
+        let mut gone = vec![false; self.nrows()];
+        for &i in drop {
+            if i < gone.len() {
+                gone[i] = true;
+            }
+        }
+        fn keep<T: Clone>(v: &[T], gone: &[bool]) -> Vec<T> {
+            v.iter()
+                .zip(gone)
+                .filter(|(_, g)| !**g)
+                .map(|(x, _)| x.clone())
+                .collect()
+        }
+        let columns = self
+            .columns
+            .iter()
+            .map(|c| match c {
+                Column::F64(v) => Column::F64(keep(v, &gone)),
+                Column::OptF64(v) => Column::OptF64(keep(v, &gone)),
+                Column::I64(v) => Column::I64(keep(v, &gone)),
+                Column::Str(v) => Column::Str(keep(v, &gone)),
+                Column::OptStr(v) => Column::OptStr(keep(v, &gone)),
+                Column::Bool(v) => Column::Bool(keep(v, &gone)),
+                Column::Raw(v) => Column::Raw(keep(v, &gone)),
+            })
+            .collect();
+        Table {
+            names: self.names.clone(),
+            columns,
+            source: self.source.clone(),
+            metadata: self.metadata.clone(),
+        }
+    }
+
     /// Number of rows.
     pub fn nrows(&self) -> usize {
         self.columns.first().map(|c| c.len()).unwrap_or(0)
@@ -309,7 +345,7 @@ impl Table {
         }
         let mut t = match fmt {
             Format::Csv | Format::CsvGz => read_csv(path, fmt)?,
-            Format::Parquet => read_parquet(path)?,
+            Format::Parquet => crate::guard::no_panic(path, || read_parquet(path))?,
         };
         t.source = Some((path.display().to_string(), fmt));
         Ok(t)

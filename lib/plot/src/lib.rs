@@ -145,7 +145,10 @@ pub fn save(path: &Path, size: (u32, u32), fig: &impl Figure) -> Result<(), Plot
         }
     };
     match result {
-        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| err(path, e)),
+        Ok(()) => std::fs::rename(&tmp, path).map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            err(path, e)
+        }),
         Err(e) => {
             let _ = std::fs::remove_file(&tmp);
             Err(err(path, e))

@@ -5,11 +5,12 @@ use anyhow::{bail, Context};
 use clap::Parser;
 use nlos_core::allan::{coefficients, deviations, Coefficients, Kind, Point, Prefix, Taus};
 use nlos_io::columns::{column_names, for_each_f64_column, for_each_f64_column_pieces};
+use nlos_io::outputs::Outputs;
 use nlos_io::table::Format;
 use nlos_io::{Column, Table};
 use nlos_plot::{LogLog, Series, Style};
 use nlos_tools::{main_with, progress, provenance};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 const EXAMPLE: &str = "\
 Example:
@@ -35,7 +36,7 @@ struct Args {
     #[arg(long)]
     out: PathBuf,
     /// sample rate in Hz (default: from the t column; both given must agree)
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     rate: Option<f64>,
     /// estimator: adev (non-overlapping, the seed's), oadev, mdev, hdev, ohdev
     #[arg(long, default_value = "adev")]
@@ -50,7 +51,7 @@ struct Args {
     #[arg(long)]
     coeffs: Option<PathBuf>,
     /// probability of the confidence interval
-    #[arg(long, default_value_t = 0.683)]
+    #[arg(long, default_value_t = 0.683, allow_negative_numbers = true)]
     conf: f64,
     /// unit of the input signals, for the coefficients (default by column name: acc_* m/s², gyr_* rad/s, mag_* mGs)
     #[arg(long)]
@@ -171,6 +172,15 @@ fn run() -> anyhow::Result<()> {
             Some((v[0], v[1]))
         }
     };
+    let mut outs = Outputs::new("allan");
+    outs.input(&a.input)?;
+    let out_tmp = outs.file(&a.out)?;
+    let coeffs_tmp = a.coeffs.as_ref().map(|p| outs.file(p)).transpose()?;
+    let plot_tmps: Vec<PathBuf> = a
+        .plot
+        .iter()
+        .map(|p| outs.file(p))
+        .collect::<Result<_, _>>()?;
     let names = column_names(&a.input)?;
     let mut rows: Option<(usize, usize)> = None;
     let rate = if names.iter().any(|n| n == "t") {
@@ -254,6 +264,7 @@ fn run() -> anyhow::Result<()> {
                 ),
             ));
         }
+        check_magnitude(&a.input, &name, &pieces)?;
         pb.inc_length(ms.len() as u64);
         pb.set_message(name.clone());
         let prefix = Prefix::from_chunks(&pieces);
@@ -337,7 +348,7 @@ fn run() -> anyhow::Result<()> {
         ),
     ];
     let prov = provenance("allan", inputs);
-    table.write(&a.out, &prov)?;
+    table.write(&out_tmp, &prov)?;
 
     // the coefficients
     let mut cr: Vec<CoeffRow> = Vec::new();
@@ -371,7 +382,7 @@ fn run() -> anyhow::Result<()> {
             format!("{u}*sqrt(Hz)/s"),
         ));
     }
-    if let Some(path) = &a.coeffs {
+    if let Some(path) = &coeffs_tmp {
         let t = Table::new()
             .with(
                 "channel",
@@ -407,29 +418,6 @@ fn run() -> anyhow::Result<()> {
             );
         t.write(path, &prov)?;
     }
-    let fmt = |v: Option<f64>| {
-        v.map(|x| format!("{x:.4e}"))
-            .unwrap_or_else(|| "not identifiable".into())
-    };
-    println!(
-        "{:<10} {:>24} {:>34} {:>24}",
-        "channel", "N (unit*sqrt(s))", "B (unit) at tau", "K (unit/sqrt(s))"
-    );
-    for c in &channels {
-        let b = match c.coeffs.bias_instability.value {
-            Some(v) => format!("{v:.4e} at {:.3e} s", c.coeffs.bias_instability.tau),
-            None => "not identifiable".into(),
-        };
-        println!(
-            "{:<10} {:>24} {:>34} {:>24}   [{}]",
-            c.name,
-            fmt(c.coeffs.random_walk.value),
-            b,
-            fmt(c.coeffs.rate_random_walk.value),
-            c.unit
-        );
-    }
-
     // the plot
     if !a.plot.is_empty() {
         let mut series = Vec::new();
@@ -505,9 +493,69 @@ fn run() -> anyhow::Result<()> {
             series,
             notes,
         };
-        for p in &a.plot {
+        for p in &plot_tmps {
             nlos_plot::save(p, (1100, 800), &fig)?;
         }
+    }
+    outs.commit()?;
+    print!("{}", coefficient_report(&channels));
+    Ok(())
+}
+
+/// A coefficient as printed, or "not identifiable".
+fn fmt(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.4e}"))
+        .unwrap_or_else(|| "not identifiable".into())
+}
+
+/// The noise coefficients as the table printed on stdout.
+fn coefficient_report(channels: &[Channel]) -> String {
+    use std::fmt::Write as _;
+    let mut report = String::new();
+    writeln!(
+        report,
+        "{:<10} {:>24} {:>34} {:>24}",
+        "channel", "N (unit*sqrt(s))", "B (unit) at tau", "K (unit/sqrt(s))"
+    )
+    .unwrap();
+    for c in channels {
+        let b = match c.coeffs.bias_instability.value {
+            Some(v) => format!("{v:.4e} at {:.3e} s", c.coeffs.bias_instability.tau),
+            None => "not identifiable".into(),
+        };
+        writeln!(
+            report,
+            "{:<10} {:>24} {:>34} {:>24}   [{}]",
+            c.name,
+            fmt(c.coeffs.random_walk.value),
+            b,
+            fmt(c.coeffs.rate_random_walk.value),
+            c.unit
+        )
+        .unwrap();
+    }
+    report
+}
+
+/// Refuse samples so large that the prefix sums of squares would overflow (1e150 over the
+/// square of the sample count): the deviations would come out as 0 or NaN.
+fn check_magnitude(path: &Path, column: &str, pieces: &[&[f64]]) -> nlos_io::Result<()> {
+    let n: usize = pieces.iter().map(|p| p.len()).sum();
+    let limit = 1e150 / (n.max(1) as f64).powi(2);
+    let mut row = 0;
+    for p in pieces {
+        if let Some(i) = p.iter().position(|x| x.abs() > limit) {
+            return Err(nlos_io::IoError::content(
+                path,
+                format!(
+                    "row {}, column `{column}`: {} is too large for the sums of squares over {n} samples (|x| must stay below {}); rescale the column",
+                    row + i + 1,
+                    nlos_tools::num(p[i]),
+                    nlos_tools::num(limit)
+                ),
+            ));
+        }
+        row += p.len();
     }
     Ok(())
 }

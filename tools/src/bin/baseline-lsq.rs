@@ -10,6 +10,7 @@ use nlos_core::baseline::{
 use nlos_core::eval::Track;
 use nlos_core::rotation::rot_matrix;
 use nlos_io::config::load_campaign;
+use nlos_io::outputs::Outputs;
 use nlos_io::{Column, Table};
 use nlos_tools::uwb::{read_campaign_uwb, tag_levers, Reading};
 use nlos_tools::{main_with, progress, provenance};
@@ -52,16 +53,16 @@ struct Args {
     #[arg(long, default_value = "angles")]
     constraints: String,
     /// significance level of the global χ² test
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     alpha: f64,
     /// σ of AoA azimuth and elevation, degrees (default: the campaign's uwb.sigma_aoa_deg)
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     sigma_aoa_deg: Option<f64>,
     /// σ of TDoA, m (default: the campaign's uwb.sigma_tdoa_m)
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     sigma_tdoa_m: Option<f64>,
     /// slots per epoch (default: the campaign's uwb.slots_per_update)
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     epoch_slots: Option<i64>,
     /// Gauss–Newton iteration cap
     #[arg(long, default_value_t = 50)]
@@ -114,7 +115,30 @@ fn run() -> anyhow::Result<()> {
     if !(a.alpha > 0.0 && a.alpha < 1.0) {
         bail!("--alpha {}: must lie in (0, 1)", a.alpha);
     }
+    if a.max_iter == 0 {
+        bail!("--max-iter 0: the adjustment needs at least one iteration");
+    }
+    for (flag, v) in [
+        ("--sigma-aoa-deg", a.sigma_aoa_deg),
+        ("--sigma-tdoa-m", a.sigma_tdoa_m),
+    ] {
+        if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0)) {
+            bail!("{flag} {}: must be a positive number", nlos_tools::num(v));
+        }
+    }
     let dir = &a.campaign;
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| dir.join("baselines/baselines.parquet"));
+    let uwb_path = a.uwb.clone().unwrap_or_else(|| dir.join("synced/uwb.csv"));
+    let mut outs = Outputs::new("baseline-lsq");
+    nlos_tools::campaign_inputs(&mut outs, dir, &["raw", "synced", "truth", "fuse", "milps"])?;
+    outs.input(&uwb_path)?;
+    if let Some(p) = &a.track {
+        outs.input(p)?;
+    }
+    let out_tmp = outs.file(&out)?;
     let camp = load_campaign(&dir.join("campaign.toml"))
         .with_context(|| format!("campaign {}", dir.display()))?;
     let cfg = &camp.config;
@@ -140,7 +164,6 @@ fn run() -> anyhow::Result<()> {
     if spu < 4 {
         bail!("--epoch-slots {spu}: an epoch must hold the four tags' slots");
     }
-    let uwb_path = a.uwb.clone().unwrap_or_else(|| dir.join("synced/uwb.csv"));
     let readings = read_campaign_uwb(&uwb_path, cfg, tf)?;
     if readings.is_empty() {
         bail!("{}: no UWB readings", uwb_path.display());
@@ -322,10 +345,19 @@ fn run() -> anyhow::Result<()> {
                 .collect(),
         ),
     );
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| dir.join("baselines/baselines.parquet"));
+    if !epochs.iter().any(|e| e.status == Status::Ok) {
+        let count = |st: Status| epochs.iter().filter(|e| e.status == st).count();
+        bail!(
+            "{}: none of the {} epochs gives an accepted baseline ({} rejected by χ², {} missing a tag, {} too few readings, {} singular, {} not converged)",
+            uwb_path.display(),
+            epochs.len(),
+            count(Status::Rejected),
+            count(Status::MissingTag),
+            count(Status::TooFew),
+            count(Status::Singular),
+            count(Status::NotConverged)
+        );
+    }
     let mut inputs = vec![uwb_path.display().to_string()];
     if let Some(p) = &a.track {
         inputs.push(p.display().to_string());
@@ -334,7 +366,8 @@ fn run() -> anyhow::Result<()> {
         .with("nlos.constraints", &constraints_kind)
         .with("nlos.two_d", &a.two_d.to_string())
         .with("nlos.alpha", &a.alpha.to_string());
-    tab.write(&out, &prov)?;
+    tab.write(&out_tmp, &prov)?;
+    outs.commit()?;
     if !a.quiet {
         let count = |st: Status| epochs.iter().filter(|e| e.status == st).count();
         let adjusted = count(Status::Ok) + count(Status::Rejected);

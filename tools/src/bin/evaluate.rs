@@ -12,9 +12,10 @@ use nlos_core::eval::{
 use nlos_core::fusion::{milps_field_var, slot_field_jac, CoilGeom, FuseConfig};
 use nlos_core::readings::{uwb_z, z_stats, ZStats};
 use nlos_core::rotation::{rot_matrix, yaw_of};
-use nlos_io::atomic::OutputDir;
+use nlos_io::outputs::Outputs;
 use nlos_io::{Column, Table};
 use nlos_plot::{Bars, FloorPlan, TimeSeries};
+use nlos_tools::camera::EventKind;
 use nlos_tools::{main_with, progress, provenance};
 use rayon::prelude::*;
 use std::fmt::Write as _;
@@ -447,15 +448,15 @@ fn readings_table(campaign: &str, rows: &[ReadingRow]) -> Table {
 }
 
 /// Evaluate one campaign; `fuse` gives the σ the readings are checked against.
-fn evaluate_campaign(dir: &Path, a: &Args, fuse: &FuseConfig) -> anyhow::Result<Vec<Summary>> {
+/// Returns the summaries and the campaign's outputs, staged (the caller commits them).
+fn evaluate_campaign(
+    dir: &Path,
+    a: &Args,
+    fuse: &FuseConfig,
+) -> anyhow::Result<(Vec<Summary>, Outputs)> {
     let cfg_path = dir.join("campaign.toml");
-    let cfg: CampaignConfig = nlos_io::config::load_toml(&cfg_path)?;
-    let tf = cfg.testfield.clone().with_context(|| {
-        format!(
-            "{}: no inline [testfield] (write campaigns with simulate, or add it)",
-            cfg_path.display()
-        )
-    })?;
+    let campaign = nlos_io::config::load_campaign(&cfg_path)?;
+    let (cfg, tf) = (campaign.config, campaign.testfield);
     let two_d = tf.route(&cfg.route).map(|r| r.two_d).unwrap_or(false);
     let events_path = if dir.join("synced/camera_events.csv").exists() {
         dir.join("synced/camera_events.csv")
@@ -464,8 +465,10 @@ fn evaluate_campaign(dir: &Path, a: &Args, fuse: &FuseConfig) -> anyhow::Result<
     };
     let ev = Table::read(&events_path)?;
     let (kinds, times, values) = (ev.strs("kind")?, ev.f64s("t")?, ev.opt_strs("value")?);
+    nlos_tools::camera::check_order(&events_path, &times)?;
+    let kinds = nlos_tools::camera::check_events(&events_path, &kinds)?;
     let crossings: Vec<Crossing> = (0..kinds.len())
-        .filter(|&i| kinds[i] == "control_point")
+        .filter(|&i| kinds[i] == EventKind::ControlPoint)
         .enumerate()
         .map(|(k, i)| Crossing {
             visit: k + 1,
@@ -475,6 +478,22 @@ fn evaluate_campaign(dir: &Path, a: &Args, fuse: &FuseConfig) -> anyhow::Result<
         .collect();
     if crossings.is_empty() {
         bail!("{}: no control_point events", events_path.display());
+    }
+    if let Some(c) = crossings
+        .iter()
+        .find(|c| tf.point(&c.point, two_d).is_none())
+    {
+        if crossings
+            .iter()
+            .all(|c| tf.point(&c.point, two_d).is_none())
+        {
+            bail!(
+                "{}: none of the {} control_point events names a point of the test field (the first: `{}`)",
+                events_path.display(),
+                crossings.len(),
+                nlos_tools::clip(&c.point, 24)
+            );
+        }
     }
     // tracks
     let tracks: Vec<PathBuf> = if !a.track.is_empty() {
@@ -497,6 +516,29 @@ fn evaluate_campaign(dir: &Path, a: &Args, fuse: &FuseConfig) -> anyhow::Result<
         }
         v
     };
+    let mut outs = Outputs::new("evaluate");
+    let target = a.out.clone().unwrap_or_else(|| dir.join("eval"));
+    nlos_tools::campaign_inputs(
+        &mut outs,
+        dir,
+        &["raw", "synced", "truth", "fuse", "milps", "baselines"],
+    )?;
+    for p in tracks.iter().chain(&a.yaw_ref).chain(&a.fuse_config) {
+        outs.input(p)?;
+    }
+    let out = outs.dir(&target)?;
+    let mut tum_files = Vec::new();
+    if let Some(tum) = &a.tum {
+        for path in &tracks {
+            let run = path.file_stem().unwrap_or_default().to_string_lossy();
+            let track = outs.file(&tum.join(format!("{}_{run}.tum", cfg.name)))?;
+            let truth = match dir.join("truth/trajectory.parquet").exists() {
+                true => Some(outs.file(&tum.join(format!("{}_{run}.truth.tum", cfg.name)))?),
+                false => None,
+            };
+            tum_files.push((track, truth));
+        }
+    }
     let truth_path = dir.join("truth/trajectory.parquet");
     let truth = if truth_path.exists() {
         Some(read_track(&truth_path)?.0)
@@ -599,8 +641,6 @@ fn evaluate_campaign(dir: &Path, a: &Args, fuse: &FuseConfig) -> anyhow::Result<
     };
 
     // outputs, assembled aside
-    let target = a.out.clone().unwrap_or_else(|| dir.join("eval"));
-    let out = OutputDir::create(&target, true)?;
     let inputs: Vec<String> = std::iter::once(events_path.display().to_string())
         .chain(tracks.iter().map(|p| p.display().to_string()))
         .collect();
@@ -666,9 +706,8 @@ fn evaluate_campaign(dir: &Path, a: &Args, fuse: &FuseConfig) -> anyhow::Result<
     }
 
     // TUM files for evo
-    if let Some(tum) = &a.tum {
-        std::fs::create_dir_all(tum).with_context(|| tum.display().to_string())?;
-        for (run, _, track) in &loaded {
+    if a.tum.is_some() {
+        for ((_, _, track), (tum_track, tum_truth)) in loaded.iter().zip(&tum_files) {
             let mut s = String::new();
             let mut s_truth = String::new();
             for i in 0..track.t.len() {
@@ -690,14 +729,9 @@ fn evaluate_campaign(dir: &Path, a: &Args, fuse: &FuseConfig) -> anyhow::Result<
                 }
                 writeln!(s, "{}", tum_line(track.t[i], &track.pos[i], &q)).unwrap();
             }
-            nlos_io::atomic::write_atomic(&tum.join(format!("{}_{run}.tum", cfg.name)), |p| {
-                std::fs::write(p, &s).map_err(|e| nlos_io::IoError::os(p, e))
-            })?;
-            if truth.is_some() {
-                nlos_io::atomic::write_atomic(
-                    &tum.join(format!("{}_{run}.truth.tum", cfg.name)),
-                    |p| std::fs::write(p, &s_truth).map_err(|e| nlos_io::IoError::os(p, e)),
-                )?;
+            std::fs::write(tum_track, &s).with_context(|| tum_track.display().to_string())?;
+            if let Some(p) = tum_truth {
+                std::fs::write(p, &s_truth).with_context(|| p.display().to_string())?;
             }
         }
     }
@@ -1003,8 +1037,7 @@ fn evaluate_campaign(dir: &Path, a: &Args, fuse: &FuseConfig) -> anyhow::Result<
         }
     }
     std::fs::write(out.path("report.md")?, r).context("report.md")?;
-    out.commit()?;
-    Ok(summaries)
+    Ok((summaries, outs))
 }
 
 fn run() -> anyhow::Result<()> {
@@ -1022,6 +1055,18 @@ fn run() -> anyhow::Result<()> {
     if let Some(s) = &a.summary {
         nlos_io::table::Format::of(s)?;
     }
+    if let Some(f) = a
+        .plots
+        .iter()
+        .find(|f| !["png", "svg"].contains(&f.as_str()))
+    {
+        bail!("--plots {f}: expected png, svg or both (png,svg)");
+    }
+    let mut outs = Outputs::new("evaluate");
+    for d in &a.campaigns {
+        nlos_tools::campaign_inputs(&mut outs, d, &["raw", "synced", "truth", "fuse", "milps"])?;
+    }
+    let summary_tmp = a.summary.as_ref().map(|p| outs.file(p)).transpose()?;
     // the σ of the readings check, read once for every campaign
     let fuse: FuseConfig = match &a.fuse_config {
         Some(p) => {
@@ -1033,7 +1078,7 @@ fn run() -> anyhow::Result<()> {
         None => FuseConfig::default(),
     };
     let pb = progress(a.campaigns.len() as u64, "evaluate", a.quiet);
-    let results: Vec<anyhow::Result<Vec<Summary>>> = a
+    let results: Vec<anyhow::Result<(Vec<Summary>, Outputs)>> = a
         .campaigns
         .par_iter()
         .map(|d| {
@@ -1045,7 +1090,9 @@ fn run() -> anyhow::Result<()> {
     pb.finish_and_clear();
     let mut all = Vec::new();
     for r in results {
-        all.extend(r?);
+        let (summaries, staged) = r?;
+        all.extend(summaries);
+        outs.merge(staged);
     }
     for s in &all {
         eprintln!(
@@ -1060,7 +1107,7 @@ fn run() -> anyhow::Result<()> {
             s.n_skipped
         );
     }
-    if let Some(path) = &a.summary {
+    if let Some(path) = &summary_tmp {
         let inputs = a
             .campaigns
             .iter()
@@ -1068,6 +1115,7 @@ fn run() -> anyhow::Result<()> {
             .collect();
         summary_table(&all).write(path, &provenance("evaluate", inputs))?;
     }
+    outs.commit()?;
     Ok(())
 }
 

@@ -7,6 +7,7 @@ use nlos_core::dr::{self, BaroInput, DrTrack, ImuSlices, Signals, Start};
 use nlos_core::fusion::{self, CoilGeom, Event, FilterKind, FuseConfig, Geometry, UwbReading};
 use nlos_core::rotation::yaw_of;
 use nlos_io::config::{load_campaign, load_toml};
+use nlos_io::outputs::Outputs;
 use nlos_io::{Column, Table};
 use nlos_plot::TimeSeries;
 use nlos_tools::{main_with, progress, provenance};
@@ -355,7 +356,7 @@ fn sibling(p: &Path, suffix: &str) -> PathBuf {
 }
 
 fn plots(
-    path: &Path,
+    paths: &[PathBuf; 3],
     imu: &Imu,
     sig: &Signals,
     tr: &DrTrack,
@@ -375,7 +376,7 @@ fn plots(
         y_from_zero: false,
         colors: vec![7, 0, 1],
     };
-    nlos_plot::save(&sibling(path, "rates"), (1400, 500), &rates)?;
+    nlos_plot::save(&paths[0], (1400, 500), &rates)?;
     let acc = TimeSeries {
         title: "x-acceleration minus g_body (5.13), moving average and extracted peaks".into(),
         x_label: "t (s, reference clock)".into(),
@@ -396,7 +397,7 @@ fn plots(
         y_from_zero: false,
         colors: vec![7, 0, 1],
     };
-    nlos_plot::save(&sibling(path, "acc"), (1400, 500), &acc)?;
+    nlos_plot::save(&paths[1], (1400, 500), &acc)?;
     let mut series = vec![(
         "dead reckoning".to_string(),
         tr.t.clone(),
@@ -417,7 +418,7 @@ fn plots(
         y_from_zero: false,
         colors: (0..n).collect(),
     };
-    nlos_plot::save(&sibling(path, "height"), (1400, 500), &height)?;
+    nlos_plot::save(&paths[2], (1400, 500), &height)?;
     Ok(())
 }
 
@@ -462,6 +463,106 @@ fn load_baro(
     Ok((p_mobile, interp(&t_ref, &p_ref, &imu.t), temp, z_ref))
 }
 
+/// The run's name: the method, `milps-free` for the orientation-free MILPS, `+baro`, and the
+/// filter where it is not the IKF (`milps+baro/ukf`).
+fn run_name(method: &str, cfg: &FuseConfig, baro: bool) -> String {
+    let filter = !["dr", "strapdown"].contains(&method);
+    let mut name = method.to_string();
+    if filter && cfg.obs.milps_orientation_free && method.split('+').any(|m| m == "milps") {
+        name = name.replace("milps", "milps-free");
+    }
+    if baro {
+        name.push_str("+baro");
+    }
+    if filter && cfg.filter.kind != FilterKind::Ikf {
+        name = format!("{name}/{}", cfg.filter.kind.name());
+    }
+    name
+}
+
+/// Every output of a run, declared and checked before anything is read: final path and the
+/// temporary path it is written to.
+struct Plan {
+    outs: Outputs,
+    out: PathBuf,
+    out_tmp: PathBuf,
+    smooth: Option<(PathBuf, PathBuf)>,
+    diag: Option<(PathBuf, PathBuf)>,
+    signals: Option<PathBuf>,
+    plots: Option<[PathBuf; 3]>,
+}
+
+fn plan_outputs(
+    a: &Args,
+    dir: &Path,
+    campaign_file: &Path,
+    imu_path: &Path,
+    run_name: &str,
+    filter_method: bool,
+) -> anyhow::Result<Plan> {
+    let mut outs = Outputs::new("fuse");
+    outs.protect(dir)?.input(campaign_file)?.input(imu_path)?;
+    for p in [&a.reference, &a.cycles, &a.baselines, &a.config]
+        .into_iter()
+        .flatten()
+    {
+        outs.input(p)?;
+    }
+    for sub in ["raw", "synced", "truth", "milps", "baselines"] {
+        if dir.join(sub).exists() {
+            outs.input(&dir.join(sub))?;
+        }
+    }
+    let file_stem = run_name.replace('/', "-");
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| dir.join(format!("fuse/{file_stem}.parquet")));
+    let out_tmp = outs.file(&out)?;
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or(file_stem);
+    let ext = out
+        .extension()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "parquet".into());
+    let mut staged = |p: PathBuf| -> anyhow::Result<(PathBuf, PathBuf)> {
+        let tmp = outs.file(&p)?;
+        Ok((p, tmp))
+    };
+    let smooth = match a.smooth {
+        true => Some(staged(out.with_file_name(format!("{stem}+smooth.{ext}")))?),
+        false => None,
+    };
+    let diag = match filter_method {
+        true => {
+            Some(staged(a.diag.clone().unwrap_or_else(|| {
+                out.with_file_name(format!("{stem}-diag.csv"))
+            }))?)
+        }
+        false => None,
+    };
+    let signals = a.signals.clone().map(&mut staged).transpose()?.map(|s| s.1);
+    let plots = match &a.plot {
+        Some(p) => Some([
+            staged(sibling(p, "rates"))?.1,
+            staged(sibling(p, "acc"))?.1,
+            staged(sibling(p, "height"))?.1,
+        ]),
+        None => None,
+    };
+    Ok(Plan {
+        outs,
+        out,
+        out_tmp,
+        smooth,
+        diag,
+        signals,
+        plots,
+    })
+}
+
 fn run() -> anyhow::Result<()> {
     let a = nlos_tools::parse_args::<Args>("fuse");
     if a.print_config {
@@ -476,11 +577,28 @@ fn run() -> anyhow::Result<()> {
         .split('+')
         .all(|m| ["uwb", "milps", "baseline"].contains(&m))
         && method != "baseline";
-    if !["dr", "strapdown"].contains(&method) && !filter_method {
-        bail!("--method {method}: expected dr, strapdown, uwb, milps, uwb+baseline, uwb+milps, milps+baseline or uwb+milps+baseline");
+    let parts: Vec<&str> = method.split('+').collect();
+    let repeated = (1..parts.len()).any(|i| parts[..i].contains(&parts[i]));
+    if (!["dr", "strapdown"].contains(&method) && !filter_method) || repeated {
+        bail!("--method {}: expected dr, strapdown, uwb, milps, uwb+baseline, uwb+milps, milps+baseline or uwb+milps+baseline", nlos_tools::clip(method, 40));
     }
-    if !filter_method && (a.smooth || a.filter.is_some() || a.milps_free) {
-        bail!("--smooth, --filter and --milps-free belong to the Kalman methods (uwb, milps, …), not to --method {method}");
+    if a.milps_free && !parts.contains(&"milps") {
+        bail!("--milps-free changes the MILPS observations, but --method {method} fuses none");
+    }
+    if method != "dr" && (a.signals.is_some() || a.plot.is_some()) {
+        bail!("--signals and --plot need --method dr");
+    }
+    if let Some(p) = &a.plot {
+        let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("");
+        if !["png", "svg"].contains(&ext) {
+            bail!("--plot {}: the extension must be .png or .svg", p.display());
+        }
+    }
+    for p in [&a.out, &a.signals, &a.diag].into_iter().flatten() {
+        nlos_io::table::Format::of(p)?;
+    }
+    if !filter_method && (a.smooth || a.filter.is_some() || a.milps_free || a.diag.is_some()) {
+        bail!("--smooth, --filter, --milps-free and --diag belong to the Kalman methods (uwb, milps, …), not to --method {method}");
     }
     if a.baro && method == "strapdown" {
         bail!("--baro: the barometer is fused by the dr method, not by strapdown");
@@ -522,10 +640,12 @@ fn run() -> anyhow::Result<()> {
         .imu
         .clone()
         .unwrap_or_else(|| dir.join("synced/imu_mobile.parquet"));
+    let run_name = run_name(method, &cfg, a.baro);
+    let plan = plan_outputs(&a, dir, &campaign_file, &imu_path, &run_name, filter_method)?;
     let (imu, bridged) = read_imu(&imu_path, &cfg.dr)?;
     let (start, start_from) = start_pose(&a, dir, &campaign, imu.t[0])?;
     if filter_method {
-        return run_filter(
+        run_filter(
             &a,
             &cfg,
             dir,
@@ -535,17 +655,11 @@ fn run() -> anyhow::Result<()> {
             bridged,
             &start,
             &start_from,
-        );
+            &plan,
+        )?;
+        return plan.outs.commit().map_err(Into::into);
     }
-    let run_name = if a.baro {
-        format!("{method}+baro")
-    } else {
-        method.to_string()
-    };
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| dir.join(format!("fuse/{run_name}.parquet")));
+    let out = plan.out.clone();
     let mut inputs = vec![imu_path.display().to_string()];
     let quiet = a.quiet;
     let pb = progress(imu.t.len() as u64, &run_name, quiet);
@@ -571,7 +685,21 @@ fn run() -> anyhow::Result<()> {
     };
     pb.finish_and_clear();
     let prov = provenance("fuse", inputs).with("nlos.method", &run_name);
-    track_table(&track, a.every, method).write(&out, &prov)?;
+    track_table(&track, a.every, method).write(&plan.out_tmp, &prov)?;
+    if let (Some(sig), Some(p)) = (&sig, &plan.signals) {
+        signals_table(&imu, sig, &track).write(p, &prov)?;
+    }
+    if let (Some(sig), Some(p)) = (&sig, &plan.plots) {
+        let truth = dir.join("truth/trajectory.parquet");
+        let tz = if truth.exists() {
+            let tab = Table::read(&truth)?;
+            Some((tab.f64s("t")?, tab.f64s("z")?))
+        } else {
+            None
+        };
+        plots(p, &imu, sig, &track, tz)?;
+    }
+    plan.outs.commit()?;
     if !quiet {
         let n_zupt = track.flags.iter().filter(|f| f.zupt).count();
         let n_curve = track.flags.iter().filter(|f| f.curve).count();
@@ -581,23 +709,6 @@ fn run() -> anyhow::Result<()> {
             imu.t.len(),
             out.display()
         );
-    }
-    if let Some(sig) = &sig {
-        if let Some(p) = &a.signals {
-            signals_table(&imu, sig, &track).write(p, &prov)?;
-        }
-        if let Some(p) = &a.plot {
-            let truth = dir.join("truth/trajectory.parquet");
-            let tz = if truth.exists() {
-                let tab = Table::read(&truth)?;
-                Some((tab.f64s("t")?, tab.f64s("z")?))
-            } else {
-                None
-            };
-            plots(p, &imu, sig, &track, tz)?;
-        }
-    } else if a.signals.is_some() || a.plot.is_some() {
-        bail!("--signals and --plot need --method dr");
     }
     Ok(())
 }
@@ -634,6 +745,7 @@ fn run_filter(
     bridged: usize,
     start: &Start,
     start_from: &str,
+    plan: &Plan,
 ) -> anyhow::Result<()> {
     let method = a.method.as_str();
     let parts: Vec<&str> = method.split('+').collect();
@@ -803,21 +915,8 @@ fn run_filter(
         sources.push(format!("{} barometric heights", events.len() - n0));
     }
     events.sort_by(|x, y| x.t().total_cmp(&y.t()));
-    let mut run_name = method.to_string();
-    if cfg.obs.milps_orientation_free && parts.contains(&"milps") {
-        run_name = run_name.replace("milps", "milps-free");
-    }
-    if a.baro {
-        run_name.push_str("+baro");
-    }
-    if cfg.filter.kind != FilterKind::Ikf {
-        run_name = format!("{run_name}/{}", cfg.filter.kind.name());
-    }
-    let file_stem = run_name.replace('/', "-");
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| dir.join(format!("fuse/{file_stem}.parquet")));
+    let run_name = run_name(method, cfg, a.baro);
+    let out = &plan.out;
     let pb = progress(imu.t.len() as u64, &run_name, a.quiet);
     let fused = fusion::run(&sig, &imu.t, start, cfg, &geo, &events, a.smooth, |k| {
         pb.set_position(k as u64)
@@ -832,36 +931,22 @@ fn run_filter(
         z_baro: vec![f64::NAN; t.len()],
         cov_end: Default::default(),
     };
-    track_table(&as_track(&fused.t, &fused.x, &fused.sd), a.every, "filter").write(&out, &prov)?;
+    track_table(&as_track(&fused.t, &fused.x, &fused.sd), a.every, "filter")
+        .write(&plan.out_tmp, &prov)?;
     let mut wrote = vec![out.display().to_string()];
-    if a.smooth {
+    if let Some((sp, sp_tmp)) = &plan.smooth {
         let sname = format!("{run_name}+smooth");
-        let stem = out
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| file_stem.clone());
-        let ext = out
-            .extension()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "parquet".into());
-        let sp = out.with_file_name(format!("{stem}+smooth.{ext}"));
         let prov = provenance("fuse", inputs.clone()).with("nlos.method", &sname);
         track_table(
             &as_track(&fused.smooth_t, &fused.smooth_x, &fused.smooth_sd),
             1,
             "filter",
         )
-        .write(&sp, &prov)?;
+        .write(sp_tmp, &prov)?;
         wrote.push(sp.display().to_string());
     }
     // diagnostics per update
-    let dpath = a.diag.clone().unwrap_or_else(|| {
-        let stem = out
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| file_stem.clone());
-        out.with_file_name(format!("{stem}-diag.csv"))
-    });
+    let (dpath, dpath_tmp) = plan.diag.as_ref().expect("planned for the filter methods");
     let dg = &fused.diag;
     Table::new()
         .with("t", Column::F64(dg.iter().map(|d| d.t).collect()))
@@ -910,7 +995,7 @@ fn run_filter(
             "t_scale",
             Column::F64(dg.iter().map(|d| d.t_scale).collect()),
         )
-        .write(&dpath, &prov)?;
+        .write(dpath_tmp, &prov)?;
     if !a.quiet {
         let mut log = String::new();
         for kind in ["uwb", "milps", "baseline", "baro"] {

@@ -3,10 +3,11 @@
 use anyhow::{bail, Context};
 use clap::Parser;
 use nalgebra::Vector3;
-use nlos_core::campaign::{CampaignConfig, PositiveHalf};
+use nlos_core::campaign::PositiveHalf;
 use nlos_core::coil::{coil_field, distance_from_field, elevation_abs_from_angle, field_angle};
 use nlos_core::milps::{detect_grid, edge_threshold, extract, Cycle, Method, Schedule};
 use nlos_core::rotation::{quat_from_euler, rot_matrix};
+use nlos_io::outputs::Outputs;
 use nlos_io::{Column, Table};
 use nlos_plot::TimeSeries;
 use nlos_tools::{main_with, provenance};
@@ -58,7 +59,7 @@ struct Args {
     #[arg(long, default_value = "none", allow_hyphen_values = true)]
     hard_iron: String,
     /// samples this close to a switching instant are left out, s
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
     guard: f64,
     /// fewest samples per half-slot cluster
     #[arg(long, default_value_t = 20)]
@@ -66,7 +67,7 @@ struct Args {
     /// each cycle's variance from the means of blocks this long, s: one or more whole periods of
     /// a periodic disturbance (0.02 for 50 Hz mains, 1/60 for 60 Hz), which then no longer
     /// inflates it; 0 takes it from the samples' scatter
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
     var_block: f64,
     /// with derotate: the gyro's white rate noise per sample, °/s, whose integration into the
     /// derotation adds to each cycle's variance: auto (estimated from the stream's own rates,
@@ -148,6 +149,8 @@ fn read_mag(
 
 fn run() -> anyhow::Result<()> {
     let a = nlos_tools::parse_args::<Args>("milps-extract");
+    // the log is printed once the outputs are in place: a failed run prints its error alone
+    let mut log: Vec<String> = Vec::new();
     let (method, derotate) = match a.method.as_str() {
         "derotate" => (Method::Trend, true),
         "trend" => (Method::Trend, false),
@@ -160,12 +163,29 @@ fn run() -> anyhow::Result<()> {
     if !(a.guard >= 0.0 && a.guard.is_finite()) {
         bail!("--guard {} must be zero or positive", a.guard);
     }
-    nlos_io::table::Format::of(&a.out)?;
-    let cfg: CampaignConfig = nlos_io::config::load_toml(&a.campaign)?;
-    let tf = cfg
-        .testfield
+    if a.min_samples < 2 {
+        bail!("--min-samples {}: must be at least 2", a.min_samples);
+    }
+    let window = plot_window(&a)?;
+    let campaign = nlos_io::config::load_campaign(&a.campaign)?;
+    let (cfg, tf) = (campaign.config, campaign.testfield);
+    let mut outs = Outputs::new("milps-extract");
+    outs.input(&a.imu)?.input(&a.campaign)?;
+    if let Some(r) = &a.reference {
+        outs.input(r)?;
+    }
+    let out_tmp = outs.file(&a.out)?;
+    let kappa_path = a
+        .kappa_out
         .clone()
-        .with_context(|| format!("{}: no inline [testfield]", a.campaign.display()))?;
+        .unwrap_or_else(|| a.out.with_file_name("kappa.csv"));
+    nlos_io::table::Format::of(&a.out)?;
+    nlos_io::table::Format::of(&kappa_path)?;
+    let kappa_tmp = match a.reference {
+        Some(_) => Some(outs.file(&kappa_path)?),
+        None => None,
+    };
+    let plot_tmp = a.plot.as_ref().map(|p| outs.file(p)).transpose()?;
     let m = &cfg.milps;
     let mut sched = Schedule {
         n_coils: m.coil_order.len(),
@@ -224,7 +244,7 @@ fn run() -> anyhow::Result<()> {
                     (x - x.round()) * sched.half_period
                 };
                 let dp = (g.half_period / sched.half_period - 1.0) * 1e6;
-                eprintln!("milps-extract: reference IMU sees {} switching edges: half period {:.6} s ({dp:+.0} ppm from the schedule), phase offset {:+.4} s", g.edges, g.half_period, off);
+                log.push(format!("milps-extract: reference IMU sees {} switching edges: half period {:.6} s ({dp:+.0} ppm from the schedule), phase offset {:+.4} s", g.edges, g.half_period, off));
                 if detect {
                     // which edge starts coil 0's slot, and which half is positive: the candidate
                     // whose extracted fields best match the modelled fields at the reference point
@@ -263,13 +283,13 @@ fn run() -> anyhow::Result<()> {
                     }
                     let (score, cand) = best
                         .context("no candidate schedule gives a cycle on the reference stream")?;
-                    eprintln!(
+                    log.push(format!(
                         "milps-extract: detected schedule: first slot at {:.4} s (+ k·{:.6} s), {} half positive; rms misfit at the reference point {:.3} mGs",
                         cand.first_slot_start,
                         2.0 * cand.half_period,
                         if cand.positive_first { "first" } else { "second" },
                         score.sqrt()
-                    );
+                    ));
                     let shift = {
                         let x = (cand.first_slot_start - m.first_slot_start_s)
                             / (2.0 * n as f64 * cand.half_period);
@@ -279,21 +299,21 @@ fn run() -> anyhow::Result<()> {
                         || cand.positive_first != sched.positive_first
                         || dp.abs() > 100.0
                     {
-                        eprintln!("milps-extract: warning: the detected schedule differs from {} (shift {shift:+.4} s); using the detected one", a.campaign.display());
+                        log.push(format!("milps-extract: warning: the detected schedule differs from {} (shift {shift:+.4} s); using the detected one", a.campaign.display()));
                     }
                     sched = cand;
                 } else if off.abs() > 0.010 || dp.abs() > 100.0 {
-                    eprintln!("milps-extract: warning: the schedule in {} disagrees with the flips the reference IMU sees", a.campaign.display());
+                    log.push(format!("milps-extract: warning: the schedule in {} disagrees with the flips the reference IMU sees", a.campaign.display()));
                 }
             }
             None if detect => bail!(
                 "{}: no switching edges found, so no schedule can be detected",
                 rp.display()
             ),
-            None => eprintln!(
+            None => log.push(format!(
                 "milps-extract: warning: no switching edges found in {}",
                 rp.display()
-            ),
+            )),
         }
         let (rc, _) = extract(
             &rt,
@@ -323,7 +343,7 @@ fn run() -> anyhow::Result<()> {
                 f64::NAN
             };
             kappa_rows.push((coil.id.clone(), k, sd, coil.kappa(), ks.len()));
-            eprintln!("milps-extract: coil {}: kappa {:.2} ± {:.2} mGs·m³ from {} cycles at {} (nominal {:.2})", coil.id, k, sd, ks.len(), tf.reference_imu.point, coil.kappa());
+            log.push(format!("milps-extract: coil {}: kappa {:.2} ± {:.2} mGs·m³ from {} cycles at {} (nominal {:.2})", coil.id, k, sd, ks.len(), tf.reference_imu.point, coil.kappa()));
         }
     }
 
@@ -337,10 +357,10 @@ fn run() -> anyhow::Result<()> {
             let f = nlos_core::milps::hard_iron_fit([&mag[0], &mag[1], &mag[2]]).with_context(
                 || format!("{}: --hard-iron auto: the sphere fit failed (too few finite samples, or the platform did not turn)", a.imu.display()),
             )?;
-            eprintln!(
+            log.push(format!(
                 "milps-extract: hard-iron offset x {:.2} ± {:.2}, y {:.2} ± {:.2} mGs (z not fitted), sphere radius {:.1} mGs, rms {:.2} mGs from {} samples",
                 f.offset[0], f.sd[0], f.offset[1], f.sd[1], f.radius, f.rms, f.used
-            );
+            ));
             f.offset
         } else {
             let v = numbers(&a.hard_iron)
@@ -368,15 +388,15 @@ fn run() -> anyhow::Result<()> {
             let w = (1.0 / dt.max(1e-6)).round() as usize;
             let est = [0, 1, 2].map(|ax| nlos_core::milps::white_noise_sigma(&g[ax], w));
             if est.iter().any(|e| e.is_none()) {
-                eprintln!("milps-extract: warning: --gyro-noise auto needs a second of gyro samples without a NaN; the derotation's noise is left out where it cannot be estimated");
+                log.push("milps-extract: warning: --gyro-noise auto needs a second of gyro samples without a NaN; the derotation's noise is left out where it cannot be estimated".into());
             }
             let est = est.map(|e| e.unwrap_or(0.0));
-            eprintln!(
+            log.push(format!(
                 "milps-extract: gyro white noise (auto) x {:.3}, y {:.3}, z {:.3} °/s per sample",
                 est[0].to_degrees(),
                 est[1].to_degrees(),
                 est[2].to_degrees()
-            );
+            ));
             Some(est)
         }
         (Some(_), spec) => {
@@ -432,10 +452,10 @@ fn run() -> anyhow::Result<()> {
         );
     }
     for s in &skipped {
-        eprintln!(
+        log.push(format!(
             "milps-extract: slot {} (flip at {:.3} s) skipped: {}",
             s.slot, s.t, s.reason
-        );
+        ));
     }
 
     // orientation-free geometry (3.7)–(3.9) for a level platform (θ from the body-frame z); κ as
@@ -528,12 +548,10 @@ fn run() -> anyhow::Result<()> {
             "distance_level_m",
             Column::F64(geometry.iter().map(|g| g.2).collect()),
         );
-    table.write(&a.out, &prov)?;
-    if !kappa_rows.is_empty() {
-        let kp = a
-            .kappa_out
-            .clone()
-            .unwrap_or_else(|| a.out.with_file_name("kappa.csv"));
+    table.write(&out_tmp, &prov)?;
+    if let (Some(kp), true) = (&kappa_tmp, kappa_rows.is_empty()) {
+        outs.discard(kp);
+    } else if let Some(kp) = &kappa_tmp {
         Table::new()
             .with(
                 "coil",
@@ -560,23 +578,19 @@ fn run() -> anyhow::Result<()> {
                 "n_cycles",
                 Column::I64(kappa_rows.iter().map(|r| r.4 as i64).collect()),
             )
-            .write(&kp, &prov)?;
+            .write(kp, &prov)?;
     }
-    eprintln!(
+    log.push(format!(
         "milps-extract: {} cycles written to {}, {} slots skipped; extracting {} samples ({:.0} s) took {extract_ms:.1} ms",
         cycles.len(),
         a.out.display(),
         skipped.len(),
         t.len(),
         t[t.len() - 1] - t[0]
-    );
+    ));
 
-    if let Some(pp) = &a.plot {
-        let w = numbers(&a.window)
-            .ok_or_else(|| anyhow::anyhow!("--window {}: expected T0,T1", a.window))?;
-        if w.len() != 2 || w[1] <= w[0] {
-            bail!("--window {}: expected T0,T1 with T1 > T0", a.window);
-        }
+    if let Some(pp) = &plot_tmp {
+        let w = window;
         let idx: Vec<usize> = (0..t.len())
             .filter(|&i| t[i] >= w[0] && t[i] <= w[1])
             .collect();
@@ -637,7 +651,27 @@ fn run() -> anyhow::Result<()> {
         };
         nlos_plot::save(pp, (1400, 600), &fig)?;
     }
+    outs.commit()?;
+    for line in log {
+        eprintln!("{line}");
+    }
     Ok(())
+}
+
+/// The plot's time window, T0,T1 with T1 > T0 (checked whether or not --plot is given).
+fn plot_window(a: &Args) -> anyhow::Result<[f64; 2]> {
+    let w = numbers(&a.window)
+        .ok_or_else(|| anyhow::anyhow!("--window {}: expected T0,T1", a.window))?;
+    if w.len() != 2 || !w.iter().all(|x| x.is_finite()) || w[1] <= w[0] {
+        bail!("--window {}: expected T0,T1 with T1 > T0", a.window);
+    }
+    if let Some(p) = &a.plot {
+        let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("");
+        if !["png", "svg"].contains(&ext) {
+            bail!("--plot {}: the extension must be .png or .svg", p.display());
+        }
+    }
+    Ok([w[0], w[1]])
 }
 
 fn main() -> std::process::ExitCode {

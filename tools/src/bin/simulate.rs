@@ -2,8 +2,8 @@
 
 use anyhow::Context;
 use clap::Parser;
-use nlos_io::atomic::OutputDir;
 use nlos_io::config::{load_campaign, to_toml};
+use nlos_io::outputs::Outputs;
 use nlos_tools::campaign_files::{campaign_tables, write_tables};
 use nlos_tools::{main_with, progress, provenance};
 use std::path::PathBuf;
@@ -19,7 +19,7 @@ Example:
 
 Every parameter has the seed's value as its default (docs/campaign-config.md). The output folder is
 assembled aside and moved into place only when complete; an existing folder is replaced only with
---force.";
+--force, and only if simulate wrote it.";
 
 /// Simulate a measurement campaign of the seed's test field: mobile IMU (200 Hz), reference IMU,
 /// UWB AoA/TDoA, camera events and the truth, in the files of CONTRACT.md.
@@ -47,7 +47,16 @@ fn run() -> anyhow::Result<()> {
     let args = nlos_tools::parse_args::<Args>("simulate");
     let campaign = load_campaign(&args.config)?;
     let seed = args.seed.unwrap_or(campaign.config.seed);
-    let out = OutputDir::create(&args.out, args.force)?;
+    let mut outs = Outputs::new("simulate");
+    outs.input(&args.config)?
+        .input(&campaign.testfield_source)?;
+    if !args.force && args.out.exists() {
+        anyhow::bail!(
+            "{}: output folder exists (pass --force to replace it)",
+            args.out.display()
+        );
+    }
+    let out = outs.dir(&args.out)?;
     let pb = progress(1000, "simulate", args.quiet);
     let t0 = Instant::now();
     let sim = nlos_sim::simulate(
@@ -78,7 +87,8 @@ fn run() -> anyhow::Result<()> {
     );
     let text = to_toml(&resolved, "campaign.toml")?;
     std::fs::write(out.path("campaign.toml")?, header + &text).context("campaign.toml")?;
-    let dir = out.commit()?;
+    let dir = out.target().to_path_buf();
+    outs.commit()?;
     pb.finish_and_clear();
     eprintln!(
         "simulate: {} — {:.1} s on the reference clock, {:.1} m driven, {} IMU samples, {} UWB readings, {} crossings; simulated in {:.2} s, written in {:.2} s",

@@ -5,11 +5,10 @@ use clap::Parser;
 use nlos_core::campaign::CampaignConfig;
 use nlos_core::milps::{detect_edges, edge_threshold};
 use nlos_core::sync::{fit_clock, flip_ties, motion_events, ClockFit, Tie};
-use nlos_io::atomic::OutputDir;
+use nlos_io::outputs::Outputs;
 use nlos_io::{Column, Table};
 use nlos_tools::{main_with, provenance};
 use std::fmt::Write as _;
-use std::path::Path;
 
 const EXAMPLE: &str = "\
 Example:
@@ -30,8 +29,13 @@ struct Args {
     #[arg(long)]
     out: Option<std::path::PathBuf>,
     /// outlier limit: a tie is flagged beyond K·1.4826·MAD of the residuals (and beyond 20 ms)
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true)]
     k: f64,
+    /// leave out the rows of raw/uwb.csv that cannot be used (unknown tag or sensor, an angle out
+    /// of range, a TDoA against the row's own sensor) instead of stopping at the first; each is
+    /// counted on stderr and listed in synced/report.md
+    #[arg(long)]
+    skip_bad_rows: bool,
     /// no progress output
     #[arg(long, short)]
     quiet: bool,
@@ -59,14 +63,26 @@ fn edges(tab: &Table, t: &[f64]) -> anyhow::Result<Vec<f64>> {
 fn run() -> anyhow::Result<()> {
     let a = nlos_tools::parse_args::<Args>("sync");
     let dir = &a.campaign;
-    let cfg: CampaignConfig = nlos_io::config::load_toml(&dir.join("campaign.toml"))?;
+    if !(a.k.is_finite() && a.k > 0.0) {
+        bail!("--k {}: must be a positive number", nlos_tools::num(a.k));
+    }
+    let campaign_path = dir.join("campaign.toml");
+    let campaign = nlos_io::config::load_campaign(&campaign_path)?;
+    let cfg: CampaignConfig = campaign.config.clone();
+    let target = a.out.clone().unwrap_or_else(|| dir.join("synced"));
+    let mut outs = Outputs::new("sync");
+    outs.protect(dir)?
+        .input(&campaign_path)?
+        .input(&dir.join("raw"))?;
+    let out = outs.dir(&target)?;
     let fps = cfg.camera.fps;
     let slot_s = cfg.uwb.slot_s;
     let (first, h) = (cfg.milps.first_slot_start_s, cfg.milps.half_period_s);
     let cam_path = dir.join("raw/camera_events.csv");
     let cam = Table::read(&cam_path)?;
     let (kinds, ct, values) = (cam.strs("kind")?, cam.f64s("t")?, cam.opt_strs("value")?);
-    monotonic_events(&cam_path, &ct)?;
+    nlos_tools::camera::check_order(&cam_path, &ct)?;
+    nlos_tools::camera::check_events(&cam_path, &kinds)?;
     let of_kind = |k: &str| -> Vec<usize> { (0..kinds.len()).filter(|&i| kinds[i] == k).collect() };
     let half_frame = 0.5 / fps;
     let frame_sigma = (1.0 / fps) / 12f64.sqrt();
@@ -79,6 +95,20 @@ fn run() -> anyhow::Result<()> {
     for p in [&uwb_path, &ref_path] {
         if !p.exists() {
             missing.push(p.display().to_string());
+        }
+    }
+
+    // the UWB rows checked as they are read: an error at the first bad one, or with
+    // --skip-bad-rows every bad one left out and reported
+    let mut skipped_uwb: Vec<nlos_tools::uwb::BadRow> = Vec::new();
+    if uwb_path.exists() {
+        let (tags, ids) = nlos_tools::uwb::campaign_ids(&cfg, &campaign.testfield);
+        let (_, bad) = nlos_tools::uwb::read_uwb_rows(&uwb_path, &tags, &ids, a.skip_bad_rows)?;
+        match bad.first() {
+            Some(b) if !a.skip_bad_rows => {
+                bail!("{} (--skip-bad-rows leaves such rows out)", b.message)
+            }
+            _ => skipped_uwb = bad,
         }
     }
 
@@ -241,8 +271,6 @@ fn run() -> anyhow::Result<()> {
     }
 
     // outputs
-    let target = a.out.clone().unwrap_or_else(|| dir.join("synced"));
-    let out = OutputDir::create(&target, true)?;
     let prov = provenance("sync", vec![dir.join("raw").display().to_string()]);
     let model = |n: &str| clocks.iter().find(|c| c.name == n).unwrap().fit;
     let remap = |tab: &Table, fit: ClockFit| -> Table {
@@ -262,7 +290,8 @@ fn run() -> anyhow::Result<()> {
         remap(rimu, model("imu_ref")).write(&out.path("imu_ref.parquet")?, &prov)?;
     }
     if uwb_path.exists() {
-        let uwb = Table::read(&uwb_path)?;
+        let rows: Vec<usize> = skipped_uwb.iter().map(|b| b.row).collect();
+        let uwb = Table::read(&uwb_path)?.without_rows(&rows);
         let mut uwb2 = uwb.clone();
         let slots = uwb.i64s("slot")?;
         uwb2.names.insert(0, "t".into());
@@ -276,6 +305,21 @@ fn run() -> anyhow::Result<()> {
             ),
         );
         uwb2.write(&out.path("uwb.csv")?, &prov)?;
+    }
+    if let Some(first) = skipped_uwb.first() {
+        let rows: Vec<String> = skipped_uwb
+            .iter()
+            .take(10)
+            .map(|b| (b.row + 1).to_string())
+            .collect();
+        eprintln!(
+            "sync: warning: {}: {} rows left out (rows {}{}); the first: {}",
+            uwb_path.display(),
+            skipped_uwb.len(),
+            rows.join(", "),
+            if skipped_uwb.len() > 10 { ", …" } else { "" },
+            first.message
+        );
     }
     for m in &missing {
         eprintln!("sync: warning: {m}: no such stream; its clock is skipped and synced/ holds no copy of it");
@@ -350,6 +394,17 @@ fn run() -> anyhow::Result<()> {
         )
         .unwrap();
     }
+    if !skipped_uwb.is_empty() {
+        writeln!(
+            r,
+            "\n## UWB rows left out (--skip-bad-rows): {}\n",
+            skipped_uwb.len()
+        )
+        .unwrap();
+        for b in &skipped_uwb {
+            writeln!(r, "- {}", b.message).unwrap();
+        }
+    }
     for c in &clocks {
         writeln!(r, "\n## {}\n", c.name).unwrap();
         for w in &c.warnings {
@@ -390,7 +445,7 @@ fn run() -> anyhow::Result<()> {
         }
     }
     std::fs::write(out.path("report.md")?, &r).context("report.md")?;
-    let target = out.commit()?;
+    outs.commit()?;
     println!(
         "{:<11} {:>16} {:>12} {:>6} {:>8} {:>10}",
         "clock", "offset_s", "drift_ppm", "ties", "flagged", "rms_ms"
@@ -411,23 +466,6 @@ fn run() -> anyhow::Result<()> {
     }
     if !a.quiet {
         eprintln!("sync: {} written", target.display());
-    }
-    Ok(())
-}
-
-/// Camera events must be in time order (the frames are).
-fn monotonic_events(path: &Path, t: &[f64]) -> anyhow::Result<()> {
-    for i in 1..t.len() {
-        if t[i] < t[i - 1] {
-            bail!(
-                "{}: row {} (line {}), column `t`: {} is before {} (events must be in frame order)",
-                path.display(),
-                i + 1,
-                i + 2,
-                t[i],
-                t[i - 1]
-            );
-        }
     }
     Ok(())
 }
