@@ -6,7 +6,7 @@ BIN := target/release
 CAMPAIGNS := t1 t2 t1r t2r t3 t3r
 DEMO := out/demo
 
-.PHONY: all build test lint fmt demo bench crosscheck clean
+.PHONY: all build test lint fmt demo recorded bench crosscheck clean
 
 all: build
 
@@ -35,6 +35,18 @@ demo: build
 	{ head -n 1 $(DEMO)/t1/eval/summary.csv; for c in $(CAMPAIGNS); do tail -n +2 $(DEMO)/$$c/eval/summary.csv; done; } > $(DEMO)/summary.csv.tmp && mv $(DEMO)/summary.csv.tmp $(DEMO)/summary.csv; \
 	ms=$$(( (end - start) / 1000000 )); \
 	printf 'demo: %s written in %d.%03d s (wall time)\n' "$(DEMO)" $$((ms / 1000)) $$((ms % 1000)) >&2
+
+## the recorded campaigns of ../shared/recorded (another chain's, no truth): copied into out/recorded/,
+## the whole chain run on them, out/recorded/report.md with each campaign's MQA table
+SHARED ?= ../shared
+RECORDED := rec1r rec2 rec3
+recorded: build
+	@rm -rf out/recorded && mkdir -p out/recorded
+	cp -r $(addprefix $(SHARED)/recorded/,$(RECORDED) testfield.toml) out/recorded/
+	chmod -R u+w out/recorded
+	$(MAKE) --no-print-directory -j2 -f pipelines/campaign.mk OUT=out/recorded BIN=$(BIN) CAMPAIGNS="$(RECORDED)" all
+	pipelines/demo-report.sh out/recorded $(RECORDED) > out/recorded/report.md.tmp && mv out/recorded/report.md.tmp out/recorded/report.md
+	@echo "recorded: out/recorded/report.md" >&2
 
 ## timings (docs/benchmarks.md): the simulator, and allan against allantools (installed into out/bench/allan/venv)
 bench: build

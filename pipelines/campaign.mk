@@ -16,8 +16,12 @@ CONFIGS ?= configs/campaigns
 .PHONY: all
 # every product is kept (make would delete the intermediate ones of pattern chains)
 .SECONDARY:
-# campaigns with the four-tag rectangle (route 3) also get baselines
-BASELINE_CAMPAIGNS ?= $(filter t3 t3r,$(CAMPAIGNS))
+# campaigns with the four-tag rectangle (route 3) also get baselines and the route-3 fuse settings:
+# chosen by the campaign's own tags (four `lever_m` entries in its campaign.toml, or in the
+# simulator config that will write it), never by its name
+campaign_file = $(firstword $(wildcard $(OUT)/$(1)/campaign.toml $(CONFIGS)/$(1).toml))
+four_tags = $(if $(call campaign_file,$(1)),$(shell [ "$$(grep -oE '(^|[^_a-z])lever_m *=' $(call campaign_file,$(1)) | wc -l)" -ge 4 ] && echo $(1)))
+BASELINE_CAMPAIGNS ?= $(foreach c,$(CAMPAIGNS),$(call four_tags,$(c)))
 # STATIC=<name>: also the Allan curves of that simulated campaign's rest (make demo: static)
 STATIC ?=
 all: $(foreach c,$(CAMPAIGNS),$(OUT)/$(c)/eval/summary.csv) $(if $(STATIC),$(OUT)/allan/$(STATIC)-adev.csv)

@@ -100,9 +100,31 @@ fn dead_reckoning_is_metre_class_and_strapdown_far_worse() {
             let cfg = d.path().join("brake.toml");
             std::fs::write(&cfg, "[dr]\nbrake_after_roll = true\n").unwrap();
             let out = d.path().join("brake.parquet");
+            // both from the true start: the option's effect, not the heading search's
+            let start = truth_start(&dir);
+            let plain = d.path().join("plain.parquet");
+            run_ok(
+                "fuse",
+                &[
+                    c,
+                    "--method",
+                    "dr",
+                    "-q",
+                    "--start",
+                    &start,
+                    "--out",
+                    plain.to_str().unwrap(),
+                ],
+            );
+            let dr = (
+                dr.0.clone(),
+                evaluate_track(c, &plain, &d.path().join("ev-plain"))
+                    .f64s("mqa_xy_m")
+                    .unwrap()[0],
+            );
             let o = [c, "--method", "dr", "-q", "--config", cfg.to_str().unwrap()];
             let mut args = o.to_vec();
-            args.extend(["--out", out.to_str().unwrap()]);
+            args.extend(["--out", out.to_str().unwrap(), "--start", &start]);
             run_ok("fuse", &args);
             let b = evaluate_track(c, &out, &d.path().join("ev-brake"))
                 .f64s("mqa_xy_m")
@@ -631,6 +653,8 @@ fn with_noise_free_sensors_the_filter_converges_to_the_truth() {
             "-q",
             "--config",
             exact.to_str().unwrap(),
+            "--start",
+            &truth_start(&dir),
         ],
     );
     let tr = Table::read(&dir.join("truth/trajectory.parquet")).unwrap();

@@ -113,3 +113,13 @@ pub fn interp(x: &[f64], y: &[f64], x0: f64) -> f64 {
     let f = (x0 - x[i - 1]) / (x[i] - x[i - 1]);
     y[i - 1] + f * (y[i] - y[i - 1])
 }
+
+/// `fuse --start` from the truth's first sample (X,Y,Z,YAW_DEG): for the tests of one filter
+/// option that should not also measure the start heading search.
+pub fn truth_start(dir: &Path) -> String {
+    let t = nlos_io::Table::read(&dir.join("truth/trajectory.parquet")).unwrap();
+    let c = |n: &str| t.f64s(n).unwrap()[0];
+    let q = nalgebra::Vector4::new(c("q0"), c("q1"), c("q2"), c("q3"));
+    let yaw = nlos_core::rotation::yaw_of(&q).to_degrees();
+    format!("{},{},{},{yaw}", c("x"), c("y"), c("z"))
+}

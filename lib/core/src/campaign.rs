@@ -97,6 +97,26 @@ pub struct Platform {
     /// from the IMU, m (0: the IMU's floor point, which the simulator's path puts exactly on every
     /// control point). `evaluate` applies it through the current orientation.
     pub crossing_lever_m: [f64; 3],
+    /// where the platform was set down (`fuse`'s start pose); without it, the route's first
+    /// control point with the heading found from the data
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub start: Option<StartPose>,
+}
+
+/// The start pose as the measurement log knows it: a control point or coordinates, and the
+/// heading if it was measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct StartPose {
+    /// a control point of the test field (the IMU's floor point on it)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub point: Option<String>,
+    /// or the IMU's position, local frame, m
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub xyz: Option<[f64; 3]>,
+    /// the heading, degrees from the local x-axis, counter-clockwise (unknown: found from the data)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub yaw_deg: Option<f64>,
 }
 
 impl Default for Platform {
@@ -109,6 +129,7 @@ impl Default for Platform {
             }],
             camera_lever_m: [-0.20, 0.0, 0.20],
             crossing_lever_m: [0.0, 0.0, 0.0],
+            start: None,
         }
     }
 }
@@ -705,6 +726,26 @@ impl CampaignConfig {
                 key: "camera.screen_frames".into(),
                 message: "must be at least 1".into(),
             });
+        }
+        if let Some(st) = &self.platform.start {
+            let bad = |m: String| ConfigError {
+                key: "platform.start".into(),
+                message: m,
+            };
+            match (&st.point, &st.xyz) {
+                (Some(_), Some(_)) => return Err(bad("give either point or xyz, not both".into())),
+                (None, None) => return Err(bad("needs point or xyz".into())),
+                (Some(p), None) if !tf.control_points.iter().any(|c| &c.id == p) => {
+                    return Err(bad(format!("unknown control point `{p}`")))
+                }
+                (None, Some(v)) if v.iter().any(|x| !x.is_finite()) => {
+                    return Err(bad("xyz must be finite".into()))
+                }
+                _ => {}
+            }
+            if st.yaw_deg.is_some_and(|y| !y.is_finite()) {
+                return Err(bad("yaw_deg must be finite".into()));
+            }
         }
         if self.platform.tags.is_empty() {
             return Err(ConfigError {

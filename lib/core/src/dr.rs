@@ -279,6 +279,38 @@ pub struct Signals {
     pub acc_raw_var: [Vec<f64>; 3],
 }
 
+impl Signals {
+    /// The signals of the first `k` samples (a window at the recording's start).
+    pub fn prefix(&self, k: usize) -> Signals {
+        let cut = |v: &Vec<f64>| v[..k.min(v.len())].to_vec();
+        let chan = |c: &crate::inertial::Channel| crate::inertial::Channel {
+            smooth: cut(&c.smooth),
+            var: cut(&c.var),
+            extracted: cut(&c.extracted),
+        };
+        Signals {
+            dt: cut(&self.dt),
+            gyr: [chan(&self.gyr[0]), chan(&self.gyr[1]), chan(&self.gyr[2])],
+            gravity: crate::inertial::Gravity {
+                roll: cut(&self.gravity.roll),
+                pitch: cut(&self.gravity.pitch),
+                level: self.gravity.level[..k.min(self.gravity.level.len())].to_vec(),
+                dynamic: [
+                    cut(&self.gravity.dynamic[0]),
+                    cut(&self.gravity.dynamic[1]),
+                    cut(&self.gravity.dynamic[2]),
+                ],
+            },
+            acc: [chan(&self.acc[0]), chan(&self.acc[1]), chan(&self.acc[2])],
+            acc_raw_var: [
+                cut(&self.acc_raw_var[0]),
+                cut(&self.acc_raw_var[1]),
+                cut(&self.acc_raw_var[2]),
+            ],
+        }
+    }
+}
+
 /// Median sample interval.
 pub fn median_dt(t: &[f64]) -> f64 {
     let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();

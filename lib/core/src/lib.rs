@@ -38,6 +38,7 @@ pub mod obs;
 pub mod readings;
 pub mod rng;
 pub mod rotation;
+pub mod start;
 pub mod stats;
 pub mod sync;
 pub mod testfield;

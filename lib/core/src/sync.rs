@@ -173,6 +173,98 @@ pub fn fit_clock(
     }
 }
 
+/// The mobile IMU's motion ties: the camera's motion events paired with the starts and stops
+/// the IMU's motion detector found (both on their own clocks, s).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionTies {
+    /// the ties (kind `motion_start` / `motion_stop`)
+    pub ties: Vec<Tie>,
+    /// the IMU's rest intervals the coil flips may be taken from (sensor clock)
+    pub rest: Vec<(f64, f64)>,
+    /// how they were paired, for the report
+    pub note: String,
+}
+
+/// Pair the camera's starts and stops with the IMU's by what can be true: with as many of each,
+/// in order; otherwise the camera's first start is the IMU's first start of motion and its last
+/// stop the IMU's last stop (a detector that also fires on slow stretches or short halts the camera
+/// did not mark). A pairing whose ties imply a clock drift beyond `max_drift_ppm` over more than
+/// 60 s is refused. Rest, for the coil flips, is before the first start, after the last stop and
+/// in every paired stop-to-start gap of at least `min_rest_s`.
+pub fn pair_motion(
+    imu: (&[f64], &[f64]),
+    camera: (&[f64], &[f64]),
+    sigma: f64,
+    max_drift_ppm: f64,
+    min_rest_s: f64,
+) -> Result<MotionTies, String> {
+    let ((starts, stops), (cs, ce)) = (imu, camera);
+    let mut ties = Vec::new();
+    let in_order = starts.len() == cs.len() && stops.len() == ce.len();
+    let note;
+    if in_order {
+        ties.extend(
+            starts
+                .iter()
+                .zip(cs)
+                .map(|(&s, &c)| Tie::new("motion_start", s, c, sigma)),
+        );
+        ties.extend(
+            stops
+                .iter()
+                .zip(ce)
+                .map(|(&s, &c)| Tie::new("motion_stop", s, c, sigma)),
+        );
+        note = format!(
+            "{} starts and {} stops, paired in order",
+            cs.len(),
+            ce.len()
+        );
+    } else {
+        if let (Some(&s), Some(&c)) = (starts.first(), cs.first()) {
+            ties.push(Tie::new("motion_start", s, c, sigma));
+        }
+        if let (Some(&s), Some(&c)) = (stops.last(), ce.last()) {
+            ties.push(Tie::new("motion_stop", s, c, sigma));
+        }
+        note = format!(
+            "the IMU shows {} starts and {} stops, the camera {} and {}: the first start and the last stop paired",
+            starts.len(),
+            stops.len(),
+            cs.len(),
+            ce.len()
+        );
+    }
+    if let (Some(a), Some(b)) = (
+        ties.iter().min_by(|x, y| x.t_clock.total_cmp(&y.t_clock)),
+        ties.iter().max_by(|x, y| x.t_clock.total_cmp(&y.t_clock)),
+    ) {
+        let span = b.t_clock - a.t_clock;
+        if span > 60.0 {
+            let drift = ((b.t_ref - a.t_ref) / span - 1.0) * 1e6;
+            if drift.abs() > max_drift_ppm {
+                return Err(format!(
+                    "{note}, which implies a drift of {drift:.0} ppm (more than {max_drift_ppm} ppm): the motion events cannot be paired"
+                ));
+            }
+        }
+    }
+    let mut rest = Vec::new();
+    match (starts.first(), stops.last()) {
+        (Some(&s0), Some(&e1)) => {
+            rest.push((f64::NEG_INFINITY, s0 - 0.5));
+            for (e, s) in stops.iter().zip(starts.iter().skip(1)) {
+                if s - e >= min_rest_s {
+                    rest.push((e + 0.5, s - 0.5));
+                }
+            }
+            rest.push((e1 + 0.5, f64::INFINITY));
+        }
+        _ => rest.push((f64::NEG_INFINITY, f64::INFINITY)),
+    }
+    Ok(MotionTies { ties, rest, note })
+}
+
 /// Rest and motion of an IMU: the start and stop instants of every motion between two rests
 /// (sensor clock).
 ///
@@ -295,6 +387,29 @@ pub fn flip_ties(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn many_detected_stops_pair_first_start_and_last_stop() {
+        // the IMU's clock runs 100 s behind the camera's; its detector also sees two halts
+        let starts = [10.0, 200.0, 420.0];
+        let stops = [150.0, 380.0, 600.0];
+        let m = pair_motion((&starts, &stops), (&[110.0], &[700.0]), 0.01, 300.0, 3.0).unwrap();
+        assert_eq!(m.ties.len(), 2);
+        assert_eq!((m.ties[0].t_clock, m.ties[1].t_clock), (10.0, 600.0));
+        assert!(m.note.contains("first start and the last stop"));
+        assert_eq!(m.rest.first().unwrap().1, 9.5);
+        assert_eq!(m.rest.len(), 4, "{:?}", m.rest);
+        // one start and one stop each, paired in order, but the IMU's stop is a halt: refused
+        let e = pair_motion(
+            (&starts[..1], &stops[..1]),
+            (&[110.0], &[700.0]),
+            0.01,
+            300.0,
+            3.0,
+        )
+        .unwrap_err();
+        assert!(e.contains("ppm"), "{e}");
+    }
     use crate::rng::Rng;
 
     #[test]

@@ -4,7 +4,7 @@ use anyhow::{bail, Context};
 use clap::Parser;
 use nalgebra::{Vector3, Vector4};
 use nlos_core::dr::{self, BaroInput, DrTrack, ImuSlices, Signals, Start};
-use nlos_core::fusion::{self, CoilGeom, Event, FilterKind, FuseConfig, Geometry, UwbReading};
+use nlos_core::fusion::{self, Event, FilterKind, FuseConfig, Geometry};
 use nlos_core::rotation::yaw_of;
 use nlos_io::config::{load_campaign, load_toml};
 use nlos_io::outputs::Outputs;
@@ -12,9 +12,6 @@ use nlos_io::{Column, Table};
 use nlos_plot::TimeSeries;
 use nlos_tools::{main_with, progress, provenance};
 use std::path::{Path, PathBuf};
-
-/// One cycle's slot model: (τ, weight) per sample ([`milps::slot_weights`]).
-use nlos_tools::cycles::Slot;
 
 const EXAMPLE: &str = "\
 Example:
@@ -219,64 +216,148 @@ fn interp(t: &[f64], v: &[f64], at: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// The start pose: --start, else the truth at `t0`, else the route's first control point.
-fn start_pose(
+/// What the steps of one run share.
+#[derive(Clone, Copy)]
+struct Ctx<'a> {
+    a: &'a Args,
+    cfg: &'a FuseConfig,
+    dir: &'a Path,
+    campaign: &'a nlos_io::config::Campaign,
+    imu: &'a Imu,
+    imu_path: &'a Path,
+    bridged: usize,
+    sig: &'a Signals,
+    geo: &'a Geometry,
+}
+
+/// The observations the dead reckoning's start heading is found from: the UWB slots where
+/// `synced/uwb.csv` exists, else the MILPS cycles, else none.
+fn search_events(
     a: &Args,
+    cfg: &FuseConfig,
     dir: &Path,
     campaign: &nlos_io::config::Campaign,
-    t0: f64,
-) -> anyhow::Result<(Start, String)> {
-    if let Some(s) = &a.start {
-        let v: Vec<f64> = s
-            .split(',')
-            .map(|x| x.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .map_err(|_| anyhow::anyhow!("--start {s}: expected X,Y,Z,YAW_DEG"))?;
-        if v.len() != 4 || v.iter().any(|x| !x.is_finite()) {
-            bail!("--start {s}: expected X,Y,Z,YAW_DEG");
-        }
-        return Ok((
-            Start::at_rest(Vector3::new(v[0], v[1], v[2]), v[3].to_radians()),
-            "--start".into(),
-        ));
+    imu: &Imu,
+    geo: &mut Geometry,
+) -> anyhow::Result<nlos_tools::events::Loaded> {
+    let mut loaded = nlos_tools::events::Loaded::default();
+    let uwb = dir.join("synced/uwb.csv");
+    let cycles = a
+        .cycles
+        .clone()
+        .unwrap_or_else(|| dir.join("milps/cycles.parquet"));
+    if a.start.is_some()
+        || campaign
+            .config
+            .platform
+            .start
+            .as_ref()
+            .is_some_and(|s| s.yaw_deg.is_some())
+    {
+        return Ok(loaded);
     }
-    let truth = dir.join("truth/trajectory.parquet");
-    if truth.exists() {
-        let tab = Table::read(&truth)?;
-        let tt = tab.f64s("t")?;
-        let col = |c: &str| -> anyhow::Result<f64> {
-            let v = tab.f64s(c)?;
-            Ok(interp(&tt, &v, &[t0])[0])
-        };
-        let q = Vector4::new(col("q0")?, col("q1")?, col("q2")?, col("q3")?);
-        return Ok((
-            Start {
-                pos: Vector3::new(col("x")?, col("y")?, col("z")?),
-                vel: Vector3::new(col("vx")?, col("vy")?, col("vz")?),
-                q: q / q.norm(),
-            },
-            format!("the truth at t = {t0:.3} s ({})", truth.display()),
-        ));
+    if uwb.exists() {
+        nlos_tools::events::uwb(&uwb, campaign, &mut loaded)?;
+    } else if cycles.exists() {
+        let dt = dr::median_dt(&imu.t);
+        nlos_tools::events::milps(&cycles, cfg, campaign, dt, geo, &mut loaded)?;
     }
-    let cfg = &campaign.config;
-    let tf = &campaign.testfield;
+    Ok(loaded)
+}
+
+/// `--start X,Y,Z,YAW_DEG`.
+fn parse_start(s: &str) -> anyhow::Result<Start> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("--start {s}: expected X,Y,Z,YAW_DEG"))?;
+    if v.len() != 4 || v.iter().any(|x| !x.is_finite()) {
+        bail!("--start {s}: expected X,Y,Z,YAW_DEG");
+    }
+    Ok(Start::at_rest(
+        Vector3::new(v[0], v[1], v[2]),
+        v[3].to_radians(),
+    ))
+}
+
+/// The start pose: --start, else campaign.toml's [platform.start], else the route's first control
+/// point; a heading not given is searched in the data ([`nlos_core::start`]) against `events`.
+fn start_pose(ctx: &Ctx, events: &[Event]) -> anyhow::Result<(Start, String)> {
+    if let Some(s) = &ctx.a.start {
+        return Ok((parse_start(s)?, "--start".into()));
+    }
+    let cfg = &ctx.campaign.config;
+    let tf = &ctx.campaign.testfield;
     let route = tf.route(&cfg.route)?;
     let mut pts = route.lap_points.clone();
     if cfg.reverse {
         pts.reverse();
     }
-    let p = |id: &str| {
+    let given = cfg.platform.start.clone().unwrap_or_default();
+    let floor = |id: &str| {
         tf.point(id, route.two_d)
             .map(|c| c.pos())
             .ok_or_else(|| anyhow::anyhow!("route {}: unknown point {id}", route.id))
     };
-    let p0 = p(&pts[0])?;
-    let p1 = p(&pts[1])?;
-    let yaw = (p1[1] - p0[1]).atan2(p1[0] - p0[0]);
-    Ok((
-        Start::at_rest(p0 + Vector3::new(0.0, 0.0, cfg.platform.imu_height_m), yaw),
-        format!("route {}: at {} facing {}", route.id, pts[0], pts[1]),
-    ))
+    let (pos, at) = match (&given.point, given.xyz) {
+        (_, Some(v)) => (Vector3::from(v), format!("({}, {}, {})", v[0], v[1], v[2])),
+        (Some(p), None) => (
+            floor(p)? + Vector3::new(0.0, 0.0, cfg.platform.imu_height_m),
+            p.clone(),
+        ),
+        (None, None) => (
+            floor(&pts[0])? + Vector3::new(0.0, 0.0, cfg.platform.imu_height_m),
+            pts[0].clone(),
+        ),
+    };
+    if let Some(y) = given.yaw_deg {
+        return Ok((
+            Start::at_rest(pos, y.to_radians()),
+            format!("[platform.start]: at {at}, yaw {y}°"),
+        ));
+    }
+    let mut search_cfg = ctx.cfg.clone();
+    search_cfg.filter.kind = FilterKind::Ikf;
+    let imu = ctx.imu;
+    let gyr = [&imu.gyr[0][..], &imu.gyr[1][..], &imu.gyr[2][..]];
+    // the rest detector `sync` ties the clocks with (it sees gentle starts the peak extraction misses)
+    let (starts, _) =
+        nlos_core::sync::motion_events(&imu.t, &imu.acc[0], gyr, 51, 0.01, 0.05, 1.0, 0.05);
+    let motion_start = starts.first().copied().unwrap_or(imu.t[0]);
+    let found = nlos_core::start::search_heading(
+        ctx.sig,
+        &ctx.imu.t,
+        motion_start,
+        &pos,
+        &search_cfg,
+        ctx.geo,
+        &events
+            .iter()
+            .filter(|e| !matches!(e, Event::Baro { .. }))
+            .cloned()
+            .collect::<Vec<_>>(),
+        &nlos_core::start::SearchConfig::default(),
+    );
+    match found {
+        Some(h) => Ok((
+            Start::at_rest(pos, h.yaw),
+            format!(
+                "at {at}, heading {:.1}° found from the first {:.0} s of motion (misfit {:.0}, the best other heading's {:.0})",
+                h.yaw.to_degrees(),
+                h.window.1 - h.window.0,
+                h.cost,
+                h.runner_up
+            ),
+        )),
+        None => {
+            let p0 = floor(&pts[0])?;
+            let p1 = floor(&pts[1])?;
+            let yaw = (p1[1] - p0[1]).atan2(p1[0] - p0[0]);
+            eprintln!("fuse: warning: no UWB or MILPS reading in the first minute of motion to find the start heading from: the route's {} facing {} is taken (give --start or [platform.start] yaw_deg)", pts[0], pts[1]);
+            Ok((Start::at_rest(pos, yaw), format!("at {at} facing {} (guessed)", pts[1])))
+        }
+    }
 }
 
 fn track_table(tr: &DrTrack, every: usize, method: &str) -> Table {
@@ -355,13 +436,7 @@ fn sibling(p: &Path, suffix: &str) -> PathBuf {
     p.with_file_name(format!("{stem}-{suffix}.{ext}"))
 }
 
-fn plots(
-    paths: &[PathBuf; 3],
-    imu: &Imu,
-    sig: &Signals,
-    tr: &DrTrack,
-    truth_z: Option<(Vec<f64>, Vec<f64>)>,
-) -> anyhow::Result<()> {
+fn plots(paths: &[PathBuf; 3], imu: &Imu, sig: &Signals, tr: &DrTrack) -> anyhow::Result<()> {
     let t = &imu.t;
     let deg = |v: &[f64]| v.iter().map(|x| x.to_degrees()).collect::<Vec<f64>>();
     let rates = TimeSeries {
@@ -405,9 +480,6 @@ fn plots(
     )];
     if tr.z_baro.iter().any(|v| v.is_finite()) {
         series.push(("barometric (5.47)".into(), tr.t.clone(), tr.z_baro.clone()));
-    }
-    if let Some((tt, z)) = truth_z {
-        series.push(("truth".into(), tt, z));
     }
     let n = series.len();
     let height = TimeSeries {
@@ -643,20 +715,27 @@ fn run() -> anyhow::Result<()> {
     let run_name = run_name(method, &cfg, a.baro);
     let plan = plan_outputs(&a, dir, &campaign_file, &imu_path, &run_name, filter_method)?;
     let (imu, bridged) = read_imu(&imu_path, &cfg.dr)?;
-    let (start, start_from) = start_pose(&a, dir, &campaign, imu.t[0])?;
+    let sig = dr::process(&imu.slices(), &cfg.dr);
+    let mut geo = nlos_tools::events::geometry(&campaign);
+    let parts: Vec<&str> = method.split('+').collect();
+    let loaded = match filter_method {
+        true => method_events(&a, &cfg, dir, &campaign, &imu, &parts, &mut geo)?,
+        false => search_events(&a, &cfg, dir, &campaign, &imu, &mut geo)?,
+    };
+    let ctx = Ctx {
+        a: &a,
+        cfg: &cfg,
+        dir,
+        campaign: &campaign,
+        imu: &imu,
+        imu_path: &imu_path,
+        bridged,
+        sig: &sig,
+        geo: &geo,
+    };
+    let (start, start_from) = start_pose(&ctx, &loaded.events)?;
     if filter_method {
-        run_filter(
-            &a,
-            &cfg,
-            dir,
-            &campaign,
-            &imu,
-            &imu_path,
-            bridged,
-            &start,
-            &start_from,
-            &plan,
-        )?;
+        run_filter(&ctx, loaded, &start, &start_from, &plan)?;
         return plan.outs.commit().map_err(Into::into);
     }
     let out = plan.out.clone();
@@ -666,7 +745,6 @@ fn run() -> anyhow::Result<()> {
     let (track, sig) = if method == "strapdown" {
         (dr::strapdown(&imu.slices(), &start), None)
     } else {
-        let sig = dr::process(&imu.slices(), &cfg.dr);
         let baro_data = if a.baro {
             Some(load_baro(&a, dir, &imu, &imu_path, &campaign, &mut inputs)?)
         } else {
@@ -681,7 +759,7 @@ fn run() -> anyhow::Result<()> {
         let tr = dr::run(&sig, &imu.t, &start, &cfg.dr, baro.as_ref(), |k| {
             pb.set_position(k as u64)
         });
-        (tr, Some(sig))
+        (tr, Some(&sig))
     };
     pb.finish_and_clear();
     let prov = provenance("fuse", inputs).with("nlos.method", &run_name);
@@ -690,14 +768,7 @@ fn run() -> anyhow::Result<()> {
         signals_table(&imu, sig, &track).write(p, &prov)?;
     }
     if let (Some(sig), Some(p)) = (&sig, &plan.plots) {
-        let truth = dir.join("truth/trajectory.parquet");
-        let tz = if truth.exists() {
-            let tab = Table::read(&truth)?;
-            Some((tab.f64s("t")?, tab.f64s("z")?))
-        } else {
-            None
-        };
-        plots(p, &imu, sig, &track, tz)?;
+        plots(p, &imu, sig, &track)?;
     }
     plan.outs.commit()?;
     if !quiet {
@@ -713,186 +784,77 @@ fn run() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The slot model of every cycle (`obs.milps_slot_model`): the extraction's weights per cluster
-/// size, for the trend methods or for plain where every slope column is 0. The sizes come from
-/// the cycles' n_pos and n_neg; where a table lacks them, from the half period less
-/// milps-extract's default guard of 0.02 s at each end (said on stderr).
-fn slot_models(
-    ct: &Table,
-    path: &Path,
-    rows: usize,
-    dt: f64,
-    m: &nlos_core::campaign::Milps,
-) -> Vec<Slot> {
-    nlos_tools::cycles::slot_weights_per_row(ct, dt, m).unwrap_or_else(|| {
-        let n = ((m.half_period_s - 0.04) / dt).round().max(1.0) as usize;
-        eprintln!(
-            "fuse: {}: no n_pos/n_neg columns; the slot model takes {n} samples per half",
-            path.display()
-        );
-        nlos_tools::cycles::slot_weights_for(ct, vec![(n, n); rows], dt, m)
-    })
-}
-
-/// The Kalman methods: events from the campaign's products, the filter, the smoother, outputs.
-fn run_filter(
+/// The observations of `parts` (uwb, milps, baseline) from their files; a missing one is an
+/// error that says which tool makes it.
+fn method_events(
     a: &Args,
     cfg: &FuseConfig,
     dir: &Path,
     campaign: &nlos_io::config::Campaign,
     imu: &Imu,
-    imu_path: &Path,
-    bridged: usize,
-    start: &Start,
-    start_from: &str,
-    plan: &Plan,
-) -> anyhow::Result<()> {
-    let method = a.method.as_str();
-    let parts: Vec<&str> = method.split('+').collect();
-    let ccfg = &campaign.config;
-    let tf = &campaign.testfield;
-    let mut inputs = vec![imu_path.display().to_string()];
-    let geo = Geometry {
-        sensors: tf.uwb_sensors.iter().map(Into::into).collect(),
-        levers: nlos_tools::uwb::tag_levers(ccfg),
-        coils: tf
-            .coils
-            .iter()
-            .map(|c| CoilGeom {
-                pos: c.pos(),
-                kappa: c.kappa(),
-            })
-            .collect(),
-    };
-    let mut geo = geo;
-    let mut events: Vec<Event> = Vec::new();
-    let mut sources = Vec::new();
-    if parts.contains(&"uwb") {
-        let path = dir.join("synced/uwb.csv");
+    parts: &[&str],
+    geo: &mut Geometry,
+) -> anyhow::Result<nlos_tools::events::Loaded> {
+    let mut loaded = nlos_tools::events::Loaded::default();
+    let need = |path: &Path, tool: &str| -> anyhow::Result<()> {
         if !path.exists() {
             bail!(
-                "--method {method} needs {}: no such file (run `sync` first)",
+                "--method {} needs {}: no such file (run `{tool}` first)",
+                a.method,
                 path.display()
             );
         }
-        let rs = nlos_tools::uwb::read_campaign_uwb(&path, ccfg, tf)?;
-        let mut i = 0;
-        while i < rs.len() {
-            let (slot, tag) = (rs[i].slot, rs[i].tag);
-            let mut readings = Vec::new();
-            let t0 = rs[i].t;
-            while i < rs.len() && rs[i].slot == slot && rs[i].tag == tag {
-                readings.push(UwbReading {
-                    sensor: rs[i].sensor,
-                    azimuth: rs[i].az,
-                    elevation: rs[i].el,
-                    tdoa: rs[i].tdoa,
-                });
-                i += 1;
-            }
-            events.push(Event::Uwb {
-                t: t0,
-                tag,
-                readings,
-            });
-        }
-        sources.push(format!("{} UWB slots", events.len()));
-        inputs.push(path.display().to_string());
+        Ok(())
+    };
+    if parts.contains(&"uwb") {
+        let path = dir.join("synced/uwb.csv");
+        need(&path, "sync")?;
+        nlos_tools::events::uwb(&path, campaign, &mut loaded)?;
     }
     if parts.contains(&"milps") {
         let path = a
             .cycles
             .clone()
             .unwrap_or_else(|| dir.join("milps/cycles.parquet"));
-        if !path.exists() {
-            bail!(
-                "--method {method} needs {}: no such file (run `milps-extract` first)",
-                path.display()
-            );
-        }
-        // κ per coil from the reference IMU (milps/kappa.csv) where milps-extract estimated it
-        let kpath = path.with_file_name("kappa.csv");
-        if kpath.exists() {
-            let kt = Table::read(&kpath)?;
-            let (ids, kap) = (kt.strs("coil")?, kt.f64s("kappa_mgs_m3")?);
-            for (id, k) in ids.iter().zip(kap) {
-                if let Some(j) = tf.coils.iter().position(|c| &c.id == id) {
-                    geo.coils[j].kappa = k;
-                }
-            }
-            inputs.push(kpath.display().to_string());
-        }
-        let ct = Table::read(&path)?;
-        let (t, coil) = (ct.f64s("t")?, ct.strs("coil")?);
-        let b = [ct.f64s("bx")?, ct.f64s("by")?, ct.f64s("bz")?];
-        let vb = [ct.f64s("var_bx")?, ct.f64s("var_by")?, ct.f64s("var_bz")?];
-        let n0 = events.len();
-        let slots = cfg
-            .obs
-            .milps_slot_model
-            .then(|| slot_models(&ct, &path, t.len(), dr::median_dt(&imu.t), &ccfg.milps));
-        for i in 0..t.len() {
-            let Some(c) = tf.coils.iter().position(|c| c.id == coil[i]) else {
-                bail!(
-                    "{}: row {}, column `coil`: unknown coil `{}`",
-                    path.display(),
-                    i + 1,
-                    coil[i]
-                );
-            };
-            events.push(Event::Milps {
-                t: t[i],
-                coil: c,
-                b: Vector3::new(b[0][i], b[1][i], b[2][i]),
-                var: Vector3::new(vb[0][i], vb[1][i], vb[2][i]),
-                slot: slots.as_ref().map(|w| w[i].clone()),
-            });
-        }
-        sources.push(format!("{} MILPS cycles", events.len() - n0));
-        inputs.push(path.display().to_string());
+        need(&path, "milps-extract")?;
+        let dt = dr::median_dt(&imu.t);
+        nlos_tools::events::milps(&path, cfg, campaign, dt, geo, &mut loaded)?;
     }
     if parts.contains(&"baseline") {
         let path = a
             .baselines
             .clone()
             .unwrap_or_else(|| dir.join("baselines/baselines.parquet"));
-        if !path.exists() {
-            bail!(
-                "--method {method} needs {}: no such file (run `baseline-lsq` first)",
-                path.display()
-            );
-        }
-        let bt = Table::read(&path)?;
-        let t = bt.f64s("t")?;
-        let acc = match bt.column("accepted")? {
-            Column::Bool(v) => v.clone(),
-            _ => bail!("{}: column `accepted` is not boolean", path.display()),
-        };
-        let col = |c: &str| bt.f64s_with_nan(c);
-        let (rx, ry, rz) = (col("rx")?, col("ry")?, col("rz")?);
-        let cv: Vec<Vec<f64>> = ["c_xx", "c_xy", "c_xz", "c_yy", "c_yz", "c_zz"]
-            .iter()
-            .map(|c| col(c))
-            .collect::<Result<_, _>>()?;
-        let n0 = events.len();
-        for i in 0..t.len() {
-            if !acc[i] || !rx[i].is_finite() {
-                continue;
-            }
-            let m = nalgebra::Matrix3::new(
-                cv[0][i], cv[1][i], cv[2][i], cv[1][i], cv[3][i], cv[4][i], cv[2][i], cv[4][i],
-                cv[5][i],
-            );
-            events.push(Event::Baseline {
-                t: t[i],
-                r: Vector3::new(rx[i], ry[i], rz[i]),
-                cov: m,
-            });
-        }
-        sources.push(format!("{} accepted baselines", events.len() - n0));
-        inputs.push(path.display().to_string());
+        need(&path, "baseline-lsq")?;
+        nlos_tools::events::baselines(&path, &mut loaded)?;
     }
-    let sig = dr::process(&imu.slices(), &cfg.dr);
+    Ok(loaded)
+}
+
+/// The Kalman methods: events from the campaign's products, the filter, the smoother, outputs.
+fn run_filter(
+    ctx: &Ctx,
+    loaded: nlos_tools::events::Loaded,
+    start: &Start,
+    start_from: &str,
+    plan: &Plan,
+) -> anyhow::Result<()> {
+    let Ctx {
+        a,
+        cfg,
+        dir,
+        campaign,
+        imu,
+        imu_path,
+        bridged,
+        sig,
+        geo,
+    } = *ctx;
+    let method = a.method.as_str();
+    let mut inputs = vec![imu_path.display().to_string()];
+    inputs.extend(loaded.inputs);
+    let mut events = loaded.events;
+    let mut sources = loaded.sources;
     if a.baro {
         let d = load_baro(a, dir, imu, imu_path, campaign, &mut inputs)?;
         let z = nlos_core::inertial::baro_height(
@@ -918,7 +880,7 @@ fn run_filter(
     let run_name = run_name(method, cfg, a.baro);
     let out = &plan.out;
     let pb = progress(imu.t.len() as u64, &run_name, a.quiet);
-    let fused = fusion::run(&sig, &imu.t, start, cfg, &geo, &events, a.smooth, |k| {
+    let fused = fusion::run(sig, &imu.t, start, cfg, geo, &events, a.smooth, |k| {
         pb.set_position(k as u64)
     });
     pb.finish_and_clear();

@@ -4,7 +4,7 @@ use anyhow::{bail, Context};
 use clap::Parser;
 use nlos_core::campaign::CampaignConfig;
 use nlos_core::milps::{detect_edges, edge_threshold};
-use nlos_core::sync::{fit_clock, flip_ties, motion_events, ClockFit, Tie};
+use nlos_core::sync::{fit_clock, flip_ties, motion_events, pair_motion, ClockFit, Tie};
 use nlos_io::outputs::Outputs;
 use nlos_io::{Column, Table};
 use nlos_tools::{main_with, provenance};
@@ -176,26 +176,12 @@ fn run() -> anyhow::Result<()> {
         if cs.is_empty() && ce.is_empty() {
             bail!("{}: no motion_start or motion_stop events: the mobile IMU cannot be tied to the camera", cam_path.display());
         }
+        let paired = pair_motion((&starts, &stops), (&cs, &ce), frame_sigma, 500.0, 3.0)
+            .map_err(|e| anyhow::anyhow!("{}: mobile IMU clock: {e}", imu_path.display()))?;
         if starts.len() != cs.len() || stops.len() != ce.len() {
-            warnings.push(format!(
-                "the IMU shows {} starts and {} stops, the camera {} and {}: paired in order",
-                starts.len(),
-                stops.len(),
-                cs.len(),
-                ce.len()
-            ));
+            warnings.push(paired.note.clone());
         }
-        let mut ties: Vec<Tie> = starts
-            .iter()
-            .zip(&cs)
-            .map(|(&s, &c)| Tie::new("motion_start", s, c, frame_sigma))
-            .collect();
-        ties.extend(
-            stops
-                .iter()
-                .zip(&ce)
-                .map(|(&s, &c)| Tie::new("motion_stop", s, c, frame_sigma)),
-        );
+        let mut ties = paired.ties;
         if ties.is_empty() {
             bail!(
                 "{}: no start or stop of motion detected in the accelerometer",
@@ -203,14 +189,8 @@ fn run() -> anyhow::Result<()> {
             );
         }
         let coarse = fit_clock(&mut ties, 60.0, a.k, 0.05)?;
-        // flips at rest (before the first start, after each stop until the next start)
-        let mut rest: Vec<(f64, f64)> = Vec::new();
-        let mut prev = f64::NEG_INFINITY;
-        for (i, &s) in starts.iter().enumerate() {
-            rest.push((prev + 0.5, s - 0.5));
-            prev = stops.get(i).copied().unwrap_or(f64::INFINITY);
-        }
-        rest.push((prev + 0.5, f64::INFINITY));
+        // flips at rest only: before the first start, after the last stop, in long halts
+        let rest = paired.rest;
         let e: Vec<f64> = edges(&imu, &it)?
             .into_iter()
             .filter(|&e| rest.iter().any(|r| e > r.0 && e < r.1))

@@ -1,0 +1,234 @@
+//! The start heading from the data (beyond the seed, which started from a known pose): a bank of
+//! filters, each started at rest on the start point with another heading, run over the first
+//! stretch of motion against the observations (UWB slots or MILPS cycles), and scored by the
+//! readings' robust misfit; the best heading is refined on a finer grid.
+
+use crate::dr::{Signals, Start};
+use crate::fusion::{self, Event, FuseConfig, Geometry};
+use nalgebra::Vector3;
+use rayon::prelude::*;
+
+/// How the heading search runs.
+#[derive(Debug, Clone, Copy)]
+pub struct SearchConfig {
+    /// seconds of data after the first motion that each candidate is scored on
+    pub window_s: f64,
+    /// the coarse grid's step, rad (candidates all round)
+    pub coarse_step: f64,
+    /// the fine grid's step, rad, over ± one coarse step about the best coarse heading
+    pub fine_step: f64,
+    /// a reading costs min(z², cap): a rejected or gross reading costs the cap
+    pub cap: f64,
+}
+
+impl Default for SearchConfig {
+    fn default() -> Self {
+        Self {
+            window_s: 60.0,
+            coarse_step: 15f64.to_radians(),
+            fine_step: 2.5f64.to_radians(),
+            cap: 9.0,
+        }
+    }
+}
+
+/// One candidate heading and its score.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    /// heading, rad
+    pub yaw: f64,
+    /// summed robust misfit of the readings in the window
+    pub cost: f64,
+    /// readings offered in the window
+    pub readings: usize,
+}
+
+/// The search's result.
+#[derive(Debug, Clone)]
+pub struct HeadingSearch {
+    /// the chosen heading, rad
+    pub yaw: f64,
+    /// its score, and the runner-up's from outside ± 2 coarse steps (how clear the choice is)
+    pub cost: f64,
+    /// the best cost more than two coarse steps away from the chosen heading
+    pub runner_up: f64,
+    /// the window scored, s (reference clock)
+    pub window: (f64, f64),
+    /// every candidate, coarse then fine
+    pub candidates: Vec<Candidate>,
+}
+
+/// The robust misfit of one run's updates: each reading used costs its share of the NIS, capped;
+/// each rejected reading the cap.
+fn misfit(diag: &[fusion::Diag], cap: f64) -> (f64, usize) {
+    let mut cost = 0.0;
+    let mut n = 0;
+    for d in diag.iter().filter(|d| d.kind != "nhc" && d.kind != "baro") {
+        n += d.n_obs;
+        if d.rejected || !d.nis.is_finite() {
+            cost += cap * d.n_obs as f64;
+            continue;
+        }
+        let used = d.dof.max(1) as f64;
+        cost += d.nis.min(cap * used) + cap * (d.n_obs.saturating_sub(d.dof)) as f64;
+    }
+    (cost, n)
+}
+
+/// What every candidate of the bank shares: the signals and times of the window, the start
+/// point, the filter and the window's observations.
+struct Bank<'a> {
+    sig: &'a Signals,
+    t: &'a [f64],
+    pos: Vector3<f64>,
+    cfg: &'a FuseConfig,
+    geo: &'a Geometry,
+    events: &'a [Event],
+    cap: f64,
+}
+
+impl Bank<'_> {
+    /// Score every heading of `yaws` from rest at the start point.
+    fn score(&self, yaws: &[f64]) -> Vec<Candidate> {
+        yaws.par_iter()
+            .map(|&yaw| {
+                let start = Start::at_rest(self.pos, yaw);
+                let run = fusion::run(
+                    self.sig,
+                    self.t,
+                    &start,
+                    self.cfg,
+                    self.geo,
+                    self.events,
+                    false,
+                    |_| {},
+                );
+                let (cost, readings) = misfit(&run.diag, self.cap);
+                Candidate {
+                    yaw,
+                    cost,
+                    readings,
+                }
+            })
+            .collect()
+    }
+}
+
+/// The minimum of the parabola through the best grid heading and its two fine-grid neighbours
+/// (a step apart), within half a step of it; the grid heading where a neighbour is missing or
+/// the three do not curve upwards.
+fn refine(all: &[Candidate], b: Candidate, step: f64) -> Candidate {
+    let near = |d: f64| {
+        all.iter()
+            .find(|c| (crate::rotation::wrap_pi(c.yaw - b.yaw) - d).abs() < 1e-9)
+            .map(|c| c.cost)
+    };
+    let (Some(lo), Some(hi)) = (near(-step), near(step)) else {
+        return b;
+    };
+    let curv = lo - 2.0 * b.cost + hi;
+    if curv <= 0.0 {
+        return b;
+    }
+    let off = (0.5 * step * (lo - hi) / curv).clamp(-0.5 * step, 0.5 * step);
+    Candidate {
+        yaw: crate::rotation::wrap_pi(b.yaw + off),
+        ..b
+    }
+}
+
+/// Search the start heading (see the module doc) over the `window_s` after `motion_start` (the
+/// first start of motion, reference clock, s: [`crate::sync::motion_events`]); `None` when the
+/// window holds no reading.
+#[allow(clippy::too_many_arguments)]
+pub fn search_heading(
+    sig: &Signals,
+    t: &[f64],
+    motion_start: f64,
+    pos: &Vector3<f64>,
+    cfg: &FuseConfig,
+    geo: &Geometry,
+    events: &[Event],
+    sc: &SearchConfig,
+) -> Option<HeadingSearch> {
+    let i0 = t
+        .partition_point(|&x| x < motion_start)
+        .min(t.len().saturating_sub(1));
+    let t_end = t[i0] + sc.window_s;
+    let k = t.partition_point(|&x| x <= t_end).max(i0 + 1);
+    let sig_k = sig.prefix(k);
+    let ev: Vec<Event> = events.iter().filter(|e| e.t() <= t_end).cloned().collect();
+    let mut cfg = cfg.clone();
+    cfg.filter.failure_prob = 0.0;
+    let n_coarse = (std::f64::consts::TAU / sc.coarse_step).round().max(1.0) as usize;
+    let coarse_yaws: Vec<f64> = (0..n_coarse)
+        .map(|i| crate::rotation::wrap_pi(i as f64 * sc.coarse_step))
+        .collect();
+    let bank = Bank {
+        sig: &sig_k,
+        t: &t[..k],
+        pos: *pos,
+        cfg: &cfg,
+        geo,
+        events: &ev,
+        cap: sc.cap,
+    };
+    let coarse = bank.score(&coarse_yaws);
+    if coarse.iter().all(|c| c.readings == 0) {
+        return None;
+    }
+    let best = |cs: &[Candidate]| -> Candidate {
+        *cs.iter()
+            .min_by(|a, b| a.cost.total_cmp(&b.cost))
+            .expect("candidates")
+    };
+    let b0 = best(&coarse);
+    let n_fine = (sc.coarse_step / sc.fine_step).round() as i64;
+    let fine_yaws: Vec<f64> = (-n_fine..=n_fine)
+        .filter(|&j| j != 0)
+        .map(|j| crate::rotation::wrap_pi(b0.yaw + j as f64 * sc.fine_step))
+        .collect();
+    let fine = bank.score(&fine_yaws);
+    let mut all = coarse;
+    all.extend(fine);
+    let grid_best = best(&all);
+    let chosen = refine(&all, grid_best, sc.fine_step);
+    let far =
+        |c: &Candidate| crate::rotation::wrap_pi(c.yaw - chosen.yaw).abs() > 2.0 * sc.coarse_step;
+    let runner_up = all
+        .iter()
+        .filter(|c| far(c))
+        .map(|c| c.cost)
+        .fold(f64::INFINITY, f64::min);
+    Some(HeadingSearch {
+        yaw: chosen.yaw,
+        cost: chosen.cost,
+        runner_up,
+        window: (t[i0], t[k - 1]),
+        candidates: all,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_parabola_finds_the_minimum_between_grid_points() {
+        let step = 0.1;
+        let truth = 0.73;
+        let c = |yaw: f64| Candidate {
+            yaw,
+            cost: 5.0 + 40.0 * (yaw - truth).powi(2),
+            readings: 10,
+        };
+        let all: Vec<Candidate> = (0..20).map(|i| c(i as f64 * step)).collect();
+        let b = *all.iter().min_by(|a, b| a.cost.total_cmp(&b.cost)).unwrap();
+        assert!((b.yaw - 0.7).abs() < 1e-12);
+        let r = refine(&all, b, step);
+        assert!((r.yaw - truth).abs() < 1e-9, "{}", r.yaw);
+        // at the edge of the grid, no neighbour: the grid point
+        let edge = refine(&all[..8], all[7], step);
+        assert_eq!(edge.yaw, all[7].yaw);
+    }
+}
