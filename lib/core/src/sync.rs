@@ -201,8 +201,7 @@ pub fn pair_motion(
     let ((starts, stops), (cs, ce)) = (imu, camera);
     let mut ties = Vec::new();
     let in_order = starts.len() == cs.len() && stops.len() == ce.len();
-    let note;
-    if in_order {
+    let note = if in_order {
         ties.extend(
             starts
                 .iter()
@@ -215,11 +214,11 @@ pub fn pair_motion(
                 .zip(ce)
                 .map(|(&s, &c)| Tie::new("motion_stop", s, c, sigma)),
         );
-        note = format!(
+        format!(
             "{} starts and {} stops, paired in order",
             cs.len(),
             ce.len()
-        );
+        )
     } else {
         if let (Some(&s), Some(&c)) = (starts.first(), cs.first()) {
             ties.push(Tie::new("motion_start", s, c, sigma));
@@ -227,14 +226,14 @@ pub fn pair_motion(
         if let (Some(&s), Some(&c)) = (stops.last(), ce.last()) {
             ties.push(Tie::new("motion_stop", s, c, sigma));
         }
-        note = format!(
+        format!(
             "the IMU shows {} starts and {} stops, the camera {} and {}: the first start and the last stop paired",
             starts.len(),
             stops.len(),
             cs.len(),
             ce.len()
-        );
-    }
+        )
+    };
     if let (Some(a), Some(b)) = (
         ties.iter().min_by(|x, y| x.t_clock.total_cmp(&y.t_clock)),
         ties.iter().max_by(|x, y| x.t_clock.total_cmp(&y.t_clock)),
