@@ -12,4 +12,5 @@ mod milps;
 mod pipeline;
 mod regression;
 mod simulate;
+mod start;
 mod sync;

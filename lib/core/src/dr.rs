@@ -32,6 +32,13 @@ pub struct DrConfig {
     pub acc_dt_eps_s: f64,
     /// a kept peak extends down to this fraction of its maximum on both flanks (seed 5.2.1: 0.1)
     pub flank: f64,
+    /// not in the seed: a start from rest (a stop) that no peak above `acc_eps_mps2` marks, a
+    /// gentle one, is taken from the forward acceleration's largest peak above this, m/s²,
+    /// within `start_window_s` after leaving rest (before coming to rest); 0: off, the seed's
+    /// extraction alone
+    pub start_acc_eps_mps2: f64,
+    /// … looked for this long after the rest ends (before it begins), s
+    pub start_window_s: f64,
     /// tilt reset (5.19)–(5.20): level while |smoothed a_z − g0| < this, m/s²
     pub level_eps_mps2: f64,
     /// … for at least this long, s
@@ -155,6 +162,8 @@ impl Default for DrConfig {
             gyro_eps_dps: 5.0,
             gyro_dt_eps_s: 0.25,
             acc_eps_mps2: 0.8,
+            start_acc_eps_mps2: 0.15,
+            start_window_s: 4.0,
             acc_dt_eps_s: 0.25,
             flank: 0.1,
             level_eps_mps2: 0.1,
@@ -220,9 +229,13 @@ impl DrConfig {
         if self.baro.window == 0 {
             return bad("dr.baro.window", "must be positive");
         }
+        if !(self.start_acc_eps_mps2.is_finite() && self.start_acc_eps_mps2 >= 0.0) {
+            return bad("dr.start_acc_eps_mps2", "must be zero (off) or positive");
+        }
         for (k, v) in [
             ("dr.gyro_eps_dps", self.gyro_eps_dps),
             ("dr.acc_eps_mps2", self.acc_eps_mps2),
+            ("dr.start_window_s", self.start_window_s),
             ("dr.level_eps_mps2", self.level_eps_mps2),
             ("dr.zupt_eps", self.zupt_eps),
             ("dr.sigma_pos_m", self.sigma_pos_m),
@@ -311,6 +324,68 @@ impl Signals {
     }
 }
 
+/// Gentle starts and stops (beyond the seed, whose ε = 0.8 m/s² of Table 5.1 misses starts and
+/// stops of 0.3–0.7 m/s²): where the platform leaves a rest of at least `min_rest` samples (or
+/// comes to one) and the seed's extraction keeps no forward peak of that sign within `window`
+/// samples after (before) it, the largest smoothed forward peak of that sign beyond `eps` in the
+/// window is kept down to `flank` of its maximum, as (5.2.1) keeps a peak.
+struct GentleStart {
+    eps: f64,
+    window: usize,
+    min_rest: usize,
+    flank: f64,
+}
+
+impl GentleStart {
+    fn extract(&self, rest: &[bool], ax: &mut crate::inertial::Channel) {
+        let m = rest.len();
+        // the length of the rest each sample lies in
+        let mut run = vec![0usize; m];
+        let mut k = 0;
+        while k < m {
+            let e = (k..m).find(|&j| rest[j] != rest[k]).unwrap_or(m);
+            if rest[k] {
+                run[k..e].fill(e - k);
+            }
+            k = e;
+        }
+        for k in 1..m {
+            if rest[k - 1] && !rest[k] && run[k - 1] >= self.min_rest {
+                self.keep(ax, k, (k + self.window).min(m), 1.0);
+            }
+            if !rest[k - 1] && rest[k] && run[k] >= self.min_rest {
+                self.keep(ax, k.saturating_sub(self.window), k, -1.0);
+            }
+        }
+    }
+
+    /// Keep the largest peak of `sign` in [a, b) unless one is extracted there already.
+    fn keep(&self, ax: &mut crate::inertial::Channel, a: usize, b: usize, sign: f64) {
+        if a >= b || ax.extracted[a..b].iter().any(|v| v * sign > 0.0) {
+            return;
+        }
+        let Some((i, peak)) = (a..b)
+            .map(|i| (i, ax.smooth[i] * sign))
+            .max_by(|p, q| p.1.total_cmp(&q.1))
+        else {
+            return;
+        };
+        if peak <= self.eps {
+            return;
+        }
+        let floor = self.flank * peak;
+        let m = ax.smooth.len();
+        let (mut lo, mut hi) = (i, i + 1);
+        while lo > 0 && ax.smooth[lo - 1] * sign > floor && ax.extracted[lo - 1] == 0.0 {
+            lo -= 1;
+        }
+        while hi < m && ax.smooth[hi] * sign > floor && ax.extracted[hi] == 0.0 {
+            hi += 1;
+        }
+        ax.extracted[lo..hi].copy_from_slice(&ax.smooth[lo..hi]);
+    }
+}
+
 /// Median sample interval.
 pub fn median_dt(t: &[f64]) -> f64 {
     let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
@@ -356,8 +431,20 @@ pub fn process(imu: &ImuSlices, cfg: &DrConfig) -> Signals {
             level_min_len: len(cfg.level_dt_s),
         },
     );
-    let acc = [0, 1, 2].map(|i| process_channel(&gravity.dynamic[i], n, &pa));
+    let mut acc = [0, 1, 2].map(|i| process_channel(&gravity.dynamic[i], n, &pa));
     let acc_raw_var = raw_acc.map(|c| c.var);
+    if cfg.start_acc_eps_mps2 > 0.0 {
+        let rest: Vec<bool> = (0..m)
+            .map(|k| (0..3).all(|i| acc_raw_var[i][k] < cfg.zupt_eps))
+            .collect();
+        let gentle = GentleStart {
+            eps: cfg.start_acc_eps_mps2,
+            window: len(cfg.start_window_s),
+            min_rest: len(0.5),
+            flank: cfg.flank,
+        };
+        gentle.extract(&rest, &mut acc[0]);
+    }
     let mut gyr = gyr;
     if cfg.gyro_z_corruption_dps > 0.0 {
         // seed 7.4.3: the extracted z-rate overlaid with noise, its variance adapted
