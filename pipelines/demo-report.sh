@@ -3,10 +3,20 @@
 # usage: pipelines/demo-report.sh OUT_DIR CAMPAIGN...
 set -euo pipefail
 out=$1; shift
-echo "# Demo campaigns"
-echo
-echo "Simulated with \`simulate\` from \`configs/campaigns/*.toml\` (seed values as defaults, see docs/campaign-config.md),"
-echo "then \`sync\`, \`milps-extract\`, \`baseline-lsq\` (route 3), \`fuse\` (dead reckoning and the Kalman methods) and"
+# campaigns with a truth/ were simulated; without one they are recordings scored at the crossings alone
+simulated=0
+for c in "$@"; do [ -d "$out/$c/truth" ] && simulated=$((simulated + 1)); done
+if [ "$simulated" -gt 0 ]; then
+  echo "# Demo campaigns"
+  echo
+  echo "Simulated with \`simulate\` from \`configs/campaigns/*.toml\` (seed values as defaults, see docs/campaign-config.md),"
+else
+  echo "# Recorded campaigns"
+  echo
+  echo "Recorded by another chain (campaign.toml and raw/ only, no truth: every figure is the MQA at the camera's"
+  echo "control-point crossings, and NEES and yaw against the truth are empty),"
+fi
+echo "then \`sync\`, \`milps-extract\`, \`baseline-lsq\` (four-tag campaigns), \`fuse\` (dead reckoning and the Kalman methods) and"
 echo "\`evaluate\` (pipelines/campaign.mk). Seed values: SPEC section 12 (Tables 7.6–7.16)."
 echo
 echo "| campaign | route | reverse | last crossing (s, reference clock) | crossings | UWB readings | camera events |"
@@ -52,7 +62,7 @@ for c in "$@"; do
   d=$out/$c
   [ -f "$d/eval/summary.csv" ] || continue
   read -r sxy sz sb <<< "$(seed "$c")"
-  echo "| $c | $sxy | $(val "$d" dr mqa_xy_m) | $sz | $(val "$d" dr mqa_z_m) | $sb | $(val "$d" dr+baro mqa_z_m) | $(val "$d" strapdown mqa_xy_m) | $(awk -F, 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} $h["method"]=="dr"{printf "%.3f", $h["nees_xy"]}' "$d/eval/summary.csv") |"
+  echo "| $c | $sxy | $(val "$d" dr mqa_xy_m) | $sz | $(val "$d" dr mqa_z_m) | $sb | $(val "$d" dr+baro mqa_z_m) | $(val "$d" strapdown mqa_xy_m) | $(awk -F, 'NR==1{for(i=1;i<=NF;i++)h[$i]=i; next} $h["method"]=="dr"{v=$h["nees_xy"]; if (v=="") printf "—"; else printf "%.3f", v}' "$d/eval/summary.csv") |"
 done
 echo
 echo "t3 and t3r carry the corrupted gyro z-rate of seed 7.4.3 (their seed values are the yaw of Table 7.15/7.16,"

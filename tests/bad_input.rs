@@ -34,20 +34,7 @@ fn fixture() -> &'static Fixture {
             &["--config", cfg.to_str().unwrap(), "--out", c, "-q"],
         );
         run_ok("sync", &[c, "-q"]);
-        let sy = camp.join("synced");
-        run_ok(
-            "milps-extract",
-            &[
-                "--imu",
-                sy.join("imu_mobile.parquet").to_str().unwrap(),
-                "--ref",
-                sy.join("imu_ref.parquet").to_str().unwrap(),
-                "--campaign",
-                camp.join("campaign.toml").to_str().unwrap(),
-                "--out",
-                camp.join("milps/cycles.parquet").to_str().unwrap(),
-            ],
-        );
+        milps_extract(&camp);
         run_ok("fuse", &[c, "--method", "dr", "-q"]);
         run_ok("fuse", &[c, "--method", "uwb", "-q"]);
         run_ok("baseline-lsq", &[c, "-q"]);

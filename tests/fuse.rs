@@ -609,21 +609,10 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
     );
 }
 
-/// Route 1 with seed 101 (t1) and `extra` TOML appended, simulated into `dir/<name>` and synced.
+/// t1 with `extra` TOML appended, simulated into `dir/<name>` and synced.
 fn synced_t1_variant(dir: &Path, name: &str, extra: &str) -> PathBuf {
-    let cfg = dir.join(format!("{name}.toml"));
-    std::fs::write(
-        &cfg,
-        format!(
-            "name = \"{name}\"\ntestfield_file = \"{}\"\nroute = \"1\"\nseed = 101\n{extra}",
-            config("testfield.toml").display()
-        ),
-    )
-    .unwrap();
-    let out = dir.join(name);
-    let (o, c) = (out.to_str().unwrap(), cfg.to_str().unwrap());
-    run_ok("simulate", &["--config", c, "--out", o, "-q"]);
-    run_ok("sync", &[o, "-q"]);
+    let out = variant(dir, "t1", name, extra);
+    run_ok("sync", &[out.to_str().unwrap(), "-q"]);
     out
 }
 

@@ -5,23 +5,7 @@
 use crate::util::*;
 use nlos_core::rotation::{wrap_pi, yaw_of};
 use nlos_io::Table;
-use std::path::{Path, PathBuf};
-
-/// Simulate `configs/campaigns/<base>.toml` with `extra` TOML appended, as campaign `name`.
-fn variant(dir: &Path, base: &str, name: &str, extra: &str) -> PathBuf {
-    let text = std::fs::read_to_string(config(&format!("campaigns/{base}.toml")))
-        .unwrap()
-        .replace(
-            "../testfield.toml",
-            config("testfield.toml").to_str().unwrap(),
-        );
-    let cfg = dir.join(format!("{name}.toml"));
-    std::fs::write(&cfg, format!("{text}\n{extra}")).unwrap();
-    let out = dir.join(name);
-    let (o, c) = (out.to_str().unwrap(), cfg.to_str().unwrap());
-    run_ok("simulate", &["--config", c, "--out", o, "-q"]);
-    out
-}
+use std::path::Path;
 
 /// A track's (t, x, y, yaw).
 fn track(p: &Path) -> [Vec<f64>; 4] {
@@ -116,22 +100,8 @@ fn no_estimator_reads_the_truth() {
     for e in std::fs::read_dir(b.join("truth")).unwrap() {
         std::fs::write(e.unwrap().path(), "not the truth").unwrap();
     }
-    let bs = b.to_str().unwrap();
-    run_ok("sync", &[bs, "-q"]);
-    let sy = b.join("synced");
-    run_ok(
-        "milps-extract",
-        &[
-            "--imu",
-            sy.join("imu_mobile.parquet").to_str().unwrap(),
-            "--ref",
-            sy.join("imu_ref.parquet").to_str().unwrap(),
-            "--campaign",
-            b.join("campaign.toml").to_str().unwrap(),
-            "--out",
-            b.join("milps/cycles.parquet").to_str().unwrap(),
-        ],
-    );
+    run_ok("sync", &[b.to_str().unwrap(), "-q"]);
+    milps_extract(&b);
     for dir in [&a, &b] {
         let c = dir.to_str().unwrap();
         run_ok("fuse", &[c, "--method", "dr", "-q"]);
@@ -303,5 +273,32 @@ fn recorded_campaigns_run_without_truth() {
         // issue's 0.5 m is not reached on rec1r and rec2: docs/fuse.md)
         assert!(dr <= 5.5, "{name}: DR {dr} m");
         assert!(uwb <= 0.9, "{name}: IMU/UWB smoothed {uwb} m");
+        // the two-hypothesis update takes the DR's failures at the stops: within the 0.5 m
+        let two = d.path().join("two.toml");
+        std::fs::write(&two, "[filter]\nfailure_prob = 0.02\n").unwrap();
+        let out = d.path().join(format!("{name}-two.parquet"));
+        let (t, o) = (two.to_str().unwrap(), out.to_str().unwrap());
+        run_ok(
+            "fuse",
+            &[
+                c, "--method", "uwb", "--smooth", "-q", "--config", t, "--out", o,
+            ],
+        );
+        let smoothed = d.path().join(format!("{name}-two+smooth.parquet"));
+        let ev = d.path().join(format!("{name}-ev-two"));
+        let (sm, e) = (smoothed.to_str().unwrap(), ev.to_str().unwrap());
+        run_ok(
+            "evaluate",
+            &[c, "-q", "--plots", "png", "--track", sm, "--out", e],
+        );
+        let xy2 = Table::read(&ev.join("summary.csv"))
+            .unwrap()
+            .f64s("mqa_xy_m")
+            .unwrap()[0];
+        eprintln!("{name}: IMU/UWB smoothed with filter.failure_prob 0.02 {xy2:.3} m");
+        assert!(
+            xy2 <= 0.5,
+            "{name}: IMU/UWB smoothed with failure_prob {xy2} m"
+        );
     }
 }

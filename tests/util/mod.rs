@@ -88,9 +88,14 @@ pub fn simulate(dir: &Path, name: &str) -> PathBuf {
 /// Simulate a campaign, `sync` it and run `milps-extract` on it (into `milps/cycles.parquet`).
 pub fn simulate_synced_milps(dir: &Path, name: &str) -> PathBuf {
     let out = simulate(dir, name);
-    let c = out.to_str().unwrap();
-    run_ok("sync", &[c, "-q"]);
-    let sy = out.join("synced");
+    run_ok("sync", &[out.to_str().unwrap(), "-q"]);
+    milps_extract(&out);
+    out
+}
+
+/// `milps-extract` on a synced campaign, with the reference IMU, into `milps/cycles.parquet`.
+pub fn milps_extract(dir: &Path) {
+    let sy = dir.join("synced");
     run_ok(
         "milps-extract",
         &[
@@ -99,11 +104,27 @@ pub fn simulate_synced_milps(dir: &Path, name: &str) -> PathBuf {
             "--ref",
             sy.join("imu_ref.parquet").to_str().unwrap(),
             "--campaign",
-            out.join("campaign.toml").to_str().unwrap(),
+            dir.join("campaign.toml").to_str().unwrap(),
             "--out",
-            out.join("milps/cycles.parquet").to_str().unwrap(),
+            dir.join("milps/cycles.parquet").to_str().unwrap(),
         ],
     );
+}
+
+/// Simulate `configs/campaigns/<base>.toml` with `extra` TOML appended, as campaign `name` in
+/// `dir/<name>`.
+pub fn variant(dir: &Path, base: &str, name: &str, extra: &str) -> PathBuf {
+    let text = std::fs::read_to_string(config(&format!("campaigns/{base}.toml")))
+        .unwrap()
+        .replace(
+            "../testfield.toml",
+            config("testfield.toml").to_str().unwrap(),
+        );
+    let cfg = dir.join(format!("{name}.toml"));
+    std::fs::write(&cfg, format!("{text}\n{extra}")).unwrap();
+    let out = dir.join(name);
+    let (o, c) = (out.to_str().unwrap(), cfg.to_str().unwrap());
+    run_ok("simulate", &["--config", c, "--out", o, "-q"]);
     out
 }
 

@@ -28,9 +28,10 @@ Example:
       height) as a table, and plots of them (dr-rates.png, dr-acc.png, dr-height.png)
   evaluate out/t1                                  then: MQA at the control points
 
-The start pose: --start X,Y,Z,YAW_DEG, else the truth at the first IMU sample (simulated
-campaigns: the platform placed on its start point), else the route's first control point facing
-the second. Parameters: --config FILE ([dr] table with the seed's values as defaults;
+The start pose: --start X,Y,Z,YAW_DEG, else [platform.start] of campaign.toml (point or xyz, and
+yaw_deg), else the route's first control point with the heading found from the first minute of
+UWB (or MILPS) readings; truth/ is never read.
+Parameters: --config FILE ([dr] table with the seed's values as defaults;
 `fuse --print-config` prints them all, docs/fuse.md explains each).";
 
 /// Fuse a campaign's streams into a track.
