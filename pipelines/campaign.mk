@@ -37,7 +37,7 @@ $(OUT)/%/milps/extract.done: $(OUT)/%/synced/clock_models.csv $(BIN)/milps-extra
 	@mkdir -p $(OUT)/$*/milps
 	pipelines/need.sh $@ $(OUT)/$*/synced/imu_mobile.parquet -- sh -c '$(BIN)/milps-extract --imu $(OUT)/$*/synced/imu_mobile.parquet \
 	    $$( [ -f $(OUT)/$*/synced/imu_ref.parquet ] && echo --ref $(OUT)/$*/synced/imu_ref.parquet ) \
-	    --campaign $(OUT)/$*/campaign.toml --out $(OUT)/$*/milps/cycles.parquet 2> $(OUT)/$*/milps/extract.log || { cat $(OUT)/$*/milps/extract.log >&2; exit 1; }'
+	    --campaign $(OUT)/$*/campaign.toml --out $(OUT)/$*/milps/cycles.parquet 2> $(OUT)/$*/milps/extract.log || { cat $(OUT)/$*/milps/extract.log >&2; exit 1; }; printf "tool = \"pipeline\"\n" > $(OUT)/$*/milps/.extract.log.nlos'
 
 FUSE_CONFIG ?=
 FUSE_FLAGS = $(if $(FUSE_CONFIG),--config $(FUSE_CONFIG)) --quiet
@@ -65,7 +65,7 @@ $(eval $(call RUN,uwb+baseline,--method uwb+baseline --smooth,$$(OUT)/%/baseline
 
 $(OUT)/%/baselines/lsq.done: $(OUT)/%/fuse/dr.done $(BIN)/baseline-lsq
 	@mkdir -p $(OUT)/$*/baselines
-	pipelines/need.sh $@ $(S)/uwb.csv $(OUT)/$*/fuse/dr.parquet -- sh -c '$(BIN)/baseline-lsq $(OUT)/$* --track $(OUT)/$*/fuse/dr.parquet 2> $(OUT)/$*/baselines/lsq.log || { cat $(OUT)/$*/baselines/lsq.log >&2; exit 1; }'
+	pipelines/need.sh $@ $(S)/uwb.csv $(OUT)/$*/fuse/dr.parquet -- sh -c '$(BIN)/baseline-lsq $(OUT)/$* --track $(OUT)/$*/fuse/dr.parquet 2> $(OUT)/$*/baselines/lsq.log || { cat $(OUT)/$*/baselines/lsq.log >&2; exit 1; }; printf "tool = \"pipeline\"\n" > $(OUT)/$*/baselines/.lsq.log.nlos'
 
 KALMAN = uwb uwb+baro milps milps+baro milps-akf-ll milps-free
 runs = dr dr+baro strapdown $(KALMAN) $(if $(filter $(1),$(BASELINE_CAMPAIGNS)),uwb+baseline)

@@ -15,8 +15,11 @@ done
 mkdir -p "$(dirname "$stamp")"
 if [ "${#missing[@]}" -gt 0 ]; then
   echo "skipped: needs ${missing[*]} (missing)" > "$stamp.tmp" && mv "$stamp.tmp" "$stamp"
+  printf 'tool = "pipeline"\n' > "$(dirname "$stamp")/.$(basename "$stamp").nlos"
   echo "pipeline: $(basename "$stamp" .done) skipped: needs ${missing[*]}" >&2
   exit 0
 fi
 "$@"
 echo "ran" > "$stamp.tmp" && mv "$stamp.tmp" "$stamp"
+# the toolkit's own file (nlos_io::outputs): a campaign folder holding it may be replaced
+printf 'tool = "pipeline"\n' > "$(dirname "$stamp")/.$(basename "$stamp").nlos"

@@ -129,6 +129,68 @@ fn file_marker(target: &Path) -> PathBuf {
     target.with_file_name(format!(".{name}.nlos"))
 }
 
+/// The files below `dir` that no marker vouches for: not listed in `dir`'s own marker, without a
+/// marker beside them, outside every sub-folder with a marker of its own, and not markers
+/// themselves. Replacing `dir` would delete them.
+fn foreign_files(dir: &Path) -> Vec<PathBuf> {
+    let listed: Vec<String> = fs::read_to_string(dir.join(DIR_MARKER))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| l.strip_prefix("file = "))
+        .map(|v| v.trim().trim_matches('"').to_string())
+        .collect();
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let Ok(entries) = fs::read_dir(&d) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            let name = e.file_name().to_string_lossy().into_owned();
+            if p.is_dir() {
+                if !p.join(DIR_MARKER).exists() {
+                    stack.push(p);
+                }
+                continue;
+            }
+            let rel = p
+                .strip_prefix(dir)
+                .unwrap_or(&p)
+                .to_string_lossy()
+                .into_owned();
+            let marker = name == DIR_MARKER || name.ends_with(".nlos");
+            if !(marker || listed.contains(&rel) || file_marker(&p).exists()) {
+                out.push(p.strip_prefix(dir).unwrap_or(&p).to_path_buf());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// A folder's marker: the tool and every file it holds (relative paths).
+fn dir_marker_text(tool: &str, dir: &Path) -> String {
+    let mut files = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if let Ok(rel) = p.strip_prefix(dir) {
+                files.push(rel.to_string_lossy().into_owned());
+            }
+        }
+    }
+    files.sort();
+    let mut text = marker_text(tool, None);
+    for f in files {
+        text.push_str(&format!("file = \"{f}\"\n"));
+    }
+    text
+}
+
 fn marker_text(tool: &str, bytes: Option<u64>) -> String {
     match bytes {
         Some(b) => format!("tool = \"{tool}\"\nbytes = {b}\n"),
@@ -231,7 +293,22 @@ impl Outputs {
                     .unwrap_or(false);
                 match marker_tool(&target.join(DIR_MARKER)) {
                     _ if empty => Ok(()),
-                    Some((t, _)) if t == self.tool => Ok(()),
+                    Some((t, _)) if t == self.tool => match foreign_files(target).as_slice() {
+                        [] => Ok(()),
+                        f => Err(IoError::content(
+                            shown,
+                            format!(
+                                "holds files {} did not write ({}{}){free}",
+                                self.tool,
+                                f[0].display(),
+                                if f.len() > 1 {
+                                    format!(" and {} more", f.len() - 1)
+                                } else {
+                                    String::new()
+                                }
+                            ),
+                        )),
+                    },
                     Some((t, _)) => Err(IoError::content(
                         shown,
                         format!("is an output of {t}, not of {}{free}", self.tool),
@@ -344,8 +421,8 @@ impl Outputs {
             }
             if s.kind == Kind::Dir {
                 fs::create_dir_all(&s.tmp).map_err(|e| IoError::os(&s.tmp, e))?;
-                fs::write(s.tmp.join(DIR_MARKER), marker_text(&self.tool, None))
-                    .map_err(|e| IoError::os(&s.tmp, e))?;
+                let text = dir_marker_text(&self.tool, &s.tmp);
+                fs::write(s.tmp.join(DIR_MARKER), text).map_err(|e| IoError::os(&s.tmp, e))?;
             }
             if let Some(parent) = s.target.parent() {
                 fs::create_dir_all(parent).map_err(|e| IoError::os(parent, e))?;
@@ -477,6 +554,30 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("output of x"));
+    }
+
+    #[test]
+    fn a_folder_holding_someone_elses_file_is_not_replaced() {
+        let d = tempfile::tempdir().unwrap();
+        let target = d.path().join("eval");
+        let mut o = Outputs::new("x");
+        let dir = o.dir(&target).unwrap();
+        fs::write(dir.path("s.csv").unwrap(), "s").unwrap();
+        fs::write(dir.path("sub/p.png").unwrap(), "p").unwrap();
+        o.commit().unwrap();
+        // the tool's own files, and another tool's marked product inside: replaceable
+        let inner = target.join("synced");
+        fs::create_dir_all(&inner).unwrap();
+        fs::write(inner.join(DIR_MARKER), "tool = \"y\"\n").unwrap();
+        fs::write(inner.join("u.csv"), "u").unwrap();
+        assert!(Outputs::new("x").dir(&target).is_ok());
+        // a file the user put there: refused, and named
+        fs::write(target.join("sub/notes.txt"), "mine").unwrap();
+        let e = Outputs::new("x").dir(&target).unwrap_err().to_string();
+        assert!(
+            e.contains("holds files x did not write (sub/notes.txt)"),
+            "{e}"
+        );
     }
 
     #[test]
