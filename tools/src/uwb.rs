@@ -59,7 +59,17 @@ pub fn read_uwb_rows(
             path.display()
         );
     }
-    let tab = Table::read(path)?;
+    check_uwb_rows(path, &Table::read(path)?, tags, sensors, keep_going)
+}
+
+/// [`read_uwb_rows`] on a table already read from `path` (named in the messages).
+pub fn check_uwb_rows(
+    path: &Path,
+    tab: &Table,
+    tags: &[String],
+    sensors: &[String],
+    keep_going: bool,
+) -> anyhow::Result<(Vec<Reading>, Vec<BadRow>)> {
     let slot = tab.i64s("slot")?;
     let t = match tab.has("t") {
         true => tab.f64s("t")?,

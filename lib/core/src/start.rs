@@ -158,6 +158,12 @@ pub fn search_heading(
     let k = t.partition_point(|&x| x <= t_end).max(i0 + 1);
     let sig_k = sig.prefix(k);
     let ev: Vec<Event> = events.iter().filter(|e| e.t() <= t_end).cloned().collect();
+    if ev
+        .iter()
+        .all(|e| matches!(e, Event::Baro { .. } | Event::Nhc { .. }))
+    {
+        return None; // nothing in the window could tell one heading from another
+    }
     let mut cfg = cfg.clone();
     cfg.filter.failure_prob = 0.0;
     let n_coarse = (std::f64::consts::TAU / sc.coarse_step).round().max(1.0) as usize;

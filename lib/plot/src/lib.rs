@@ -118,6 +118,23 @@ pub trait Figure {
         DB::ErrorType: 'static;
 }
 
+fn unsupported(path: &Path) -> PlotError {
+    err(
+        path,
+        "unsupported plot type (the extension must be .png or .svg)",
+    )
+}
+
+/// Whether [`save`] can write `path` (a .png or .svg extension): for tools that check their plot
+/// paths before they compute.
+pub fn check_type(path: &Path) -> Result<(), PlotError> {
+    let ext = path.extension().and_then(|e| e.to_str());
+    match ext.map(|e| e.to_ascii_lowercase()).as_deref() {
+        Some("png") | Some("svg") => Ok(()),
+        _ => Err(unsupported(path)),
+    }
+}
+
 /// Write a figure to a PNG or SVG file chosen by extension, atomically.
 pub fn save(path: &Path, size: (u32, u32), fig: &impl Figure) -> Result<(), PlotError> {
     register_font();
@@ -137,12 +154,7 @@ pub fn save(path: &Path, size: (u32, u32), fig: &impl Figure) -> Result<(), Plot
             fig.draw(&root)
                 .and_then(|_| root.present().map_err(|e| e.to_string()))
         }
-        _ => {
-            return Err(err(
-                path,
-                "unsupported plot type (the extension must be .png or .svg)",
-            ))
-        }
+        _ => return Err(unsupported(path)),
     };
     match result {
         Ok(()) => std::fs::rename(&tmp, path).map_err(|e| {

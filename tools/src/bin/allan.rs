@@ -150,13 +150,7 @@ fn run() -> anyhow::Result<()> {
         Format::of(c)?;
     }
     for p in &a.plot {
-        match p.extension().and_then(|e| e.to_str()) {
-            Some("png") | Some("svg") => {}
-            _ => bail!(
-                "{}: unsupported plot type (the extension must be .png or .svg)",
-                p.display()
-            ),
-        }
+        nlos_plot::check_type(p)?;
     }
     let win: Option<(f64, f64)> = match &a.window {
         None => None,

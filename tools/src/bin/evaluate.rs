@@ -479,21 +479,16 @@ fn evaluate_campaign(
     if crossings.is_empty() {
         bail!("{}: no control_point events", events_path.display());
     }
-    if let Some(c) = crossings
+    if crossings
         .iter()
-        .find(|c| tf.point(&c.point, two_d).is_none())
+        .all(|c| tf.point(&c.point, two_d).is_none())
     {
-        if crossings
-            .iter()
-            .all(|c| tf.point(&c.point, two_d).is_none())
-        {
-            bail!(
-                "{}: none of the {} control_point events names a point of the test field (the first: `{}`)",
-                events_path.display(),
-                crossings.len(),
-                nlos_tools::clip(&c.point, 24)
-            );
-        }
+        bail!(
+            "{}: none of the {} control_point events names a point of the test field (the first: `{}`)",
+            events_path.display(),
+            crossings.len(),
+            nlos_tools::clip(&crossings[0].point, 24)
+        );
     }
     // tracks
     let tracks: Vec<PathBuf> = if !a.track.is_empty() {

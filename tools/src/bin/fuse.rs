@@ -662,10 +662,7 @@ fn run() -> anyhow::Result<()> {
         bail!("--signals and --plot need --method dr");
     }
     if let Some(p) = &a.plot {
-        let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("");
-        if !["png", "svg"].contains(&ext) {
-            bail!("--plot {}: the extension must be .png or .svg", p.display());
-        }
+        nlos_plot::check_type(p)?;
     }
     for p in [&a.out, &a.signals, &a.diag].into_iter().flatten() {
         nlos_io::table::Format::of(p)?;

@@ -666,10 +666,7 @@ fn plot_window(a: &Args) -> anyhow::Result<[f64; 2]> {
         bail!("--window {}: expected T0,T1 with T1 > T0", a.window);
     }
     if let Some(p) = &a.plot {
-        let ext = p.extension().and_then(|e| e.to_str()).unwrap_or("");
-        if !["png", "svg"].contains(&ext) {
-            bail!("--plot {}: the extension must be .png or .svg", p.display());
-        }
+        nlos_plot::check_type(p)?;
     }
     Ok([w[0], w[1]])
 }

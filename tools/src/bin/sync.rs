@@ -68,7 +68,7 @@ fn run() -> anyhow::Result<()> {
     }
     let campaign_path = dir.join("campaign.toml");
     let campaign = nlos_io::config::load_campaign(&campaign_path)?;
-    let cfg: CampaignConfig = campaign.config.clone();
+    let (cfg, testfield): (CampaignConfig, _) = (campaign.config, campaign.testfield);
     let target = a.out.clone().unwrap_or_else(|| dir.join("synced"));
     let mut outs = Outputs::new("sync");
     outs.protect(dir)?
@@ -101,9 +101,14 @@ fn run() -> anyhow::Result<()> {
     // the UWB rows checked as they are read: an error at the first bad one, or with
     // --skip-bad-rows every bad one left out and reported
     let mut skipped_uwb: Vec<nlos_tools::uwb::BadRow> = Vec::new();
-    if uwb_path.exists() {
-        let (tags, ids) = nlos_tools::uwb::campaign_ids(&cfg, &campaign.testfield);
-        let (_, bad) = nlos_tools::uwb::read_uwb_rows(&uwb_path, &tags, &ids, a.skip_bad_rows)?;
+    let raw_uwb = match uwb_path.exists() {
+        true => Some(Table::read(&uwb_path)?),
+        false => None,
+    };
+    if let Some(tab) = &raw_uwb {
+        let (tags, ids) = nlos_tools::uwb::campaign_ids(&cfg, &testfield);
+        let (_, bad) =
+            nlos_tools::uwb::check_uwb_rows(&uwb_path, tab, &tags, &ids, a.skip_bad_rows)?;
         match bad.first() {
             Some(b) if !a.skip_bad_rows => {
                 bail!("{} (--skip-bad-rows leaves such rows out)", b.message)
@@ -269,9 +274,9 @@ fn run() -> anyhow::Result<()> {
     if let Some(rimu) = &rimu {
         remap(rimu, model("imu_ref")).write(&out.path("imu_ref.parquet")?, &prov)?;
     }
-    if uwb_path.exists() {
+    if let Some(raw) = &raw_uwb {
         let rows: Vec<usize> = skipped_uwb.iter().map(|b| b.row).collect();
-        let uwb = Table::read(&uwb_path)?.without_rows(&rows);
+        let uwb = raw.without_rows(&rows);
         let mut uwb2 = uwb.clone();
         let slots = uwb.i64s("slot")?;
         uwb2.names.insert(0, "t".into());
