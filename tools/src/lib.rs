@@ -13,6 +13,7 @@
 pub mod camera;
 pub mod campaign_files;
 pub mod cycles;
+pub mod evaluate;
 pub mod events;
 pub mod uwb;
 

@@ -1,0 +1,305 @@
+//! `evaluate`: the accuracy of tracks at the control-point crossings (MQA, eq. 7.2) and against
+//! the truth (APE, NEES), the readings against the truth, tables, a report and plots.
+
+mod crossings;
+mod plots;
+mod readings;
+mod report;
+mod summary;
+mod track;
+mod tum;
+
+pub use summary::{log_line, summary_table, Summary};
+
+use anyhow::{bail, Context};
+use nlos_core::campaign::CampaignConfig;
+use nlos_core::eval::Track;
+use nlos_core::fusion::FuseConfig;
+use nlos_core::testfield::TestField;
+use nlos_io::outputs::{OutputDir, Outputs};
+use std::path::{Path, PathBuf};
+
+use crate::provenance;
+use crossings::{Crossings, PointCheck, PointRow};
+use readings::{readings_check, readings_table, Against, Readings};
+use summary::Scoring;
+use track::read_track;
+use tum::TumFiles;
+
+/// A plot format of `--plots`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlotFormat {
+    /// PNG (linked from report.md)
+    Png,
+    /// SVG
+    Svg,
+}
+
+impl PlotFormat {
+    /// The file extension.
+    pub fn ext(self) -> &'static str {
+        match self {
+            PlotFormat::Png => "png",
+            PlotFormat::Svg => "svg",
+        }
+    }
+}
+
+/// What to evaluate in each campaign and where to write it.
+pub struct Request {
+    /// track files (one campaign only; empty: `<campaign>/fuse/*.parquet`)
+    pub tracks: Vec<PathBuf>,
+    /// method names of the tracks, in order (empty: metadata, else file name)
+    pub methods: Vec<String>,
+    /// output folder (one campaign only; default `<campaign>/eval`)
+    pub out: Option<PathBuf>,
+    /// reference yaw from this track instead of the truth
+    pub yaw_ref: Option<PathBuf>,
+    /// folder for TUM files
+    pub tum: Option<PathBuf>,
+    /// the fuse configuration whose σ the readings are checked against
+    pub fuse_config: Option<PathBuf>,
+    /// plot formats
+    pub plots: Vec<PlotFormat>,
+}
+
+/// A track read, with its run and method names.
+pub struct LoadedTrack {
+    /// file stem
+    pub run: String,
+    /// method name
+    pub method: String,
+    /// the track
+    pub track: Track,
+}
+
+/// Everything evaluated for one campaign, before it is written.
+pub struct Evaluated<'a> {
+    /// the campaign configuration
+    pub cfg: &'a CampaignConfig,
+    /// its test field
+    pub tf: &'a TestField,
+    /// whether the route is evaluated in the plane
+    pub two_d: bool,
+    /// the camera's crossings
+    pub crossings: Crossings,
+    /// one row per track
+    pub summaries: Vec<Summary>,
+    /// one row per track and crossing
+    pub points: Vec<PointRow>,
+    /// the tracks
+    pub tracks: Vec<LoadedTrack>,
+    /// the truth, when the campaign has one
+    pub truth: Option<Track>,
+    /// the readings check (with a truth, and only when it has rows)
+    pub readings: Option<Readings>,
+}
+
+/// The fuse configuration of the readings check, read once for every campaign.
+pub fn fuse_config(path: Option<&Path>) -> anyhow::Result<FuseConfig> {
+    let Some(p) = path else {
+        return Ok(FuseConfig::default());
+    };
+    let f: FuseConfig = nlos_io::config::load_toml(p)?;
+    f.validate()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+    Ok(f)
+}
+
+/// The tracks to evaluate: the request's, else the campaign's fuse/*.parquet.
+fn track_paths(dir: &Path, req: &Request) -> anyhow::Result<Vec<PathBuf>> {
+    if !req.tracks.is_empty() {
+        return Ok(req.tracks.clone());
+    }
+    let fuse = dir.join("fuse");
+    let mut v: Vec<PathBuf> = std::fs::read_dir(&fuse)
+        .with_context(|| {
+            format!(
+                "{}: no tracks (give --track, or run fuse first)",
+                fuse.display()
+            )
+        })?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("parquet"))
+        .collect();
+    v.sort();
+    if v.is_empty() {
+        bail!("{}: no tracks (*.parquet)", fuse.display());
+    }
+    Ok(v)
+}
+
+/// The campaign's outputs, declared before anything is read: the eval folder and the TUM files.
+fn declare_outputs(
+    dir: &Path,
+    name: &str,
+    req: &Request,
+    tracks: &[PathBuf],
+) -> anyhow::Result<(Outputs, OutputDir, Vec<TumFiles>)> {
+    let mut outs = Outputs::new("evaluate");
+    let target = req.out.clone().unwrap_or_else(|| dir.join("eval"));
+    let reads = ["raw", "synced", "truth", "fuse", "milps", "baselines"];
+    crate::campaign_inputs(&mut outs, dir, &reads)?;
+    for p in tracks.iter().chain(&req.yaw_ref).chain(&req.fuse_config) {
+        outs.input(p)?;
+    }
+    let out = outs.dir(&target)?;
+    let mut tum_files = Vec::new();
+    if let Some(tum) = &req.tum {
+        let has_truth = dir.join("truth/trajectory.parquet").exists();
+        for path in tracks {
+            let run = path.file_stem().unwrap_or_default().to_string_lossy();
+            let track = outs.file(&tum.join(format!("{name}_{run}.tum")))?;
+            let truth = match has_truth {
+                true => Some(outs.file(&tum.join(format!("{name}_{run}.truth.tum")))?),
+                false => None,
+            };
+            tum_files.push(TumFiles { track, truth });
+        }
+    }
+    Ok((outs, out, tum_files))
+}
+
+/// Score every track at the crossings.
+fn score_tracks(
+    ev: &mut Evaluated,
+    paths: &[PathBuf],
+    req: &Request,
+    yaw_ref: Option<&Track>,
+) -> anyhow::Result<()> {
+    let checks: Vec<PointCheck> = ev
+        .crossings
+        .list
+        .iter()
+        .map(|c| PointCheck {
+            point: ev.tf.point(&c.point, ev.two_d).map(|p| p.pos()),
+            lever: &ev.cfg.platform.crossing_lever_m,
+            imu_height: ev.cfg.platform.imu_height_m,
+            yaw_ref,
+        })
+        .collect();
+    let scoring = Scoring {
+        campaign: &ev.cfg.name,
+        crossings: &ev.crossings.list,
+        checks: &checks,
+        truth: ev.truth.as_ref(),
+    };
+    for (k, path) in paths.iter().enumerate() {
+        let tf = read_track(path)?;
+        let run = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let from_meta = tf
+            .metadata
+            .iter()
+            .find(|(k, _)| k == "nlos.method")
+            .map(|(_, v)| v.clone());
+        let method = req
+            .methods
+            .get(k)
+            .cloned()
+            .or(from_meta)
+            .unwrap_or_else(|| run.clone());
+        let (summary, points) = summary::score_track(&scoring, &tf, &run, &method);
+        ev.summaries.push(summary);
+        ev.points.extend(points);
+        ev.tracks.push(LoadedTrack {
+            run,
+            method,
+            track: tf.track,
+        });
+    }
+    Ok(())
+}
+
+/// Evaluate one campaign; `fuse` gives the σ the readings are checked against. Returns the
+/// summaries and the campaign's outputs, staged (the caller commits them).
+pub fn evaluate_campaign(
+    dir: &Path,
+    req: &Request,
+    fuse: &FuseConfig,
+) -> anyhow::Result<(Vec<Summary>, Outputs)> {
+    let campaign = nlos_io::config::load_campaign(&dir.join("campaign.toml"))?;
+    let (cfg, tf) = (&campaign.config, &campaign.testfield);
+    let two_d = tf.route(&cfg.route).map(|r| r.two_d).unwrap_or(false);
+    let crossings = crossings::read_crossings(dir, |p| tf.point(p, two_d).is_some())?;
+    let paths = track_paths(dir, req)?;
+    let (outs, out, tum_files) = declare_outputs(dir, &cfg.name, req, &paths)?;
+    let truth_path = dir.join("truth/trajectory.parquet");
+    let truth = match truth_path.exists() {
+        true => Some(read_track(&truth_path)?.track),
+        false => None,
+    };
+    let yaw_ref = match &req.yaw_ref {
+        Some(p) => Some(read_track(p)?.track),
+        None => truth.clone(),
+    };
+    let mut ev = Evaluated {
+        cfg,
+        tf,
+        two_d,
+        crossings,
+        summaries: Vec::new(),
+        points: Vec::new(),
+        tracks: Vec::new(),
+        truth,
+        readings: None,
+    };
+    score_tracks(&mut ev, &paths, req, yaw_ref.as_ref())?;
+    if let Some(tr) = &ev.truth {
+        let at = Against {
+            cfg,
+            tf,
+            truth: tr,
+            fuse,
+        };
+        ev.readings = Some(readings_check(dir, &at)?).filter(|r| !r.rows.is_empty());
+    }
+    write_campaign(&ev, &out, &paths, &truth_path, req)?;
+    for (lt, files) in ev.tracks.iter().zip(&tum_files) {
+        tum::write_tum(&lt.track, ev.truth.as_ref(), files)?;
+    }
+    Ok((ev.summaries, outs))
+}
+
+/// The eval folder's tables, plots and report.
+fn write_campaign(
+    ev: &Evaluated,
+    out: &OutputDir,
+    paths: &[PathBuf],
+    truth_path: &Path,
+    req: &Request,
+) -> anyhow::Result<()> {
+    let inputs: Vec<String> = std::iter::once(ev.crossings.path.display().to_string())
+        .chain(paths.iter().map(|p| p.display().to_string()))
+        .collect();
+    let prov = provenance("evaluate", inputs);
+    summary_table(&ev.summaries).write(&out.path("summary.csv")?, &prov)?;
+    crossings::deviations_table(&ev.cfg.name, &ev.points)
+        .write(&out.path("deviations.csv")?, &prov)?;
+    if let Some(r) = &ev.readings {
+        let mut inputs = r.inputs.clone();
+        inputs.push(truth_path.display().to_string());
+        readings_table(&ev.cfg.name, &r.rows)
+            .write(&out.path("readings.csv")?, &provenance("evaluate", inputs))?;
+    }
+    let off = plots::off_scale(ev);
+    let figures = plots::figures(ev, &off);
+    for fig in &figures {
+        for fmt in &req.plots {
+            (fig.save)(&out.path(&format!("{}.{}", fig.name, fmt.ext()))?)?;
+        }
+    }
+    let png: Vec<&'static str> = match req.plots.contains(&PlotFormat::Png) {
+        true => figures.iter().map(|f| f.name).collect(),
+        false => Vec::new(),
+    };
+    let ctx = report::ReportContext {
+        off: &off,
+        png: &png,
+        fuse_config: req.fuse_config.as_deref(),
+    };
+    std::fs::write(out.path("report.md")?, report::report(ev, &ctx)).context("report.md")?;
+    Ok(())
+}
