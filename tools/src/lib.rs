@@ -15,6 +15,7 @@ pub mod campaign_files;
 pub mod cycles;
 pub mod evaluate;
 pub mod events;
+pub mod fuse;
 pub mod uwb;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};

@@ -1,0 +1,188 @@
+//! The Kalman methods: the observations from the campaign's products, the filter, the smoother,
+//! the diagnostics.
+
+use anyhow::bail;
+use nlos_core::dr::{self, DrTrack, Start};
+use nlos_core::fusion::{self, Diag, Event, FuseConfig, Geometry};
+use std::path::{Path, PathBuf};
+
+use super::imu::Imu;
+use super::method::Obs;
+use super::plan::{run_name, Plan};
+use super::tables::{diag_table, track_table};
+use super::{Ctx, Request};
+use crate::events::Loaded;
+use crate::{progress, provenance};
+
+/// The observations the method fuses (uwb, milps, baseline) from their files; a missing one is
+/// an error that says which tool makes it.
+pub fn method_events(
+    req: &Request,
+    cfg: &FuseConfig,
+    campaign: &nlos_io::config::Campaign,
+    imu: &Imu,
+    geo: &mut Geometry,
+) -> anyhow::Result<Loaded> {
+    let dir = req.campaign.as_path();
+    let mut loaded = Loaded::default();
+    let need = |path: &Path, tool: &str| -> anyhow::Result<()> {
+        if !path.exists() {
+            bail!(
+                "--method {} needs {}: no such file (run `{tool}` first)",
+                req.method.name,
+                path.display()
+            );
+        }
+        Ok(())
+    };
+    if req.method.fuses(Obs::Uwb) {
+        let path = dir.join("synced/uwb.csv");
+        need(&path, "sync")?;
+        crate::events::uwb(&path, campaign, &mut loaded)?;
+    }
+    if req.method.fuses(Obs::Milps) {
+        let path = cycles_path(req);
+        need(&path, "milps-extract")?;
+        let dt = dr::median_dt(&imu.t);
+        crate::events::milps(&path, cfg, campaign, dt, geo, &mut loaded)?;
+    }
+    if req.method.fuses(Obs::Baseline) {
+        let default = dir.join("baselines/baselines.parquet");
+        let path = req.baselines.clone().unwrap_or(default);
+        need(&path, "baseline-lsq")?;
+        crate::events::baselines(&path, &mut loaded)?;
+    }
+    Ok(loaded)
+}
+
+/// --cycles, else the campaign's milps/cycles.parquet.
+pub fn cycles_path(req: &Request) -> PathBuf {
+    let default = req.campaign.join("milps/cycles.parquet");
+    req.cycles.clone().unwrap_or(default)
+}
+
+/// The barometric heights as events, one every `obs.baro_interval_s`; returns how many.
+fn baro_events(
+    ctx: &Ctx,
+    inputs: &mut Vec<String>,
+    events: &mut Vec<Event>,
+) -> anyhow::Result<usize> {
+    let (cfg, imu) = (ctx.cfg, ctx.imu);
+    let d = super::imu::load_baro(ctx, inputs)?;
+    let b = &cfg.dr.baro;
+    let z = nlos_core::inertial::baro_height(
+        &d.p_mobile,
+        &d.p_ref,
+        &d.temp_c,
+        b.window,
+        b.nu,
+        b.p0_mbar,
+        d.z_ref,
+    );
+    let mut next = imu.t[0];
+    let n0 = events.len();
+    for (k, &tk) in imu.t.iter().enumerate() {
+        if tk >= next && z[k].is_finite() {
+            events.push(Event::Baro { t: tk, z: z[k] });
+            next = tk + cfg.obs.baro_interval_s;
+        }
+    }
+    Ok(events.len() - n0)
+}
+
+fn as_track(t: &[f64], x: &[nlos_core::motion::State], sd: &[[f64; 3]]) -> DrTrack {
+    DrTrack {
+        t: t.to_vec(),
+        x: x.to_vec(),
+        sd: sd.to_vec(),
+        flags: vec![Default::default(); t.len()],
+        z_baro: vec![f64::NAN; t.len()],
+        cov_end: Default::default(),
+    }
+}
+
+/// The filter (and smoother) over the loaded events; writes the track, the smoothed track and
+/// the diagnostics; returns the log line.
+pub fn run_filter(
+    ctx: &Ctx,
+    loaded: Loaded,
+    start: &Start,
+    start_from: &str,
+    plan: &Plan,
+) -> anyhow::Result<String> {
+    let (req, cfg, imu) = (ctx.req, ctx.cfg, ctx.imu);
+    let mut inputs = vec![ctx.imu_path.display().to_string()];
+    inputs.extend(loaded.inputs);
+    let mut events = loaded.events;
+    let mut sources = loaded.sources;
+    if req.baro {
+        let n = baro_events(ctx, &mut inputs, &mut events)?;
+        sources.push(format!("{n} barometric heights"));
+    }
+    events.sort_by(|x, y| x.t().total_cmp(&y.t()));
+    let run_name = run_name(&req.method, cfg, req.baro);
+    let pb = progress(imu.t.len() as u64, &run_name, req.quiet);
+    let fused = fusion::run(
+        ctx.sig,
+        &imu.t,
+        start,
+        cfg,
+        ctx.geo,
+        &events,
+        req.smooth,
+        |k| pb.set_position(k as u64),
+    );
+    pb.finish_and_clear();
+    let prov = provenance("fuse", inputs.clone()).with("nlos.method", &run_name);
+    track_table(&as_track(&fused.t, &fused.x, &fused.sd), req.every, true)
+        .write(&plan.out_tmp, &prov)?;
+    let mut wrote = vec![plan.out.display().to_string()];
+    if let Some((sp, sp_tmp)) = &plan.smooth {
+        let sname = format!("{run_name}+smooth");
+        let prov = provenance("fuse", inputs.clone()).with("nlos.method", &sname);
+        let smoothed = as_track(&fused.smooth_t, &fused.smooth_x, &fused.smooth_sd);
+        track_table(&smoothed, 1, true).write(sp_tmp, &prov)?;
+        wrote.push(sp.display().to_string());
+    }
+    let (dpath, dpath_tmp) = plan.diag.as_ref().expect("planned for the filter methods");
+    diag_table(&fused.diag).write(dpath_tmp, &prov)?;
+    let mut log = update_counts(&fused.diag);
+    if let Some((b, sd)) = fused.gyro_z_bias {
+        log.push_str(&format!(
+            "; gyro z bias {:+.4} ± {:.4} °/s",
+            b.to_degrees(),
+            sd.to_degrees()
+        ));
+    }
+    Ok(format!(
+        "fuse: {run_name}: {} samples ({} gaps bridged), start from {start_from}; {}{log}; wrote {} and {}",
+        imu.t.len(),
+        ctx.bridged,
+        if sources.is_empty() { "no observations".to_string() } else { sources.join(", ") },
+        wrote.join(", "),
+        dpath.display()
+    ))
+}
+
+/// Per observation kind: updates, rejections and the NIS per observation.
+fn update_counts(dg: &[Diag]) -> String {
+    let mut log = String::new();
+    for kind in ["uwb", "milps", "baseline", "baro"] {
+        let ds: Vec<_> = dg.iter().filter(|d| d.kind == kind).collect();
+        if ds.is_empty() {
+            continue;
+        }
+        let used: Vec<_> = ds.iter().filter(|d| !d.rejected && d.dof > 0).collect();
+        let nis = used.iter().map(|d| d.nis).sum::<f64>()
+            / used.iter().map(|d| d.dof).sum::<usize>().max(1) as f64;
+        log.push_str(&format!(
+            "; {kind}: {} updates, {} rejected whole, {} readings by innovation test, {} by χ², NIS per observation {:.2}",
+            ds.len(),
+            ds.len() - used.len(),
+            ds.iter().map(|d| d.n_innov_rejected).sum::<usize>(),
+            ds.iter().map(|d| d.n_chi2_rejected).sum::<usize>(),
+            nis
+        ));
+    }
+    log
+}

@@ -1,0 +1,220 @@
+//! `fuse`: tracks from the IMU (dead reckoning, seed ch. 5) and, on top of it, the Kalman
+//! fusion of UWB, MILPS, baselines and the barometric height.
+
+mod filter;
+mod imu;
+pub mod method;
+mod plan;
+mod plots;
+mod start;
+mod tables;
+
+pub use start::parse_start;
+
+use anyhow::{bail, Context};
+use nlos_core::dr::{self, BaroInput, Start};
+use nlos_core::fusion::{FilterKind, FuseConfig};
+use nlos_io::config::{load_campaign, load_toml};
+use std::path::{Path, PathBuf};
+
+use crate::{progress, provenance};
+use method::{Method, MethodKind, Obs};
+use plan::Plan;
+
+/// One run of `fuse`, as the command line gives it.
+pub struct Request {
+    /// campaign folder
+    pub campaign: PathBuf,
+    /// what to run
+    pub method: Method,
+    /// the filter (overrides the config's filter.kind)
+    pub filter: Option<FilterKind>,
+    /// also the RTS smoother
+    pub smooth: bool,
+    /// MILPS without the heading (3.7)–(3.9)
+    pub milps_free: bool,
+    /// MILPS cycles (default <campaign>/milps/cycles.parquet)
+    pub cycles: Option<PathBuf>,
+    /// baselines (default <campaign>/baselines/baselines.parquet)
+    pub baselines: Option<PathBuf>,
+    /// diagnostics table (default beside the track)
+    pub diag: Option<PathBuf>,
+    /// fuse the barometric height
+    pub baro: bool,
+    /// parameters (TOML)
+    pub config: Option<PathBuf>,
+    /// output track (default <campaign>/fuse/<run>.parquet)
+    pub out: Option<PathBuf>,
+    /// the mobile IMU (default <campaign>/synced/imu_mobile.parquet)
+    pub imu: Option<PathBuf>,
+    /// the reference IMU (default <campaign>/synced/imu_ref.parquet)
+    pub reference: Option<PathBuf>,
+    /// the start pose
+    pub start: Option<Start>,
+    /// the extracted signals table
+    pub signals: Option<PathBuf>,
+    /// plots of the extracted signals
+    pub plot: Option<PathBuf>,
+    /// every n-th sample of the track
+    pub every: usize,
+    /// no progress bar and no log line
+    pub quiet: bool,
+}
+
+impl Request {
+    /// The combinations of flags that mean nothing, refused before anything is read.
+    pub fn check(&self) -> anyhow::Result<()> {
+        let (m, filter) = (&self.method.name, self.method.is_filter());
+        if self.milps_free && !self.method.fuses(Obs::Milps) {
+            bail!("--milps-free changes the MILPS observations, but --method {m} fuses none");
+        }
+        if self.method.kind != MethodKind::Dr && (self.signals.is_some() || self.plot.is_some()) {
+            bail!("--signals and --plot need --method dr");
+        }
+        if let Some(p) = &self.plot {
+            nlos_plot::check_type(p)?;
+        }
+        for p in [&self.out, &self.signals, &self.diag].into_iter().flatten() {
+            nlos_io::table::Format::of(p)?;
+        }
+        if !filter
+            && (self.smooth || self.filter.is_some() || self.milps_free || self.diag.is_some())
+        {
+            bail!("--smooth, --filter, --milps-free and --diag belong to the Kalman methods (uwb, milps, …), not to --method {m}");
+        }
+        if self.baro && self.method.kind == MethodKind::Strapdown {
+            bail!("--baro: the barometer is fused by the dr method, not by strapdown");
+        }
+        if self.every == 0 {
+            bail!("--every must be at least 1");
+        }
+        Ok(())
+    }
+
+    /// The parameters: --config (or the seed's defaults) with --filter and --milps-free applied.
+    fn config(&self) -> anyhow::Result<FuseConfig> {
+        let mut cfg: FuseConfig = match &self.config {
+            Some(p) => load_toml(p)?,
+            None => FuseConfig::default(),
+        };
+        if let Some(f) = self.filter {
+            cfg.filter.kind = f;
+        }
+        if self.milps_free {
+            cfg.obs.milps_orientation_free = true;
+        }
+        let file = self.config.as_ref().map(|p| p.display().to_string());
+        cfg.validate()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", file.unwrap_or_default()))?;
+        Ok(cfg)
+    }
+}
+
+/// What a finished run leaves for the binary: the staged outputs and the log line.
+pub struct Finished {
+    /// the outputs, staged; `commit()` moves them into place
+    pub outs: nlos_io::outputs::Outputs,
+    /// the one-line summary (printed unless quiet)
+    pub log: String,
+}
+
+/// What the steps of one run share.
+#[derive(Clone, Copy)]
+pub(crate) struct Ctx<'a> {
+    req: &'a Request,
+    cfg: &'a FuseConfig,
+    dir: &'a Path,
+    campaign: &'a nlos_io::config::Campaign,
+    imu: &'a imu::Imu,
+    imu_path: &'a Path,
+    bridged: usize,
+    sig: &'a dr::Signals,
+    geo: &'a nlos_core::fusion::Geometry,
+}
+
+/// Run one request: read, compute, write the staged outputs (the caller commits them).
+pub fn run(req: &Request) -> anyhow::Result<Finished> {
+    let cfg = req.config()?;
+    let dir = req.campaign.as_path();
+    let campaign_file = dir.join("campaign.toml");
+    let campaign =
+        load_campaign(&campaign_file).with_context(|| format!("campaign {}", dir.display()))?;
+    let imu_path = req
+        .imu
+        .clone()
+        .unwrap_or_else(|| dir.join("synced/imu_mobile.parquet"));
+    let run_name = plan::run_name(&req.method, &cfg, req.baro);
+    let plan = plan::plan_outputs(req, &campaign_file, &imu_path, &run_name)?;
+    let (imu, bridged) = imu::read_imu(&imu_path, &cfg.dr)?;
+    let sig = dr::process(&imu.slices(), &cfg.dr);
+    let mut geo = crate::events::geometry(&campaign);
+    let loaded = match req.method.is_filter() {
+        true => filter::method_events(req, &cfg, &campaign, &imu, &mut geo)?,
+        false => start::search_events(req, &cfg, &campaign, &imu, &mut geo)?,
+    };
+    let ctx = Ctx {
+        req,
+        cfg: &cfg,
+        dir,
+        campaign: &campaign,
+        imu: &imu,
+        imu_path: &imu_path,
+        bridged,
+        sig: &sig,
+        geo: &geo,
+    };
+    let (start, start_from) = start::start_pose(&ctx, &loaded.events)?;
+    let log = match req.method.is_filter() {
+        true => filter::run_filter(&ctx, loaded, &start, &start_from, &plan)?,
+        false => run_dr(&ctx, &start, &start_from, &plan)?,
+    };
+    Ok(Finished {
+        outs: plan.outs,
+        log,
+    })
+}
+
+/// Dead reckoning (with --baro the barometric height) or plain strapdown; returns the log line.
+fn run_dr(ctx: &Ctx, start: &Start, start_from: &str, plan: &Plan) -> anyhow::Result<String> {
+    let (req, imu) = (ctx.req, ctx.imu);
+    let run_name = plan::run_name(&req.method, ctx.cfg, req.baro);
+    let mut inputs = vec![ctx.imu_path.display().to_string()];
+    let pb = progress(imu.t.len() as u64, &run_name, req.quiet);
+    let strapdown = req.method.kind == MethodKind::Strapdown;
+    let track = if strapdown {
+        dr::strapdown(&imu.slices(), start)
+    } else {
+        let baro_data = match req.baro {
+            true => Some(imu::load_baro(ctx, &mut inputs)?),
+            false => None,
+        };
+        let baro = baro_data.as_ref().map(|d| BaroInput {
+            p_mobile: &d.p_mobile,
+            p_ref: &d.p_ref,
+            temp_c: &d.temp_c,
+            z_ref: d.z_ref,
+        });
+        dr::run(ctx.sig, &imu.t, start, &ctx.cfg.dr, baro.as_ref(), |k| {
+            pb.set_position(k as u64)
+        })
+    };
+    pb.finish_and_clear();
+    let prov = provenance("fuse", inputs).with("nlos.method", &run_name);
+    tables::track_table(&track, req.every, !strapdown).write(&plan.out_tmp, &prov)?;
+    if let (false, Some(p)) = (strapdown, &plan.signals) {
+        tables::signals_table(imu, ctx.sig, &track).write(p, &prov)?;
+    }
+    if let (false, Some(p)) = (strapdown, &plan.plots) {
+        plots::plots(p, imu, ctx.sig, &track)?;
+    }
+    let count = |f: &dyn Fn(&dr::Flags) -> bool| track.flags.iter().filter(|x| f(x)).count();
+    Ok(format!(
+        "fuse: {run_name}: {} samples ({} gaps bridged), start from {start_from}; ZUPT {}, curve speed {}, slope speed {} samples; wrote {}",
+        imu.t.len(),
+        ctx.bridged,
+        count(&|f| f.zupt),
+        count(&|f| f.curve),
+        count(&|f| f.slope),
+        plan.out.display()
+    ))
+}

@@ -1,0 +1,155 @@
+//! The start pose: --start, [platform.start], or the route's first point with the heading found
+//! in the data ([`nlos_core::start`]); truth/ is never read.
+
+use nalgebra::Vector3;
+use nlos_core::dr::{self, Start};
+use nlos_core::fusion::{Event, FilterKind, FuseConfig, Geometry};
+
+use super::imu::Imu;
+use super::{Ctx, Request};
+use crate::events::Loaded;
+
+/// The observations the dead reckoning's start heading is found from: the UWB slots where
+/// `synced/uwb.csv` exists, else the MILPS cycles, else none (and none when the heading is given).
+pub fn search_events(
+    req: &Request,
+    cfg: &FuseConfig,
+    campaign: &nlos_io::config::Campaign,
+    imu: &Imu,
+    geo: &mut Geometry,
+) -> anyhow::Result<Loaded> {
+    let mut loaded = Loaded::default();
+    let uwb = req.campaign.join("synced/uwb.csv");
+    let cycles = super::filter::cycles_path(req);
+    let given = campaign.config.platform.start.as_ref();
+    if req.start.is_some() || given.is_some_and(|s| s.yaw_deg.is_some()) {
+        return Ok(loaded);
+    }
+    if uwb.exists() {
+        crate::events::uwb(&uwb, campaign, &mut loaded)?;
+    } else if cycles.exists() {
+        let dt = dr::median_dt(&imu.t);
+        crate::events::milps(&cycles, cfg, campaign, dt, geo, &mut loaded)?;
+    }
+    Ok(loaded)
+}
+
+/// `--start X,Y,Z,YAW_DEG` (a clap value parser).
+pub fn parse_start(s: &str) -> Result<Start, String> {
+    let bad = || format!("--start {s}: expected X,Y,Z,YAW_DEG");
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| bad())?;
+    if v.len() != 4 || v.iter().any(|x| !x.is_finite()) {
+        return Err(bad());
+    }
+    Ok(Start::at_rest(
+        Vector3::new(v[0], v[1], v[2]),
+        v[3].to_radians(),
+    ))
+}
+
+/// The start position and how it was given; the route's first two points.
+struct Place {
+    pos: Vector3<f64>,
+    at: String,
+    first: [String; 2],
+    first_pos: [Vector3<f64>; 2],
+}
+
+/// [platform.start]'s xyz or point, else the route's first control point (at the IMU's height).
+fn start_place(ctx: &Ctx) -> anyhow::Result<Place> {
+    let cfg = &ctx.campaign.config;
+    let tf = &ctx.campaign.testfield;
+    let route = tf.route(&cfg.route)?;
+    let mut pts = route.lap_points.clone();
+    if cfg.reverse {
+        pts.reverse();
+    }
+    let given = cfg.platform.start.clone().unwrap_or_default();
+    let floor = |id: &str| {
+        tf.point(id, route.two_d)
+            .map(|c| c.pos())
+            .ok_or_else(|| anyhow::anyhow!("route {}: unknown point {id}", route.id))
+    };
+    let up = Vector3::new(0.0, 0.0, cfg.platform.imu_height_m);
+    let (pos, at) = match (&given.point, given.xyz) {
+        (_, Some(v)) => (Vector3::from(v), format!("({}, {}, {})", v[0], v[1], v[2])),
+        (Some(p), None) => (floor(p)? + up, p.clone()),
+        (None, None) => (floor(&pts[0])? + up, pts[0].clone()),
+    };
+    Ok(Place {
+        pos,
+        at,
+        first_pos: [floor(&pts[0])?, floor(&pts[1])?],
+        first: [pts[0].clone(), pts[1].clone()],
+    })
+}
+
+/// The start pose: --start, else campaign.toml's [platform.start], else the route's first control
+/// point; a heading not given is searched in the data against `events`. Returns the pose and how
+/// it was found (for the log line).
+pub fn start_pose(ctx: &Ctx, events: &[Event]) -> anyhow::Result<(Start, String)> {
+    if let Some(s) = ctx.req.start {
+        return Ok((s, "--start".into()));
+    }
+    let place = start_place(ctx)?;
+    let given = ctx.campaign.config.platform.start.as_ref();
+    if let Some(y) = given.and_then(|g| g.yaw_deg) {
+        let from = format!("[platform.start]: at {}, yaw {y}°", place.at);
+        return Ok((Start::at_rest(place.pos, y.to_radians()), from));
+    }
+    match search(ctx, &place.pos, events) {
+        Some(h) => Ok((
+            Start::at_rest(place.pos, h.yaw),
+            format!(
+                "at {}, heading {:.1}° found from the first {:.0} s of motion (misfit {:.0}, the best other heading's {:.0})",
+                place.at,
+                h.yaw.to_degrees(),
+                h.window.1 - h.window.0,
+                h.cost,
+                h.runner_up
+            ),
+        )),
+        None => {
+            let [p0, p1] = place.first_pos;
+            let yaw = (p1[1] - p0[1]).atan2(p1[0] - p0[0]);
+            let [a, b] = &place.first;
+            eprintln!("fuse: warning: no UWB or MILPS reading in the first minute of motion to find the start heading from: the route's {a} facing {b} is taken (give --start or [platform.start] yaw_deg)");
+            Ok((Start::at_rest(place.pos, yaw), format!("at {} facing {b} (guessed)", place.at)))
+        }
+    }
+}
+
+/// The heading search from the first motion, by IKF, against every reading but the barometer.
+fn search(
+    ctx: &Ctx,
+    pos: &Vector3<f64>,
+    events: &[Event],
+) -> Option<nlos_core::start::HeadingSearch> {
+    let mut search_cfg = ctx.cfg.clone();
+    search_cfg.filter.kind = FilterKind::Ikf;
+    let imu = ctx.imu;
+    let gyr = [&imu.gyr[0][..], &imu.gyr[1][..], &imu.gyr[2][..]];
+    // the rest detector `sync` ties the clocks with (it sees gentle starts the peak extraction misses)
+    let (starts, _) =
+        nlos_core::sync::motion_events(&imu.t, &imu.acc[0], gyr, 51, 0.01, 0.05, 1.0, 0.05);
+    let motion_start = starts.first().copied().unwrap_or(imu.t[0]);
+    let readings: Vec<Event> = events
+        .iter()
+        .filter(|e| !matches!(e, Event::Baro { .. }))
+        .cloned()
+        .collect();
+    nlos_core::start::search_heading(
+        ctx.sig,
+        &imu.t,
+        motion_start,
+        pos,
+        &search_cfg,
+        ctx.geo,
+        &readings,
+        &nlos_core::start::SearchConfig::default(),
+    )
+}
