@@ -3,13 +3,36 @@
 use nlos_core::campaign::{Milps, PositiveHalf};
 use nlos_core::milps::{self, Method};
 use nlos_io::Table;
+
+use crate::milps_extract::options::Extraction;
 use std::sync::Arc;
+
+/// The cycles table's metadata key naming its extraction (`derotate`, `trend` or `plain`).
+pub const METHOD_KEY: &str = "nlos.milps_method";
+
+/// The cluster differencing a cycles table was extracted with: its `nlos.milps_method`
+/// metadata (written by `milps-extract`); a table without it (written elsewhere) is taken as
+/// `plain` where every slope column is 0, else as trend-removed.
+pub fn extraction_method(ct: &Table) -> Method {
+    use clap::ValueEnum;
+    let named = ct.metadata.iter().find(|(k, _)| k == METHOD_KEY);
+    match named.and_then(|(_, v)| Extraction::from_str(v, false).ok()) {
+        Some(e) => e.method(),
+        None => {
+            let zero = |c: &str| ct.f64s(c).is_ok_and(|v| v.iter().all(|&x| x == 0.0));
+            match ["slope_x", "slope_y", "slope_z"].iter().all(|c| zero(c)) {
+                true => Method::Plain,
+                false => Method::Trend,
+            }
+        }
+    }
+}
 
 /// One cycle's extraction weights over its slot, (τ from the flip, weight): `milps::slot_weights`.
 pub type Slot = Arc<[(f64, f64)]>;
 
 /// The extraction's weights per cycle row, from the cycles' sample counts n_pos/n_neg (`None`
-/// without those columns). The method is `Plain` where every slope column is 0, else `Trend`;
+/// without those columns), the method from [`extraction_method`];
 /// `dt` is the stream's sample step, s. Rows with the same counts share one weight vector.
 pub fn slot_weights_per_row(ct: &Table, dt: f64, m: &Milps) -> Option<Vec<Slot>> {
     let (a, b) = (ct.i64s("n_pos").ok()?, ct.i64s("n_neg").ok()?);
@@ -20,18 +43,14 @@ pub fn slot_weights_per_row(ct: &Table, dt: f64, m: &Milps) -> Option<Vec<Slot>>
     Some(slot_weights_for(ct, counts, dt, m))
 }
 
-/// The weights for the given (n_pos, n_neg) per row, the method read from the table's slopes
-/// as in [`slot_weights_per_row`].
+/// The weights for the given (n_pos, n_neg) per row, the method from [`extraction_method`].
 pub fn slot_weights_for(
     ct: &Table,
     counts: impl IntoIterator<Item = (usize, usize)>,
     dt: f64,
     m: &Milps,
 ) -> Vec<Slot> {
-    let plain = ["slope_x", "slope_y", "slope_z"]
-        .iter()
-        .all(|c| ct.f64s(c).is_ok_and(|v| v.iter().all(|&x| x == 0.0)));
-    let method = if plain { Method::Plain } else { Method::Trend };
+    let method = extraction_method(ct);
     let positive_first = matches!(m.positive_half, PositiveHalf::First);
     let mut cache: std::collections::HashMap<(usize, usize), Slot> = Default::default();
     counts

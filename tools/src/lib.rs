@@ -16,6 +16,7 @@ pub mod cycles;
 pub mod evaluate;
 pub mod events;
 pub mod fuse;
+pub mod milps_extract;
 pub mod uwb;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
