@@ -10,6 +10,7 @@
 //! to print.
 #![deny(missing_docs)]
 
+pub mod allan;
 pub mod camera;
 pub mod campaign_files;
 pub mod cycles;
