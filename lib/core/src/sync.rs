@@ -5,11 +5,36 @@
 //! squares to ties (t_clock, t_ref, σ); ties whose residual lies far beyond the others are flagged
 //! and left out, and the fit is repeated until none is.
 
+/// What ties a sensor clock to the camera's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TieKind {
+    /// the UWB slot on the filmed screen
+    UwbScreen,
+    /// the start of motion
+    MotionStart,
+    /// the stop of motion
+    MotionStop,
+    /// a coil's polarity flip against the switching schedule
+    CoilFlip,
+}
+
+impl TieKind {
+    /// The name in ties.csv and the report.
+    pub fn name(self) -> &'static str {
+        match self {
+            TieKind::UwbScreen => "uwb_screen",
+            TieKind::MotionStart => "motion_start",
+            TieKind::MotionStop => "motion_stop",
+            TieKind::CoilFlip => "coil_flip",
+        }
+    }
+}
+
 /// One tie between a sensor clock and the reference clock.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tie {
-    /// what it is (for the report)
-    pub kind: String,
+    /// what it is
+    pub kind: TieKind,
     /// time on the sensor clock, s
     pub t_clock: f64,
     /// time on the reference clock, s
@@ -24,9 +49,9 @@ pub struct Tie {
 
 impl Tie {
     /// A tie.
-    pub fn new(kind: &str, t_clock: f64, t_ref: f64, sigma: f64) -> Self {
+    pub fn new(kind: TieKind, t_clock: f64, t_ref: f64, sigma: f64) -> Self {
         Self {
-            kind: kind.into(),
+            kind,
             t_clock,
             t_ref,
             sigma,
@@ -206,13 +231,13 @@ pub fn pair_motion(
             starts
                 .iter()
                 .zip(cs)
-                .map(|(&s, &c)| Tie::new("motion_start", s, c, sigma)),
+                .map(|(&s, &c)| Tie::new(TieKind::MotionStart, s, c, sigma)),
         );
         ties.extend(
             stops
                 .iter()
                 .zip(ce)
-                .map(|(&s, &c)| Tie::new("motion_stop", s, c, sigma)),
+                .map(|(&s, &c)| Tie::new(TieKind::MotionStop, s, c, sigma)),
         );
         format!(
             "{} starts and {} stops, paired in order",
@@ -221,10 +246,10 @@ pub fn pair_motion(
         )
     } else {
         if let (Some(&s), Some(&c)) = (starts.first(), cs.first()) {
-            ties.push(Tie::new("motion_start", s, c, sigma));
+            ties.push(Tie::new(TieKind::MotionStart, s, c, sigma));
         }
         if let (Some(&s), Some(&c)) = (stops.last(), ce.last()) {
-            ties.push(Tie::new("motion_stop", s, c, sigma));
+            ties.push(Tie::new(TieKind::MotionStop, s, c, sigma));
         }
         format!(
             "the IMU shows {} starts and {} stops, the camera {} and {}: the first start and the last stop paired",
@@ -370,7 +395,6 @@ pub fn flip_ties(
     h: f64,
     tol: f64,
     sigma: f64,
-    kind: &str,
 ) -> Vec<Tie> {
     edges
         .iter()
@@ -378,7 +402,8 @@ pub fn flip_ties(
             let r = coarse(e);
             let j = ((r - first) / h).round();
             let grid = first + j * h;
-            (j >= 0.0 && (r - grid).abs() < tol).then(|| Tie::new(kind, e, grid, sigma))
+            (j >= 0.0 && (r - grid).abs() < tol)
+                .then(|| Tie::new(TieKind::CoilFlip, e, grid, sigma))
         })
         .collect()
 }
@@ -422,7 +447,7 @@ mod tests {
             .map(|k| clock(1.0 + 0.5 * k as f64))
             .collect();
         let coarse = |t: f64| off + t + 0.040;
-        let mut ties = flip_ties(&edges, &coarse, 1.0, 0.5, 0.1, 0.002, "coil_flip");
+        let mut ties = flip_ties(&edges, &coarse, 1.0, 0.5, 0.1, 0.002);
         assert_eq!(ties.len(), edges.len());
         let f = fit_clock(&mut ties, 60.0, 5.0, 0.01).unwrap();
         assert!(
@@ -439,7 +464,7 @@ mod tests {
             .map(|k| {
                 let tc = 3.0 + k as f64 * 12.0;
                 Tie::new(
-                    "edge",
+                    TieKind::CoilFlip,
                     tc,
                     off + (1.0 + drift * 1e-6) * tc + r.gauss(0.002),
                     0.002,
@@ -456,7 +481,7 @@ mod tests {
         assert!(f.with_drift && f.n_ties == 39 && f.rms_residual_s < 0.004);
         // ties over a short span give the offset only
         let mut short: Vec<Tie> = (0..4)
-            .map(|k| Tie::new("screen", k as f64, off + k as f64, 0.01))
+            .map(|k| Tie::new(TieKind::UwbScreen, k as f64, off + k as f64, 0.01))
             .collect();
         let f = fit_clock(&mut short, 60.0, 5.0, 0.01).unwrap();
         assert!(!f.with_drift && f.drift_ppm == 0.0 && (f.offset_s - off).abs() < 1e-12);
