@@ -11,6 +11,7 @@
 #![deny(missing_docs)]
 
 pub mod allan;
+pub mod baseline;
 pub mod camera;
 pub mod campaign_files;
 pub mod cycles;
