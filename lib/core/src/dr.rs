@@ -207,7 +207,7 @@ impl Default for DrConfig {
 /// A problem with the configuration: the key and why.
 #[derive(Debug, Clone, thiserror::Error)]
 #[error("{key}: {message}")]
-pub struct DrConfigError {
+pub struct ConfigError {
     /// the offending key
     pub key: String,
     /// why
@@ -216,9 +216,9 @@ pub struct DrConfigError {
 
 impl DrConfig {
     /// Check ranges.
-    pub fn validate(&self) -> Result<(), DrConfigError> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |k: &str, m: &str| {
-            Err(DrConfigError {
+            Err(ConfigError {
                 key: k.into(),
                 message: m.into(),
             })

@@ -6,7 +6,8 @@
 //! Dimensions are dynamic (nalgebra `DMatrix`): an update epoch holds as many observations as were
 //! made (tight coupling, no minimum number).
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::allocator::Allocator;
+use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, DimMin, OMatrix, OVector};
 
 /// A measurement model: value f(x) and Jacobian H(x) (rows: observations), and the residual
 /// l − f(x) (angles wrapped by the model).
@@ -255,38 +256,113 @@ pub struct LinearRun {
     pub ps: Vec<DMatrix<f64>>,
 }
 
-/// Kalman filter and fixed-interval Rauch–Tung–Striebel smoother over `z` (one observation per
-/// step, the first at step 0 after the prior `x0`, `p0`): `C_k = P_k F ᵀ (P⁻_{k+1})⁻¹`,
-/// `x^s_k = x_k + C_k (x^s_{k+1} − x⁻_{k+1})`, `P^s_k = P_k + C_k (P^s_{k+1} − P⁻_{k+1}) C_kᵀ`.
+/// One node of the fixed-interval smoother: the filtered estimate at the node, and the
+/// prediction of the next node from it with the transition between them.
+#[derive(Debug, Clone)]
+pub struct RtsNode<D: Dim>
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D>,
+{
+    /// filtered mean x_k
+    pub xf: OVector<f64, D>,
+    /// filtered covariance P_k
+    pub pf: OMatrix<f64, D, D>,
+    /// predicted mean of this node, x⁻_k (from the node before)
+    pub xp: OVector<f64, D>,
+    /// predicted covariance of this node, P⁻_k
+    pub pp: OMatrix<f64, D, D>,
+    /// the transition from the node before to this one, F_{k−1→k}
+    pub f: OMatrix<f64, D, D>,
+}
+
+/// The smoothed means and covariances, and how many nodes could not be smoothed.
+#[derive(Debug, Clone)]
+pub struct RtsRun<D: Dim>
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D>,
+{
+    /// smoothed means
+    pub xs: Vec<OVector<f64, D>>,
+    /// smoothed covariances
+    pub ps: Vec<OMatrix<f64, D, D>>,
+    /// nodes whose predicted covariance P⁻_{k+1} could not be solved with (neither Cholesky nor
+    /// LU): they keep their filtered estimate
+    pub failed: Vec<usize>,
+}
+
+/// The Rauch–Tung–Striebel backward pass over filtered nodes: `C_k = P_k F ᵀ (P⁻_{k+1})⁻¹` (by a
+/// solve, P⁻ Cᵀ = F P_k, with 10⁻¹² on P⁻'s diagonal), `x^s_k = x_k + C_k (x^s_{k+1} − x⁻_{k+1})`,
+/// `P^s_k = P_k + C_k (P^s_{k+1} − P⁻_{k+1}) C_kᵀ` (symmetrised). `fix` is applied to each
+/// smoothed mean (the quaternion's renormalisation). A node whose solve fails keeps its
+/// filtered estimate and is listed in `failed`.
+pub fn rts<D: Dim + DimMin<D, Output = D>>(
+    nodes: &[RtsNode<D>],
+    mut fix: impl FnMut(&mut OVector<f64, D>),
+) -> RtsRun<D>
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D> + Allocator<nalgebra::U1, D>,
+{
+    let n = nodes.len();
+    let mut xs: Vec<OVector<f64, D>> = nodes.iter().map(|nd| nd.xf.clone()).collect();
+    let mut ps: Vec<OMatrix<f64, D, D>> = nodes.iter().map(|nd| nd.pf.clone()).collect();
+    let mut failed = Vec::new();
+    for i in (0..n.saturating_sub(1)).rev() {
+        let nx = &nodes[i + 1];
+        let (r, c) = nx.pp.shape_generic();
+        let ppj = &nx.pp + OMatrix::<f64, D, D>::identity_generic(r, c) * 1e-12;
+        let rhs = &nx.f * &nodes[i].pf;
+        let ct = match ppj.clone().cholesky() {
+            Some(ch) => ch.solve(&rhs),
+            None => match ppj.lu().solve(&rhs) {
+                Some(v) => v,
+                None => {
+                    failed.push(i);
+                    continue;
+                }
+            },
+        };
+        let c = ct.transpose();
+        let dx = &xs[i + 1] - &nx.xp;
+        xs[i] = &nodes[i].xf + &c * dx;
+        let pn = &nodes[i].pf + &c * (&ps[i + 1] - &nx.pp) * c.transpose();
+        ps[i] = (&pn + pn.transpose()) * 0.5;
+        fix(&mut xs[i]);
+    }
+    failed.reverse();
+    RtsRun { xs, ps, failed }
+}
+
+/// Kalman filter and fixed-interval Rauch–Tung–Striebel smoother ([`rts`]) over `z` (one
+/// observation per step, the first at step 0 after the prior `x0`, `p0`).
 pub fn kf_rts(m: &Linear, x0: &DVector<f64>, p0: &DMatrix<f64>, z: &[DVector<f64>]) -> LinearRun {
-    let mut xf = Vec::new();
-    let mut pf = Vec::new();
-    let mut xp = Vec::new();
-    let mut pp = Vec::new();
+    let mut nodes: Vec<RtsNode<nalgebra::Dyn>> = Vec::new();
     let (mut x, mut p) = (x0.clone(), p0.clone());
     for (k, zk) in z.iter().enumerate() {
         if k > 0 {
             x = &m.f * &x;
             p = &m.f * &p * m.f.transpose() + &m.q;
         }
-        xp.push(x.clone());
-        pp.push(p.clone());
+        let (xp, pp) = (x.clone(), p.clone());
         let s = &m.h * &p * m.h.transpose() + &m.r;
         let kg = &p * m.h.transpose() * s.try_inverse().expect("S invertible");
         x = &x + &kg * (zk - &m.h * &x);
         p = joseph(&p, &kg, &m.h, &m.r);
-        xf.push(x.clone());
-        pf.push(p.clone());
+        let f = m.f.clone();
+        nodes.push(RtsNode {
+            xf: x.clone(),
+            pf: p.clone(),
+            xp,
+            pp,
+            f,
+        });
     }
-    let n = z.len();
-    let mut xs = xf.clone();
-    let mut ps = pf.clone();
-    for k in (0..n.saturating_sub(1)).rev() {
-        let c = &pf[k] * m.f.transpose() * pp[k + 1].clone().try_inverse().expect("P⁻ invertible");
-        xs[k] = &xf[k] + &c * (&xs[k + 1] - &xp[k + 1]);
-        ps[k] = &pf[k] + &c * (&ps[k + 1] - &pp[k + 1]) * c.transpose();
+    let run = rts(&nodes, |_| {});
+    LinearRun {
+        xf: nodes.iter().map(|nd| nd.xf.clone()).collect(),
+        pf: nodes.iter().map(|nd| nd.pf.clone()).collect(),
+        xs: run.xs,
+        ps: run.ps,
     }
-    LinearRun { xf, pf, xs, ps }
 }
 
 /// Batch weighted least squares of the same linear problem (all states at once, prior, process and

@@ -4,7 +4,7 @@
 //! readings' robust misfit; the best heading is refined on a finer grid.
 
 use crate::dr::{Signals, Start};
-use crate::fusion::{self, Event, FuseConfig, Geometry};
+use crate::fusion::{self, Event, EventKind, FuseConfig, Geometry};
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
@@ -63,7 +63,10 @@ pub struct HeadingSearch {
 fn misfit(diag: &[fusion::Diag], cap: f64) -> (f64, usize) {
     let mut cost = 0.0;
     let mut n = 0;
-    for d in diag.iter().filter(|d| d.kind != "nhc" && d.kind != "baro") {
+    for d in diag
+        .iter()
+        .filter(|d| !matches!(d.kind, EventKind::Nhc | EventKind::Baro))
+    {
         n += d.n_obs;
         if d.rejected || !d.nis.is_finite() {
             cost += cap * d.n_obs as f64;
@@ -93,16 +96,16 @@ impl Bank<'_> {
         yaws.par_iter()
             .map(|&yaw| {
                 let start = Start::at_rest(self.pos, yaw);
-                let run = fusion::run(
-                    self.sig,
-                    self.t,
-                    &start,
-                    self.cfg,
-                    self.geo,
-                    self.events,
-                    false,
-                    |_| {},
-                );
+                let inputs = fusion::Inputs {
+                    sig: self.sig,
+                    t: self.t,
+                    start: &start,
+                    cfg: self.cfg,
+                    geo: self.geo,
+                    events: self.events,
+                    smooth: false,
+                };
+                let run = fusion::run(&inputs, |_| {});
                 let (cost, readings) = misfit(&run.diag, self.cap);
                 Candidate {
                     yaw,

@@ -3,7 +3,7 @@
 
 use anyhow::bail;
 use nlos_core::dr::{self, DrTrack, Start};
-use nlos_core::fusion::{self, Diag, Event, FuseConfig, Geometry};
+use nlos_core::fusion::{self, Diag, Event, EventKind, FuseConfig, Geometry};
 use std::path::{Path, PathBuf};
 
 use super::imu::Imu;
@@ -122,16 +122,16 @@ pub fn run_filter(
     events.sort_by(|x, y| x.t().total_cmp(&y.t()));
     let run_name = run_name(&req.method, cfg, req.baro);
     let pb = progress(imu.t.len() as u64, &run_name, req.quiet);
-    let fused = fusion::run(
-        ctx.sig,
-        &imu.t,
+    let run_inputs = fusion::Inputs {
+        sig: ctx.sig,
+        t: &imu.t,
         start,
         cfg,
-        ctx.geo,
-        &events,
-        req.smooth,
-        |k| pb.set_position(k as u64),
-    );
+        geo: ctx.geo,
+        events: &events,
+        smooth: req.smooth,
+    };
+    let fused = fusion::run(&run_inputs, |k| pb.set_position(k as u64));
     pb.finish_and_clear();
     let prov = provenance("fuse", inputs.clone()).with("nlos.method", &run_name);
     track_table(&as_track(&fused.t, &fused.x, &fused.sd), req.every, true)
@@ -147,6 +147,12 @@ pub fn run_filter(
     let (dpath, dpath_tmp) = plan.diag.as_ref().expect("planned for the filter methods");
     diag_table(&fused.diag).write(dpath_tmp, &prov)?;
     let mut log = update_counts(&fused.diag);
+    if fused.smoother_failures > 0 {
+        log.push_str(&format!(
+            "; warning: {} smoother nodes could not be solved and keep their filtered estimate",
+            fused.smoother_failures
+        ));
+    }
     if let Some((b, sd)) = fused.gyro_z_bias {
         log.push_str(&format!(
             "; gyro z bias {:+.4} ± {:.4} °/s",
@@ -167,7 +173,7 @@ pub fn run_filter(
 /// Per observation kind: updates, rejections and the NIS per observation.
 fn update_counts(dg: &[Diag]) -> String {
     let mut log = String::new();
-    for kind in ["uwb", "milps", "baseline", "baro"] {
+    for kind in EventKind::OBSERVED {
         let ds: Vec<_> = dg.iter().filter(|d| d.kind == kind).collect();
         if ds.is_empty() {
             continue;

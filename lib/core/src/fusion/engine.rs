@@ -1,0 +1,306 @@
+//! The filter loop: the dead-reckoning prediction at every IMU sample, the updates of the events
+//! up to it, the smoother's nodes, and the RTS pass over them ([`crate::kalman::rts`]).
+
+use nalgebra::{DMatrix, DVector};
+use std::borrow::Cow;
+
+use super::config::{FilterKind, FuseConfig};
+use super::events::{Event, EventKind, Geometry};
+use super::model::Obs;
+use super::rows::rows_of;
+use super::track::{Diag, FusedTrack};
+use super::update::{fill_diag, hypotheses, innovation_tests, UpdateCtx};
+use super::variants::{dm, dv, student_scale, to_cov, to_state, AkfWindow, BiasState};
+use crate::dr::{Predictor, Signals, Start};
+use crate::kalman::{rts, Model, RtsNode};
+use crate::motion::{self, Cov, State};
+use crate::rotation::quat_normalize;
+
+/// What the run is given.
+pub struct Inputs<'a> {
+    /// the processed IMU signals
+    pub sig: &'a Signals,
+    /// the IMU's sample times, s
+    pub t: &'a [f64],
+    /// the start pose
+    pub start: &'a Start,
+    /// the configuration
+    pub cfg: &'a FuseConfig,
+    /// sensors, levers, coils
+    pub geo: &'a Geometry,
+    /// the observation epochs, in time order
+    pub events: &'a [Event],
+    /// also the smoother
+    pub smooth: bool,
+}
+
+/// The filter's state between samples.
+struct Engine<'a> {
+    inp: &'a Inputs<'a>,
+    x: State,
+    p: Cov,
+    pred: Predictor,
+    bias: Option<BiasState>,
+    akf: AkfWindow,
+    nodes: Vec<RtsNode<nalgebra::Const<10>>>,
+    /// the transition since the last node
+    f_acc: Cov,
+    out: FusedTrack,
+}
+
+/// The non-holonomic constraint as events every `obs.nhc_interval_s`, merged in time order
+/// (after a real event at the same time).
+fn with_nhc<'e>(events: &'e [Event], t: &[f64], cfg: &FuseConfig) -> Cow<'e, [Event]> {
+    let dt = cfg.obs.nhc_interval_s;
+    if !(cfg.obs.sigma_nhc_mps > 0.0 && dt > 0.0) {
+        return Cow::Borrowed(events);
+    }
+    let (t0, t1) = (t[0], t[t.len() - 1]);
+    let n = ((t1 - t0) / dt).floor() as usize;
+    let mut merged = Vec::with_capacity(events.len() + n + 1);
+    let mut it = events.iter().peekable();
+    for i in 1..=n {
+        let tn = t0 + i as f64 * dt;
+        while let Some(e) = it.next_if(|e| e.t() <= tn) {
+            merged.push(e.clone());
+        }
+        merged.push(Event::Nhc { t: tn });
+    }
+    merged.extend(it.cloned());
+    Cow::Owned(merged)
+}
+
+fn empty_diag(e: &Event, n_obs: usize) -> Diag {
+    Diag {
+        t: e.t(),
+        kind: e.kind(),
+        n_obs,
+        n_innov_rejected: 0,
+        n_chi2_rejected: 0,
+        rejected: false,
+        nis: f64::NAN,
+        dof: 0,
+        obs_share: f64::NAN,
+        p_failure: f64::NAN,
+        t_scale: f64::NAN,
+        iterations: 0,
+        max_innov: f64::NAN,
+    }
+}
+
+impl<'a> Engine<'a> {
+    fn new(inp: &'a Inputs<'a>) -> Self {
+        let (cfg, start) = (inp.cfg, inp.start);
+        let mut x = State::zeros();
+        x.fixed_rows_mut::<3>(0).copy_from(&start.pos);
+        x.fixed_rows_mut::<3>(3).copy_from(&start.vel);
+        x.fixed_rows_mut::<4>(6)
+            .copy_from(&quat_normalize(&start.q));
+        Engine {
+            inp,
+            x,
+            p: crate::dr::initial_cov(&cfg.dr),
+            pred: Predictor::new(&cfg.dr, start.vel.norm()),
+            bias: cfg.filter.gyro_z_bias.then(|| BiasState::new(&cfg.filter)),
+            akf: AkfWindow::new(),
+            nodes: Vec::new(),
+            f_acc: Cov::identity(),
+            out: FusedTrack::default(),
+        }
+    }
+
+    /// The prediction to sample k with its transition (a ZUPT zeroes the velocity rows).
+    fn predict(&mut self, k: usize) {
+        self.pred.gyro_z_bias = self.bias.as_ref().map(|b| b.bz);
+        let (fl, mut f) = self
+            .pred
+            .step_with_transition(self.inp.sig, k, &mut self.x, &mut self.p);
+        if let Some(b) = &mut self.bias {
+            let g = self.pred.last_bias_jacobian;
+            b.propagate(&mut self.p, &f, fl.zupt, &g, self.inp.sig.dt[k]);
+        }
+        if self.inp.smooth {
+            if motion::vel(&self.x).norm() == 0.0 {
+                f.fixed_rows_mut::<3>(3).fill(0.0);
+            }
+            // a speed set by a model (Flags::speed_set) is left in F: projecting the
+            // along-track rows out made the smoothed IMU/MILPS tracks worse on t2 and t1r
+            self.f_acc = f * self.f_acc;
+        }
+    }
+
+    /// The prior of an update: ten states, or eleven with the gyro z bias.
+    fn joined(&self) -> (DVector<f64>, DMatrix<f64>) {
+        match &self.bias {
+            Some(b) => b.join(&self.x, &self.p),
+            None => (dv(&self.x), dm(&self.p)),
+        }
+    }
+
+    /// One event's update at sample k; `pp` is the node's prior covariance, widened for the
+    /// smoother by the failure hypothesis' weight. Returns whether the state changed.
+    fn update(&mut self, e: &Event, k: usize, pp: &mut Cov) -> bool {
+        let (cfg, geo) = (self.inp.cfg, self.inp.geo);
+        let er = rows_of(e, &self.x, cfg, geo);
+        let mut d = empty_diag(e, er.rows.len());
+        if er.rows.is_empty() {
+            self.out.diag.push(d);
+            return false;
+        }
+        let (xd, pd) = self.joined();
+        let lag = self.inp.t[k] - e.t();
+        let slot = match e {
+            Event::Milps { slot: Some(w), .. } if cfg.obs.milps_slot_model => Some(&w[..]),
+            _ => None,
+        };
+        let full = Obs {
+            rows: er.rows.clone(),
+            geo,
+            lag,
+            slot,
+        };
+        let v0 = full.residual(&DVector::from_vec(er.l.clone()), &xd);
+        let kind = e.kind();
+        let akf_ll = cfg.filter.kind == FilterKind::AkfLl && kind == EventKind::Milps;
+        let ctx = UpdateCtx {
+            cfg,
+            geo,
+            rows: &er.rows,
+            l: &er.l,
+            var: &er.var,
+            v0: &v0,
+            kind,
+            lag,
+            scale_ll: if akf_ll { self.akf.lambda } else { 1.0 },
+            akf_lambda: self.akf.lambda,
+            prior_pos: motion::pos(&self.x),
+            with_loglik: cfg.filter.failure_prob > 0.0,
+            slot,
+        };
+        let (keep, n_innov) = innovation_tests(&ctx, &xd);
+        d.n_innov_rejected = n_innov;
+        let merged = hypotheses(&ctx, &xd, &pd, &keep);
+        d.p_failure = merged.w_failure;
+        if self.inp.smooth && merged.w_failure > 0.0 {
+            // for the smoother the failure hypothesis is process noise w·J at this sample:
+            // without it the backward pass reads the jump as a consistent drift and spreads
+            // it over the span before
+            for (i, var) in cfg.filter.failure_widening() {
+                pp[(i, i)] += merged.w_failure * var;
+            }
+        }
+        d.n_chi2_rejected = merged.attempt.n_chi2_rejected;
+        let Some((xu, pu)) = merged.post else {
+            d.rejected = true;
+            self.out.diag.push(d);
+            return false;
+        };
+        fill_diag(&mut d, &merged.attempt);
+        let adaptive = matches!(cfg.filter.kind, FilterKind::AkfLl | FilterKind::AkfXx);
+        if let (Some(u), true) = (&merged.attempt.u, kind == EventKind::Milps && adaptive) {
+            if u.innov.len() == 3 || cfg.obs.milps_orientation_free {
+                self.akf.observe(&cfg.filter, u, &merged.attempt.rk);
+            }
+        }
+        self.absorb(&xu, &pu, kind, &mut d);
+        self.out.diag.push(d);
+        true
+    }
+
+    /// Take the posterior: renormalise the quaternion, apply the Student-t scale.
+    fn absorb(&mut self, xu: &DVector<f64>, pu: &DMatrix<f64>, kind: EventKind, d: &mut Diag) {
+        let cfg = self.inp.cfg;
+        (self.x, self.p) = match &mut self.bias {
+            Some(b) => b.split(xu, pu),
+            None => (to_state(xu), to_cov(pu)),
+        };
+        let qn = quat_normalize(&motion::quat(&self.x));
+        self.x.fixed_rows_mut::<4>(6).copy_from(&qn);
+        let nu = cfg.filter.student_nu;
+        let scaled = match kind {
+            EventKind::Uwb => true,
+            EventKind::Milps => cfg.filter.student_milps,
+            _ => false,
+        };
+        if nu > 0.0 && scaled && d.dof > 0 && d.nis.is_finite() {
+            let cross = self.bias.as_mut().map(|b| &mut b.cxb);
+            d.t_scale = student_scale(&mut self.p, cross, nu, d.nis, d.dof);
+        }
+    }
+
+    /// The filtered state at sample k, and (with the smoother) a node where one is due.
+    fn record(&mut self, k: usize, xp: State, pp: Cov, node: bool) {
+        if self.inp.smooth && node {
+            let f = std::mem::replace(&mut self.f_acc, Cov::identity());
+            self.nodes.push(RtsNode {
+                xf: self.x,
+                pf: self.p,
+                xp,
+                pp,
+                f,
+            });
+            self.out.smooth_t.push(self.inp.t[k]);
+        }
+        let p = &self.p;
+        self.out.t.push(self.inp.t[k]);
+        self.out.x.push(self.x);
+        self.out
+            .sd
+            .push([p[(0, 0)].sqrt(), p[(1, 1)].sqrt(), p[(2, 2)].sqrt()]);
+    }
+
+    /// The RTS pass over the nodes.
+    fn smooth(&mut self) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let run = rts(&self.nodes, |x| {
+            let qn = quat_normalize(&motion::quat(x));
+            x.fixed_rows_mut::<4>(6).copy_from(&qn);
+        });
+        let sd = |p: &Cov| [0, 1, 2].map(|i| p[(i, i)].max(0.0).sqrt());
+        self.out.smooth_sd = run.ps.iter().map(sd).collect();
+        self.out.smooth_x = run.xs;
+        self.out.smoother_failures = run.failed.len();
+    }
+}
+
+/// Run the filter over the processed IMU signals and the time-sorted events; with `smooth`,
+/// also the RTS smoother over the nodes. `progress` is called with the sample index.
+pub fn run(inp: &Inputs, mut progress: impl FnMut(usize)) -> FusedTrack {
+    let t = inp.t;
+    let m = t.len();
+    if m == 0 {
+        return FusedTrack::default();
+    }
+    let cfg = inp.cfg;
+    let events = with_nhc(inp.events, t, cfg);
+    let mut ev = events.iter().take_while(|e| e.t() < t[0]).count();
+    let node_every = ((cfg.smoother.node_interval_s / crate::dr::median_dt(t).max(1e-9)).round()
+        as usize)
+        .max(1);
+    let mut engine = Engine::new(inp);
+    engine.out.t.reserve(m);
+    for k in 0..m {
+        if k > 0 {
+            engine.predict(k);
+        }
+        let (xp, mut pp) = (engine.x, engine.p);
+        let mut updated = false;
+        while ev < events.len() && events[ev].t() <= t[k] {
+            updated |= engine.update(&events[ev], k, &mut pp);
+            ev += 1;
+        }
+        engine.record(k, xp, pp, k % node_every == 0 || updated || k + 1 == m);
+        if k % 8192 == 0 {
+            progress(k);
+        }
+    }
+    if let Some(b) = &engine.bias {
+        engine.out.gyro_z_bias = Some((b.bz, b.pbb.sqrt()));
+    }
+    if inp.smooth {
+        engine.smooth();
+    }
+    engine.out
+}

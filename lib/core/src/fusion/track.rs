@@ -1,0 +1,62 @@
+//! What the filter returns: the filtered track at every IMU sample, the smoothed one at the
+//! nodes, and the diagnostics of every update.
+
+use super::events::EventKind;
+use crate::motion::State;
+
+/// Diagnostics of one update epoch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diag {
+    /// time, s
+    pub t: f64,
+    /// the event's kind
+    pub kind: EventKind,
+    /// observations offered
+    pub n_obs: usize,
+    /// rejected by the AoA metric / innovation tests
+    pub n_innov_rejected: usize,
+    /// dropped by χ² data snooping
+    pub n_chi2_rejected: usize,
+    /// the whole update rejected (MILPS plausibility |x⁺ − x⁻| ≥ 3 m, or a failed solve)
+    pub rejected: bool,
+    /// normalised innovation squared of the observations used, vᵀ Q_vv⁻¹ v
+    pub nis: f64,
+    /// observations used
+    pub dof: usize,
+    /// the observations' own share of their innovation covariance, tr(Q_vv⁻¹ Q_ll)/dof with
+    /// Q_vv = H Q⁻ Hᵀ + Q_ll: 1 where the prior adds nothing, towards 0 where the prior's
+    /// uncertainty dominates (a low NIS there says the prior is pessimistic, near 1 that the
+    /// observations' σ is)
+    pub obs_share: f64,
+    /// with `filter.failure_prob`: the failure hypothesis' posterior weight (NaN without)
+    pub p_failure: f64,
+    /// with `filter.student_nu`: the factor on the position and velocity covariance (NaN without)
+    pub t_scale: f64,
+    /// filter iterations
+    pub iterations: usize,
+    /// largest |innovation| used (rad or m or mGs)
+    pub max_innov: f64,
+}
+
+/// The fused track: filtered at every IMU sample, smoothed at the nodes.
+#[derive(Debug, Clone, Default)]
+pub struct FusedTrack {
+    /// filtered: time, state, σ of x, y, z
+    pub t: Vec<f64>,
+    /// filtered states
+    pub x: Vec<State>,
+    /// filtered σ of x, y, z
+    pub sd: Vec<[f64; 3]>,
+    /// smoothed (if asked): node times, states, σ
+    pub smooth_t: Vec<f64>,
+    /// smoothed states
+    pub smooth_x: Vec<State>,
+    /// smoothed σ
+    pub smooth_sd: Vec<[f64; 3]>,
+    /// per update
+    pub diag: Vec<Diag>,
+    /// with `filter.gyro_z_bias`: the bias estimate and its σ at the end, rad/s
+    pub gyro_z_bias: Option<(f64, f64)>,
+    /// smoother nodes whose backward step could not be solved (they keep the filtered estimate)
+    pub smoother_failures: usize,
+}
