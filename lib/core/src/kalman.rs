@@ -50,6 +50,18 @@ pub fn joseph(
     (&out + out.transpose()) * 0.5
 }
 
+/// How the IKF iterates: at most `max_iter` times (1: the EKF), until a step is shorter than
+/// `eps_x`, with `damped` step halving (see [`ikf_update`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IkfOptions {
+    /// iteration cap
+    pub max_iter: usize,
+    /// convergence threshold on |x_{j+1} − x_j|
+    pub eps_x: f64,
+    /// halve a step until the MAP cost decreases
+    pub damped: bool,
+}
+
 /// Iterated Kalman filter update (6.2)–(6.9): `H_j = ∂f/∂x(x_j)`, `x_0 = x⁻`,
 /// `K_j = Q⁻ H_jᵀ (Q_ll + H_j Q⁻ H_jᵀ)⁻¹`, `x_{j+1} = x⁻ + K_j (l − f(x_j) − H_j (x⁻ − x_j))` until
 /// `|x_{j+1} − x_j| < eps_x` or `max_iter`; `Q⁺ = (I − K H) Q⁻` in Joseph form. `max_iter = 1` is
@@ -63,10 +75,13 @@ pub fn ikf_update(
     l: &DVector<f64>,
     r: &DMatrix<f64>,
     model: &dyn Model,
-    max_iter: usize,
-    eps_x: f64,
-    damped: bool,
+    opt: &IkfOptions,
 ) -> Option<Update> {
+    let IkfOptions {
+        max_iter,
+        eps_x,
+        damped,
+    } = *opt;
     let h0 = model.jacobian(x);
     let s0 = &h0 * p * h0.transpose() + r;
     let innov = model.residual(l, x);
@@ -438,7 +453,19 @@ mod tests {
         let p = DMatrix::from_element(1, 1, 1.0);
         let l = DVector::from_vec(vec![1.0]);
         let r = DMatrix::from_element(1, 1, (0.01f64).powi(2));
-        let u = ikf_update(&x, &p, &l, &r, &InvCube, 50, 1e-12, true).unwrap();
+        let u = ikf_update(
+            &x,
+            &p,
+            &l,
+            &r,
+            &InvCube,
+            &IkfOptions {
+                max_iter: 50,
+                eps_x: 1e-12,
+                damped: true,
+            },
+        )
+        .unwrap();
         let cost = |v: f64| (v - 2.5).powi(2) + ((1.0 - v.powi(-3)) / 0.01).powi(2);
         // the MAP by brute force on a fine grid
         let best = (1..300_000)
@@ -447,10 +474,34 @@ mod tests {
             .unwrap();
         assert!((u.x[0] - best).abs() < 1e-4, "ikf {} vs MAP {best}", u.x[0]);
         assert!(cost(u.x[0]) <= cost(2.5));
-        let plain = ikf_update(&x, &p, &l, &r, &InvCube, 50, 1e-12, false).unwrap();
+        let plain = ikf_update(
+            &x,
+            &p,
+            &l,
+            &r,
+            &InvCube,
+            &IkfOptions {
+                max_iter: 50,
+                eps_x: 1e-12,
+                damped: false,
+            },
+        )
+        .unwrap();
         assert!((plain.x[0] - best).abs() > 0.5, "undamped {}", plain.x[0]);
         // the EKF (one iteration) is left undamped: it equals the textbook step
-        let e = ikf_update(&x, &p, &l, &r, &InvCube, 1, 1e-12, true).unwrap();
+        let e = ikf_update(
+            &x,
+            &p,
+            &l,
+            &r,
+            &InvCube,
+            &IkfOptions {
+                max_iter: 1,
+                eps_x: 1e-12,
+                damped: true,
+            },
+        )
+        .unwrap();
         let ekf = ekf_update(&x, &p, &l, &r, &InvCube).unwrap();
         assert!((e.x[0] - ekf.x[0]).abs() < 1e-12);
     }
@@ -496,10 +547,34 @@ mod tests {
         let truth = DVector::from_vec(vec![3.6, 1.5]);
         let l = m.value(&truth);
         let r = DMatrix::from_diagonal(&DVector::from_vec(vec![1e-4, 1e-6]));
-        let a = ikf_update(&x, &p, &l, &r, &m, 1, 0.0, true).unwrap();
+        let a = ikf_update(
+            &x,
+            &p,
+            &l,
+            &r,
+            &m,
+            &IkfOptions {
+                max_iter: 1,
+                eps_x: 0.0,
+                damped: true,
+            },
+        )
+        .unwrap();
         let b = ekf_update(&x, &p, &l, &r, &m).unwrap();
         assert!((&a.x - &b.x).amax() < 1e-14 && (&a.p - &b.p).amax() < 1e-14);
-        let c = ikf_update(&x, &p, &l, &r, &m, 20, 1e-12, true).unwrap();
+        let c = ikf_update(
+            &x,
+            &p,
+            &l,
+            &r,
+            &m,
+            &IkfOptions {
+                max_iter: 20,
+                eps_x: 1e-12,
+                damped: true,
+            },
+        )
+        .unwrap();
         assert!((&c.x - &truth).norm() < (&a.x - &truth).norm());
         assert!((&c.x - &truth).norm() < 0.01, "{}", c.x);
         assert!(c.iterations > 1);
@@ -511,7 +586,19 @@ mod tests {
         let p = DMatrix::from_row_slice(3, 3, &[2.0, 0.3, 0.1, 0.3, 1.0, -0.2, 0.1, -0.2, 0.5]);
         let l = DVector::from_vec(vec![0.7, -2.1]);
         let r = DMatrix::from_diagonal(&DVector::from_vec(vec![0.1, 0.2]));
-        let a = ikf_update(&x, &p, &l, &r, &Lin, 10, 1e-12, true).unwrap();
+        let a = ikf_update(
+            &x,
+            &p,
+            &l,
+            &r,
+            &Lin,
+            &IkfOptions {
+                max_iter: 10,
+                eps_x: 1e-12,
+                damped: true,
+            },
+        )
+        .unwrap();
         for zeta in [0.5, 1.0, 3.0] {
             let b = ukf_update(&x, &p, &l, &r, &Lin, zeta).unwrap();
             assert!((&a.x - &b.x).amax() < 1e-10, "ζ = {zeta}");

@@ -154,22 +154,8 @@ pub fn transition(x: &State, w: &Vector3<f64>, u: &Vector3<f64>, dt: f64, full: 
 }
 
 /// Eq. (5.52): `Q_{k+1} = F Q_k Fᵀ + (B R(q_k)) Q_uu (B R(q_k))ᵀ + A Q_φφ Aᵀ` with diagonal Q_uu
-/// (5.53) and Q_φφ (5.63) given as variances `var_u`, `var_w`. `full` selects the full Jacobian
-/// ([`jacobian_state`]) instead of the seed's Φ (5.30).
-pub fn propagate_cov(
-    qxx: &Cov,
-    x: &State,
-    w: &Vector3<f64>,
-    u: &Vector3<f64>,
-    dt: f64,
-    var_u: &Vector3<f64>,
-    var_w: &Vector3<f64>,
-    full: bool,
-) -> Cov {
-    propagate_cov_with(qxx, &transition(x, w, u, dt, full), x, dt, var_u, var_w)
-}
-
-/// Eq. (5.52) with the transition matrix `f` given (see [`transition`]).
+/// (5.53) and Q_φφ (5.63) given as variances `var_u`, `var_w`, and the transition `f` (the seed's
+/// Φ (5.30) or the full Jacobian, [`transition`]).
 pub fn propagate_cov_with(
     qxx: &Cov,
     f: &Cov,
@@ -308,15 +294,15 @@ mod tests {
         let x = state(q);
         let mut c = Cov::identity() * 1e-4;
         for _ in 0..200 {
-            c = propagate_cov(
+            let (w, u) = (Vector3::new(0.0, 0.0, 0.2), Vector3::new(0.1, 0.0, 0.0));
+            let f = transition(&x, &w, &u, 0.005, true);
+            c = propagate_cov_with(
                 &c,
+                &f,
                 &x,
-                &Vector3::new(0.0, 0.0, 0.2),
-                &Vector3::new(0.1, 0.0, 0.0),
                 0.005,
                 &Vector3::repeat(0.01),
                 &Vector3::repeat(1e-4),
-                true,
             );
         }
         assert_eq!(c, c.transpose());

@@ -140,20 +140,39 @@ fn refine(all: &[Candidate], b: Candidate, step: f64) -> Candidate {
     }
 }
 
+/// What the heading search runs on: the processed IMU from the start, the first start of motion
+/// and the start position, the filter's configuration and geometry, and the readings.
+#[derive(Clone, Copy)]
+pub struct HeadingProblem<'a> {
+    /// the processed IMU signals
+    pub sig: &'a Signals,
+    /// their times, s
+    pub t: &'a [f64],
+    /// the first start of motion, s (reference clock)
+    pub motion_start: f64,
+    /// the start position, m
+    pub pos: &'a Vector3<f64>,
+    /// the filter's configuration
+    pub cfg: &'a FuseConfig,
+    /// sensors, levers, coils
+    pub geo: &'a Geometry,
+    /// the readings (UWB or MILPS)
+    pub events: &'a [Event],
+}
+
 /// Search the start heading (see the module doc) over the `window_s` after `motion_start` (the
 /// first start of motion, reference clock, s: [`crate::sync::motion_events`]); `None` when the
 /// window holds no reading.
-#[allow(clippy::too_many_arguments)]
-pub fn search_heading(
-    sig: &Signals,
-    t: &[f64],
-    motion_start: f64,
-    pos: &Vector3<f64>,
-    cfg: &FuseConfig,
-    geo: &Geometry,
-    events: &[Event],
-    sc: &SearchConfig,
-) -> Option<HeadingSearch> {
+pub fn search_heading(hp: &HeadingProblem, sc: &SearchConfig) -> Option<HeadingSearch> {
+    let HeadingProblem {
+        sig,
+        t,
+        motion_start,
+        pos,
+        cfg,
+        geo,
+        events,
+    } = *hp;
     let i0 = t
         .partition_point(|&x| x < motion_start)
         .min(t.len().saturating_sub(1));

@@ -292,6 +292,35 @@ pub fn pair_motion(
 /// Rest and motion of an IMU: the start and stop instants of every motion between two rests
 /// (sensor clock).
 ///
+/// The thresholds of the rest and motion detector [`motion_events`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestDetector {
+    /// the moving windows' length, samples
+    pub win: usize,
+    /// the gyro magnitude's moving σ at rest, rad/s (at least)
+    pub gyr_rest: f64,
+    /// the x-acceleration's moving σ at rest, m/s² (at least)
+    pub acc_rest: f64,
+    /// the shortest rest, s
+    pub min_rest_s: f64,
+    /// how far the x-acceleration leaves a rest's level at a start or stop, m/s²
+    pub acc_eps: f64,
+}
+
+impl Default for RestDetector {
+    /// The detector `sync` ties the mobile IMU's clock with (51 samples, 0.01 rad/s, 0.05 m/s²,
+    /// 1 s, 0.05 m/s²).
+    fn default() -> Self {
+        RestDetector {
+            win: 51,
+            gyr_rest: 0.01,
+            acc_rest: 0.05,
+            min_rest_s: 1.0,
+            acc_eps: 0.05,
+        }
+    }
+}
+
 /// Rest is where the moving standard deviations (centred window of `win` samples) of the gyro
 /// magnitude and of the x-acceleration stay below `gyr_rest` rad/s and `acc_rest` m/s² for at
 /// least `min_rest_s` (a slow climb can keep the gyros quiet, never the accelerometers); each
@@ -303,12 +332,15 @@ pub fn motion_events(
     t: &[f64],
     acc_x: &[f64],
     gyr: [&[f64]; 3],
-    win: usize,
-    gyr_rest: f64,
-    acc_rest: f64,
-    min_rest_s: f64,
-    acc_eps: f64,
+    rd: &RestDetector,
 ) -> (Vec<f64>, Vec<f64>) {
+    let RestDetector {
+        win,
+        gyr_rest,
+        acc_rest,
+        min_rest_s,
+        acc_eps,
+    } = *rd;
     let n = t.len();
     if n < 2 * win + 2 {
         return (Vec::new(), Vec::new());

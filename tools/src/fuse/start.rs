@@ -134,22 +134,21 @@ fn search(
     let imu = ctx.imu;
     let gyr = [&imu.gyr[0][..], &imu.gyr[1][..], &imu.gyr[2][..]];
     // the rest detector `sync` ties the clocks with (it sees gentle starts the peak extraction misses)
-    let (starts, _) =
-        nlos_core::sync::motion_events(&imu.t, &imu.acc[0], gyr, 51, 0.01, 0.05, 1.0, 0.05);
+    let (starts, _) = nlos_core::sync::motion_events(&imu.t, &imu.acc[0], gyr, &Default::default());
     let motion_start = starts.first().copied().unwrap_or(imu.t[0]);
     let readings: Vec<Event> = events
         .iter()
         .filter(|e| !matches!(e, Event::Baro { .. }))
         .cloned()
         .collect();
-    nlos_core::start::search_heading(
-        ctx.sig,
-        &imu.t,
+    let problem = nlos_core::start::HeadingProblem {
+        sig: ctx.sig,
+        t: &imu.t,
         motion_start,
         pos,
-        &search_cfg,
-        ctx.geo,
-        &readings,
-        &nlos_core::start::SearchConfig::default(),
-    )
+        cfg: &search_cfg,
+        geo: ctx.geo,
+        events: &readings,
+    };
+    nlos_core::start::search_heading(&problem, &nlos_core::start::SearchConfig::default())
 }

@@ -127,7 +127,7 @@ pub fn mobile_clock(
         imu.f64s("gyr_y")?,
         imu.f64s("gyr_z")?,
     );
-    let (starts, stops) = motion_events(&it, &ax, [&gx, &gy, &gz], 51, 0.01, 0.05, 1.0, 0.05);
+    let (starts, stops) = motion_events(&it, &ax, [&gx, &gy, &gz], &Default::default());
     use crate::camera::EventKind;
     let at = |k: EventKind| -> Vec<f64> {
         cam.of_kind(k)

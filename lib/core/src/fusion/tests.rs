@@ -1,7 +1,13 @@
 //! Tests of the fusion.
 
+use super::update::{attempt, UpdateCtx};
 use super::*;
+use crate::baseline::Sensor;
+use crate::kalman::Model;
+use crate::motion::{self, Cov};
 use crate::rotation::quat_from_euler;
+use crate::rotation::rot_matrix;
+use nalgebra::{DMatrix, DVector, Vector3};
 
 fn geo() -> Geometry {
     Geometry {
@@ -112,7 +118,7 @@ fn the_update_likelihood_is_the_exact_gaussian_for_a_linear_model_and_prices_dro
             l,
             var: &var,
             v0: &v0,
-            kind: "baro",
+            kind: EventKind::Baro,
             lag,
             scale_ll: 1.0,
             akf_lambda: 1.0,
@@ -292,7 +298,19 @@ fn the_non_holonomic_constraint_reads_the_body_velocity_and_pulls_it_onto_the_he
     }
     let l = DVector::from_vec(vec![0.0, 0.0]);
     let r = DMatrix::<f64>::identity(2, 2) * 0.05f64.powi(2);
-    let u = crate::kalman::ikf_update(&x, &p, &l, &r, &obs, 10, 1e-12, true).unwrap();
+    let u = crate::kalman::ikf_update(
+        &x,
+        &p,
+        &l,
+        &r,
+        &obs,
+        &crate::kalman::IkfOptions {
+            max_iter: 10,
+            eps_x: 1e-12,
+            damped: true,
+        },
+    )
+    .unwrap();
     let after = u.x[4].atan2(u.x[3]);
     assert!(
         after < dir - 0.5 * d && after > 30f64.to_radians() - 1e-3,

@@ -8,7 +8,7 @@ use super::config::{FilterKind, FuseConfig};
 use super::events::{EventKind, Geometry};
 use super::model::{tag_pos, Obs, Row};
 use super::track::Diag;
-use crate::kalman::{chi2_snooping, ikf_update, ukf_update, Model, Update};
+use crate::kalman::{chi2_snooping, ikf_update, ukf_update, IkfOptions, Model, Update};
 
 /// What one update needs besides its prior.
 pub(super) struct UpdateCtx<'a> {
@@ -123,18 +123,24 @@ pub(super) fn attempt(
         pd_use *= c.akf_lambda;
     }
     let upd: Option<Update> = match cfg.filter.kind {
-        FilterKind::Ekf => ikf_update(xd, &pd_use, &lk, &rk, &sub, 1, 0.0, false),
+        FilterKind::Ekf => {
+            let ekf = IkfOptions {
+                max_iter: 1,
+                eps_x: 0.0,
+                damped: false,
+            };
+            ikf_update(xd, &pd_use, &lk, &rk, &sub, &ekf)
+        }
         FilterKind::Ukf => ukf_update(xd, &pd_use, &lk, &rk, &sub, cfg.filter.ukf_zeta),
-        _ => ikf_update(
-            xd,
-            &pd_use,
-            &lk,
-            &rk,
-            &sub,
-            cfg.filter.max_iter,
-            cfg.filter.eps_x,
-            cfg.filter.line_search,
-        ),
+        _ => {
+            let f = &cfg.filter;
+            let ikf = IkfOptions {
+                max_iter: f.max_iter,
+                eps_x: f.eps_x,
+                damped: f.line_search,
+            };
+            ikf_update(xd, &pd_use, &lk, &rk, &sub, &ikf)
+        }
     };
     let Some(u) = upd else {
         return rejected(n_chi2);
