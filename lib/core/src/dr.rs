@@ -1393,14 +1393,30 @@ mod tests {
 
     #[test]
     fn strapdown_of_a_still_sensor_drifts_quadratically() {
-        let (t, acc, gyr) = still(2000, 0.015);
+        // a still, level sensor with an accelerometer bias b on x and nothing else: the plain
+        // integration drifts by ½·b·t², four times as far in twice the time
+        let (t, mut acc, _) = still(4001, 0.0);
+        let b = 0.01;
+        acc[0].iter_mut().for_each(|a| *a = b);
+        let zero = vec![0.0; t.len()];
         let imu = ImuSlices {
             t: &t,
             acc: [&acc[0], &acc[1], &acc[2]],
-            gyr: [&gyr[0], &gyr[1], &gyr[2]],
+            gyr: [&zero, &zero, &zero],
         };
         let tr = strapdown(&imu, &Start::at_rest(Vector3::zeros(), 0.0));
-        assert!(motion::pos(tr.x.last().unwrap()).norm() > 1e-3);
+        let x_at = |k: usize| motion::pos(&tr.x[k])[0];
+        for k in [1000, 2000, 4000] {
+            let expected = 0.5 * b * t[k] * t[k];
+            assert!(
+                (x_at(k) / expected - 1.0).abs() < 1e-9,
+                "t = {} s: {} m, not {expected} m",
+                t[k],
+                x_at(k)
+            );
+        }
+        assert!((x_at(4000) / x_at(2000) - 4.0).abs() < 1e-9);
+        assert!(motion::pos(&tr.x[4000]).fixed_rows::<2>(1).norm() < 1e-12);
     }
 
     #[test]

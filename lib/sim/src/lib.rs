@@ -20,6 +20,7 @@
 //! count (a single deterministic RNG stream per sensor, [`nlos_core::rng`]).
 #![deny(missing_docs)]
 
+pub mod imu;
 pub mod noise;
 pub mod path;
 pub mod sensors;

@@ -1,18 +1,15 @@
 //! The sensor models and the top-level [`simulate`].
 
-use crate::noise::{GaussMarkov, Resonance};
 use crate::path::{build_path, CurveParams, Graph, PathError};
 use crate::terrain::Terrain;
 use crate::vehicle::{Kinematics, Motion};
-use nalgebra::{Matrix3, Vector3};
-use nlos_core::baro::{kelvin, pressure_at_height};
-use nlos_core::campaign::{CampaignConfig, ClockModel, Imu, PositiveHalf};
+use nalgebra::Vector3;
+use nlos_core::campaign::{CampaignConfig, ClockModel, PositiveHalf};
 use nlos_core::coil::coil_field;
 use nlos_core::obs::{aoa_azimuth, aoa_elevation, range};
 use nlos_core::rng::Rng;
-use nlos_core::rotation::{quat_from_euler, rot_matrix, wrap_pi, Quat};
+use nlos_core::rotation::{rot_matrix, wrap_pi, Quat};
 use nlos_core::testfield::TestField;
-use nlos_core::G0;
 
 /// An IMU stream (columns of CONTRACT.md's `raw/imu_mobile`; the reference IMU uses t, mag,
 /// pressure and temperature only). Times on the sensor's own clock.
@@ -175,84 +172,6 @@ pub fn coil_currents(cfg: &CampaignConfig, t: f64) -> Vec<f64> {
         .collect()
 }
 
-struct ImuNoise {
-    rng: Rng,
-    acc_bias: [f64; 3],
-    gyr_bias: [f64; 3],
-    acc_gm: Vec<GaussMarkov>,
-    gyr_gm: Vec<GaussMarkov>,
-}
-
-impl ImuNoise {
-    fn new(imu: &Imu, seed: u64, name: &str) -> Self {
-        let mut rng = Rng::stream(seed, name);
-        let dt = 1.0 / imu.rate_hz;
-        let acc_bias = [
-            rng.gauss(imu.acc_bias_mps2),
-            rng.gauss(imu.acc_bias_mps2),
-            rng.gauss(imu.acc_bias_mps2),
-        ];
-        let g = imu.gyr_bias_dps.to_radians();
-        let gyr_bias = [
-            rng.gauss(g),
-            rng.gauss(g),
-            rng.gauss(g) + imu.gyr_z_extra_bias_dps.to_radians(),
-        ];
-        let acc_gm = (0..3)
-            .map(|_| {
-                GaussMarkov::new(
-                    imu.acc_bias_instability_mps2,
-                    imu.bias_correlation_s,
-                    dt,
-                    &mut rng,
-                )
-            })
-            .collect();
-        let gyr_gm = (0..3)
-            .map(|_| {
-                GaussMarkov::new(
-                    imu.gyr_bias_instability_dps.to_radians(),
-                    imu.bias_correlation_s,
-                    dt,
-                    &mut rng,
-                )
-            })
-            .collect();
-        Self {
-            rng,
-            acc_bias,
-            gyr_bias,
-            acc_gm,
-            gyr_gm,
-        }
-    }
-}
-
-fn quantise(x: f64, res: f64) -> f64 {
-    if res > 0.0 {
-        (x / res).round() * res
-    } else {
-        x
-    }
-}
-
-/// Sample times of a sensor clock covering the reference interval [0, t_end].
-fn clock_samples(clock: &ClockModel, rate: f64, t_end: f64) -> Vec<(f64, f64)> {
-    let k0 = (clock.from_ref(0.0) * rate).ceil() as i64;
-    let k1 = (clock.from_ref(t_end) * rate).floor() as i64;
-    (k0..=k1)
-        .map(|k| {
-            let tc = k as f64 / rate;
-            (tc, clock.to_ref(tc))
-        })
-        .collect()
-}
-
-struct Shock {
-    t: f64,
-    amp: f64,
-}
-
 /// The driven motion of a campaign and its route visits.
 #[derive(Debug, Clone)]
 pub struct Plan {
@@ -346,41 +265,32 @@ pub fn motion_of(cfg: &CampaignConfig, tf: &TestField) -> Result<Motion, SimErro
     plan(cfg, tf).map(|p| p.motion)
 }
 
-/// Simulate a campaign. `progress(stage, fraction)` is called along the way.
-pub fn simulate(
-    cfg: &CampaignConfig,
-    tf: &TestField,
-    seed: u64,
-    progress: &mut dyn FnMut(&str, f64),
-) -> Result<Campaign, SimError> {
-    let Plan {
-        motion,
-        visits: seq,
-        marks,
-    } = plan(cfg, tf)?;
-    let path_length_m = motion.path.len();
-    progress("motion", 0.0);
-    let t_end = motion.t_end;
-    let crossings: Vec<Crossing> = seq
+/// The control-point crossings: each visit's time at its mark on the path, refined to the
+/// moment the crossing lever passes the point.
+fn crossings(cfg: &CampaignConfig, tf: &TestField, plan: &Plan) -> Vec<Crossing> {
+    let motion = &plan.motion;
+    plan.visits
         .iter()
-        .zip(&marks)
+        .zip(&plan.marks)
         .enumerate()
         .map(|(i, ((id, l), s))| {
             let t_imu = motion.time_at(*s);
             let p = tf.point(id, two_d_route(cfg, tf)).expect("validated");
             Crossing {
-                t: crossing_time(&motion, t_imu, [p.x, p.y], &cfg.platform.crossing_lever_m),
+                t: crossing_time(motion, t_imu, [p.x, p.y], &cfg.platform.crossing_lever_m),
                 point: id.clone(),
                 lap: *l,
                 visit: i + 1,
             }
         })
-        .collect();
+        .collect()
+}
 
-    // truth at the IMU rate on the reference clock
+/// The truth at the IMU rate on the reference clock.
+fn truth(cfg: &CampaignConfig, motion: &Motion) -> Vec<TruthSample> {
     let rate = cfg.imu.rate_hz;
-    let n_truth = (t_end * rate).floor() as usize + 1;
-    let truth: Vec<TruthSample> = (0..n_truth)
+    let n_truth = (motion.t_end * rate).floor() as usize + 1;
+    (0..n_truth)
         .map(|k| {
             let t = k as f64 / rate;
             let kin = motion.at(t);
@@ -391,225 +301,20 @@ pub fn simulate(
                 q: kin.q,
             }
         })
-        .collect();
-    progress("truth", 0.1);
+        .collect()
+}
 
-    let coils: Vec<(Vector3<f64>, f64)> = cfg
-        .milps
-        .coil_order
-        .iter()
-        .map(|id| {
-            let c = tf.coils.iter().find(|c| &c.id == id).expect("validated");
-            (c.pos(), c.kappa())
-        })
-        .collect();
-    let env = &cfg.environment;
-    let earth = Vector3::from(env.earth_field_mgs);
-    let mains = Vector3::from(env.mains_mgs);
-    let mut env_rng = Rng::stream(seed, "environment");
-    let mains_phase = env_rng.range(0.0, std::f64::consts::TAU);
-    let press_phase = env_rng.range(0.0, std::f64::consts::TAU);
-    let ambient = |t: f64| env.temperature_c + env.temperature_drift_c * t / t_end.max(1.0);
-    let floor_pressure = |t: f64| {
-        env.pressure_mbar
-            + env.pressure_drift_mbar
-                * (std::f64::consts::TAU * t / env.pressure_drift_period_s + press_phase).sin()
-    };
-    let field_local = |p: &Vector3<f64>, t: f64| -> Vector3<f64> {
-        let cur = coil_currents(cfg, t);
-        let mut b = earth + mains * (std::f64::consts::TAU * env.mains_hz * t + mains_phase).sin();
-        for (i, (s, k)) in coils.iter().enumerate() {
-            if cur[i] != 0.0 {
-                b += coil_field(p, s, *k) * cur[i];
-            }
-        }
-        b
-    };
-
-    // shocks: floor joints and ramp edges
-    let mut shock_s: Vec<f64> = Vec::new();
-    if cfg.motion.joint_spacing_m > 0.0 {
-        let mut s = cfg.motion.joint_spacing_m;
-        while s < path_length_m {
-            shock_s.push(s);
-            s += cfg.motion.joint_spacing_m;
-        }
-    }
-    {
-        let n = (path_length_m / 0.02) as usize;
-        for hump in &motion.terrain.humps {
-            let mut prev: Option<f64> = None;
-            for i in 0..=n {
-                let s = i as f64 * 0.02;
-                let (p, _, _) = motion.path.at(s);
-                let u = hump.along(p);
-                if let (Some(a), Some(b)) = (prev, u) {
-                    for e in hump.edges() {
-                        if (a - e) * (b - e) < 0.0 {
-                            shock_s.push(s);
-                        }
-                    }
-                }
-                prev = u;
-            }
-        }
-    }
-    let shocks: Vec<Shock> = motion
-        .times_at(&shock_s)
-        .into_iter()
-        .map(|t| Shock {
-            t,
-            amp: (motion.at(t).speed / cfg.motion.speed_mps).min(3.0),
-        })
-        .collect();
-
-    // mobile IMU
-    let imu = &cfg.imu;
-    let vib = &cfg.vibration;
-    let mut noise = ImuNoise::new(imu, seed, "imu_mobile");
-    let mut vib_rng = Rng::stream(seed, "vibration");
-    let mut res: Vec<Resonance> = (0..6)
-        .map(|_| Resonance::new(vib.resonance_hz, vib.bandwidth_hz, imu.rate_hz))
-        .collect();
-    let samples = clock_samples(&cfg.clocks.imu_mobile, imu.rate_hz, t_end);
-    let mut mobile = ImuStream::default();
-    let n = samples.len();
-    let gyr_sigma = imu.gyr_noise_dps.to_radians();
-    let gz_extra = imu.gyr_z_extra_noise_dps.to_radians();
-    let mut shock_i = 0usize;
-    let shock_win = 6.0 * vib.shock_decay_s;
-    // the platform's vibration is a small rotation angle θ (a resonance of bounded rms), and the
-    // gyro reads its rate dθ/dt: a structure shakes about its rest attitude and does not drift
-    // away, so the vibration rates integrate to nothing, and the magnetometer and accelerometer
-    // see the same rotation (rate rms ≈ 2π f₀ · angle rms = gyr_rms_dps)
-    let om0 = std::f64::consts::TAU * vib.resonance_hz;
-    let om_s = std::f64::consts::TAU * vib.shock_hz;
-    let mut prev_ang: Option<(f64, [f64; 3])> = None;
-    for (k, &(tc, tr)) in samples.iter().enumerate() {
-        let kin: Kinematics = motion.at(tr);
-        let r: Matrix3<f64> = rot_matrix(&kin.q);
-        let rt = r.transpose();
-        let scale = (kin.speed / cfg.motion.speed_mps).min(3.0);
-        let mut vib_a = [0.0; 3];
-        let mut ang = [0.0; 3];
-        for i in 0..3 {
-            vib_a[i] = res[i].next(&mut vib_rng) * vib.acc_rms_mps2[i] * scale;
-            ang[i] = res[3 + i].next(&mut vib_rng) * vib.gyr_rms_dps[i].to_radians() / om0 * scale;
-        }
-        let mut vib_g = match prev_ang {
-            Some((tp, pa)) if tr > tp => [0, 1, 2].map(|i| (ang[i] - pa[i]) / (tr - tp)),
-            _ => [0.0; 3],
-        };
-        prev_ang = Some((tr, ang));
-        while shock_i < shocks.len() && shocks[shock_i].t + shock_win < tr {
-            shock_i += 1;
-        }
-        let mut j = shock_i;
-        let mut shock_ang = 0.0;
-        while j < shocks.len() && shocks[j].t <= tr {
-            let dt = tr - shocks[j].t;
-            if dt < shock_win {
-                let e = (-dt / vib.shock_decay_s).exp() * shocks[j].amp;
-                let (sn, cs) = (om_s * dt).sin_cos();
-                let osc = e * sn;
-                vib_a[2] += vib.shock_mps2 * osc;
-                vib_a[0] += 0.4 * vib.shock_mps2 * osc;
-                // pitch angle (shock_dps/ω)·e^(−t/τ)·sin ωt and its rate
-                let a = vib.shock_dps.to_radians() / om_s;
-                shock_ang += a * osc;
-                vib_g[1] += a * e * (om_s * cs - sn / vib.shock_decay_s);
-            }
-            j += 1;
-        }
-        ang[1] += shock_ang;
-        // the body frame turned by the small vibration angle: v_body ← v − θ × v
-        let theta = Vector3::new(ang[0], ang[1], ang[2]);
-        let shake = |v: Vector3<f64>| v - theta.cross(&v);
-        let f = shake(rt * (kin.acc + Vector3::new(0.0, 0.0, G0)));
-        let b = shake(rt * field_local(&kin.pos, tr));
-        mobile.t.push(tc);
-        for i in 0..3 {
-            let an = noise.rng.gauss(imu.acc_noise_mps2);
-            let ab = noise.acc_bias[i] + noise.acc_gm[i].next(&mut noise.rng);
-            mobile.acc[i].push(f[i] + vib_a[i] + ab + an);
-            let mut gn = noise.rng.gauss(gyr_sigma);
-            if i == 2 && gz_extra > 0.0 {
-                gn += noise.rng.gauss(gz_extra);
-            }
-            let gb = noise.gyr_bias[i]
-                + imu.gyr_bias_fixed_dps[i].to_radians()
-                + noise.gyr_gm[i].next(&mut noise.rng);
-            let w = kin.omega_body[i];
-            let sf = 1.0 + imu.gyr_scale_error[i] + imu.gyr_scale_asymmetry[i] * w.signum();
-            mobile.gyr[i].push(w * sf + vib_g[i] + gb + gn);
-            let mn = noise.rng.gauss(imu.mag_noise_mgs);
-            mobile.mag[i].push(quantise(
-                b[i] + imu.mag_offset_mgs[i] + mn,
-                imu.mag_resolution_mgs,
-            ));
-        }
-        let temp = ambient(tr) + imu.temp_offset_c;
-        mobile.pressure.push(
-            pressure_at_height(kin.pos[2], floor_pressure(tr), kelvin(ambient(tr)), 0.0)
-                + imu.baro_offset_mbar
-                + noise.rng.gauss(imu.baro_noise_mbar),
-        );
-        mobile
-            .temperature
-            .push(temp + noise.rng.gauss(imu.temp_noise_c));
-        if k % 20_000 == 0 {
-            progress("imu_mobile", 0.1 + 0.5 * k as f64 / n as f64);
-        }
-    }
-
-    // reference IMU: static at its control point, level, heading yaw_deg
-    let imu_r = &cfg.imu_ref;
-    let ref_pos = tf
-        .reference_position()
-        .map_err(|e| nlos_core::campaign::ConfigError {
-            key: "testfield.reference_imu".into(),
-            message: e.to_string(),
-        })?;
-    let ref_q = quat_from_euler(0.0, 0.0, tf.reference_imu.yaw_deg.to_radians());
-    let ref_rt = rot_matrix(&ref_q).transpose();
-    let mut rnoise = ImuNoise::new(imu_r, seed, "imu_ref");
-    let rsamples = clock_samples(&cfg.clocks.imu_ref, imu_r.rate_hz, t_end);
-    let mut reference = ImuStream::default();
-    for &(tc, tr) in &rsamples {
-        let b = ref_rt * field_local(&ref_pos, tr);
-        reference.t.push(tc);
-        for i in 0..3 {
-            let mn = rnoise.rng.gauss(imu_r.mag_noise_mgs);
-            reference.mag[i].push(quantise(
-                b[i] + imu_r.mag_offset_mgs[i] + mn,
-                imu_r.mag_resolution_mgs,
-            ));
-        }
-        reference.pressure.push(
-            pressure_at_height(ref_pos[2], floor_pressure(tr), kelvin(ambient(tr)), 0.0)
-                + imu_r.baro_offset_mbar
-                + rnoise.rng.gauss(imu_r.baro_noise_mbar),
-        );
-        reference
-            .temperature
-            .push(ambient(tr) + imu_r.temp_offset_c + rnoise.rng.gauss(imu_r.temp_noise_c));
-    }
-    progress("imu_ref", 0.8);
-
-    // UWB
-    let uwb = simulate_uwb(cfg, tf, &motion, seed, t_end);
-    progress("uwb", 0.9);
-
-    // camera
-    let camera = simulate_camera(cfg, &motion, &crossings, t_end);
-
-    // truth coil fields per cycle (positive polarity, body frame, at the cycle centre)
+/// The truth's coil fields per cycle (positive polarity, body frame, at the cycle centre).
+fn milps_truth(
+    cfg: &CampaignConfig,
+    motion: &Motion,
+    coils: &[(Vector3<f64>, f64)],
+) -> Vec<MilpsTruth> {
     let h = cfg.milps.half_period_s;
     let mut milps = Vec::new();
-    let mut k = 0usize;
-    loop {
+    for k in 0usize.. {
         let start = cfg.milps.first_slot_start_s + k as f64 * 2.0 * h;
-        if start + 2.0 * h > t_end {
+        if start + 2.0 * h > motion.t_end {
             break;
         }
         if start >= 0.0 {
@@ -624,24 +329,46 @@ pub fn simulate(
                 b: [b[0], b[1], b[2]],
             });
         }
-        k += 1;
     }
+    milps
+}
+
+/// Simulate a campaign. `progress(stage, fraction)` is called along the way.
+pub fn simulate(
+    cfg: &CampaignConfig,
+    tf: &TestField,
+    seed: u64,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Result<Campaign, SimError> {
+    let plan = plan(cfg, tf)?;
+    let crossings = crossings(cfg, tf, &plan);
+    let motion = &plan.motion;
+    let (path_length_m, t_end) = (motion.path.len(), motion.t_end);
+    progress("motion", 0.0);
+    let truth = truth(cfg, motion);
+    progress("truth", 0.1);
+    let env = crate::imu::Environment::new(cfg, tf, seed, t_end);
+    let imu_mobile = crate::imu::mobile_imu(cfg, motion, &env, seed, progress);
+    let imu_ref = crate::imu::reference_imu(cfg, tf, &env, seed, t_end)?;
+    progress("imu_ref", 0.8);
+    let uwb = simulate_uwb(cfg, tf, motion, seed, t_end);
+    progress("uwb", 0.9);
+    let camera = simulate_camera(cfg, motion, &crossings, t_end);
+    let milps = milps_truth(cfg, motion, &env.coils);
     progress("done", 1.0);
+    let still = ClockModel {
+        offset_s: 0.0,
+        drift_ppm: 0.0,
+    };
     let clocks = vec![
         ("imu_mobile".to_string(), cfg.clocks.imu_mobile),
         ("imu_ref".to_string(), cfg.clocks.imu_ref),
         ("uwb".to_string(), cfg.clocks.uwb),
-        (
-            "camera".to_string(),
-            ClockModel {
-                offset_s: 0.0,
-                drift_ppm: 0.0,
-            },
-        ),
+        ("camera".to_string(), still),
     ];
     Ok(Campaign {
-        imu_mobile: mobile,
-        imu_ref: reference,
+        imu_mobile,
+        imu_ref,
         uwb,
         camera,
         truth,
