@@ -343,6 +343,104 @@ pub fn adjust(obs: &[Obs], sensors: &[Sensor], x0: &[Vector3<f64>; 4], opt: &Opt
     s2
 }
 
+/// The design matrix H (n × u, the unknowns `cols`) and the misclosures Δl at the corners `x`.
+fn design(
+    obs: &[Obs],
+    sensors: &[Sensor],
+    x: &[Vector3<f64>; 4],
+    cols: &[usize],
+) -> (DMatrix<f64>, DVector<f64>) {
+    let n = obs.len();
+    let mut h = DMatrix::<f64>::zeros(n, cols.len());
+    let mut dl = DVector::<f64>::zeros(n);
+    for (i, o) in obs.iter().enumerate() {
+        let p = x[o.tag] + o.shift;
+        let gr = model_gradient(&o.kind, &p, sensors);
+        for k in 0..3 {
+            if let Some(c) = cols.iter().position(|&c| c == 3 * o.tag + k) {
+                h[(i, c)] = gr[k];
+            }
+        }
+        dl[i] = misclosure(o, &x[o.tag], sensors);
+    }
+    (h, dl)
+}
+
+/// The bordered normal equations of one iteration (4.38)–(4.39): K (with the Lagrangian's
+/// Hessian `hl` where given), the plain K of (4.40) for the covariance, and the right-hand side.
+struct Bordered {
+    k: Mat<f64>,
+    plain: Mat<f64>,
+    rhs: Mat<f64>,
+}
+
+fn bordered(
+    h: &DMatrix<f64>,
+    w: &[f64],
+    dl: &DVector<f64>,
+    g: &[f64],
+    jac: &[[f64; 12]],
+    cols: &[usize],
+    hl: Option<&DMatrix<f64>>,
+) -> Bordered {
+    let (n, u, m) = (h.nrows(), cols.len(), g.len());
+    let dim = u + m;
+    let mut k = Mat::<f64>::zeros(dim, dim);
+    let mut rhs = Mat::<f64>::zeros(dim, 1);
+    for a in 0..u {
+        for b in 0..=a {
+            let s: f64 = (0..n).map(|i| h[(i, a)] * w[i] * h[(i, b)]).sum();
+            k[(a, b)] = s;
+            k[(b, a)] = s;
+        }
+        rhs[(a, 0)] = (0..n).map(|i| h[(i, a)] * w[i] * dl[i]).sum();
+    }
+    let mut plain = Mat::<f64>::zeros(dim, dim);
+    for a in 0..u {
+        for b in 0..u {
+            plain[(a, b)] = k[(a, b)];
+        }
+    }
+    if let Some(hl) = hl {
+        for (a, &ca) in cols.iter().enumerate() {
+            for (b, &cb) in cols.iter().enumerate() {
+                k[(a, b)] += hl[(ca, cb)];
+            }
+        }
+    }
+    for (r, row) in jac.iter().enumerate() {
+        for (a, &c) in cols.iter().enumerate() {
+            k[(u + r, a)] = row[c];
+            k[(a, u + r)] = row[c];
+            plain[(u + r, a)] = row[c];
+            plain[(a, u + r)] = row[c];
+        }
+        rhs[(u + r, 0)] = -g[r];
+    }
+    Bordered { k, plain, rhs }
+}
+
+/// Solve K s = rhs by faer's LBLᵀ; `None` when the solution is not finite or its backward error
+/// exceeds 1e-8 relative to ‖K‖·‖s‖ + ‖rhs‖ (a singular matrix gives garbage, not always NaN; not
+/// relative to ‖rhs‖ alone, which vanishes as the iteration converges). With rank G < m
+/// (dependent constraints) the bordered matrix is singular.
+fn solve_checked(k: &Mat<f64>, rhs: &Mat<f64>) -> Option<Mat<f64>> {
+    let dim = k.nrows();
+    let s = k.as_ref().lblt(Side::Lower).solve(rhs.as_ref());
+    let ok = (0..dim).all(|i| s[(i, 0)].is_finite());
+    let ks = k * &s;
+    let res = (0..dim)
+        .map(|i| (ks[(i, 0)] - rhs[(i, 0)]).abs())
+        .fold(0.0, f64::max);
+    let kmax = (0..dim)
+        .flat_map(|i| (0..dim).map(move |j| (i, j)))
+        .map(|(i, j)| k[(i, j)].abs())
+        .fold(0.0, f64::max);
+    let smax = (0..dim).map(|i| s[(i, 0)].abs()).fold(0.0, f64::max);
+    let rmax = (0..dim).map(|i| rhs[(i, 0)].abs()).fold(0.0, f64::max);
+    (ok && res <= 1e-8 * (kmax * smax + rmax)).then_some(s)
+}
+
 fn adjust_once(obs: &[Obs], sensors: &[Sensor], x0: &[Vector3<f64>; 4], opt: &Options) -> Solution {
     let mut sol = Solution {
         status: Status::Ok,
@@ -362,16 +460,14 @@ fn adjust_once(obs: &[Obs], sensors: &[Sensor], x0: &[Vector3<f64>; 4], opt: &Op
     }
     // unknowns: all 12 coordinates, or x and y of each corner in 2D
     let cols: Vec<usize> = (0..12).filter(|c| !(opt.two_d && c % 3 == 2)).collect();
-    let u = cols.len();
-    let n = obs.len();
+    let (u, n) = (cols.len(), obs.len());
     let (_, jac0) = constraints(x0, &opt.constraints, opt.two_d);
     let rg = rank(&jac0, &cols);
     if n + rg <= u {
         sol.status = Status::TooFew;
         return sol;
     }
-    let dof = n + rg - u;
-    sol.dof = dof;
+    sol.dof = n + rg - u;
     let w: Vec<f64> = obs.iter().map(|o| 1.0 / (o.sigma * o.sigma)).collect();
     let mut x = *x0;
     let mut inv: Option<Mat<f64>> = None;
@@ -382,115 +478,82 @@ fn adjust_once(obs: &[Obs], sensors: &[Sensor], x0: &[Vector3<f64>; 4], opt: &Op
     let mut mult: Vec<f64> = Vec::new();
     for it in 0..opt.max_iter {
         sol.iterations = it + 1;
-        // H (n × u) and Δl
-        let mut h = DMatrix::<f64>::zeros(n, u);
-        let mut dl = DVector::<f64>::zeros(n);
-        for (i, o) in obs.iter().enumerate() {
-            let p = x[o.tag] + o.shift;
-            let gr = model_gradient(&o.kind, &p, sensors);
-            for k in 0..3 {
-                if let Some(c) = cols.iter().position(|&c| c == 3 * o.tag + k) {
-                    h[(i, c)] = gr[k];
-                }
-            }
-            dl[i] = misclosure(o, &x[o.tag], sensors);
-        }
+        let (h, dl) = design(obs, sensors, &x, &cols);
         let (g, jac) = constraints(&x, &opt.constraints, opt.two_d);
-        let m = g.len();
-        let dim = u + m;
-        let mut k = Mat::<f64>::zeros(dim, dim);
-        let mut rhs = Mat::<f64>::zeros(dim, 1);
-        for a in 0..u {
-            for b in 0..=a {
-                let s: f64 = (0..n).map(|i| h[(i, a)] * w[i] * h[(i, b)]).sum();
-                k[(a, b)] = s;
-                k[(b, a)] = s;
-            }
-            rhs[(a, 0)] = (0..n).map(|i| h[(i, a)] * w[i] * dl[i]).sum();
-        }
-        let plain = k.clone();
-        if opt.lagrange_newton && !mult.is_empty() {
-            let hl = lagrangian_hessian(&x, &opt.constraints, opt.two_d, &mult);
-            for (a, &ca) in cols.iter().enumerate() {
-                for (b, &cb) in cols.iter().enumerate() {
-                    k[(a, b)] += hl[(ca, cb)];
-                }
-            }
-        }
-        let mut plain = {
-            let mut p = Mat::<f64>::zeros(dim, dim);
-            for a in 0..u {
-                for b in 0..u {
-                    p[(a, b)] = plain[(a, b)];
-                }
-            }
-            p
-        };
-        for (r, row) in jac.iter().enumerate() {
-            for (a, &c) in cols.iter().enumerate() {
-                k[(u + r, a)] = row[c];
-                k[(a, u + r)] = row[c];
-                plain[(u + r, a)] = row[c];
-                plain[(a, u + r)] = row[c];
-            }
-            rhs[(u + r, 0)] = -g[r];
-        }
-        // with rank G < m (dependent constraints) the bordered matrix is singular: keep the
-        // independent ones (the 2D set already has three angles)
-        let f = k.as_ref().lblt(Side::Lower);
-        let s = f.solve(rhs.as_ref());
-        let ok = (0..dim).all(|i| s[(i, 0)].is_finite());
-        // residual check of the solve (a singular matrix gives garbage, not always NaN)
-        let res = {
-            let ks = &k * &s;
-            (0..dim)
-                .map(|i| (ks[(i, 0)] - rhs[(i, 0)]).abs())
-                .fold(0.0, f64::max)
-        };
-        // backward error: relative to ‖K‖·‖s‖ + ‖rhs‖ (not to ‖rhs‖ alone, which vanishes
-        // as the iteration converges)
-        let kmax = (0..dim)
-            .flat_map(|i| (0..dim).map(move |j| (i, j)))
-            .map(|(i, j)| k[(i, j)].abs())
-            .fold(0.0, f64::max);
-        let smax = (0..dim).map(|i| s[(i, 0)].abs()).fold(0.0, f64::max);
-        let rmax = (0..dim).map(|i| rhs[(i, 0)].abs()).fold(0.0, f64::max);
-        if !ok || res > 1e-8 * (kmax * smax + rmax) {
+        let hl = (opt.lagrange_newton && !mult.is_empty())
+            .then(|| lagrangian_hessian(&x, &opt.constraints, opt.two_d, &mult));
+        let b = bordered(&h, &w, &dl, &g, &jac, &cols, hl.as_ref());
+        let Some(s) = solve_checked(&b.k, &b.rhs) else {
             sol.status = Status::Singular;
             sol.corners = x;
             return sol;
-        }
+        };
         let mut step = 0.0f64;
         for (a, &c) in cols.iter().enumerate() {
             x[c / 3][c % 3] += s[(a, 0)];
             step = step.max(s[(a, 0)].abs());
         }
-        mult = (0..m).map(|r| s[(u + r, 0)]).collect();
+        mult = (0..g.len()).map(|r| s[(u + r, 0)]).collect();
         if step < opt.tol_m || it + 1 == opt.max_iter {
             converged = step < opt.tol_m;
             // (4.40): Q_xx from the inverse of the bordered normal matrix as the seed prints it
-            inv = Some(plain.as_ref().lblt(Side::Lower).inverse());
+            inv = Some(b.plain.as_ref().lblt(Side::Lower).inverse());
             break;
         }
     }
+    let fit = Converged {
+        x,
+        w: &w,
+        cols: &cols,
+        q: inv.expect("the loop ran at least once"),
+        converged,
+    };
+    finish(sol, obs, sensors, &fit, opt)
+}
+
+/// Where the iteration ended: the corners, the weights, the unknowns' columns, Q_xx (4.40)
+/// and whether the steps fell below the tolerance.
+struct Converged<'a> {
+    x: [Vector3<f64>; 4],
+    w: &'a [f64],
+    cols: &'a [usize],
+    q: Mat<f64>,
+    converged: bool,
+}
+
+/// The solution at the converged corners: Ω and σ̂0² from the residuals v = f(x̂) − l (4.42),
+/// Σ_rr = J Σ_{P1P2} Jᵀ (4.44)–(4.46) with Σ_xx = σ̂0² · Q_xx (4.40), and the χ² test.
+fn finish(
+    mut sol: Solution,
+    obs: &[Obs],
+    sensors: &[Sensor],
+    fit: &Converged,
+    opt: &Options,
+) -> Solution {
+    let Converged {
+        x,
+        w,
+        cols,
+        q,
+        converged,
+    } = fit;
+    let (x, converged) = (*x, *converged);
     sol.corners = x;
-    // residuals at the solution, v = f(x̂) − l (4.42)
     let omega: f64 = obs
         .iter()
-        .zip(&w)
+        .zip(w.iter())
         .map(|(o, wi)| {
             let v = misclosure(o, &x[o.tag], sensors);
             v * v * wi
         })
         .sum();
     sol.omega = omega;
-    sol.sigma0_sq = omega / dof as f64;
+    sol.sigma0_sq = omega / sol.dof as f64;
     let (g, _) = constraints(&x, &opt.constraints, opt.two_d);
     sol.g_max = g.iter().map(|v| v.abs()).fold(0.0, f64::max);
-    // Σ_xx = σ̂0² · Q_xx (4.40), Q_xx the u × u block of the inverse
-    let q = inv.expect("the loop ran at least once");
     let (r, jr) = direction(&x[0], &x[1]);
     sol.r = r;
+    // Q_xx's block of P1 and P2, the u × u block of the inverse
     let mut q12 = nalgebra::SMatrix::<f64, 6, 6>::zeros();
     for a in 0..6 {
         for b in 0..6 {
@@ -503,7 +566,6 @@ fn adjust_once(obs: &[Obs], sensors: &[Sensor], x0: &[Vector3<f64>; 4], opt: &Op
             }
         }
     }
-    // (4.44)–(4.46): Σ_rr = J Σ_{P1P2} Jᵀ
     sol.sigma_rr = jr * (q12 * sol.sigma0_sq) * jr.transpose();
     let finite = sol.r.iter().all(|v| v.is_finite())
         && sol.sigma_rr.iter().all(|v| v.is_finite())
@@ -513,7 +575,7 @@ fn adjust_once(obs: &[Obs], sensors: &[Sensor], x0: &[Vector3<f64>; 4], opt: &Op
         Status::Singular
     } else if !converged {
         Status::NotConverged
-    } else if omega > chi2_quantile(1.0 - opt.alpha, dof as f64) {
+    } else if omega > chi2_quantile(1.0 - opt.alpha, sol.dof as f64) {
         Status::Rejected
     } else {
         Status::Ok

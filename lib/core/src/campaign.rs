@@ -596,6 +596,18 @@ impl CampaignConfig {
                 message: "must be at least 1".into(),
             });
         }
+        self.validate_motion()?;
+        for (name, imu) in [("imu", &self.imu), ("imu_ref", &self.imu_ref)] {
+            validate_imu(name, imu)?;
+        }
+        self.validate_environment()?;
+        self.validate_milps(tf)?;
+        self.validate_uwb_camera()?;
+        self.validate_platform(tf)
+    }
+
+    /// motion, vehicle.
+    fn validate_motion(&self) -> Result<(), ConfigError> {
         let m = &self.motion;
         positive("motion.speed_mps", m.speed_mps)?;
         positive("motion.corner_radius_m", m.corner_radius_m)?;
@@ -615,45 +627,11 @@ impl CampaignConfig {
                 message: format!("must lie in (0, 90) (got {})", self.vehicle.alpha_max_deg),
             });
         }
-        for (name, imu) in [("imu", &self.imu), ("imu_ref", &self.imu_ref)] {
-            positive(&format!("{name}.rate_hz"), imu.rate_hz)?;
-            for (k, v) in [
-                ("acc_noise_mps2", imu.acc_noise_mps2),
-                ("gyr_noise_dps", imu.gyr_noise_dps),
-                ("mag_noise_mgs", imu.mag_noise_mgs),
-                ("baro_noise_mbar", imu.baro_noise_mbar),
-                ("temp_noise_c", imu.temp_noise_c),
-                ("mag_resolution_mgs", imu.mag_resolution_mgs),
-                ("acc_bias_mps2", imu.acc_bias_mps2),
-                ("gyr_bias_dps", imu.gyr_bias_dps),
-                ("acc_bias_instability_mps2", imu.acc_bias_instability_mps2),
-                ("gyr_bias_instability_dps", imu.gyr_bias_instability_dps),
-                ("gyr_z_extra_noise_dps", imu.gyr_z_extra_noise_dps),
-            ] {
-                non_negative(&format!("{name}.{k}"), v)?;
-            }
-            positive(
-                &format!("{name}.bias_correlation_s"),
-                imu.bias_correlation_s,
-            )?;
-            for i in 0..3 {
-                let k = imu.gyr_scale_error[i].abs() + imu.gyr_scale_asymmetry[i].abs();
-                if k.is_nan() || k >= 0.5 {
-                    return Err(ConfigError {
-                        key: format!("{name}.gyr_scale_error"),
-                        message: format!(
-                            "|gyr_scale_error| + |gyr_scale_asymmetry| must stay below 0.5 (axis {i}: {k})"
-                        ),
-                    });
-                }
-                if !imu.gyr_bias_fixed_dps[i].is_finite() {
-                    return Err(ConfigError {
-                        key: format!("{name}.gyr_bias_fixed_dps"),
-                        message: "must be finite".into(),
-                    });
-                }
-            }
-        }
+        Ok(())
+    }
+
+    /// vibration, environment.
+    fn validate_environment(&self) -> Result<(), ConfigError> {
         let v = &self.vibration;
         positive("vibration.resonance_hz", v.resonance_hz)?;
         positive("vibration.bandwidth_hz", v.bandwidth_hz)?;
@@ -673,6 +651,11 @@ impl CampaignConfig {
             "environment.pressure_drift_period_s",
             self.environment.pressure_drift_period_s,
         )?;
+        Ok(())
+    }
+
+    /// milps, against the test field's coils.
+    fn validate_milps(&self, tf: &TestField) -> Result<(), ConfigError> {
         positive("milps.half_period_s", self.milps.half_period_s)?;
         if self.milps.coil_order.is_empty() {
             return Err(ConfigError {
@@ -695,6 +678,11 @@ impl CampaignConfig {
                 });
             }
         }
+        Ok(())
+    }
+
+    /// uwb, camera.
+    fn validate_uwb_camera(&self) -> Result<(), ConfigError> {
         let u = &self.uwb;
         positive("uwb.slot_s", u.slot_s)?;
         if u.slots_per_update < self.platform.tags.len() as u64 {
@@ -727,6 +715,11 @@ impl CampaignConfig {
                 message: "must be at least 1".into(),
             });
         }
+        Ok(())
+    }
+
+    /// platform.start and platform.tags.
+    fn validate_platform(&self, tf: &TestField) -> Result<(), ConfigError> {
         if let Some(st) = &self.platform.start {
             let bad = |m: String| ConfigError {
                 key: "platform.start".into(),
@@ -755,4 +748,46 @@ impl CampaignConfig {
         }
         Ok(())
     }
+}
+
+/// One IMU's noise, bias and scale figures.
+fn validate_imu(name: &str, imu: &Imu) -> Result<(), ConfigError> {
+    positive(&format!("{name}.rate_hz"), imu.rate_hz)?;
+    for (k, v) in [
+        ("acc_noise_mps2", imu.acc_noise_mps2),
+        ("gyr_noise_dps", imu.gyr_noise_dps),
+        ("mag_noise_mgs", imu.mag_noise_mgs),
+        ("baro_noise_mbar", imu.baro_noise_mbar),
+        ("temp_noise_c", imu.temp_noise_c),
+        ("mag_resolution_mgs", imu.mag_resolution_mgs),
+        ("acc_bias_mps2", imu.acc_bias_mps2),
+        ("gyr_bias_dps", imu.gyr_bias_dps),
+        ("acc_bias_instability_mps2", imu.acc_bias_instability_mps2),
+        ("gyr_bias_instability_dps", imu.gyr_bias_instability_dps),
+        ("gyr_z_extra_noise_dps", imu.gyr_z_extra_noise_dps),
+    ] {
+        non_negative(&format!("{name}.{k}"), v)?;
+    }
+    positive(
+        &format!("{name}.bias_correlation_s"),
+        imu.bias_correlation_s,
+    )?;
+    for i in 0..3 {
+        let k = imu.gyr_scale_error[i].abs() + imu.gyr_scale_asymmetry[i].abs();
+        if k.is_nan() || k >= 0.5 {
+            return Err(ConfigError {
+                key: format!("{name}.gyr_scale_error"),
+                message: format!(
+                    "|gyr_scale_error| + |gyr_scale_asymmetry| must stay below 0.5 (axis {i}: {k})"
+                ),
+            });
+        }
+        if !imu.gyr_bias_fixed_dps[i].is_finite() {
+            return Err(ConfigError {
+                key: format!("{name}.gyr_bias_fixed_dps"),
+                message: "must be finite".into(),
+            });
+        }
+    }
+    Ok(())
 }

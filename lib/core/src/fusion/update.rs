@@ -122,26 +122,7 @@ pub(super) fn attempt(
     if matches!(cfg.filter.kind, FilterKind::AkfXx) && c.kind == EventKind::Milps {
         pd_use *= c.akf_lambda;
     }
-    let upd: Option<Update> = match cfg.filter.kind {
-        FilterKind::Ekf => {
-            let ekf = IkfOptions {
-                max_iter: 1,
-                eps_x: 0.0,
-                damped: false,
-            };
-            ikf_update(xd, &pd_use, &lk, &rk, &sub, &ekf)
-        }
-        FilterKind::Ukf => ukf_update(xd, &pd_use, &lk, &rk, &sub, cfg.filter.ukf_zeta),
-        _ => {
-            let f = &cfg.filter;
-            let ikf = IkfOptions {
-                max_iter: f.max_iter,
-                eps_x: f.eps_x,
-                damped: f.line_search,
-            };
-            ikf_update(xd, &pd_use, &lk, &rk, &sub, &ikf)
-        }
-    };
+    let upd = filter_update(cfg, xd, &pd_use, &lk, &rk, &sub);
     let Some(u) = upd else {
         return rejected(n_chi2);
     };
@@ -292,4 +273,36 @@ fn laplace_loglik(
     let ln_det: f64 = 2.0 * cs.l().diagonal().iter().map(|d| d.ln()).sum::<f64>();
     let ln2pi = (2.0 * std::f64::consts::PI).ln();
     Some(-0.5 * (cost + ln_det + n as f64 * ln2pi))
+}
+
+/// The filter's update of one prior: the EKF (one iteration), the UKF, or the IKF with
+/// `filter.max_iter`, `eps_x` and `line_search`.
+fn filter_update(
+    cfg: &FuseConfig,
+    xd: &DVector<f64>,
+    pd: &DMatrix<f64>,
+    lk: &DVector<f64>,
+    rk: &DMatrix<f64>,
+    sub: &Obs,
+) -> Option<Update> {
+    match cfg.filter.kind {
+        FilterKind::Ekf => {
+            let ekf = IkfOptions {
+                max_iter: 1,
+                eps_x: 0.0,
+                damped: false,
+            };
+            ikf_update(xd, pd, lk, rk, sub, &ekf)
+        }
+        FilterKind::Ukf => ukf_update(xd, pd, lk, rk, sub, cfg.filter.ukf_zeta),
+        _ => {
+            let f = &cfg.filter;
+            let ikf = IkfOptions {
+                max_iter: f.max_iter,
+                eps_x: f.eps_x,
+                damped: f.line_search,
+            };
+            ikf_update(xd, pd, lk, rk, sub, &ikf)
+        }
+    }
 }
