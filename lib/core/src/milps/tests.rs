@@ -326,7 +326,10 @@ fn gaps_nans_and_short_clusters_are_skipped_with_a_reason() {
     m[1][3000] = f64::NAN;
     let (cyc, skipped) = ext(&t, &m, &sched, Method::Trend, 0.0);
     assert_eq!(skipped.len(), 2, "{skipped:?}");
-    assert!(skipped[0].reason.to_string().contains("gap") && skipped[1].reason.to_string().contains("NaN"));
+    assert!(
+        skipped[0].reason.to_string().contains("gap")
+            && skipped[1].reason.to_string().contains("NaN")
+    );
     assert_eq!(cyc.len(), 36);
     let (_, skipped) = extract(
         &t,

@@ -1,0 +1,27 @@
+//! Dead reckoning: the prediction half of `fuse` (seed ch. 5, SPEC §5–§6).
+
+//!
+//! [`process`] turns raw IMU samples into extracted rates and dynamic accelerations with their
+//! variances (seed 5.2); [`run`] integrates them with the motion model (5.22)/(5.52) and the
+//! seed's modifications (5.3.2): ZUPT, centripetal speed in curves (5.35), slope physics (5.44)/(5.46)
+//! and the barometric height (5.47)/(5.50). [`strapdown`] is the plain integration of the raw
+//! signals that shows what the processing buys.
+//!
+//! One concern per file: `config` (the parameters), `signals` (the processing), `state` (the
+//! state and what the modifications do to it), `predictor` (one step, its phases), `run` (the
+//! whole recording, strapdown).
+
+mod config;
+mod predictor;
+mod run;
+mod signals;
+mod state;
+
+pub use config::{BaroConfig, ConfigError, DrConfig};
+pub use predictor::{add_heading_variance, Predictor};
+pub use run::{nees_diag, run, strapdown};
+pub use signals::{median_dt, process, ImuSlices, Signals};
+pub use state::{initial_cov, BaroInput, DrTrack, Flags, Start};
+
+#[cfg(test)]
+mod tests;

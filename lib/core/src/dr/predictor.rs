@@ -1,0 +1,377 @@
+//! One prediction step after another (5.22)/(5.52) with the modifications of 5.3.2, as a state machine over the speed's phases.
+
+use super::config::DrConfig;
+use super::signals::Signals;
+use super::state::{
+    apply_velocity_rows, level_state, level_state_cov, set_speed, zero_velocity, Flags,
+};
+
+use crate::motion::{self, Cov, State};
+use crate::rotation::quat_normalize;
+use crate::G0;
+use nalgebra::{Vector3, Vector4};
+
+/// Where the dead reckoning's speed comes from (5.3.2.2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    /// on the flat: the integrated speed, which becomes the straight-line speed
+    Flat,
+    /// in a curve or on a slope: a model sets the speed, the straight-line speed is held;
+    /// `rolled`: the slope let the platform roll ((5.44), pitch above α_max)
+    Modelled {
+        /// the platform rolled in this phase
+        rolled: bool,
+    },
+    /// after a roll: the braking peak is integrated back to `target`, the flat speed, for at most
+    /// `dr.brake_max_s`
+    Braking {
+        /// the flat speed braked to, m/s
+        target: f64,
+        /// how long the braking has lasted, s
+        elapsed: f64,
+    },
+}
+
+/// One prediction step after another (5.22)/(5.52) with the modifications of 5.3.2; keeps what
+/// the modifications remember between samples (the phase, the straight-line speed, the curve's
+/// speed fit). `fuse`'s Kalman filter calls [`Predictor::step`] between its updates.
+#[derive(Debug, Clone)]
+pub struct Predictor {
+    cfg: DrConfig,
+    /// the straight-line speed on the flat, restored after a curve or a slope (5.3.2.2)
+    v_flat: f64,
+    phase: Phase,
+    /// after a curve, slope or braking, the rest of the acceleration peak that overlaps its end
+    /// is the transition's, not a speed change on the flat: it is not integrated
+    exit_peak: bool,
+    /// least-squares fit of (5.35) over the current curve: Σ ÿ·φ̇z, Σ φ̇z²·Δt and Σ Δt
+    curve_sums: (f64, f64, f64),
+    /// angle turned in the current z-rate peak, rad
+    turn: f64,
+    /// gyro z bias subtracted from the extracted z-rate inside its peaks, rad/s: the Kalman
+    /// filter's estimate, `None` without a bias state (nothing subtracted, no sensitivity kept)
+    pub gyro_z_bias: Option<f64>,
+    /// with a bias: ∂x_k/∂b of the last step, the state's sensitivity to it (zero outside the
+    /// peaks)
+    pub last_bias_jacobian: motion::StateVec,
+}
+
+/// What the modifications of one step see.
+struct StepView {
+    dt: f64,
+    /// the smoothed z-rate and y-acceleration (5.3)
+    wz: f64,
+    ay: f64,
+    /// the extracted x-acceleration after the exit-peak hold
+    u0: f64,
+    pitch: f64,
+    level: bool,
+    /// the speed before the step
+    speed_before: f64,
+    /// the extracted z-rate is inside a peak
+    in_peak: bool,
+}
+
+impl Predictor {
+    /// A predictor starting at `speed`.
+    pub fn new(cfg: &DrConfig, speed: f64) -> Self {
+        Self {
+            cfg: cfg.clone(),
+            v_flat: speed,
+            phase: Phase::Flat,
+            exit_peak: false,
+            curve_sums: (0.0, 0.0, 0.0),
+            turn: 0.0,
+            gyro_z_bias: None,
+            last_bias_jacobian: motion::StateVec::zeros(),
+        }
+    }
+
+    /// Propagate state `x` and covariance `q` from sample k−1 to sample k.
+    pub fn step(&mut self, sig: &Signals, k: usize, x: &mut State, q: &mut Cov) -> Flags {
+        self.step_with_transition(sig, k, x, q).0
+    }
+
+    /// The step's rates (the bias subtracted inside a z-rate peak) and accelerations (the
+    /// x-acceleration held at 0 for the rest of an exit peak).
+    fn inputs(&mut self, sig: &Signals, k: usize) -> (Vector3<f64>, Vector3<f64>) {
+        let wz = sig.gyr[2].extracted[k];
+        // the extraction zeroes the rate outside its peaks, and a bias with it
+        let wz = if wz != 0.0 {
+            wz - self.gyro_z_bias.unwrap_or(0.0)
+        } else {
+            0.0
+        };
+        let w = Vector3::new(sig.gyr[0].extracted[k], sig.gyr[1].extracted[k], wz);
+        let mut u = Vector3::new(
+            sig.acc[0].extracted[k],
+            sig.acc[1].extracted[k],
+            sig.acc[2].extracted[k],
+        );
+        if self.exit_peak {
+            if u[0] == 0.0 {
+                self.exit_peak = false;
+            } else {
+                u[0] = 0.0;
+            }
+        }
+        (w, u)
+    }
+
+    /// [`Predictor::step`], also returning the transition matrix the covariance was propagated
+    /// with (the smoother's F).
+    pub fn step_with_transition(
+        &mut self,
+        sig: &Signals,
+        k: usize,
+        x: &mut State,
+        q: &mut Cov,
+    ) -> (Flags, Cov) {
+        let dt = sig.dt[k];
+        let in_peak = sig.gyr[2].extracted[k] != 0.0;
+        let (w, u) = self.inputs(sig, k);
+        let cfg = &self.cfg;
+        let speed_before = motion::vel(x).norm();
+        let f = if cfg.variance_of_mean {
+            1.0 / cfg.window as f64
+        } else {
+            1.0
+        };
+        let var_u = Vector3::new(sig.acc[0].var[k], sig.acc[1].var[k], sig.acc[2].var[k]) * f;
+        let var_w = Vector3::new(sig.gyr[0].var[k], sig.gyr[1].var[k], sig.gyr[2].var[k]) * f;
+        let mut f = motion::transition(x, &w, &u, dt, cfg.full_jacobian);
+        // ∂x_k/∂b = −∂f/∂φ̇z (5.62) inside a z-rate peak; the modifications below map it on
+        let mut gb = if in_peak && self.gyro_z_bias.is_some() {
+            -motion::a_matrix(x, dt).column(2).into_owned()
+        } else {
+            motion::StateVec::zeros()
+        };
+        *q = motion::propagate_cov_with(q, &f, x, dt, &var_u, &var_w);
+        *x = motion::predict(x, &w, &u, dt);
+        let qn = quat_normalize(&motion::quat(x));
+        x.fixed_rows_mut::<4>(6).copy_from(&qn);
+        // the platform does not drive backwards: a velocity against the heading is a stop
+        if motion::vel(x).dot(&crate::rotation::baseline_direction(&qn)) < 0.0 {
+            x.fixed_rows_mut::<3>(3).fill(0.0);
+        }
+        let (pitch, level) = (sig.gravity.pitch[k], sig.gravity.level[k]);
+        if level && cfg.level_attitude {
+            if cfg.level_attitude_cov && motion::vel(x).norm() > 1e-6 {
+                // part of this step's transition: the smoother's F is J·F
+                let a = level_state_cov(x, q);
+                apply_velocity_rows(&a, &mut f);
+                apply_velocity_rows(&a, &mut gb);
+            }
+            level_state(x);
+        }
+        let view = StepView {
+            dt,
+            wz: sig.gyr[2].smooth[k],
+            ay: sig.acc[1].smooth[k],
+            u0: u[0],
+            pitch,
+            level,
+            speed_before,
+            in_peak,
+        };
+        let mut fl = Flags::default();
+        let phase_changed = self.modify(&view, x, &mut fl);
+        self.modification_noise(x, q, w[2], dt, phase_changed);
+        // at rest: all three windowed variances below ε_ZUPT (5.3.2.1) and no acceleration peak
+        // (the variance window reaches into the start of a peak before the platform moves)
+        let at_rest = (0..3).all(|i| sig.acc_raw_var[i][k] < self.cfg.zupt_eps)
+            && (0..3).all(|i| sig.acc[i].extracted[k] == 0.0);
+        if self.cfg.zupt && at_rest {
+            zero_velocity(x, q, self.cfg.sigma_zupt_mps);
+            self.v_flat = 0.0;
+            self.phase = Phase::Flat;
+            self.exit_peak = false;
+            self.curve_sums = (0.0, 0.0, 0.0);
+            fl.zupt = true;
+            gb.fixed_rows_mut::<3>(3).fill(0.0);
+        }
+        self.last_bias_jacobian = gb;
+        (fl, f)
+    }
+
+    /// The modifications of 5.3.2.2: in a curve the centripetal speed (5.35), on a slope the
+    /// slope speed (5.44)/(5.46), after them the straight-line speed again (or, after a roll,
+    /// the braking); on the flat the integrated speed is the straight-line speed. Returns
+    /// whether a model started or stopped setting the speed (its covariance gets the model's σ).
+    fn modify(&mut self, s: &StepView, x: &mut State, fl: &mut Flags) -> bool {
+        let cfg = &self.cfg;
+        let in_curve = cfg.centripetal
+            && s.in_peak
+            && s.wz.abs() > cfg.gyro_eps_dps.to_radians()
+            && s.ay.abs() > cfg.centripetal_min_mps2
+            && s.ay * s.wz > 0.0
+            // while the speed changes (an extracted longitudinal peak) the integration holds
+            && s.u0 == 0.0
+            && !self.exit_peak;
+        let slope_min = cfg.slope_min_deg.to_radians();
+        let downhill = cfg.slope && s.pitch > slope_min && !s.level;
+        let uphill = cfg.slope && s.pitch < -slope_min && !s.level;
+        let was_modelled = matches!(self.phase, Phase::Modelled { .. });
+        if (in_curve || downhill || uphill) && self.v_flat > 0.0 {
+            fl.speed_set = true;
+            let rolled = matches!(self.phase, Phase::Modelled { rolled: true });
+            // v_flat stays at its value before
+            let rolled = if in_curve {
+                self.curve_speed(s, x);
+                fl.curve = true;
+                rolled
+            } else {
+                fl.slope = true;
+                self.slope_speed(s, x, downhill, rolled)
+            };
+            self.phase = Phase::Modelled { rolled };
+            return !was_modelled;
+        }
+        match self.phase {
+            Phase::Modelled { rolled } => {
+                self.leave_model(s, x, fl, rolled);
+                true
+            }
+            Phase::Braking { target, elapsed } => self.brake(s, x, fl, target, elapsed + s.dt),
+            Phase::Flat => {
+                self.v_flat = motion::vel(x).norm();
+                false
+            }
+        }
+    }
+
+    /// (5.35): |v| = ÿ / φ̇z, capped at three times the flat speed; the curve's sums for its
+    /// least-squares speed.
+    fn curve_speed(&mut self, s: &StepView, x: &mut State) {
+        set_speed(x, (s.ay / s.wz).min(3.0 * self.v_flat));
+        self.curve_sums.0 += s.ay * s.wz * s.dt;
+        self.curve_sums.1 += s.wz * s.wz * s.dt;
+        self.curve_sums.2 += s.dt;
+    }
+
+    /// Downhill: above α_max (or, beyond the seed, once rolling) (5.44) |v|_{k+1} = |v|_k +
+    /// (g0 sin(pitch) − μ g0 cos(pitch))·Δt, below α_max friction slows it to the flat speed;
+    /// else the flat speed. Uphill (5.46): |v| = |v|_max + c·sin(−pitch). Returns `rolled`.
+    fn slope_speed(&self, s: &StepView, x: &mut State, downhill: bool, rolled: bool) -> bool {
+        let cfg = &self.cfg;
+        if !downhill {
+            set_speed(x, (self.v_flat + cfg.c_mps() * (-s.pitch).sin()).max(0.0));
+            return rolled;
+        }
+        let alpha_max = cfg.alpha_max_deg.to_radians();
+        let rolling = rolled && cfg.brake_after_roll && s.speed_before > self.v_flat;
+        if !(s.pitch > alpha_max || rolling) {
+            set_speed(x, self.v_flat);
+            return rolled;
+        }
+        let mu = alpha_max.tan();
+        let a = G0 * s.pitch.sin() - mu * G0 * s.pitch.cos();
+        let v = s.speed_before + a * s.dt;
+        set_speed(
+            x,
+            if s.pitch > alpha_max {
+                v
+            } else {
+                v.max(self.v_flat)
+            },
+        );
+        true
+    }
+
+    /// The end of a curve or slope: beyond the seed the curve's least-squares speed (5.35)
+    /// becomes the new straight-line speed; after a roll the braking starts, else the
+    /// straight-line speed is set.
+    fn leave_model(&mut self, s: &StepView, x: &mut State, fl: &mut Flags, rolled: bool) {
+        let cfg = &self.cfg;
+        let (sa, sw, st) = self.curve_sums;
+        if cfg.centripetal_keep && st >= cfg.centripetal_min_s && sw > 0.0 {
+            self.v_flat = sa / sw;
+        }
+        self.curve_sums = (0.0, 0.0, 0.0);
+        if cfg.brake_after_roll && rolled && motion::vel(x).norm() > self.v_flat {
+            // after rolling down a ramp the platform brakes back to its flat speed, which the
+            // accelerometer's peak measures: integrate it
+            self.phase = Phase::Braking {
+                target: self.v_flat,
+                elapsed: 0.0,
+            };
+        } else {
+            set_speed(x, self.v_flat);
+            fl.speed_set = true;
+            self.exit_peak = s.u0 != 0.0;
+            self.phase = Phase::Flat;
+        }
+    }
+
+    /// Braking after a roll: done at the flat speed or after `dr.brake_max_s`; returns whether
+    /// it ended (the speed is then set by a model).
+    fn brake(
+        &mut self,
+        s: &StepView,
+        x: &mut State,
+        fl: &mut Flags,
+        target: f64,
+        elapsed: f64,
+    ) -> bool {
+        if motion::vel(x).norm() <= target || elapsed > self.cfg.brake_max_s {
+            set_speed(x, target);
+            fl.speed_set = true;
+            self.phase = Phase::Flat;
+            // the rest of the braking peak is not a speed change on the flat
+            self.exit_peak = s.u0 != 0.0;
+            true
+        } else {
+            self.phase = Phase::Braking { target, elapsed };
+            false
+        }
+    }
+
+    /// The covariance of what the modifications do: a speed set by a model at the transitions,
+    /// the heading error of a turn, a lateral and a velocity random walk throughout.
+    fn modification_noise(
+        &mut self,
+        x: &State,
+        q: &mut Cov,
+        wz: f64,
+        dt: f64,
+        phase_changed: bool,
+    ) {
+        let cfg = &self.cfg;
+        let r = crate::rotation::baseline_direction(&motion::quat(x));
+        if phase_changed && cfg.sigma_speed_model_mps > 0.0 {
+            let add = r * r.transpose() * cfg.sigma_speed_model_mps.powi(2);
+            let mut blk = q.fixed_view_mut::<3, 3>(3, 3);
+            blk += add;
+        }
+        if wz != 0.0 {
+            self.turn += wz * dt;
+        } else if self.turn != 0.0 {
+            if cfg.sigma_turn_rel > 0.0 {
+                add_heading_variance(x, q, (cfg.sigma_turn_rel * self.turn).powi(2));
+            }
+            self.turn = 0.0;
+        }
+        if cfg.lateral_random_walk_mps > 0.0 && motion::vel(x).norm() > 1e-6 {
+            let n = Vector3::new(-r[1], r[0], 0.0);
+            let n = n / n.norm().max(1e-12);
+            let add = n * n.transpose() * (cfg.lateral_random_walk_mps.powi(2) * dt);
+            let mut blk = q.fixed_view_mut::<3, 3>(0, 0);
+            blk += add;
+        }
+        if cfg.vel_random_walk > 0.0 {
+            for i in 3..6 {
+                q[(i, i)] += cfg.vel_random_walk.powi(2) * dt;
+            }
+        }
+    }
+}
+
+/// Add `var` (rad²) of heading to the quaternion block of `q`: the error of a rotation δψ about
+/// the body z-axis, q ⊗ (1, 0, 0, δψ/2) — the z part of M_Δq (5.32) — whose derivative is
+/// g = ½·(−q3, q2, −q1, q0); Q += var·g·gᵀ.
+pub fn add_heading_variance(x: &State, q: &mut Cov, var: f64) {
+    let qq = motion::quat(x);
+    let g = Vector4::new(-qq[3], qq[2], -qq[1], qq[0]) * 0.5;
+    let mut blk = q.fixed_view_mut::<4, 4>(6, 6);
+    blk += g * g.transpose() * var;
+}

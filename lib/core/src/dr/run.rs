@@ -1,0 +1,123 @@
+//! The dead reckoning over a whole recording, the plain strapdown integration, and the position NEES.
+
+use super::config::DrConfig;
+use super::predictor::Predictor;
+use super::signals::{ImuSlices, Signals};
+use super::state::{fuse_height, initial_cov, BaroInput, DrTrack, Flags, Start};
+
+use crate::inertial::baro_height;
+use crate::motion::{Cov, State};
+use crate::rotation::{quat_from_rotvec, quat_mul, quat_normalize, rot_matrix};
+use crate::G0;
+use nalgebra::Vector3;
+
+/// Run the dead reckoning (5.22) with the covariance (5.52) over the processed signals, with the
+/// modifications of 5.3.2 as configured. `progress` is called with the sample index now and then.
+pub fn run(
+    sig: &Signals,
+    t: &[f64],
+    start: &Start,
+    cfg: &DrConfig,
+    baro: Option<&BaroInput>,
+    mut progress: impl FnMut(usize),
+) -> DrTrack {
+    let m = t.len();
+    let mut out = DrTrack {
+        t: t.to_vec(),
+        x: Vec::with_capacity(m),
+        sd: Vec::with_capacity(m),
+        flags: Vec::with_capacity(m),
+        z_baro: vec![f64::NAN; m],
+        cov_end: Cov::zeros(),
+    };
+    if m == 0 {
+        return out;
+    }
+    let z_baro = baro.map(|b| {
+        baro_height(
+            b.p_mobile,
+            b.p_ref,
+            b.temp_c,
+            cfg.baro.window,
+            cfg.baro.nu,
+            cfg.baro.p0_mbar,
+            b.z_ref,
+        )
+    });
+    if let Some(z) = &z_baro {
+        out.z_baro.clone_from(z);
+    }
+    let mut x = State::zeros();
+    x.fixed_rows_mut::<3>(0).copy_from(&start.pos);
+    x.fixed_rows_mut::<3>(3).copy_from(&start.vel);
+    x.fixed_rows_mut::<4>(6)
+        .copy_from(&quat_normalize(&start.q));
+    let mut qxx = initial_cov(cfg);
+    let mut pred = Predictor::new(cfg, start.vel.norm());
+    let mut next_baro = t[0];
+    for k in 0..m {
+        let fl = if k > 0 {
+            pred.step(sig, k, &mut x, &mut qxx)
+        } else {
+            Flags::default()
+        };
+        if let Some(z) = &z_baro {
+            if t[k] >= next_baro && z[k].is_finite() {
+                fuse_height(&mut x, &mut qxx, z[k], cfg.baro.sigma_m);
+                next_baro = t[k] + cfg.baro.interval_s;
+            }
+        }
+        out.x.push(x);
+        out.sd
+            .push([qxx[(0, 0)].sqrt(), qxx[(1, 1)].sqrt(), qxx[(2, 2)].sqrt()]);
+        out.flags.push(fl);
+        if k % 8192 == 0 {
+            progress(k);
+        }
+    }
+    out.cov_end = qxx;
+    out
+}
+
+/// Plain strapdown integration of the raw signals (no smoothing, no extraction, no
+/// modifications): `q ∘ exp(ω Δt)`, `v += (R(q)·a − g_local)·Δt`, `p += v·Δt`. The baseline that
+/// shows what the seed's processing buys.
+pub fn strapdown(imu: &ImuSlices, start: &Start) -> DrTrack {
+    let m = imu.t.len();
+    let mut out = DrTrack {
+        t: imu.t.to_vec(),
+        z_baro: vec![f64::NAN; m],
+        ..Default::default()
+    };
+    let mut p = start.pos;
+    let mut v = start.vel;
+    let mut q = quat_normalize(&start.q);
+    let g = Vector3::new(0.0, 0.0, G0);
+    for k in 0..m {
+        if k > 0 {
+            let dt = imu.t[k] - imu.t[k - 1];
+            let w = Vector3::new(imu.gyr[0][k], imu.gyr[1][k], imu.gyr[2][k]);
+            let a = Vector3::new(imu.acc[0][k], imu.acc[1][k], imu.acc[2][k]);
+            let al = rot_matrix(&q) * a - g;
+            p += v * dt + al * (0.5 * dt * dt);
+            v += al * dt;
+            q = quat_normalize(&quat_mul(&q, &quat_from_rotvec(&(w * dt))));
+        }
+        let mut x = State::zeros();
+        x.fixed_rows_mut::<3>(0).copy_from(&p);
+        x.fixed_rows_mut::<3>(3).copy_from(&v);
+        x.fixed_rows_mut::<4>(6).copy_from(&q);
+        out.x.push(x);
+        out.sd.push([f64::NAN; 3]);
+        out.flags.push(Flags::default());
+    }
+    out
+}
+
+/// Normalised estimation error squared of the position, `(Δp)ᵀ Σ_pp⁻¹ Δp` with the diagonal σ of
+/// the track (what the output file carries), per axis set: returns (NEES_xy, NEES_z).
+pub fn nees_diag(err: &Vector3<f64>, sd: &[f64; 3]) -> (f64, f64) {
+    let xy = (err[0] / sd[0]).powi(2) + (err[1] / sd[1]).powi(2);
+    let z = (err[2] / sd[2]).powi(2);
+    (xy, z)
+}

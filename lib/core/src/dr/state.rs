@@ -1,0 +1,194 @@
+//! The state the dead reckoning carries, and the operations the modifications apply to it (speed set, level attitude, ZUPT, the barometric height).
+
+use super::config::DrConfig;
+
+use crate::motion::{self, Cov, State};
+use crate::rotation::{quat_from_euler, rot_matrix};
+use nalgebra::{SMatrix, Vector3, Vector4};
+
+/// Initial state: position, velocity, orientation.
+#[derive(Debug, Clone, Copy)]
+pub struct Start {
+    /// position, m
+    pub pos: Vector3<f64>,
+    /// velocity, m/s
+    pub vel: Vector3<f64>,
+    /// orientation
+    pub q: Vector4<f64>,
+}
+
+impl Start {
+    /// At rest at `pos`, level, heading `yaw` (rad).
+    pub fn at_rest(pos: Vector3<f64>, yaw: f64) -> Self {
+        Self {
+            pos,
+            vel: Vector3::zeros(),
+            q: quat_from_euler(0.0, 0.0, yaw),
+        }
+    }
+}
+
+/// Barometric input: mobile and reference pressure (on the mobile sample times), temperature,
+/// and the reference sensor's height.
+#[derive(Debug, Clone, Copy)]
+pub struct BaroInput<'a> {
+    /// mobile pressure, mbar
+    pub p_mobile: &'a [f64],
+    /// reference pressure on the same times, mbar
+    pub p_ref: &'a [f64],
+    /// temperature, °C
+    pub temp_c: &'a [f64],
+    /// height of the reference sensor in the local frame, m
+    pub z_ref: f64,
+}
+
+/// Per-sample flags of the modifications.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Flags {
+    /// ZUPT applied
+    pub zupt: bool,
+    /// centripetal speed applied
+    pub curve: bool,
+    /// slope physics applied
+    pub slope: bool,
+    /// the speed was set by a model (curve, slope, or the straight-line speed restored)
+    pub speed_set: bool,
+}
+
+/// The dead-reckoned track with its covariance.
+#[derive(Debug, Clone, Default)]
+pub struct DrTrack {
+    /// time, s
+    pub t: Vec<f64>,
+    /// state per sample (5.21), quaternion normalised
+    pub x: Vec<State>,
+    /// σ of x, y, z per sample, m
+    pub sd: Vec<[f64; 3]>,
+    /// flags per sample
+    pub flags: Vec<Flags>,
+    /// barometric height per sample (NaN without barometer), m
+    pub z_baro: Vec<f64>,
+    /// covariance at the end
+    pub cov_end: Cov,
+}
+
+/// The initial covariance of Table 7.5.
+pub fn initial_cov(cfg: &DrConfig) -> Cov {
+    let mut c = Cov::zeros();
+    for i in 0..3 {
+        c[(i, i)] = cfg.sigma_pos_m.powi(2);
+        c[(3 + i, 3 + i)] = cfg.sigma_vel_mps.powi(2);
+    }
+    for i in 6..10 {
+        c[(i, i)] = cfg.sigma_quat.powi(2);
+    }
+    c
+}
+
+/// Scale the velocity of `x` to `speed`, keeping its direction (or the heading r if it is zero).
+pub(super) fn set_speed(x: &mut State, speed: f64) {
+    let v = motion::vel(x);
+    let n = v.norm();
+    let dir = if n > 1e-9 {
+        v / n
+    } else {
+        rot_matrix(&motion::quat(x)).column(0).into_owned()
+    };
+    let nv = dir * speed.max(0.0);
+    x.fixed_rows_mut::<3>(3).copy_from(&nv);
+}
+
+/// Keep yaw, zero roll and pitch of the state's quaternion; the velocity is laid horizontal
+/// along the new heading with its speed.
+pub(super) fn level_state(x: &mut State) {
+    let q = motion::quat(x);
+    let r = crate::rotation::baseline_direction(&q);
+    let yaw = r[1].atan2(r[0]);
+    let qn = quat_from_euler(0.0, 0.0, yaw);
+    x.fixed_rows_mut::<4>(6).copy_from(&qn);
+    let v = motion::vel(x);
+    let speed = v.norm();
+    let fwd = v.dot(&r).signum();
+    let nv = Vector3::new(yaw.cos(), yaw.sin(), 0.0) * speed * if fwd < 0.0 { -1.0 } else { 1.0 };
+    x.fixed_rows_mut::<3>(3).copy_from(&nv);
+}
+
+/// The covariance of [`level_state`]'s velocity: the new velocity ±|v|·(cos ψ, sin ψ, 0) is a
+/// function of the speed and of the heading ψ = atan2(r₂, r₁) of r = R(q)·e_x, so Q ← J Q Jᵀ with J
+/// the identity but for the velocity rows: ∂v_new/∂v = ±d·vᵀ/|v| (d = (cos ψ, sin ψ, 0)) and
+/// ∂v_new/∂q = ±|v|·d⊥·∂ψ/∂q, d⊥ = (−sin ψ, cos ψ, 0), ∂ψ/∂q = (r₁·∂r₂/∂q − r₂·∂r₁/∂q)/(r₁² + r₂²)
+/// with ∂r/∂q of [`motion::d_rot_times`] (checked against central differences of `level_state`).
+/// The velocity's direction then carries the heading's variance and its correlations: what an
+/// update learns about where the platform went reaches the heading. Roll and pitch are left as
+/// they are in Q. J differs from I only in its velocity rows A = J[3..6, :], which are returned:
+/// J·M of any M replaces M's rows 3..6 by A·M ([`apply_velocity_rows`]).
+pub(super) fn level_state_cov(x: &State, q: &mut Cov) -> SMatrix<f64, 3, 10> {
+    let a = level_state_jacobian(x).fixed_rows::<3>(3).into_owned();
+    // J Q Jᵀ: rows 3..6 become A Q, then columns 3..6 become (J Q) Aᵀ (600 products, not 2000)
+    apply_velocity_rows(&a, q);
+    let qat = *q * a.transpose();
+    q.fixed_columns_mut::<3>(3).copy_from(&qat);
+    a
+}
+
+/// M ← J·M for the J of [`level_state_cov`], given its velocity rows `a`.
+pub(super) fn apply_velocity_rows<const C: usize>(
+    a: &SMatrix<f64, 3, 10>,
+    m: &mut SMatrix<f64, 10, C>,
+) {
+    let am = a * *m;
+    m.fixed_rows_mut::<3>(3).copy_from(&am);
+}
+
+pub(super) fn level_state_jacobian(x: &State) -> Cov {
+    let qq = motion::quat(x);
+    let r = crate::rotation::baseline_direction(&qq);
+    let v = motion::vel(x);
+    let speed = v.norm();
+    let sign = if v.dot(&r) < 0.0 { -1.0 } else { 1.0 };
+    let h2 = r[0] * r[0] + r[1] * r[1];
+    let mut j = Cov::identity();
+    if speed <= 0.0 || h2 <= 0.0 {
+        return j;
+    }
+    let yaw = r[1].atan2(r[0]);
+    let d = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+    let dp = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
+    let dr = motion::d_rot_times(&qq, &Vector3::x());
+    let dyaw = (dr.row(1) * r[0] - dr.row(0) * r[1]) / h2;
+    let jv = d * v.transpose() * (sign / speed);
+    let jq = dp * dyaw * (sign * speed);
+    j.fixed_view_mut::<3, 3>(3, 3).copy_from(&jv);
+    j.fixed_view_mut::<3, 4>(3, 6).copy_from(&jq);
+    j
+}
+
+/// Zero the velocity, with a small σ and no correlations.
+pub(super) fn zero_velocity(x: &mut State, q: &mut Cov, sigma: f64) {
+    x.fixed_rows_mut::<3>(3).fill(0.0);
+    for i in 3..6 {
+        for j in 0..10 {
+            q[(i, j)] = 0.0;
+            q[(j, i)] = 0.0;
+        }
+        q[(i, i)] = sigma * sigma;
+    }
+}
+
+/// Eq. (5.50): the inverse-variance weighted mean of the integrated z and the barometric height
+/// replaces x(3), as in the seed: nothing but z changes. Its variance becomes 1/(ω_baro + ω_z) and
+/// its correlations with the other states shrink by the same factor.
+pub(super) fn fuse_height(x: &mut State, q: &mut Cov, z_baro: f64, sigma: f64) {
+    let vz = q[(2, 2)];
+    let wb = 1.0 / (sigma * sigma);
+    let wz = 1.0 / vz;
+    x[2] = (z_baro * wb + x[2] * wz) / (wb + wz);
+    let f = (1.0 / (wb + wz)) / vz;
+    for j in 0..10 {
+        if j != 2 {
+            q[(2, j)] *= f;
+            q[(j, 2)] *= f;
+        }
+    }
+    q[(2, 2)] = 1.0 / (wb + wz);
+}
