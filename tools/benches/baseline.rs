@@ -3,7 +3,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use nalgebra::Vector3;
-use nlos_core::baseline::{adjust, Kind, Obs, Options, Sensor};
+use nlos_core::baseline::{adjust, Obs, Options};
+use nlos_core::obs::{Kind, Sensor};
 use nlos_core::rotation::rot_matrix;
 use std::path::Path;
 

@@ -7,44 +7,12 @@
 //! the symmetric indefinite factorisation, half the work of an LU and stable without the
 //! positive-definiteness a Cholesky needs; its inverse gives Q_xx (4.40).
 
-use crate::obs::{aoa_azimuth, aoa_elevation, range};
+use crate::obs::{gradient, value, Kind, Sensor};
 use crate::rotation::wrap_pi;
 use crate::stats::chi2_quantile;
 use faer::linalg::solvers::{DenseSolveCore, Solve};
 use faer::{Mat, Side};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
-
-/// A UWB sensor's geometry: position, yaw and pitch of its boresight (testfield/uwb_sensors.csv).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Sensor {
-    /// position, local frame, m
-    pub pos: Vector3<f64>,
-    /// boresight yaw, rad
-    pub yaw: f64,
-    /// boresight pitch, rad (a sensor looking down: negative)
-    pub pitch: f64,
-}
-
-impl From<&crate::testfield::UwbSensor> for Sensor {
-    fn from(s: &crate::testfield::UwbSensor) -> Self {
-        Self {
-            pos: s.pos(),
-            yaw: s.yaw(),
-            pitch: s.pitch(),
-        }
-    }
-}
-
-/// What a reading observes.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Kind {
-    /// AoA azimuth (2.1) at sensor `s`, rad
-    Azimuth(usize),
-    /// AoA elevation (2.2) at sensor `s`, rad
-    Elevation(usize),
-    /// TDoA (2.3) as a range difference |p − s| − |p − s_ref|, m: (sensor, reference)
-    Tdoa(usize, usize),
-}
 
 /// One observation of tag `tag` (0..4, the cyclic corner order of (4.37)).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -164,45 +132,9 @@ pub struct Solution {
     pub g_max: f64,
 }
 
-/// Model value of an observation for corner position `p` (shift included by the caller).
-pub fn model(kind: &Kind, p: &Vector3<f64>, sensors: &[Sensor]) -> f64 {
-    match *kind {
-        Kind::Azimuth(s) => aoa_azimuth(p, &sensors[s].pos, sensors[s].yaw),
-        Kind::Elevation(s) => aoa_elevation(p, &sensors[s].pos, sensors[s].pitch),
-        Kind::Tdoa(s, r) => range(p, &sensors[s].pos) - range(p, &sensors[r].pos),
-    }
-}
-
-/// Gradient of [`model`] with respect to the corner position (a row of H).
-pub fn model_gradient(kind: &Kind, p: &Vector3<f64>, sensors: &[Sensor]) -> Vector3<f64> {
-    match *kind {
-        Kind::Azimuth(s) => {
-            let d = p - sensors[s].pos;
-            let rho2 = d[0] * d[0] + d[1] * d[1];
-            Vector3::new(-d[1] / rho2, d[0] / rho2, 0.0)
-        }
-        Kind::Elevation(s) => {
-            let d = p - sensors[s].pos;
-            let rho2 = d[0] * d[0] + d[1] * d[1];
-            let rho = rho2.sqrt();
-            let n2 = rho2 + d[2] * d[2];
-            Vector3::new(
-                -d[2] * d[0] / (rho * n2),
-                -d[2] * d[1] / (rho * n2),
-                rho / n2,
-            )
-        }
-        Kind::Tdoa(s, r) => {
-            let a = p - sensors[s].pos;
-            let b = p - sensors[r].pos;
-            a / a.norm() - b / b.norm()
-        }
-    }
-}
-
 /// The residual l − f(x) of an observation, angles wrapped to (−π, π].
 fn misclosure(o: &Obs, p: &Vector3<f64>, sensors: &[Sensor]) -> f64 {
-    let d = o.value - model(&o.kind, &(p + o.shift), sensors);
+    let d = o.value - value(&o.kind, &(p + o.shift), sensors);
     match o.kind {
         Kind::Azimuth(_) => wrap_pi(d),
         _ => d,
@@ -355,7 +287,7 @@ fn design(
     let mut dl = DVector::<f64>::zeros(n);
     for (i, o) in obs.iter().enumerate() {
         let p = x[o.tag] + o.shift;
-        let gr = model_gradient(&o.kind, &p, sensors);
+        let gr = gradient(&o.kind, &p, sensors);
         for k in 0..3 {
             if let Some(c) = cols.iter().position(|&c| c == 3 * o.tag + k) {
                 h[(i, c)] = gr[k];
@@ -658,7 +590,7 @@ mod tests {
                     out.push(Obs {
                         tag: j,
                         kind,
-                        value: model(&kind, pj, s) + noise(sa, &mut rng),
+                        value: value(&kind, pj, s) + noise(sa, &mut rng),
                         sigma: sa,
                         shift: Vector3::zeros(),
                     });
@@ -668,7 +600,7 @@ mod tests {
                     out.push(Obs {
                         tag: j,
                         kind,
-                        value: model(&kind, pj, s) + noise(0.05, &mut rng),
+                        value: value(&kind, pj, s) + noise(0.05, &mut rng),
                         sigma: 0.05,
                         shift: Vector3::zeros(),
                     });
@@ -748,13 +680,13 @@ mod tests {
         let p = Vector3::new(12.3, 2.9, 0.2);
         let h = 1e-6;
         for kind in [Kind::Azimuth(1), Kind::Elevation(2), Kind::Tdoa(3, 0)] {
-            let g = model_gradient(&kind, &p, &s);
+            let g = gradient(&kind, &p, &s);
             for k in 0..3 {
                 let mut a = p;
                 let mut b = p;
                 a[k] += h;
                 b[k] -= h;
-                let fd = (model(&kind, &a, &s) - model(&kind, &b, &s)) / (2.0 * h);
+                let fd = (value(&kind, &a, &s) - value(&kind, &b, &s)) / (2.0 * h);
                 assert!((fd - g[k]).abs() < 1e-7, "{kind:?} {k}: {fd} vs {}", g[k]);
             }
         }

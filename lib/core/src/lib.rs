@@ -1,6 +1,6 @@
 //! # nlos-core: the math core
 //!
-//! Everything the toolkit computes that is not I/O lives here: rotations and frames (seed ch. 4),
+//! Everything the toolkit computes that is not I/O lives here: rotations (seed ch. 4),
 //! the observation models of UWB and MILPS (seed ch. 2 and 3.2), the barometric height (5.47), the
 //! test-field description (control points, sensors, coils, floor plan) and a deterministic random
 //! number generator for the simulator.
@@ -16,8 +16,9 @@
 //! - `R(q)` (4.18) maps body-frame vectors into the local frame: `v_local = R(q) · v_body`;
 //! - angles in radians, distances in metres, magnetic flux density in mGs, pressure in mbar.
 //!
-//! Frames are types where it matters ([`frames::Local`], [`frames::Body`]) so that a body-frame
-//! vector cannot be added to a local-frame one by accident.
+//! Which frame a vector is in is said by its name and doc comment (`_body`, `room`, "body frame"),
+//! not by its type: the states are nalgebra vectors, and R(q)ᵀ is applied where a room-frame
+//! field or velocity meets a body-frame reading (`fusion::model`, `evaluate`'s readings check).
 #![deny(missing_docs)]
 
 pub mod allan;
@@ -27,7 +28,6 @@ pub mod campaign;
 pub mod coil;
 pub mod dr;
 pub mod eval;
-pub mod frames;
 pub mod fusion;
 pub mod geometry;
 pub mod inertial;

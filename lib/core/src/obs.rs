@@ -26,6 +26,74 @@ pub fn tdoa(p: &Vector3<f64>, si: &Vector3<f64>, sj: &Vector3<f64>) -> f64 {
     range(p, si) - range(p, sj)
 }
 
+/// A UWB sensor's geometry: position, yaw and pitch of its boresight (testfield/uwb_sensors.csv).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sensor {
+    /// position, local frame, m
+    pub pos: Vector3<f64>,
+    /// boresight yaw, rad
+    pub yaw: f64,
+    /// boresight pitch, rad (a sensor looking down: negative)
+    pub pitch: f64,
+}
+
+impl From<&crate::testfield::UwbSensor> for Sensor {
+    fn from(s: &crate::testfield::UwbSensor) -> Self {
+        Self {
+            pos: s.pos(),
+            yaw: s.yaw(),
+            pitch: s.pitch(),
+        }
+    }
+}
+
+/// What a UWB reading observes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Kind {
+    /// AoA azimuth (2.1) at sensor `s`, rad
+    Azimuth(usize),
+    /// AoA elevation (2.2) at sensor `s`, rad
+    Elevation(usize),
+    /// TDoA (2.3) as a range difference |p − s| − |p − s_ref|, m: (sensor, reference)
+    Tdoa(usize, usize),
+}
+
+/// The value (2.1)–(2.3) of a UWB observation of a tag at `p`.
+pub fn value(kind: &Kind, p: &Vector3<f64>, sensors: &[Sensor]) -> f64 {
+    match *kind {
+        Kind::Azimuth(s) => aoa_azimuth(p, &sensors[s].pos, sensors[s].yaw),
+        Kind::Elevation(s) => aoa_elevation(p, &sensors[s].pos, sensors[s].pitch),
+        Kind::Tdoa(s, r) => range(p, &sensors[s].pos) - range(p, &sensors[r].pos),
+    }
+}
+
+/// The gradient of [`value`] with respect to the tag position `p` (a row of H).
+pub fn gradient(kind: &Kind, p: &Vector3<f64>, sensors: &[Sensor]) -> Vector3<f64> {
+    match *kind {
+        Kind::Azimuth(s) => {
+            let d = p - sensors[s].pos;
+            let rho2 = d[0] * d[0] + d[1] * d[1];
+            Vector3::new(-d[1] / rho2, d[0] / rho2, 0.0)
+        }
+        Kind::Elevation(s) => {
+            let d = p - sensors[s].pos;
+            let rho2 = d[0] * d[0] + d[1] * d[1];
+            let rho = rho2.sqrt();
+            let n2 = rho2 + d[2] * d[2];
+            Vector3::new(
+                -d[2] * d[0] / (rho * n2),
+                -d[2] * d[1] / (rho * n2),
+                rho / n2,
+            )
+        }
+        Kind::Tdoa(s, r) => {
+            let a = p - sensors[s].pos;
+            let b = p - sensors[r].pos;
+            a / a.norm() - b / b.norm()
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

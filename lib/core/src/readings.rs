@@ -8,7 +8,7 @@
 //! counted apart, and the mean is taken over the rest, against the mean of a χ²₁ truncated at
 //! cut², `P(χ²₃ < c²) / P(χ²₁ < c²)` (the first moment of z² on |z| < c is P(χ²₃ < c²)).
 
-use crate::baseline::Sensor;
+use crate::obs::Sensor;
 use crate::obs::{aoa_azimuth, aoa_elevation, tdoa};
 use crate::rotation::wrap_pi;
 use crate::stats::gamma_p;

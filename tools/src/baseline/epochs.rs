@@ -1,8 +1,9 @@
 //! The UWB readings grouped into epochs, and one constrained adjustment per epoch (4.32)–(4.46).
 
 use nalgebra::{Matrix3, Vector3};
-use nlos_core::baseline::{adjust, single_point, Kind, Obs, Options, Sensor, Solution, Status};
+use nlos_core::baseline::{adjust, single_point, Obs, Options, Solution, Status};
 use nlos_core::eval::Track;
+use nlos_core::obs::{Kind, Sensor};
 use nlos_core::rotation::rot_matrix;
 use std::collections::BTreeMap;
 

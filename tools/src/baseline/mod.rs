@@ -6,8 +6,9 @@ mod table;
 
 use anyhow::{bail, Context};
 use nalgebra::{Vector3, Vector4};
-use nlos_core::baseline::{Constraints, Options, Sensor};
+use nlos_core::baseline::{Constraints, Options};
 use nlos_core::eval::Track;
+use nlos_core::obs::Sensor;
 use nlos_io::config::load_campaign;
 use nlos_io::outputs::Outputs;
 use nlos_io::Table;

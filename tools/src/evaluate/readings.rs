@@ -3,10 +3,10 @@
 
 use anyhow::bail;
 use nalgebra::{Matrix3, Vector3};
-use nlos_core::baseline::Sensor;
 use nlos_core::campaign::CampaignConfig;
 use nlos_core::eval::Track;
 use nlos_core::fusion::{milps_field_var, slot_field_jac, CoilGeom, FuseConfig};
+use nlos_core::obs::Sensor;
 use nlos_core::readings::{uwb_z, z_stats, ZStats};
 use nlos_core::rotation::rot_matrix;
 use nlos_core::testfield::TestField;

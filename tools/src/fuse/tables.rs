@@ -1,6 +1,5 @@
 //! The tables fuse writes: the track, the extracted signals, the diagnostics per update.
 
-use nalgebra::Vector4;
 use nlos_core::dr::{DrTrack, Signals};
 use nlos_core::fusion::Diag;
 use nlos_core::rotation::yaw_of;
@@ -21,14 +20,7 @@ pub fn track_table(tr: &DrTrack, every: usize, zupt: bool) -> Table {
     for (j, n) in ["sd_x", "sd_y", "sd_z"].iter().enumerate() {
         t.push(n, col(&|i| tr.sd[i][j]));
     }
-    t.push(
-        "yaw",
-        col(&|i| {
-            yaw_of(&Vector4::new(
-                tr.x[i][6], tr.x[i][7], tr.x[i][8], tr.x[i][9],
-            ))
-        }),
-    );
+    t.push("yaw", col(&|i| yaw_of(&nlos_core::motion::quat(&tr.x[i]))));
     if zupt {
         t.push(
             "zupt",

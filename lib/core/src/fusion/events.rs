@@ -1,6 +1,6 @@
 //! The observation epochs the filter takes, and the fixed geometry they refer to.
 
-use crate::baseline::Sensor;
+use crate::obs::Sensor;
 use nalgebra::{Matrix3, Vector3};
 use std::sync::Arc;
 

@@ -48,6 +48,11 @@ pub struct Obs<'a> {
     pub slot: Option<&'a [(f64, f64)]>,
 }
 
+/// The orientation quaternion of the state vector (states 6–9).
+pub(super) fn quat_of(x: &DVector<f64>) -> Vector4<f64> {
+    Vector4::new(x[6], x[7], x[8], x[9])
+}
+
 /// The platform's position at the observation's time, p − v·lag.
 pub(super) fn pos_at(x: &DVector<f64>, lag: f64) -> Vector3<f64> {
     Vector3::new(x[0] - x[3] * lag, x[1] - x[4] * lag, x[2] - x[5] * lag)
@@ -58,7 +63,7 @@ pub(super) fn tag_pos(
     lever: &Vector3<f64>,
     lag: f64,
 ) -> (Vector3<f64>, Vector4<f64>) {
-    let q = Vector4::new(x[6], x[7], x[8], x[9]);
+    let q = quat_of(x);
     (pos_at(x, lag) + rot_matrix(&q) * lever, q)
 }
 
@@ -158,7 +163,7 @@ impl Model for Obs<'_> {
                             b
                         }
                     };
-                    let q = Vector4::new(x[6], x[7], x[8], x[9]);
+                    let q = quat_of(x);
                     (rot_matrix(&q).transpose() * b)[axis]
                 }
                 Row::CoilDistance(c) => (pos_at(x, self.lag) - g.coils[c].pos).norm(),
@@ -166,12 +171,10 @@ impl Model for Obs<'_> {
                     let d = pos_at(x, self.lag) - g.coils[c].pos;
                     (d[2].abs() / d.norm()).asin()
                 }
-                Row::Direction(axis) => {
-                    baseline_direction(&Vector4::new(x[6], x[7], x[8], x[9]))[axis]
-                }
+                Row::Direction(axis) => baseline_direction(&quat_of(x))[axis],
                 Row::Height => x[2] - x[5] * self.lag,
                 Row::BodyVel(axis) => {
-                    let q = Vector4::new(x[6], x[7], x[8], x[9]);
+                    let q = quat_of(x);
                     (rot_matrix(&q).transpose() * Vector3::new(x[3], x[4], x[5]))[axis]
                 }
             }),
@@ -195,7 +198,7 @@ impl Model for Obs<'_> {
                 }
             };
             let put_point = |gr: Vector3<f64>, lever: &Vector3<f64>, h: &mut DMatrix<f64>| {
-                let q = Vector4::new(x[6], x[7], x[8], x[9]);
+                let q = quat_of(x);
                 put_pos(&gr, h);
                 let dq = gr.transpose() * d_rot_times(&q, lever);
                 for k in 0..4 {
@@ -205,29 +208,17 @@ impl Model for Obs<'_> {
             match *row {
                 Row::Azimuth(t, s) => {
                     let (p, _) = tag_pos(x, &g.levers[t], self.lag);
-                    let gr = crate::baseline::model_gradient(
-                        &crate::baseline::Kind::Azimuth(s),
-                        &p,
-                        &g.sensors,
-                    );
+                    let gr = crate::obs::gradient(&crate::obs::Kind::Azimuth(s), &p, &g.sensors);
                     put_point(gr, &g.levers[t], &mut h);
                 }
                 Row::Elevation(t, s) => {
                     let (p, _) = tag_pos(x, &g.levers[t], self.lag);
-                    let gr = crate::baseline::model_gradient(
-                        &crate::baseline::Kind::Elevation(s),
-                        &p,
-                        &g.sensors,
-                    );
+                    let gr = crate::obs::gradient(&crate::obs::Kind::Elevation(s), &p, &g.sensors);
                     put_point(gr, &g.levers[t], &mut h);
                 }
                 Row::Tdoa(t, s, r) => {
                     let (p, _) = tag_pos(x, &g.levers[t], self.lag);
-                    let gr = crate::baseline::model_gradient(
-                        &crate::baseline::Kind::Tdoa(s, r),
-                        &p,
-                        &g.sensors,
-                    );
+                    let gr = crate::obs::gradient(&crate::obs::Kind::Tdoa(s, r), &p, &g.sensors);
                     put_point(gr, &g.levers[t], &mut h);
                 }
                 Row::Field(c, axis) => {
@@ -239,7 +230,7 @@ impl Model for Obs<'_> {
                             f
                         }
                     };
-                    let q = Vector4::new(x[6], x[7], x[8], x[9]);
+                    let q = quat_of(x);
                     let rt = rot_matrix(&q).transpose();
                     let (dp, dv) = (rt * jp, rt * jv);
                     let dq = d_rot_t_times(&q, &b);
@@ -265,7 +256,7 @@ impl Model for Obs<'_> {
                     put_pos(&gr, &mut h);
                 }
                 Row::Direction(axis) => {
-                    let q = Vector4::new(x[6], x[7], x[8], x[9]);
+                    let q = quat_of(x);
                     let dq = d_rot_times(&q, &Vector3::x());
                     for k in 0..4 {
                         h[(i, 6 + k)] = dq[(axis, k)];
@@ -273,7 +264,7 @@ impl Model for Obs<'_> {
                 }
                 Row::Height => put_pos(&Vector3::z(), &mut h),
                 Row::BodyVel(axis) => {
-                    let q = Vector4::new(x[6], x[7], x[8], x[9]);
+                    let q = quat_of(x);
                     let v = Vector3::new(x[3], x[4], x[5]);
                     let rt = rot_matrix(&q).transpose();
                     let dq = d_rot_t_times(&q, &v);

@@ -2,9 +2,9 @@
 
 use super::update::{attempt, UpdateCtx};
 use super::*;
-use crate::baseline::Sensor;
 use crate::kalman::Model;
 use crate::motion::{self, Cov};
+use crate::obs::Sensor;
 use crate::rotation::quat_from_euler;
 use crate::rotation::rot_matrix;
 use nalgebra::{DMatrix, DVector, Vector3};
