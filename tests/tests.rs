@@ -4,6 +4,7 @@
 mod util;
 
 mod allan;
+mod architecture;
 mod bad_input;
 mod baseline;
 mod evaluate;
