@@ -6,7 +6,7 @@ BIN := target/release
 CAMPAIGNS := t1 t2 t1r t2r t3 t3r
 DEMO := out/demo
 
-.PHONY: all build test lint fmt demo recorded bench crosscheck clean
+.PHONY: all build test lint fmt demo recorded generalize bench crosscheck clean
 
 all: build
 
@@ -47,6 +47,12 @@ recorded: build
 	$(MAKE) --no-print-directory -j2 -f pipelines/campaign.mk OUT=out/recorded BIN=$(BIN) CAMPAIGNS="$(RECORDED)" all
 	pipelines/demo-report.sh out/recorded $(RECORDED) > out/recorded/report.md.tmp && mv out/recorded/report.md.tmp out/recorded/report.md
 	@echo "recorded: out/recorded/report.md" >&2
+
+## varied campaigns (docs/generalize.md): N per route simulated with simulate --vary, the chain run
+## without truth, evaluated afterwards; out/generalize/table.md with median, p90 and max per run
+N ?= 20
+generalize: build
+	pipelines/generalize.sh $(N) out/generalize
 
 ## timings (docs/benchmarks.md): the simulator, and allan against allantools (installed into out/bench/allan/venv)
 bench: build

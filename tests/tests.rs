@@ -9,6 +9,7 @@ mod bad_input;
 mod baseline;
 mod evaluate;
 mod fuse;
+mod generalize;
 mod milps;
 mod pipeline;
 mod regression;

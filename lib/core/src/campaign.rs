@@ -62,6 +62,19 @@ pub struct CampaignConfig {
     /// the test field inline (written by `simulate` into the campaign folder)
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub testfield: Option<TestField>,
+    /// what `simulate --vary` drew into this campaign (nlos_sim::vary; no estimator reads it)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vary: Option<VaryRecord>,
+}
+
+/// The draws of a varied campaign: the seed of the `vary` stream and each drawn value by key.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct VaryRecord {
+    /// the seed the draws came from
+    pub seed: u64,
+    /// each drawn parameter (its config key) and the value drawn
+    pub drawn: std::collections::BTreeMap<String, f64>,
 }
 
 fn one() -> u64 {
@@ -450,6 +463,9 @@ pub struct Uwb {
     pub gross_tdoa_m: [f64; 2],
     /// maximum range, m
     pub max_range_m: f64,
+    /// where in its slot a tag is read, as a fraction of the slot (0: at the slot's start, as the
+    /// estimators assume; a real system need not read at the grid)
+    pub read_phase: f64,
 }
 
 impl Default for Uwb {
@@ -461,6 +477,7 @@ impl Default for Uwb {
             sigma_tdoa_m: 0.05,
             detection_prob: 0.95,
             gross_error_rate: 0.03,
+            read_phase: 0.0,
             gross_aoa_deg: [3.0, 20.0],
             gross_tdoa_m: [0.3, 2.0],
             max_range_m: 40.0,
@@ -685,6 +702,12 @@ impl CampaignConfig {
     fn validate_uwb_camera(&self) -> Result<(), ConfigError> {
         let u = &self.uwb;
         positive("uwb.slot_s", u.slot_s)?;
+        if !(0.0..1.0).contains(&u.read_phase) {
+            return Err(ConfigError {
+                key: "uwb.read_phase".into(),
+                message: format!("must lie in [0, 1) (got {})", u.read_phase),
+            });
+        }
         if u.slots_per_update < self.platform.tags.len() as u64 {
             return Err(ConfigError {
                 key: "uwb.slots_per_update".into(),

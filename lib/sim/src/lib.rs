@@ -25,6 +25,7 @@ pub mod noise;
 pub mod path;
 pub mod sensors;
 pub mod terrain;
+pub mod vary;
 pub mod vehicle;
 
 pub use nlos_core::campaign::{self as config, CampaignConfig};

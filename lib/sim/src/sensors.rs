@@ -433,7 +433,7 @@ fn simulate_uwb(
         }
         for (j, tag) in cfg.platform.tags.iter().enumerate() {
             let slot = base + j as i64;
-            let tr = clock.to_ref(slot as f64 * u.slot_s);
+            let tr = clock.to_ref((slot as f64 + u.read_phase) * u.slot_s);
             if tr > t_end {
                 break;
             }

@@ -16,6 +16,9 @@ Example:
       camera_events.csv} and out/t1/truth/{trajectory.parquet, clocks.csv, milps.parquet,
       crossings.csv}; the same config and seed give the same files.
   simulate --config configs/campaigns/t2.toml --out out/t2 --seed 7 --force
+  simulate --config configs/campaigns/t1.toml --out out/t1-v3 --vary 3
+      t1 with its start, speed, turns, vibration, hard iron, screen readings and UWB varied
+      (draws of seed 3; campaign.toml's [vary] lists them)
 
 Every parameter has the seed's value as its default (docs/campaign-config.md). The output folder is
 assembled aside and moved into place only when complete; an existing folder is replaced only with
@@ -35,6 +38,11 @@ struct Args {
     /// random seed (default: the config's `seed`)
     #[arg(long)]
     seed: Option<u64>,
+    /// vary what real campaigns vary (start and stop accelerations, rest, speed, turn radii,
+    /// vibration, hard-iron offset, screen readings, the tags' read phase, gross UWB rate) with
+    /// draws of this seed from the ranges of docs/generalize.md; written into campaign.toml [vary]
+    #[arg(long)]
+    vary: Option<u64>,
     /// replace an existing output folder
     #[arg(long)]
     force: bool,
@@ -45,7 +53,14 @@ struct Args {
 
 fn run() -> anyhow::Result<()> {
     let args = nlos_tools::parse_args::<Args>("simulate");
-    let campaign = load_campaign(&args.config)?;
+    let mut campaign = load_campaign(&args.config)?;
+    if let Some(v) = args.vary {
+        nlos_sim::vary::vary(&mut campaign.config, v);
+        campaign
+            .config
+            .validate(&campaign.testfield)
+            .map_err(|e| anyhow::anyhow!("{}: --vary {v}: {e}", args.config.display()))?;
+    }
     let seed = args.seed.unwrap_or(campaign.config.seed);
     let mut outs = Outputs::new("simulate");
     outs.input(&args.config)?

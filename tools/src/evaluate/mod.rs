@@ -1,6 +1,7 @@
 //! `evaluate`: the accuracy of tracks at the control-point crossings (MQA, eq. 7.2) and against
 //! the truth (APE, NEES), the readings against the truth, tables, a report and plots.
 
+mod clocks;
 mod crossings;
 mod plots;
 mod readings;
@@ -93,6 +94,8 @@ pub struct Evaluated<'a> {
     pub truth: Option<Track>,
     /// the readings check (with a truth, and only when it has rows)
     pub readings: Option<Readings>,
+    /// the clocks sync recovered against the truth's (with truth/clocks.csv)
+    pub clocks: Option<Vec<clocks::ClockError>>,
 }
 
 /// The fuse configuration of the readings check, read once for every campaign.
@@ -245,6 +248,7 @@ pub fn evaluate_campaign(
         tracks: Vec::new(),
         truth,
         readings: None,
+        clocks: None,
     };
     score_tracks(&mut ev, &paths, req, yaw_ref.as_ref())?;
     if let Some(tr) = &ev.truth {
@@ -255,6 +259,9 @@ pub fn evaluate_campaign(
             fuse,
         };
         ev.readings = Some(readings_check(dir, &at)?).filter(|r| !r.rows.is_empty());
+    }
+    if let Some(tr) = &ev.truth {
+        ev.clocks = clocks::clock_errors(dir, tr.t[tr.t.len() - 1])?;
     }
     write_campaign(&ev, &out, &paths, &truth_path, req)?;
     for (lt, files) in ev.tracks.iter().zip(&tum_files) {
@@ -283,6 +290,11 @@ fn write_campaign(
         inputs.push(truth_path.display().to_string());
         readings_table(&ev.cfg.name, &r.rows)
             .write(&out.path("readings.csv")?, &provenance("evaluate", inputs))?;
+    }
+    if let Some(c) = &ev.clocks {
+        let inputs = vec![truth_path.display().to_string()];
+        clocks::clocks_table(&ev.cfg.name, c)
+            .write(&out.path("clocks.csv")?, &provenance("evaluate", inputs))?;
     }
     let off = plots::off_scale(ev);
     let figures = plots::figures(ev, &off);

@@ -22,6 +22,24 @@ pub struct ReportContext<'a> {
 pub fn report(ev: &Evaluated, ctx: &ReportContext) -> String {
     let mut r = String::new();
     header(&mut r, ev);
+    if let Some(c) = &ev.clocks {
+        writeln!(r, "\n## Clocks against the truth\n").unwrap();
+        writeln!(
+            r,
+            "| clock | error at start (ms) | at end (ms) |\n| --- | --- | --- |"
+        )
+        .unwrap();
+        for e in c {
+            writeln!(
+                r,
+                "| {} | {:+.2} | {:+.2} |",
+                e.clock,
+                e.at_start * 1e3,
+                e.at_end * 1e3
+            )
+            .unwrap();
+        }
+    }
     if let Some(readings) = &ev.readings {
         readings_section(&mut r, &readings.rows, ctx.fuse_config);
     }

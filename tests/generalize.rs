@@ -1,0 +1,112 @@
+//! Varied campaigns (docs/generalize.md): `simulate --vary` draws what real campaigns vary and
+//! records it; `evaluate` checks the clocks sync recovered against the truth's.
+
+use crate::util::*;
+use nlos_io::Table;
+use std::path::Path;
+
+fn vary(dir: &Path, name: &str, seed: u64) -> std::path::PathBuf {
+    let c = dir.join(name);
+    let cfg = config("campaigns/t3.toml");
+    run_ok(
+        "simulate",
+        &[
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            c.to_str().unwrap(),
+            "--vary",
+            &seed.to_string(),
+            "-q",
+        ],
+    );
+    c
+}
+
+#[test]
+fn a_varied_campaign_records_its_draws_and_repeats_with_its_seed() {
+    let d = tempfile::tempdir().unwrap();
+    let (a, b, c) = (
+        vary(d.path(), "a", 3001),
+        vary(d.path(), "b", 3001),
+        vary(d.path(), "c", 3002),
+    );
+    let toml = |p: &Path| std::fs::read_to_string(p.join("campaign.toml")).unwrap();
+    let body = |s: String| s.lines().skip(1).collect::<Vec<_>>().join("\n");
+    assert_eq!(
+        body(toml(&a)),
+        body(toml(&b)),
+        "the same vary seed gives the same campaign"
+    );
+    assert_ne!(body(toml(&a)), body(toml(&c)));
+    let cfg: nlos_core::campaign::CampaignConfig =
+        nlos_io::config::load_toml(&a.join("campaign.toml")).unwrap();
+    let rec = cfg.vary.expect("a [vary] table");
+    assert_eq!(rec.seed, 3001);
+    for key in [
+        "motion.max_accel_mps2",
+        "motion.rest_before_s",
+        "vibration.factor",
+        "imu.mag_offset_mgs.x",
+        "uwb.read_phase",
+        "uwb.gross_error_rate",
+        "camera.screen_frames",
+    ] {
+        assert!(rec.drawn.contains_key(key), "{key} not recorded");
+    }
+    assert_eq!(
+        rec.drawn["motion.max_accel_mps2"],
+        cfg.motion.max_accel_mps2
+    );
+    assert_eq!(rec.drawn["uwb.read_phase"], cfg.uwb.read_phase);
+    // the raw streams differ from the unvaried campaign's
+    let plain = simulate(d.path(), "t3");
+    let n = |p: &Path| {
+        Table::read(&p.join("raw/imu_mobile.parquet"))
+            .unwrap()
+            .nrows()
+    };
+    assert_ne!(n(&a), n(&plain));
+}
+
+#[test]
+fn evaluate_measures_the_clocks_against_the_truth() {
+    let d = tempfile::tempdir().unwrap();
+    let c = vary(d.path(), "v", 3001);
+    let cs = c.to_str().unwrap();
+    run_ok("sync", &[cs, "-q"]);
+    run_ok("fuse", &[cs, "--method", "dr", "-q"]);
+    run_ok("evaluate", &[cs, "-q", "--plots", "png"]);
+    let t = Table::read(&c.join("eval/clocks.csv")).unwrap();
+    let (clock, err) = (t.strs("clock").unwrap(), t.f64s("max_error_ms").unwrap());
+    assert_eq!(clock.len(), 3, "{clock:?}");
+    for (k, e) in clock.iter().zip(&err) {
+        assert!(*e >= 0.0 && *e < 10.0, "{k}: mapping error {e} ms");
+    }
+    // with the true models in place of sync's the error vanishes; with the offset 5 ms off, 5 ms
+    let truth = Table::read(&c.join("truth/clocks.csv")).unwrap();
+    let (n, o, dr) = (
+        truth.strs("clock").unwrap(),
+        truth.f64s("offset_s").unwrap(),
+        truth.f64s("drift_ppm").unwrap(),
+    );
+    for shift in [0.0, 0.005] {
+        let mut csv = String::from("clock,offset_s,drift_ppm,n_ties,rms_residual_s\n");
+        for i in 0..n.len() {
+            if n[i] != "camera" {
+                csv.push_str(&format!("{},{},{},10,0.001\n", n[i], o[i] + shift, dr[i]));
+            }
+        }
+        std::fs::write(c.join("synced/clock_models.csv"), csv).unwrap();
+        run_ok("evaluate", &[cs, "-q", "--plots", "png"]);
+        let t = Table::read(&c.join("eval/clocks.csv")).unwrap();
+        for e in t.f64s("max_error_ms").unwrap() {
+            assert!(
+                (e - shift * 1e3).abs() < 1e-6,
+                "{e} ms for a shift of {shift} s"
+            );
+        }
+    }
+    let report = std::fs::read_to_string(c.join("eval/report.md")).unwrap();
+    assert!(report.contains("## Clocks against the truth"));
+}

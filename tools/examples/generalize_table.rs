@@ -1,0 +1,118 @@
+//! The table of `make generalize` (pipelines/generalize.sh): over varied campaigns, per route and
+//! run, the median, p90 and max of the xy MQA and the yaw MQA at the crossings, and of every
+//! clock's mapping error against the truth; and which runs produced no track.
+//!
+//! Usage: generalize_table DIR CAMPAIGN... > table.md   (each DIR/CAMPAIGN/eval/ from evaluate)
+
+use nlos_io::Table;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Median, p90 (nearest rank) and max of finite values; the count of non-finite ones apart.
+struct Stats {
+    n: usize,
+    median: f64,
+    p90: f64,
+    max: f64,
+    missing: usize,
+}
+
+fn stats(v: &[f64]) -> Stats {
+    let mut x: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    x.sort_by(f64::total_cmp);
+    let rank = |p: f64| x[((p * x.len() as f64).ceil() as usize).clamp(1, x.len()) - 1];
+    let missing = v.len() - x.len();
+    if x.is_empty() {
+        return Stats {
+            n: 0,
+            median: f64::NAN,
+            p90: f64::NAN,
+            max: f64::NAN,
+            missing,
+        };
+    }
+    Stats {
+        n: x.len(),
+        median: rank(0.5),
+        p90: rank(0.9),
+        max: x[x.len() - 1],
+        missing,
+    }
+}
+
+fn route_of(dir: &Path) -> String {
+    let text = std::fs::read_to_string(dir.join("campaign.toml")).unwrap_or_default();
+    text.lines()
+        .find_map(|l| {
+            l.strip_prefix("route = ")
+                .map(|r| r.trim_matches('"').to_string())
+        })
+        .unwrap_or_else(|| "?".into())
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some((dir, campaigns)) = args.split_first() else {
+        eprintln!("usage: generalize_table DIR CAMPAIGN...");
+        std::process::exit(2);
+    };
+    // (route, run) → xy and yaw per campaign; clock → mapping errors
+    let mut xy: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
+    let mut yaw: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
+    let mut clocks: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    let mut per_route: BTreeMap<String, usize> = BTreeMap::new();
+    let mut no_eval = Vec::new();
+    for c in campaigns {
+        let d = Path::new(dir).join(c);
+        let route = route_of(&d);
+        *per_route.entry(route.clone()).or_default() += 1;
+        let Ok(s) = Table::read(&d.join("eval/summary.csv")) else {
+            no_eval.push(c.clone());
+            continue;
+        };
+        let (runs, x, y) = (
+            s.strs("run").unwrap(),
+            s.opt_f64s("mqa_xy_m").unwrap(),
+            s.opt_f64s("mqa_yaw_deg").unwrap(),
+        );
+        for i in 0..runs.len() {
+            let key = (route.clone(), runs[i].clone());
+            xy.entry(key.clone())
+                .or_default()
+                .push(x[i].unwrap_or(f64::NAN));
+            yaw.entry(key).or_default().push(y[i].unwrap_or(f64::NAN));
+        }
+        if let Ok(t) = Table::read(&d.join("eval/clocks.csv")) {
+            let (n, e) = (t.strs("clock").unwrap(), t.f64s("max_error_ms").unwrap());
+            for i in 0..n.len() {
+                clocks.entry(n[i].clone()).or_default().push(e[i]);
+            }
+        }
+    }
+    println!("| route | run | tracks | xy median (m) | xy p90 (m) | xy max (m) | yaw median (°) | yaw p90 (°) | yaw max (°) |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    for ((route, run), v) in &xy {
+        let (a, b) = (stats(v), stats(&yaw[&(route.clone(), run.clone())]));
+        let of = per_route[route];
+        println!(
+            "| {route} | {run} | {}/{of} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.2} |",
+            a.n, a.median, a.p90, a.max, b.median, b.p90, b.max
+        );
+        let _ = a.missing;
+    }
+    println!("\n| clock | campaigns | mapping error median (ms) | p90 (ms) | max (ms) |");
+    println!("| --- | --- | --- | --- | --- |");
+    for (c, v) in &clocks {
+        let s = stats(v);
+        println!(
+            "| {c} | {} | {:.2} | {:.2} | {:.2} |",
+            s.n, s.median, s.p90, s.max
+        );
+    }
+    if !no_eval.is_empty() {
+        println!(
+            "\nNo evaluation (the chain stopped): {}",
+            no_eval.join(", ")
+        );
+    }
+}
