@@ -324,7 +324,7 @@ impl Default for RestDetector {
 /// Rest is where the moving standard deviations (centred window of `win` samples) of the gyro
 /// magnitude and of the x-acceleration stay below `gyr_rest` rad/s and `acc_rest` m/s² for at
 /// least `min_rest_s` (a slow climb can keep the gyros quiet, never the accelerometers); each
-/// threshold is raised to 3 × the 5th percentile of its moving deviation where the sensor is noisier. Between two rests the start is
+/// threshold is raised to 3 × its moving deviation in the quietest second where the sensor is noisier. Between two rests the start is
 /// the last sample before the x-acceleration (moving mean of 5 samples) leaves the first rest's
 /// level by more than `acc_eps`, the stop the first sample after it last differs from the second
 /// rest's level by more than `acc_eps`.
@@ -365,12 +365,20 @@ pub fn motion_events(
         let mean = (s1[b] - s1[a]) / m;
         ((s2[b] - s2[a]) / m - mean * mean).max(0.0).sqrt()
     };
-    // the thresholds adapt to the sensor: at least 3 × the quietest 5 % of the moving deviations
-    // (a gyro deliberately corrupted with noise, as on the seed's route 3, still has a quiet rest)
+    // the thresholds adapt to the sensor: at least 3 × the moving deviation of the quietest
+    // second (the smallest median over 1-s blocks: a gyro deliberately corrupted with noise, as on
+    // the seed's route 3, still has a quiet rest; a percentile over the whole recording lands in
+    // the motion when the rests are short, and a strong vibration then lifts the threshold above
+    // the start's own step)
+    let block = ((1.0 / crate::dr::median_dt(t).max(1e-9)).round() as usize).max(win);
     let quiet = |f: &dyn Fn(usize) -> f64| -> f64 {
-        let mut v: Vec<f64> = (0..n).step_by(7).map(f).collect();
-        v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-        v[v.len() / 20]
+        let mut best = f64::INFINITY;
+        for b0 in (0..n).step_by(block) {
+            let mut v: Vec<f64> = (b0..(b0 + block).min(n)).step_by(3).map(f).collect();
+            v.sort_by(f64::total_cmp);
+            best = best.min(v[v.len() / 2]);
+        }
+        best
     };
     let gyr_lim = gyr_rest.max(3.0 * quiet(&|i| msd(&p1, &p2, i)));
     let acc_lim = acc_rest.max(3.0 * quiet(&|i| msd(&pa, &pa2, i)));
