@@ -132,6 +132,9 @@ pub enum SimError {
     /// The route cannot be driven on the floor plan.
     #[error("route: {0}")]
     Path(#[from] PathError),
+    /// The speed profile stalled.
+    #[error(transparent)]
+    Stalled(#[from] crate::vehicle::Stalled),
 }
 
 /// Merge radius of control points into centre-line junctions, m.
@@ -252,7 +255,7 @@ pub fn plan(cfg: &CampaignConfig, tf: &TestField) -> Result<Plan, SimError> {
         Vec::new()
     };
     let terrain = Terrain::new(tf, two_d, cfg.vehicle.wheelbase_m);
-    let motion = Motion::simulate(cfg, path, terrain, &lap_ends);
+    let motion = Motion::simulate(cfg, path, terrain, &lap_ends)?;
     Ok(Plan {
         motion,
         visits: seq,

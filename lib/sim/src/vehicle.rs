@@ -55,10 +55,28 @@ pub struct Motion {
     pub t_end: f64,
 }
 
+/// The slowest the platform crawls up a ramp, m/s.
+const MIN_UPHILL_MPS: f64 = 0.05;
+
+/// The speed profile never reached the end of the path.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("the drive stalled at {s:.1} m of the path after {t:.0} s (the speed profile never reached the end)")]
+pub struct Stalled {
+    /// arc length reached, m
+    pub s: f64,
+    /// time, s
+    pub t: f64,
+}
+
 impl Motion {
     /// Integrate the speed profile along `path` with stops at `stops_s` (arc lengths, each held
     /// for `hold_s`) and a final stop at the end.
-    pub fn simulate(cfg: &CampaignConfig, path: Path, terrain: Terrain, stops_s: &[f64]) -> Self {
+    pub fn simulate(
+        cfg: &CampaignConfig,
+        path: Path,
+        terrain: Terrain,
+        stops_s: &[f64],
+    ) -> Result<Self, Stalled> {
         let m = &cfg.motion;
         let veh = &cfg.vehicle;
         let mu = veh.alpha_max_deg.to_radians().tan();
@@ -66,6 +84,9 @@ impl Motion {
         let c = veh.c_mps();
         let omega = m.speed_response_rad_s;
         let len = path.len();
+        // a drive that takes twenty times its length at the slowest crawl has stalled
+        let holds = m.rest_before_s + m.rest_after_s + m.stop_after_lap_s * stops_s.len() as f64;
+        let t_limit = holds + 20.0 * len / MIN_UPHILL_MPS.min(m.speed_mps) + 600.0;
         let mut stop_points: Vec<(f64, f64)> =
             stops_s.iter().map(|&s| (s, m.stop_after_lap_s)).collect();
         stop_points.push((len, m.rest_after_s));
@@ -94,8 +115,10 @@ impl Motion {
                 let (_, z1, z2) = terrain.along_path(p, h, k);
                 let sec = (1.0 + z1 * z1).sqrt();
                 let pitch = -z1.atan();
+                // (5.46) uphill; a slow platform on a steep ramp still crawls up (the model, fitted
+                // at the seed's speed, would ask for a negative speed and the run would never end)
                 let mut target = if pitch < 0.0 {
-                    m.speed_mps + c * (-pitch).sin()
+                    (m.speed_mps + c * (-pitch).sin()).max(MIN_UPHILL_MPS)
                 } else {
                     m.speed_mps
                 };
@@ -114,6 +137,9 @@ impl Motion {
                 let sdd = (a - sd * sd * z1 * z2 / sec) / sec;
                 s += sd * STEP;
                 t += STEP;
+                if t > t_limit {
+                    return Err(Stalled { s, t });
+                }
                 if s >= s_stop - 1e-6 || (w < 1e-3 && s_stop - s < 2e-3) {
                     s = s_stop;
                     w = 0.0;
@@ -126,7 +152,7 @@ impl Motion {
             }
             hold(hold_s, s, &mut push, &mut t);
         }
-        Self {
+        Ok(Self {
             path,
             terrain,
             s: ss,
@@ -136,7 +162,7 @@ impl Motion {
             starts,
             stops,
             t_end: t,
-        }
+        })
     }
 
     fn interp(&self, t: f64) -> (f64, f64, f64) {
