@@ -10,7 +10,8 @@ OUT=${2:-out/generalize}
 BIN=${BIN:-target/release}
 ROUTES=${ROUTES:-"t1 t2 t3"}
 mkdir -p "$OUT"
-cargo build --release --quiet --bins --example generalize_table
+# NO_BUILD=1 (the test suite): the binaries in BIN are used as they are, and no table is written
+[ "${NO_BUILD:-0}" = 1 ] || cargo build --release --quiet --bins --example generalize_table
 names=()
 for base in $ROUTES; do
   for i in $(seq 1 "$N"); do
@@ -26,6 +27,7 @@ start=$(date +%s)
 make --no-print-directory -k -j2 -f pipelines/campaign.mk OUT="$OUT" BIN="$BIN" CONFIGS="$OUT/no-configs" \
   CAMPAIGNS="${names[*]}" all > "$OUT/chain.log" 2>&1 || echo "generalize: some steps failed (see $OUT/chain.log)" >&2
 end=$(date +%s)
+[ "${NO_BUILD:-0}" = 1 ] && exit 0
 {
   echo "# Varied campaigns: $N per route ($ROUTES), chain in $((end - start)) s"
   echo

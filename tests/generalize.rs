@@ -110,3 +110,43 @@ fn evaluate_measures_the_clocks_against_the_truth() {
     let report = std::fs::read_to_string(c.join("eval/report.md")).unwrap();
     assert!(report.contains("## Clocks against the truth"));
 }
+
+/// One varied campaign per route through pipelines/generalize.sh (make generalize's small
+/// version): the whole chain runs and every method gives a track. Vary seed 1001 is the t1 whose
+/// short rests and strong vibration made sync refuse the mobile IMU's pairing (620 ppm) before
+/// the rest detector took its thresholds from the quietest second.
+#[test]
+fn make_generalize_runs_every_method_on_varied_campaigns() {
+    let d = tempfile::tempdir().unwrap();
+    let bin_dir = bin("simulate").parent().unwrap().to_path_buf();
+    let o = std::process::Command::new("pipelines/generalize.sh")
+        .current_dir(repo())
+        .args(["1", d.path().to_str().unwrap()])
+        .env("NO_BUILD", "1")
+        .env("BIN", &bin_dir)
+        .output()
+        .expect("generalize.sh");
+    let log = std::fs::read_to_string(d.path().join("chain.log")).unwrap_or_default();
+    assert!(
+        o.status.success() && !log.contains("rror"),
+        "{}\n{log}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for (c, n_runs) in [("t1v1", 13), ("t2v1", 13), ("t3v1", 15)] {
+        let s = Table::read(&d.path().join(c).join("eval/summary.csv"))
+            .unwrap_or_else(|e| panic!("{c}: {e}"));
+        let (runs, xy) = (s.strs("run").unwrap(), s.opt_f64s("mqa_xy_m").unwrap());
+        assert_eq!(runs.len(), n_runs, "{c}: {runs:?}");
+        for (r, v) in runs.iter().zip(&xy) {
+            let v = v.unwrap_or(f64::NAN);
+            assert!(v.is_finite(), "{c} {r}: no MQA");
+            if r != "strapdown" {
+                assert!(v < 20.0, "{c} {r}: xy MQA {v} m");
+            }
+        }
+        let clocks = Table::read(&d.path().join(c).join("eval/clocks.csv")).unwrap();
+        for e in clocks.f64s("max_error_ms").unwrap() {
+            assert!(e < 15.0, "{c}: a clock {e} ms off");
+        }
+    }
+}

@@ -8,27 +8,24 @@ use nlos_io::Table;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// Median, p90 (nearest rank) and max of finite values; the count of non-finite ones apart.
+/// Median, p90 (nearest rank) and max of the finite values, and how many there are.
 struct Stats {
     n: usize,
     median: f64,
     p90: f64,
     max: f64,
-    missing: usize,
 }
 
 fn stats(v: &[f64]) -> Stats {
     let mut x: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
     x.sort_by(f64::total_cmp);
     let rank = |p: f64| x[((p * x.len() as f64).ceil() as usize).clamp(1, x.len()) - 1];
-    let missing = v.len() - x.len();
     if x.is_empty() {
         return Stats {
             n: 0,
             median: f64::NAN,
             p90: f64::NAN,
             max: f64::NAN,
-            missing,
         };
     }
     Stats {
@@ -36,7 +33,6 @@ fn stats(v: &[f64]) -> Stats {
         median: rank(0.5),
         p90: rank(0.9),
         max: x[x.len() - 1],
-        missing,
     }
 }
 
@@ -98,7 +94,24 @@ fn main() {
             "| {route} | {run} | {}/{of} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.2} |",
             a.n, a.median, a.p90, a.max, b.median, b.p90, b.max
         );
-        let _ = a.missing;
+    }
+    // every route pooled, per run
+    let mut pooled: BTreeMap<String, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    for ((route, run), v) in &xy {
+        let e = pooled.entry(run.clone()).or_default();
+        e.0.extend(v);
+        e.1.extend(&yaw[&(route.clone(), run.clone())]);
+    }
+    let total: usize = per_route.values().sum();
+    println!("\nAll routes pooled:\n");
+    println!("| run | tracks | xy median (m) | xy p90 (m) | xy max (m) | yaw median (°) | yaw p90 (°) | yaw max (°) |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    for (run, (x, y)) in &pooled {
+        let (a, b) = (stats(x), stats(y));
+        println!(
+            "| {run} | {}/{total} | {:.3} | {:.3} | {:.3} | {:.2} | {:.2} | {:.2} |",
+            a.n, a.median, a.p90, a.max, b.median, b.p90, b.max
+        );
     }
     println!("\n| clock | campaigns | mapping error median (ms) | p90 (ms) | max (ms) |");
     println!("| --- | --- | --- | --- | --- |");
