@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use super::imu::Imu;
 use super::method::Obs;
-use super::plan::{run_name, Plan};
+use super::plan::Plan;
 use super::tables::{diag_table, track_table};
 use super::{Ctx, Request};
 use crate::events::Loaded;
@@ -120,8 +120,8 @@ pub fn run_filter(
         sources.push(format!("{n} barometric heights"));
     }
     events.sort_by(|x, y| x.t().total_cmp(&y.t()));
-    let run_name = run_name(&req.method, cfg, req.baro);
-    let pb = progress(imu.t.len() as u64, &run_name, req.quiet);
+    let run_name = plan.run_name.as_str();
+    let pb = progress(imu.t.len() as u64, run_name, req.quiet);
     let run_inputs = fusion::Inputs {
         sig: ctx.sig,
         t: &imu.t,
@@ -133,7 +133,7 @@ pub fn run_filter(
     };
     let fused = fusion::run(&run_inputs, |k| pb.set_position(k as u64));
     pb.finish_and_clear();
-    let prov = provenance("fuse", inputs.clone()).with("nlos.method", &run_name);
+    let prov = provenance("fuse", inputs.clone()).with("nlos.method", run_name);
     track_table(&as_track(&fused.t, &fused.x, &fused.sd), req.every, true)
         .write(&plan.out_tmp, &prov)?;
     let mut wrote = vec![plan.out.display().to_string()];

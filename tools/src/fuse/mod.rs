@@ -177,9 +177,9 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
 /// Dead reckoning (with --baro the barometric height) or plain strapdown; returns the log line.
 fn run_dr(ctx: &Ctx, start: &Start, start_from: &str, plan: &Plan) -> anyhow::Result<String> {
     let (req, imu) = (ctx.req, ctx.imu);
-    let run_name = plan::run_name(&req.method, ctx.cfg, req.baro);
+    let run_name = plan.run_name.as_str();
     let mut inputs = vec![ctx.imu_path.display().to_string()];
-    let pb = progress(imu.t.len() as u64, &run_name, req.quiet);
+    let pb = progress(imu.t.len() as u64, run_name, req.quiet);
     let strapdown = req.method.kind == MethodKind::Strapdown;
     let track = if strapdown {
         dr::strapdown(&imu.slices(), start)
@@ -199,7 +199,7 @@ fn run_dr(ctx: &Ctx, start: &Start, start_from: &str, plan: &Plan) -> anyhow::Re
         })
     };
     pb.finish_and_clear();
-    let prov = provenance("fuse", inputs).with("nlos.method", &run_name);
+    let prov = provenance("fuse", inputs).with("nlos.method", run_name);
     tables::track_table(&track, req.every, !strapdown).write(&plan.out_tmp, &prov)?;
     if let (false, Some(p)) = (strapdown, &plan.signals) {
         tables::signals_table(imu, ctx.sig, &track).write(p, &prov)?;

@@ -28,6 +28,8 @@ pub fn run_name(method: &Method, cfg: &FuseConfig, baro: bool) -> String {
 /// Every output of a run, declared and checked before anything is read: final path and the
 /// temporary path it is written to.
 pub struct Plan {
+    /// the run's name ([`run_name`])
+    pub run_name: String,
     /// the outputs, staged
     pub outs: Outputs,
     /// the track
@@ -105,6 +107,7 @@ pub fn plan_outputs(
         None => None,
     };
     Ok(Plan {
+        run_name: run_name.to_string(),
         outs,
         out,
         out_tmp,
