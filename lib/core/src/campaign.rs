@@ -187,6 +187,20 @@ pub struct Motion {
     pub brake_mps2: f64,
     /// spacing of floor joints (a shock each), m (0 = none)
     pub joint_spacing_m: f64,
+    /// down a ramp steeper than α_max: roll (5.44), or be driven at the flat speed
+    pub downhill: Downhill,
+    /// the driver slows to an uphill ramp's speed (5.46) this far before the ramp, m (0: on it)
+    pub ramp_lookahead_m: f64,
+}
+
+/// How the platform goes down a ramp steeper than α_max.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Downhill {
+    /// it rolls: d|v|/dt = g0 (sin pitch − μ cos pitch) (5.44), the seed's platform
+    Roll,
+    /// its drive holds the flat speed (a platform with a braking motor)
+    Driven,
 }
 
 impl Default for Motion {
@@ -202,6 +216,8 @@ impl Default for Motion {
             max_accel_mps2: 1.2,
             brake_mps2: 0.6,
             joint_spacing_m: 3.0,
+            downhill: Downhill::Roll,
+            ramp_lookahead_m: 0.0,
         }
     }
 }
@@ -636,6 +652,7 @@ impl CampaignConfig {
         non_negative("motion.rest_after_s", m.rest_after_s)?;
         non_negative("motion.stop_after_lap_s", m.stop_after_lap_s)?;
         non_negative("motion.joint_spacing_m", m.joint_spacing_m)?;
+        non_negative("motion.ramp_lookahead_m", m.ramp_lookahead_m)?;
         positive("vehicle.mass_kg", self.vehicle.mass_kg)?;
         positive("vehicle.wheelbase_m", self.vehicle.wheelbase_m)?;
         if !(self.vehicle.alpha_max_deg > 0.0 && self.vehicle.alpha_max_deg < 90.0) {

@@ -2,7 +2,7 @@
 //! campaigns, part 2"; docs/generalize.md). `simulate --vary SEED` applies [`vary`] to the
 //! configuration before simulating and writes what it drew into the campaign's `[vary]` table.
 
-use nlos_core::campaign::{CampaignConfig, VaryRecord};
+use nlos_core::campaign::{CampaignConfig, Downhill, VaryRecord};
 use nlos_core::rng::Rng;
 
 /// The ranges the draws come from (uniform unless noted).
@@ -31,6 +31,11 @@ pub mod ranges {
     pub const READ_PHASE: [f64; 2] = [0.0, 1.0];
     /// gross UWB readings (`uwb.gross_error_rate`)
     pub const GROSS_RATE: [f64; 2] = [0.01, 0.08];
+    /// the share of campaigns whose platform is driven down the ramps (`motion.downhill`)
+    /// instead of rolling
+    pub const DRIVEN_DOWNHILL_SHARE: f64 = 0.5;
+    /// how far before an uphill ramp the driver slows to its speed (`motion.ramp_lookahead_m`), m
+    pub const RAMP_LOOKAHEAD_M: [f64; 2] = [0.0, 1.0];
 }
 
 /// Draw every varied parameter from [`ranges`] with the stream `vary` of `seed` and set it in
@@ -106,6 +111,21 @@ pub fn vary(cfg: &mut CampaignConfig, seed: u64) -> VaryRecord {
         .insert("camera.screen_frames".into(), c.screen_frames as f64);
     cfg.uwb.read_phase = draw("uwb.read_phase", READ_PHASE, &mut rng, &mut rec);
     cfg.uwb.gross_error_rate = draw("uwb.gross_error_rate", GROSS_RATE, &mut rng, &mut rec);
+    let driven = draw("motion.downhill", [0.0, 1.0], &mut rng, &mut rec) < DRIVEN_DOWNHILL_SHARE;
+    cfg.motion.downhill = if driven {
+        Downhill::Driven
+    } else {
+        Downhill::Roll
+    };
+    // recorded as what it chose: 1 driven, 0 rolling
+    rec.drawn
+        .insert("motion.downhill".into(), if driven { 1.0 } else { 0.0 });
+    cfg.motion.ramp_lookahead_m = draw(
+        "motion.ramp_lookahead_m",
+        RAMP_LOOKAHEAD_M,
+        &mut rng,
+        &mut rec,
+    );
     cfg.vary = Some(rec.clone());
     rec
 }
@@ -134,6 +154,7 @@ mod tests {
 
     #[test]
     fn draws_stay_in_their_ranges_and_repeat_with_the_seed() {
+        let mut driven = 0;
         for seed in 1..40 {
             let mut a = CampaignConfig::default_for_tests();
             let rec = vary(&mut a, seed);
@@ -153,11 +174,15 @@ mod tests {
                 (0.01..=0.08).contains(&a.uwb.gross_error_rate)
                     && (0.0..1.0).contains(&a.uwb.read_phase)
             );
+            driven += usize::from(m.downhill == Downhill::Driven);
+            assert!((0.0..=1.0).contains(&m.ramp_lookahead_m));
             let mut b = CampaignConfig::default_for_tests();
             assert_eq!(vary(&mut b, seed), rec);
             assert_eq!(a, b);
             assert!(a.validate(a.testfield.as_ref().unwrap()).is_ok());
         }
+        // both ways down a ramp are drawn
+        assert!((8..=31).contains(&driven), "{driven} of 39 driven");
         let (mut a, mut b) = (
             CampaignConfig::default_for_tests(),
             CampaignConfig::default_for_tests(),

@@ -117,15 +117,23 @@ impl Motion {
                 let pitch = -z1.atan();
                 // (5.46) uphill; a slow platform on a steep ramp still crawls up (the model, fitted
                 // at the seed's speed, would ask for a negative speed and the run would never end)
-                let mut target = if pitch < 0.0 {
-                    (m.speed_mps + c * (-pitch).sin()).max(MIN_UPHILL_MPS)
-                } else {
-                    m.speed_mps
+                let slope_target = |pitch: f64| {
+                    if pitch < 0.0 {
+                        (m.speed_mps + c * (-pitch).sin()).max(MIN_UPHILL_MPS)
+                    } else {
+                        m.speed_mps
+                    }
                 };
+                // a driver who slows for the ramp ahead
+                let ahead = (s + m.ramp_lookahead_m).min(len);
+                let (pa, ha, ka) = path.at(ahead);
+                let pitch_ahead = -terrain.along_path(pa, ha, ka).1.atan();
+                let mut target = slope_target(pitch).min(slope_target(pitch_ahead));
                 let brake_limit = (2.0 * m.brake_mps2 * (s_stop - s).max(0.0)).sqrt();
                 let braking = brake_limit < target;
                 target = target.min(brake_limit);
-                if pitch > alpha_max && !braking && w > 0.0 {
+                let rolls = m.downhill == nlos_core::campaign::Downhill::Roll;
+                if rolls && pitch > alpha_max && !braking && w > 0.0 {
                     // (5.44): downhill beyond α_max the slope force wins over static friction
                     a = G0 * (pitch.sin() - mu * pitch.cos());
                 } else {

@@ -65,6 +65,15 @@ pub struct DrConfig {
     pub slope_min_deg: f64,
     /// α_max of (5.40), degrees (μ = tan α_max)
     pub alpha_max_deg: f64,
+    /// not in the seed: on a ramp beyond α_max the platform rolls ((5.44)) only while the
+    /// measured forward acceleration since the ramp began is at least this share of the model's
+    /// g0 (sin pitch − μ cos pitch); a platform driven down at its speed measures about none and
+    /// keeps the flat speed (0: always roll, the seed)
+    pub roll_evidence: f64,
+    /// not in the seed: a braking peak that overlaps the start of an uphill slope, or ends at most
+    /// this long before it, is the slope's own slowdown, which (5.46) models: |v|_max is the speed
+    /// before that peak, not after it (0 = off), s
+    pub uphill_entry_s: f64,
     /// platform mass m, kg (seed: 4.8)
     pub mass_kg: f64,
     /// speed constant c_v, s/kg (Table 5.2, mean); c = m·g0·c_v (5.46)
@@ -170,6 +179,8 @@ impl Default for DrConfig {
             slope: true,
             slope_min_deg: 3.0,
             alpha_max_deg: 13.0,
+            roll_evidence: 0.5,
+            uphill_entry_s: 0.5,
             mass_kg: 4.8,
             c_v_s_per_kg: -(0.0185 + 0.0226 + 0.0288) / 3.0,
             full_jacobian: true,
@@ -244,6 +255,12 @@ impl DrConfig {
         }
         if !(0.0..1.0).contains(&self.flank) {
             return bad("dr.flank", "must lie in [0, 1)");
+        }
+        if !(self.uphill_entry_s.is_finite() && self.uphill_entry_s >= 0.0) {
+            return bad("dr.uphill_entry_s", "must be zero (off) or positive");
+        }
+        if !(0.0..=1.0).contains(&self.roll_evidence) {
+            return bad("dr.roll_evidence", "must lie in [0, 1]");
         }
         Ok(())
     }

@@ -32,6 +32,58 @@ enum Phase {
     },
 }
 
+/// Whether the platform rolls down a ramp beyond α_max: the forward speed gained by the smoothed
+/// dynamic x-acceleration against the gain (5.44) models, both summed since the ramp began.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct RollEvidence {
+    measured: f64,
+    modelled: f64,
+}
+
+impl RollEvidence {
+    /// Add this step and say whether the measured gain reaches `share` of the modelled one
+    /// (`share` 0: always, the seed).
+    fn supports(&mut self, s: &StepView, a_model: f64, share: f64) -> bool {
+        self.measured += s.ax * s.dt;
+        self.modelled += a_model.max(0.0) * s.dt;
+        share == 0.0 || self.measured >= share * self.modelled
+    }
+}
+
+/// The last braking peak (a negative extracted x-acceleration) on the flat: the speed before it
+/// and how long ago it ended.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct BrakeEntry {
+    /// the speed when the peak began; `None` before the first
+    speed_before: Option<f64>,
+    /// inside the peak now
+    active: bool,
+    /// time since it ended, s
+    since_end: f64,
+}
+
+impl BrakeEntry {
+    fn observe(&mut self, s: &StepView) {
+        if s.u0 < 0.0 {
+            if !self.active {
+                self.speed_before = Some(s.speed_before);
+            }
+            self.active = true;
+            self.since_end = 0.0;
+        } else {
+            self.active = false;
+            self.since_end += s.dt;
+        }
+    }
+
+    /// The speed before a braking peak that is still on or ended at most `window` s ago.
+    fn recent(&self, window: f64) -> Option<f64> {
+        (window > 0.0 && (self.active || self.since_end <= window))
+            .then_some(self.speed_before)
+            .flatten()
+    }
+}
+
 /// One prediction step after another (5.22)/(5.52) with the modifications of 5.3.2; keeps what
 /// the modifications remember between samples (the phase, the straight-line speed, the curve's
 /// speed fit). `fuse`'s Kalman filter calls [`Predictor::step`] between its updates.
@@ -48,6 +100,10 @@ pub struct Predictor {
     curve_sums: (f64, f64, f64),
     /// angle turned in the current z-rate peak, rad
     turn: f64,
+    /// on the current ramp beyond α_max: the measured and the modelled forward speed gain
+    roll: RollEvidence,
+    /// the last braking peak on the flat, for an uphill slope that it leads into
+    brake: BrakeEntry,
     /// gyro z bias subtracted from the extracted z-rate inside its peaks, rad/s: the Kalman
     /// filter's estimate, `None` without a bias state (nothing subtracted, no sensitivity kept)
     pub gyro_z_bias: Option<f64>,
@@ -59,8 +115,9 @@ pub struct Predictor {
 /// What the modifications of one step see.
 struct StepView {
     dt: f64,
-    /// the smoothed z-rate and y-acceleration (5.3)
+    /// the smoothed z-rate and x- and y-acceleration (5.3)
     wz: f64,
+    ax: f64,
     ay: f64,
     /// the extracted x-acceleration after the exit-peak hold
     u0: f64,
@@ -82,6 +139,8 @@ impl Predictor {
             exit_peak: false,
             curve_sums: (0.0, 0.0, 0.0),
             turn: 0.0,
+            roll: RollEvidence::default(),
+            brake: BrakeEntry::default(),
             gyro_z_bias: None,
             last_bias_jacobian: motion::StateVec::zeros(),
         }
@@ -167,6 +226,7 @@ impl Predictor {
         let view = StepView {
             dt,
             wz: sig.gyr[2].smooth[k],
+            ax: sig.acc[0].smooth[k],
             ay: sig.acc[1].smooth[k],
             u0: u[0],
             pitch,
@@ -212,6 +272,14 @@ impl Predictor {
         let downhill = cfg.slope && s.pitch > slope_min && !s.level;
         let uphill = cfg.slope && s.pitch < -slope_min && !s.level;
         let was_modelled = matches!(self.phase, Phase::Modelled { .. });
+        if !(downhill && s.pitch > cfg.alpha_max_deg.to_radians()) {
+            self.roll = RollEvidence::default();
+        }
+        if uphill && self.phase == Phase::Flat {
+            if let Some(v) = self.brake.recent(cfg.uphill_entry_s) {
+                self.v_flat = self.v_flat.max(v);
+            }
+        }
         if (in_curve || downhill || uphill) && self.v_flat > 0.0 {
             fl.speed_set = true;
             let rolled = matches!(self.phase, Phase::Modelled { rolled: true });
@@ -235,6 +303,7 @@ impl Predictor {
             Phase::Braking { target, elapsed } => self.brake(s, x, fl, target, elapsed + s.dt),
             Phase::Flat => {
                 self.v_flat = motion::vel(x).norm();
+                self.brake.observe(s);
                 false
             }
         }
@@ -252,7 +321,7 @@ impl Predictor {
     /// Downhill: above α_max (or, beyond the seed, once rolling) (5.44) |v|_{k+1} = |v|_k +
     /// (g0 sin(pitch) − μ g0 cos(pitch))·Δt, below α_max friction slows it to the flat speed;
     /// else the flat speed. Uphill (5.46): |v| = |v|_max + c·sin(−pitch). Returns `rolled`.
-    fn slope_speed(&self, s: &StepView, x: &mut State, downhill: bool, rolled: bool) -> bool {
+    fn slope_speed(&mut self, s: &StepView, x: &mut State, downhill: bool, rolled: bool) -> bool {
         let cfg = &self.cfg;
         if !downhill {
             set_speed(x, (self.v_flat + cfg.c_mps() * (-s.pitch).sin()).max(0.0));
@@ -266,6 +335,10 @@ impl Predictor {
         }
         let mu = alpha_max.tan();
         let a = G0 * s.pitch.sin() - mu * G0 * s.pitch.cos();
+        if s.pitch > alpha_max && !self.roll.supports(s, a, cfg.roll_evidence) {
+            set_speed(x, self.v_flat);
+            return rolled;
+        }
         let v = s.speed_before + a * s.dt;
         set_speed(
             x,
