@@ -5,7 +5,7 @@
 use crate::util::*;
 use nlos_core::rotation::{wrap_pi, yaw_of};
 use nlos_io::Table;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// A track's (t, x, y, yaw).
 fn track(p: &Path) -> [Vec<f64>; 4] {
@@ -237,26 +237,98 @@ fn gentle_starts_and_stops_keep_the_dead_reckoning_in_the_seeds_band() {
     );
 }
 
-/// The recorded campaigns of ../shared/recorded: the chain without truth, scored at the
-/// camera's crossings.
-#[test]
-fn recorded_campaigns_run_without_truth() {
+/// A writable copy of ../shared/recorded in `dir`; returns its path.
+fn copy_recorded(dir: &Path) -> PathBuf {
     let src = shared().join("recorded");
     assert!(
         src.join("README.md").exists(),
         "{}: the recorded campaigns are missing",
         src.display()
     );
-    let d = tempfile::tempdir().unwrap();
     let st = std::process::Command::new("cp")
-        .args(["-r", src.to_str().unwrap(), d.path().to_str().unwrap()])
+        .args(["-r", src.to_str().unwrap(), dir.to_str().unwrap()])
         .status()
         .unwrap();
     assert!(st.success());
-    let root = d.path().join("recorded");
+    let root = dir.join("recorded");
     let _ = std::process::Command::new("chmod")
         .args(["-R", "u+w", root.to_str().unwrap()])
         .status();
+    root
+}
+
+/// After rec2's ZUPT stop IMU/MILPS drifted, then rejected the cycles that would have corrected
+/// it and sat 10–14 m off for minutes (issue 24's failure 5; `integrity.max_rejected = 0` is
+/// the filter without the lock watch). The loss must be found, said in one warning line and in
+/// the diag table, and recovered from, in the smoothed track too.
+#[test]
+fn the_lost_milps_lock_after_rec2s_stop_is_found_and_recovered() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = copy_recorded(d.path()).join("rec2");
+    let c = dir.to_str().unwrap();
+    run_ok("sync", &[c, "-q"]);
+    milps_extract(&dir);
+    let o = run_ok("fuse", &[c, "--method", "milps", "--smooth", "-q"]);
+    let warn = String::from_utf8_lossy(&o.stderr);
+    let lines: Vec<&str> = warn.lines().filter(|l| l.contains("lost lock")).collect();
+    assert_eq!(lines.len(), 1, "one warning line: {warn}");
+    assert!(
+        lines[0].starts_with("fuse: warning: milps: lost lock"),
+        "{}",
+        lines[0]
+    );
+    let diag = Table::read(&dir.join("fuse/milps-diag.csv")).unwrap();
+    let relock = diag
+        .strs("lock")
+        .unwrap()
+        .iter()
+        .filter(|l| *l == "relock")
+        .count();
+    assert!(relock > 0, "no relock rows in the diag table");
+    let off = d.path().join("off.toml");
+    std::fs::write(&off, "[integrity]\nmax_rejected = 0\n").unwrap();
+    let unwatched = d.path().join("unwatched.parquet");
+    let (f, u) = (off.to_str().unwrap(), unwatched.to_str().unwrap());
+    run_ok(
+        "fuse",
+        &[
+            c, "--method", "milps", "--smooth", "-q", "--config", f, "--out", u,
+        ],
+    );
+    let smoothed = dir.join("fuse/milps+smooth.parquet");
+    let unwatched_smoothed = d.path().join("unwatched+smooth.parquet");
+    run_ok(
+        "evaluate",
+        &[
+            c,
+            "-q",
+            "--plots",
+            "png",
+            "--track",
+            smoothed.to_str().unwrap(),
+            "--track",
+            unwatched_smoothed.to_str().unwrap(),
+        ],
+    );
+    let xy = Table::read(&dir.join("eval/summary.csv"))
+        .unwrap()
+        .f64s("mqa_xy_m")
+        .unwrap();
+    eprintln!(
+        "rec2 IMU/MILPS smoothed: {:.3} m with the lock watched ({relock} relock updates), {:.3} m without",
+        xy[0], xy[1]
+    );
+    // issue 24: IMU/MILPS smoothed ≤ 0.6 m on every recorded campaign (the seed's best 0.62 m)
+    assert!(xy[0] <= 0.6, "IMU/MILPS smoothed {} m", xy[0]);
+    assert!(xy[1] > 2.0, "without the watch: {} m", xy[1]);
+}
+
+/// The recorded campaigns of ../shared/recorded: the chain without truth, scored at the
+/// camera's crossings.
+#[test]
+fn recorded_campaigns_run_without_truth() {
+    let d = tempfile::tempdir().unwrap();
+    let root = copy_recorded(d.path());
     for name in ["rec1r", "rec2", "rec3"] {
         let dir = root.join(name);
         let c = dir.to_str().unwrap();
@@ -269,36 +341,62 @@ fn recorded_campaigns_run_without_truth() {
         let get = |r: &str| xy[runs.iter().position(|x| x == r).unwrap()];
         let (dr, uwb) = (get("dr"), get("uwb+smooth"));
         eprintln!("{name}: DR {dr:.3} m, IMU/UWB smoothed {uwb:.3} m");
-        // the seed's worst DR is 5.5 m; IMU/UWB smoothed at 0.80, 0.59, 0.06 m today (the
-        // issue's 0.5 m is not reached on rec1r and rec2: docs/fuse.md)
+        // the seed's worst DR is 5.5 m and its best IMU/UWB 0.72 m; before the roll test
+        // (dr.roll_evidence) IMU/UWB smoothed was 0.80, 0.59, 0.05 m and the DR 3.37, 2.05, 2.25 m
         assert!(dr <= 5.5, "{name}: DR {dr} m");
-        assert!(uwb <= 0.9, "{name}: IMU/UWB smoothed {uwb} m");
-        // the two-hypothesis update takes the DR's failures at the stops: within the issue's 0.5 m
-        let two = d.path().join("two.toml");
-        std::fs::write(&two, "[filter]\nfailure_prob = 0.02\n").unwrap();
-        let out = d.path().join(format!("{name}-two.parquet"));
-        let (t, o) = (two.to_str().unwrap(), out.to_str().unwrap());
-        run_ok(
-            "fuse",
-            &[
-                c, "--method", "uwb", "--smooth", "-q", "--config", t, "--out", o,
-            ],
-        );
-        let smoothed = d.path().join(format!("{name}-two+smooth.parquet"));
-        let ev = d.path().join(format!("{name}-ev-two"));
-        let (sm, e) = (smoothed.to_str().unwrap(), ev.to_str().unwrap());
-        run_ok(
-            "evaluate",
-            &[c, "-q", "--plots", "png", "--track", sm, "--out", e],
-        );
-        let xy2 = Table::read(&ev.join("summary.csv"))
-            .unwrap()
-            .f64s("mqa_xy_m")
-            .unwrap()[0];
-        eprintln!("{name}: IMU/UWB smoothed with filter.failure_prob 0.02 {xy2:.3} m");
-        assert!(
-            xy2 <= 0.5,
-            "{name}: IMU/UWB smoothed with failure_prob {xy2} m"
-        );
+        assert!(uwb <= 0.5, "{name}: IMU/UWB smoothed {uwb} m");
     }
+}
+
+/// A platform driven down the ramps (the recorded campaigns' habit) instead of rolling (5.44):
+/// with the seed's rule (roll whenever the ramp is steeper than α_max, `dr.roll_evidence = 0`)
+/// the DR reaches 2 m/s on every ramp and the IMU/UWB filter loses the track for good.
+#[test]
+fn a_platform_driven_down_the_ramps_is_not_taken_to_roll() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = variant(d.path(), "t1", "t1d", "[motion]\ndownhill = \"driven\"\n");
+    let c = dir.to_str().unwrap();
+    run_ok("sync", &[c, "-q"]);
+    let seed = d.path().join("seed.toml");
+    std::fs::write(&seed, "[dr]\nroll_evidence = 0.0\n").unwrap();
+    let mut tracks = Vec::new();
+    for (method, cfg) in [
+        ("dr", None),
+        ("uwb", None),
+        ("dr", Some(&seed)),
+        ("uwb", Some(&seed)),
+    ] {
+        let tag = if cfg.is_some() { "seed" } else { "ours" };
+        let out = d.path().join(format!("{method}-{tag}.parquet"));
+        let mut args = vec![c, "--method", method, "-q", "--out", out.to_str().unwrap()];
+        if method == "uwb" {
+            args.push("--smooth");
+        }
+        if let Some(p) = cfg {
+            args.extend(["--config", p.to_str().unwrap()]);
+        }
+        run_ok("fuse", &args);
+        tracks.push(if method == "uwb" {
+            d.path().join(format!("{method}-{tag}+smooth.parquet"))
+        } else {
+            out
+        });
+    }
+    let mut args = vec![c, "-q", "--plots", "png"];
+    for t in &tracks {
+        args.extend(["--track", t.to_str().unwrap()]);
+    }
+    run_ok("evaluate", &args);
+    let xy = Table::read(&dir.join("eval/summary.csv"))
+        .unwrap()
+        .f64s("mqa_xy_m")
+        .unwrap();
+    eprintln!(
+        "driven downhill t1: DR {:.2} m, IMU/UWB smoothed {:.3} m; rolling always: {:.2} m, {:.2} m",
+        xy[0], xy[1], xy[2], xy[3]
+    );
+    assert!(xy[0] <= 5.5, "DR {} m", xy[0]);
+    assert!(xy[1] <= 0.3, "IMU/UWB smoothed {} m", xy[1]);
+    assert!(xy[2] > 2.0 * xy[0], "DR rolling always: {} m", xy[2]);
+    assert!(xy[3] > 1.0, "IMU/UWB smoothed rolling always: {} m", xy[3]);
 }

@@ -135,6 +135,9 @@ pub struct TiltParams {
     pub level_eps: f64,
     /// … for at least this many samples
     pub level_min_len: usize,
+    /// … and while |`tilt_rates`| stay below this, rad/s (∞: the seed, the extracted rates alone
+    /// say the sensor turns); a_z leaves g0 by only 1 − cos of the tilt, 0.1 m/s² at 8°
+    pub calm_rad_s: f64,
 }
 
 /// Result of the gravity compensation.
@@ -150,7 +153,8 @@ pub struct Gravity {
     pub dynamic: [Vec<f64>; 3],
 }
 
-/// Seed 5.2.2: propagate the tilt `R_body` with the extracted rates about carried axes (5.17),
+/// Seed 5.2.2: propagate the tilt `R_body` with `tilt_rates` (roll and pitch rate; the seed's are
+/// the extracted `rates`) and the extracted z-rate about carried axes (5.17),
 /// `R_{k+1} = R_k · ΔR(φ̇)` (5.28), reset it to the identity wherever the smoothed z-acceleration
 /// equals g0 within `level_eps` for `level_min_len` samples (5.19)–(5.20) while no roll or pitch
 /// rate is extracted, and subtract
@@ -160,6 +164,7 @@ pub fn gravity_compensation(
     acc: [&[f64]; 3],
     acc_z_smooth: &[f64],
     rates: [&[f64]; 3],
+    tilt_rates: [&[f64]; 2],
     dt: &[f64],
     p: &TiltParams,
 ) -> Gravity {
@@ -170,7 +175,10 @@ pub fn gravity_compensation(
         .map(|(k, &a)| {
             // a sensor that is being tilted (an extracted roll or pitch rate) is not level, even
             // while the averaged a_z has not yet left g0
-            let turning = rates[0][k] != 0.0 || rates[1][k] != 0.0;
+            let turning = rates[0][k] != 0.0
+                || rates[1][k] != 0.0
+                || tilt_rates[0][k].abs() > p.calm_rad_s
+                || tilt_rates[1][k].abs() > p.calm_rad_s;
             if (a - G0).abs() < p.level_eps && !turning {
                 1.0
             } else {
@@ -206,7 +214,7 @@ pub fn gravity_compensation(
             roll = 0.0;
             pitch = 0.0;
         } else if k > 0 {
-            let w = Vector3::new(rates[0][k], rates[1][k], rates[2][k]);
+            let w = Vector3::new(tilt_rates[0][k], tilt_rates[1][k], rates[2][k]);
             let r = rot_y(pitch) * rot_x(roll) * delta_r(&w, dt[k]);
             // roll and pitch of R = Ry(β) Rx(α) Rz(γ)…: g_body depends on the third row only
             pitch = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
@@ -373,10 +381,12 @@ mod tests {
             [&ax, &ay, &az],
             &az,
             [&zero, &zero, &zero],
+            [&zero, &zero],
             &dt,
             &TiltParams {
                 level_eps: 0.1,
                 level_min_len: 50,
+                calm_rad_s: f64::INFINITY,
             },
         );
         assert!(g.level.iter().all(|&l| l));
@@ -407,10 +417,12 @@ mod tests {
             [&acc[0], &acc[1], &acc[2]],
             &acc[2],
             [&zero, &wy, &zero],
+            [&zero, &wy],
             &dt,
             &TiltParams {
                 level_eps: 0.01,
                 level_min_len: 10_000,
+                calm_rad_s: f64::INFINITY,
             },
         );
         assert!(

@@ -147,6 +147,9 @@ pub fn run_filter(
     let (dpath, dpath_tmp) = plan.diag.as_ref().expect("planned for the filter methods");
     diag_table(&fused.diag).write(dpath_tmp, &prov)?;
     let mut log = update_counts(&fused.diag);
+    if let Some(w) = lost_lock_warning(run_name, &fused.lost_locks) {
+        eprintln!("{w}");
+    }
     if fused.smoother_failures > 0 {
         log.push_str(&format!(
             "; warning: {} smoother nodes could not be solved and keep their filtered estimate",
@@ -168,6 +171,31 @@ pub fn run_filter(
         wrote.join(", "),
         dpath.display()
     ))
+}
+
+/// One warning line for the lost locks of a run (docs/fuse.md "Lost lock").
+fn lost_lock_warning(run_name: &str, lost: &[fusion::LostLock]) -> Option<String> {
+    let each: Vec<String> = lost
+        .iter()
+        .map(|l| {
+            let from = match l.rerun_from_t {
+                Some(t) => format!("re-run from {t:.1} s with a widened prior"),
+                None => "the prior widened there".to_string(),
+            };
+            format!(
+                "at {:.1} s ({} of the last {} {} updates rejected, the first at {:.1} s; {from})",
+                l.detected_t, l.rejected, l.window, l.kind, l.first_rejected_t
+            )
+        })
+        .collect();
+    (!each.is_empty()).then(|| {
+        format!(
+            "fuse: warning: {run_name}: lost lock {} time{}: {}",
+            each.len(),
+            if each.len() == 1 { "" } else { "s" },
+            each.join("; ")
+        )
+    })
 }
 
 /// Per observation kind: updates, rejections and the NIS per observation.

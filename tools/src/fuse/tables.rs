@@ -89,4 +89,8 @@ pub fn diag_table(dg: &[Diag]) -> Table {
         .with("iterations", count(&|d| d.iterations))
         .with("max_innovation", num(&|d| d.max_innov))
         .with("t_scale", num(&|d| d.t_scale))
+        .with(
+            "lock",
+            Column::Str(dg.iter().map(|d| d.lock.name().to_string()).collect()),
+        )
 }

@@ -63,6 +63,13 @@ pub struct DrConfig {
     pub slope: bool,
     /// the platform is on a slope where |pitch| exceeds this, degrees
     pub slope_min_deg: f64,
+    /// not in the seed: the tilt (5.2.2) integrates the smoothed roll and pitch rates instead of
+    /// the extracted ones, whose threshold (`gyro_eps_dps`) cuts away a slow rotation onto a ramp
+    /// (a platform that creeps onto it): gravity then stays in the forward acceleration
+    pub tilt_smoothed_rates: bool,
+    /// with `tilt_smoothed_rates`: the tilt is reset to level only while both smoothed rates stay
+    /// below this, °/s (a_z alone cannot tell the first 8° of a ramp from level)
+    pub tilt_calm_dps: f64,
     /// α_max of (5.40), degrees (μ = tan α_max)
     pub alpha_max_deg: f64,
     /// not in the seed: on a ramp beyond α_max the platform rolls ((5.44)) only while the
@@ -178,6 +185,8 @@ impl Default for DrConfig {
             brake_max_s: 3.0,
             slope: true,
             slope_min_deg: 3.0,
+            tilt_smoothed_rates: true,
+            tilt_calm_dps: 1.0,
             alpha_max_deg: 13.0,
             roll_evidence: 0.5,
             uphill_entry_s: 0.5,
@@ -236,6 +245,7 @@ impl DrConfig {
             ("dr.acc_eps_mps2", self.acc_eps_mps2),
             ("dr.start_window_s", self.start_window_s),
             ("dr.level_eps_mps2", self.level_eps_mps2),
+            ("dr.tilt_calm_dps", self.tilt_calm_dps),
             ("dr.zupt_eps", self.zupt_eps),
             ("dr.sigma_pos_m", self.sigma_pos_m),
             ("dr.sigma_vel_mps", self.sigma_vel_mps),

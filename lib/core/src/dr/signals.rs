@@ -161,14 +161,27 @@ pub fn process(imu: &ImuSlices, cfg: &DrConfig) -> Signals {
     let raw_acc = [0, 1, 2].map(|i| process_channel(imu.acc[i], n, &pa));
     let nl = (len(cfg.level_window_s) / 2) * 2 + 1;
     let az_level = crate::inertial::moving_average(imu.acc[2], nl);
+    // beyond the seed: the tilt from the smoothed roll and pitch rates, which keep a slow
+    // rotation onto a ramp that the extraction's threshold cuts away
+    let tilt_rates = if cfg.tilt_smoothed_rates {
+        [&gyr[0].smooth[..], &gyr[1].smooth[..]]
+    } else {
+        [&gyr[0].extracted[..], &gyr[1].extracted[..]]
+    };
     let gravity = gravity_compensation(
         imu.acc,
         &az_level,
         [&gyr[0].extracted, &gyr[1].extracted, &gyr[2].extracted],
+        tilt_rates,
         &dt,
         &TiltParams {
             level_eps: cfg.level_eps_mps2,
             level_min_len: len(cfg.level_dt_s),
+            calm_rad_s: if cfg.tilt_smoothed_rates {
+                cfg.tilt_calm_dps.to_radians()
+            } else {
+                f64::INFINITY
+            },
         },
     );
     let mut acc = [0, 1, 2].map(|i| process_channel(&gravity.dynamic[i], n, &pa));

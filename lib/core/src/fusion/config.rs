@@ -19,6 +19,8 @@ pub struct FuseConfig {
     pub outliers: OutlierConfig,
     /// the fixed-interval smoother (beyond the seed)
     pub smoother: SmootherConfig,
+    /// lost-lock detection and recovery (beyond the seed)
+    pub integrity: IntegrityConfig,
 }
 
 /// Which filter.
@@ -239,6 +241,38 @@ impl Default for OutlierConfig {
     }
 }
 
+/// Lost lock (not in the seed): a filter that rejects the readings which would correct it drifts
+/// further and rejects more. Lost when at least `max_rejected` of the last `window` updates of one
+/// kind (UWB or MILPS) were rejected — a MILPS cycle rejected whole, a UWB update rejected whole
+/// or with more than half its rows dropped; the filter then goes back to its state before the
+/// first of those rejections, widens the prior there and runs on from it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IntegrityConfig {
+    /// updates of one kind looked at
+    pub window: usize,
+    /// rejected ones among them that mean a lost lock (0 = off)
+    pub max_rejected: usize,
+    /// the re-run's extra horizontal position σ, m
+    pub sigma_pos_m: f64,
+    /// its extra horizontal velocity σ, m/s
+    pub sigma_vel_mps: f64,
+    /// its extra heading σ, degrees
+    pub sigma_yaw_deg: f64,
+}
+
+impl Default for IntegrityConfig {
+    fn default() -> Self {
+        Self {
+            window: 10,
+            max_rejected: 4,
+            sigma_pos_m: 1.0,
+            sigma_vel_mps: 0.3,
+            sigma_yaw_deg: 0.0,
+        }
+    }
+}
+
 /// The smoother.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -300,6 +334,9 @@ impl FuseConfig {
                 self.filter.failure_sigma_vel_mps,
             ),
             ("filter.student_nu", self.filter.student_nu),
+            ("integrity.sigma_pos_m", self.integrity.sigma_pos_m),
+            ("integrity.sigma_vel_mps", self.integrity.sigma_vel_mps),
+            ("integrity.sigma_yaw_deg", self.integrity.sigma_yaw_deg),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(k, "must be zero or a positive number");
@@ -313,6 +350,9 @@ impl FuseConfig {
         }
         if self.filter.max_iter == 0 {
             return bad("filter.max_iter", "must be at least 1");
+        }
+        if self.integrity.max_rejected > self.integrity.window {
+            return bad("integrity.max_rejected", "must not exceed integrity.window");
         }
         if self.filter.akf_m == 0 {
             return bad("filter.akf_m", "must be at least 1");

@@ -6,12 +6,13 @@ use std::borrow::Cow;
 
 use super::config::{FilterKind, FuseConfig};
 use super::events::{Event, EventKind, Geometry};
+use super::integrity::{Checkpoint, Checkpoints, Lengths, LockState, LostLock, Monitor};
 use super::model::Obs;
 use super::rows::rows_of;
 use super::track::{Diag, FusedTrack};
 use super::update::{fill_diag, hypotheses, innovation_tests, UpdateCtx};
 use super::variants::{dm, dv, student_scale, to_cov, to_state, AkfWindow, BiasState};
-use crate::dr::{Predictor, Signals, Start};
+use crate::dr::{add_heading_variance, Predictor, Signals, Start};
 use crate::kalman::{rts, Model, RtsNode};
 use crate::motion::{self, Cov, State};
 use crate::rotation::quat_normalize;
@@ -46,6 +47,12 @@ struct Engine<'a> {
     /// the transition since the last node
     f_acc: Cov,
     out: FusedTrack,
+    /// runs of rejected updates
+    monitor: Monitor,
+    /// states to go back to after a lost lock
+    checkpoints: Checkpoints,
+    /// the last re-run's start: a later loss goes back to a later state only
+    last_rerun_t: f64,
 }
 
 /// The non-holonomic constraint as events every `obs.nhc_interval_s`, merged in time order
@@ -85,6 +92,7 @@ fn empty_diag(e: &Event, n_obs: usize) -> Diag {
         t_scale: f64::NAN,
         iterations: 0,
         max_innov: f64::NAN,
+        lock: LockState::Held,
     }
 }
 
@@ -106,6 +114,9 @@ impl<'a> Engine<'a> {
             nodes: Vec::new(),
             f_acc: Cov::identity(),
             out: FusedTrack::default(),
+            monitor: Monitor::default(),
+            checkpoints: Checkpoints::default(),
+            last_rerun_t: f64::NEG_INFINITY,
         }
     }
 
@@ -249,6 +260,86 @@ impl<'a> Engine<'a> {
             .push([p[(0, 0)].sqrt(), p[(1, 1)].sqrt(), p[(2, 2)].sqrt()]);
     }
 
+    /// After an update: mark it when it belongs to a re-run, and watch for a lost lock. On a
+    /// loss, the checkpoint to run on from (`None`: none kept, the prior is widened here).
+    fn watch(&mut self) -> Option<Checkpoint> {
+        let cfg = &self.inp.cfg.integrity;
+        let d = self.out.diag.last_mut()?;
+        if d.t <= self.monitor.relock_until(d.kind) {
+            d.lock = LockState::Relock;
+        }
+        let loss = self.monitor.observe(cfg, d)?;
+        let (kind, detected_t) = (d.kind, d.t);
+        let cp = self
+            .checkpoints
+            .before(loss.first_rejected_t, self.last_rerun_t);
+        self.monitor.restart(kind, detected_t);
+        self.out.lost_locks.push(LostLock {
+            kind,
+            first_rejected_t: loss.first_rejected_t,
+            detected_t,
+            rejected: loss.rejected,
+            window: cfg.window,
+            rerun_from_t: cp.as_ref().map(|c| c.t),
+        });
+        match cp {
+            Some(c) => {
+                self.last_rerun_t = c.t;
+                self.monitor.forget_after(c.t);
+                Some(c)
+            }
+            None => {
+                self.widen();
+                None
+            }
+        }
+    }
+
+    /// The whole state after sample k, the next event being `ev`.
+    fn checkpoint(&mut self, k: usize, ev: usize) {
+        self.checkpoints.push(Checkpoint {
+            t: self.inp.t[k],
+            k,
+            ev,
+            x: self.x,
+            p: self.p,
+            pred: self.pred.clone(),
+            bias: self.bias.clone(),
+            akf: self.akf.clone(),
+            f_acc: self.f_acc,
+            lengths: Lengths {
+                track: self.out.t.len(),
+                diag: self.out.diag.len(),
+                nodes: self.nodes.len(),
+            },
+        });
+    }
+
+    /// Go back to a checkpoint, its prior widened; returns its sample and next event.
+    fn restore(&mut self, c: Checkpoint) -> (usize, usize) {
+        (self.x, self.p, self.pred, self.bias, self.akf, self.f_acc) =
+            (c.x, c.p, c.pred, c.bias, c.akf, c.f_acc);
+        let n = c.lengths;
+        self.out.t.truncate(n.track);
+        self.out.x.truncate(n.track);
+        self.out.sd.truncate(n.track);
+        self.out.diag.truncate(n.diag);
+        self.nodes.truncate(n.nodes);
+        self.out.smooth_t.truncate(n.nodes);
+        self.widen();
+        (c.k, c.ev)
+    }
+
+    /// The re-run's prior: the horizontal position, velocity and heading widened.
+    fn widen(&mut self) {
+        let cfg = &self.inp.cfg.integrity;
+        let (p, v) = (cfg.sigma_pos_m.powi(2), cfg.sigma_vel_mps.powi(2));
+        for (i, var) in [(0, p), (1, p), (3, v), (4, v)] {
+            self.p[(i, i)] += var;
+        }
+        add_heading_variance(&self.x, &mut self.p, cfg.sigma_yaw_deg.to_radians().powi(2));
+    }
+
     /// The RTS pass over the nodes.
     fn smooth(&mut self) {
         if self.nodes.is_empty() {
@@ -281,20 +372,37 @@ pub fn run(inp: &Inputs, mut progress: impl FnMut(usize)) -> FusedTrack {
         .max(1);
     let mut engine = Engine::new(inp);
     engine.out.t.reserve(m);
-    for k in 0..m {
+    let mut k = 0;
+    while k < m {
         if k > 0 {
             engine.predict(k);
         }
         let (xp, mut pp) = (engine.x, engine.p);
-        let mut updated = false;
+        let (mut updated, mut anchored) = (false, false);
+        let mut rerun = None;
         while ev < events.len() && events[ev].t() <= t[k] {
-            updated |= engine.update(&events[ev], k, &mut pp);
+            let changed = engine.update(&events[ev], k, &mut pp);
+            updated |= changed;
+            anchored |= changed && matches!(events[ev].kind(), EventKind::Uwb | EventKind::Milps);
             ev += 1;
+            rerun = engine.watch();
+            if rerun.is_some() {
+                break;
+            }
+        }
+        if let Some(cp) = rerun {
+            (k, ev) = engine.restore(cp);
+            k += 1;
+            continue;
         }
         engine.record(k, xp, pp, k % node_every == 0 || updated || k + 1 == m);
+        if anchored {
+            engine.checkpoint(k, ev);
+        }
         if k % 8192 == 0 {
             progress(k);
         }
+        k += 1;
     }
     if let Some(b) = &engine.bias {
         engine.out.gyro_z_bias = Some((b.bz, b.pbb.sqrt()));

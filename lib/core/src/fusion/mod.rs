@@ -7,21 +7,25 @@
 //! One concern per file: `config` (the TOML keys and their checks), `events` (what the filter
 //! takes), `model` (the observation models and their Jacobians), `rows` (an event's rows and
 //! Q_ll), `update` (one update of one prior, the two hypotheses), `variants` (the gyro bias
-//! state, the AKF factor, the Student-t scale), `engine` (the loop and the smoother), `track`
-//! (what it returns).
+//! state, the AKF factor, the Student-t scale), `integrity` (lost lock: runs of rejections,
+//! checkpoints), `engine` (the loop and the smoother), `track` (what it returns).
 
 mod config;
 mod engine;
 mod events;
+mod integrity;
 mod model;
 mod rows;
 mod track;
 mod update;
 mod variants;
 
-pub use config::{FilterConfig, FilterKind, FuseConfig, ObsConfig, OutlierConfig, SmootherConfig};
+pub use config::{
+    FilterConfig, FilterKind, FuseConfig, IntegrityConfig, ObsConfig, OutlierConfig, SmootherConfig,
+};
 pub use engine::{run, Inputs};
 pub use events::{CoilGeom, Event, EventKind, Geometry, UwbReading};
+pub use integrity::{LockState, LostLock};
 pub use model::{coil_field_jac, slot_field_jac, Obs, Row};
 pub use rows::milps_field_var;
 pub use track::{Diag, FusedTrack};

@@ -2,6 +2,7 @@
 //! nodes, and the diagnostics of every update.
 
 use super::events::EventKind;
+use super::integrity::{LockState, LostLock};
 use crate::motion::State;
 
 /// Diagnostics of one update epoch.
@@ -36,6 +37,8 @@ pub struct Diag {
     pub iterations: usize,
     /// largest |innovation| used (rad or m or mGs)
     pub max_innov: f64,
+    /// `Relock`: an update of the re-run after a lost lock of its kind
+    pub lock: LockState,
 }
 
 /// The fused track: filtered at every IMU sample, smoothed at the nodes.
@@ -59,4 +62,6 @@ pub struct FusedTrack {
     pub gyro_z_bias: Option<(f64, f64)>,
     /// smoother nodes whose backward step could not be solved (they keep the filtered estimate)
     pub smoother_failures: usize,
+    /// the lost locks found, in time order, and where the filter went back to
+    pub lost_locks: Vec<LostLock>,
 }
