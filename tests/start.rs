@@ -400,3 +400,53 @@ fn a_platform_driven_down_the_ramps_is_not_taken_to_roll() {
     assert!(xy[2] > 2.0 * xy[0], "DR rolling always: {} m", xy[2]);
     assert!(xy[3] > 1.0, "IMU/UWB smoothed rolling always: {} m", xy[3]);
 }
+
+/// A slow platform (0.33 m/s) whose driver slows before each uphill ramp creeps onto it at the
+/// crawl of (5.46): the pitch turns at about 3 °/s, below the extraction's 5 °/s. With the seed's
+/// tilt from the extracted rates (`dr.tilt_smoothed_rates = false`) gravity stayed in the
+/// forward acceleration and the DR ran away by kilometres (make generalize found it).
+#[test]
+fn a_platform_creeping_onto_a_ramp_keeps_its_tilt() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = variant(
+        d.path(),
+        "t1",
+        "t1c",
+        "[motion]\nspeed_mps = 0.33\nramp_lookahead_m = 0.9\n",
+    );
+    let c = dir.to_str().unwrap();
+    run_ok("sync", &[c, "-q"]);
+    run_ok("fuse", &[c, "--method", "dr", "-q"]);
+    let seed = d.path().join("seed.toml");
+    std::fs::write(&seed, "[dr]\ntilt_smoothed_rates = false\n").unwrap();
+    let seed_track = d.path().join("seed.parquet");
+    let (s, t) = (seed.to_str().unwrap(), seed_track.to_str().unwrap());
+    run_ok(
+        "fuse",
+        &[c, "--method", "dr", "-q", "--config", s, "--out", t],
+    );
+    let ours = dir.join("fuse/dr.parquet");
+    run_ok(
+        "evaluate",
+        &[
+            c,
+            "-q",
+            "--plots",
+            "png",
+            "--track",
+            ours.to_str().unwrap(),
+            "--track",
+            t,
+        ],
+    );
+    let xy = Table::read(&dir.join("eval/summary.csv"))
+        .unwrap()
+        .f64s("mqa_xy_m")
+        .unwrap();
+    eprintln!(
+        "creeping onto the ramps: DR {:.2} m, with the seed's tilt {:.1} m",
+        xy[0], xy[1]
+    );
+    assert!(xy[0] <= 10.0, "DR {} m", xy[0]);
+    assert!(xy[1] > 100.0, "the seed's tilt: {} m", xy[1]);
+}

@@ -437,6 +437,68 @@ mod tests {
     }
 
     #[test]
+    fn a_slow_rotation_onto_a_ramp_is_kept_with_calm_smoothed_rates() {
+        // level for 1 s, then 3 °/s of pitch for 6 s (below a 5 °/s extraction: the extracted
+        // rate is 0), then held at 18°: at rest the dynamic acceleration must stay 0
+        let (m, dt) = (2400, 0.005);
+        let rate = 3f64.to_radians();
+        let wy: Vec<f64> = (0..m)
+            .map(|k| if (200..1400).contains(&k) { rate } else { 0.0 })
+            .collect();
+        let mut acc = [vec![0.0; m], vec![0.0; m], vec![0.0; m]];
+        let mut pitch = 0.0;
+        for k in 0..m {
+            if k > 0 {
+                pitch += wy[k] * dt;
+            }
+            let gb = gravity_body(0.0, pitch);
+            for i in 0..3 {
+                acc[i][k] = gb[i];
+            }
+        }
+        let (zero, dts) = (vec![0.0; m], vec![dt; m]);
+        let run = |tilt: [&[f64]; 2], calm: f64| {
+            gravity_compensation(
+                [&acc[0], &acc[1], &acc[2]],
+                &acc[2],
+                [&zero, &zero, &zero],
+                tilt,
+                &dts,
+                &TiltParams {
+                    level_eps: 0.1,
+                    level_min_len: 100,
+                    calm_rad_s: calm,
+                },
+            )
+        };
+        let ours = run([&zero, &wy], 1f64.to_radians());
+        assert!(
+            (ours.pitch[m - 1] - pitch).abs() < 1e-3,
+            "{}",
+            ours.pitch[m - 1]
+        );
+        assert!(
+            ours.dynamic[0][m - 1].abs() < 0.02,
+            "{}",
+            ours.dynamic[0][m - 1]
+        );
+        // the seed: the extracted rate is 0, the tilt stays level and gravity leaks
+        let seed = run([&zero, &zero], f64::INFINITY);
+        assert!(
+            seed.dynamic[0][m - 1].abs() > 2.5,
+            "{}",
+            seed.dynamic[0][m - 1]
+        );
+        // the smoothed rate without the calm test: a_z resets the first 8° away
+        let no_calm = run([&zero, &wy], f64::INFINITY);
+        assert!(
+            no_calm.dynamic[0][m - 1].abs() > 0.5,
+            "{}",
+            no_calm.dynamic[0][m - 1]
+        );
+    }
+
+    #[test]
     fn lms_converges_on_a_drifting_reference_pressure_with_the_seed_nu() {
         // reference pressure drifting by 2 mbar; the filter output must track d = 1000 mbar
         let n = 51;

@@ -330,8 +330,10 @@ impl<'a> Engine<'a> {
         (c.k, c.ev)
     }
 
-    /// The re-run's prior: the horizontal position, velocity and heading widened.
+    /// The re-run's prior: the horizontal position, velocity and heading widened, and the AKF's
+    /// window emptied (λ = 1): it holds the innovations of the lost stretch.
     fn widen(&mut self) {
+        self.akf = AkfWindow::new();
         let cfg = &self.inp.cfg.integrity;
         let (p, v) = (cfg.sigma_pos_m.powi(2), cfg.sigma_vel_mps.powi(2));
         for (i, var) in [(0, p), (1, p), (3, v), (4, v)] {
