@@ -111,17 +111,20 @@ fn evaluate_measures_the_clocks_against_the_truth() {
     assert!(report.contains("## Clocks against the truth"));
 }
 
-/// One varied campaign per route through pipelines/generalize.sh (make generalize's small
-/// version): the whole chain runs and every method gives a track. Vary seed 1001 is the t1 whose
-/// short rests and strong vibration made sync refuse the mobile IMU's pairing (620 ppm) before
-/// the rest detector took its thresholds from the quietest second.
+/// Three varied campaigns per route through pipelines/generalize.sh (make generalize's small
+/// version): the whole chain runs, every method gives a track, and the pooled figures keep the
+/// issue's limits where nine campaigns can say so — the medians of IMU/UWB and IMU/MILPS smoothed,
+/// the IMU/UWB tail and every clock; the MILPS and DR tails (route 2's MILPS, the slow DR) are
+/// bounded as regressions only (docs/generalize.md). Vary seed 1001 is the t1 whose short rests
+/// and strong vibration made sync refuse the mobile IMU's pairing (620 ppm) before the rest
+/// detector took its thresholds from the quietest second.
 #[test]
 fn make_generalize_runs_every_method_on_varied_campaigns() {
     let d = tempfile::tempdir().unwrap();
     let bin_dir = bin("simulate").parent().unwrap().to_path_buf();
     let o = std::process::Command::new("pipelines/generalize.sh")
         .current_dir(repo())
-        .args(["1", d.path().to_str().unwrap()])
+        .args(["3", d.path().to_str().unwrap()])
         .env("NO_BUILD", "1")
         .env("BIN", &bin_dir)
         .output()
@@ -132,21 +135,36 @@ fn make_generalize_runs_every_method_on_varied_campaigns() {
         "{}\n{log}",
         String::from_utf8_lossy(&o.stderr)
     );
-    for (c, n_runs) in [("t1v1", 13), ("t2v1", 13), ("t3v1", 15)] {
-        let s = Table::read(&d.path().join(c).join("eval/summary.csv"))
-            .unwrap_or_else(|e| panic!("{c}: {e}"));
-        let (runs, xy) = (s.strs("run").unwrap(), s.opt_f64s("mqa_xy_m").unwrap());
-        assert_eq!(runs.len(), n_runs, "{c}: {runs:?}");
-        for (r, v) in runs.iter().zip(&xy) {
-            let v = v.unwrap_or(f64::NAN);
-            assert!(v.is_finite(), "{c} {r}: no MQA");
-            if r != "strapdown" {
-                assert!(v < 20.0, "{c} {r}: xy MQA {v} m");
+    let mut pooled: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
+    for route in ["t1", "t2", "t3"] {
+        for i in 1..=3 {
+            let c = format!("{route}v{i}");
+            let s = Table::read(&d.path().join(&c).join("eval/summary.csv"))
+                .unwrap_or_else(|e| panic!("{c}: {e}"));
+            let (runs, xy) = (s.strs("run").unwrap(), s.opt_f64s("mqa_xy_m").unwrap());
+            assert_eq!(runs.len(), if route == "t3" { 15 } else { 13 }, "{c}: {runs:?}");
+            for (r, v) in runs.iter().zip(&xy) {
+                let v = v.unwrap_or(f64::NAN);
+                assert!(v.is_finite(), "{c} {r}: no MQA");
+                pooled.entry(r.clone()).or_default().push(v);
+            }
+            let clocks = Table::read(&d.path().join(&c).join("eval/clocks.csv")).unwrap();
+            for e in clocks.f64s("max_error_ms").unwrap() {
+                assert!(e <= 10.0, "{c}: a clock {e} ms off");
             }
         }
-        let clocks = Table::read(&d.path().join(c).join("eval/clocks.csv")).unwrap();
-        for e in clocks.f64s("max_error_ms").unwrap() {
-            assert!(e < 15.0, "{c}: a clock {e} ms off");
-        }
     }
+    let stats = |r: &str| {
+        let mut v = pooled[r].clone();
+        v.sort_by(f64::total_cmp);
+        (v[v.len() / 2], v[v.len() - 1])
+    };
+    let (uwb, milps, dr) = (stats("uwb+smooth"), stats("milps+smooth"), stats("dr"));
+    eprintln!(
+        "generalize N = 3: IMU/UWB smoothed median {:.3} max {:.3} m, IMU/MILPS smoothed median {:.3} max {:.3} m, DR median {:.2} max {:.2} m",
+        uwb.0, uwb.1, milps.0, milps.1, dr.0, dr.1
+    );
+    assert!(uwb.0 <= 0.3 && uwb.1 <= 0.5, "IMU/UWB smoothed {uwb:?}");
+    assert!(milps.0 <= 0.5 && milps.1 <= 2.5, "IMU/MILPS smoothed {milps:?}");
+    assert!(dr.0 <= 5.5 && dr.1 <= 10.0, "DR {dr:?}");
 }
