@@ -142,7 +142,11 @@ fn make_generalize_runs_every_method_on_varied_campaigns() {
             let s = Table::read(&d.path().join(&c).join("eval/summary.csv"))
                 .unwrap_or_else(|e| panic!("{c}: {e}"));
             let (runs, xy) = (s.strs("run").unwrap(), s.opt_f64s("mqa_xy_m").unwrap());
-            assert_eq!(runs.len(), if route == "t3" { 15 } else { 13 }, "{c}: {runs:?}");
+            assert_eq!(
+                runs.len(),
+                if route == "t3" { 15 } else { 13 },
+                "{c}: {runs:?}"
+            );
             for (r, v) in runs.iter().zip(&xy) {
                 let v = v.unwrap_or(f64::NAN);
                 assert!(v.is_finite(), "{c} {r}: no MQA");
@@ -165,6 +169,9 @@ fn make_generalize_runs_every_method_on_varied_campaigns() {
         uwb.0, uwb.1, milps.0, milps.1, dr.0, dr.1
     );
     assert!(uwb.0 <= 0.3 && uwb.1 <= 0.5, "IMU/UWB smoothed {uwb:?}");
-    assert!(milps.0 <= 0.5 && milps.1 <= 2.5, "IMU/MILPS smoothed {milps:?}");
+    assert!(
+        milps.0 <= 0.5 && milps.1 <= 2.5,
+        "IMU/MILPS smoothed {milps:?}"
+    );
     assert!(dr.0 <= 5.5 && dr.1 <= 10.0, "DR {dr:?}");
 }
