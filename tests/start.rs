@@ -179,6 +179,37 @@ fn sync_pairs_one_camera_start_and_stop_with_many_detected() {
     }
 }
 
+/// `evaluate` the tracks into the campaign's eval/; their xy MQA, in order.
+fn xy_of(dir: &Path, tracks: &[&Path]) -> Vec<f64> {
+    let mut args = vec![dir.to_str().unwrap(), "-q", "--plots", "png"];
+    for t in tracks {
+        args.extend(["--track", t.to_str().unwrap()]);
+    }
+    run_ok("evaluate", &args);
+    Table::read(&dir.join("eval/summary.csv"))
+        .unwrap()
+        .f64s("mqa_xy_m")
+        .unwrap()
+}
+
+/// Sync a simulated campaign and run its DR with the defaults and with `switch` (a fuse config
+/// in `d`): their xy MQA.
+fn dr_with_and_without(d: &Path, dir: &Path, switch: &str) -> (f64, f64) {
+    let c = dir.to_str().unwrap();
+    run_ok("sync", &[c, "-q"]);
+    run_ok("fuse", &[c, "--method", "dr", "-q"]);
+    let cfg = d.join("switch.toml");
+    std::fs::write(&cfg, switch).unwrap();
+    let other = d.join("switched.parquet");
+    let (s, o) = (cfg.to_str().unwrap(), other.to_str().unwrap());
+    run_ok(
+        "fuse",
+        &[c, "--method", "dr", "-q", "--config", s, "--out", o],
+    );
+    let xy = xy_of(dir, &[&dir.join("fuse/dr.parquet"), &other]);
+    (xy[0], xy[1])
+}
+
 #[test]
 fn gentle_starts_and_stops_keep_the_dead_reckoning_in_the_seeds_band() {
     // starts and stops of 0.5 m/s², below Table 5.1's ε = 0.8 m/s²: without the gentle-start
@@ -190,50 +221,14 @@ fn gentle_starts_and_stops_keep_the_dead_reckoning_in_the_seeds_band() {
         "t1g",
         "[motion]\nmax_accel_mps2 = 0.5\nbrake_mps2 = 0.5\n",
     );
-    let c = dir.to_str().unwrap();
-    run_ok("sync", &[c, "-q"]);
-    run_ok("fuse", &[c, "--method", "dr", "-q"]);
-    let off = d.path().join("off.toml");
-    std::fs::write(&off, "[dr]\nstart_acc_eps_mps2 = 0.0\n").unwrap();
-    let seed_only = d.path().join("seed.parquet");
-    run_ok(
-        "fuse",
-        &[
-            c,
-            "--method",
-            "dr",
-            "-q",
-            "--config",
-            off.to_str().unwrap(),
-            "--out",
-            seed_only.to_str().unwrap(),
-        ],
-    );
-    run_ok(
-        "evaluate",
-        &[
-            c,
-            "-q",
-            "--plots",
-            "png",
-            "--track",
-            dir.join("fuse/dr.parquet").to_str().unwrap(),
-            "--track",
-            seed_only.to_str().unwrap(),
-        ],
-    );
-    let s = Table::read(&dir.join("eval/summary.csv")).unwrap();
-    let xy = s.f64s("mqa_xy_m").unwrap();
-    eprintln!(
-        "gentle t1: DR xy {:.2} m, with the seed's extraction alone {:.2} m",
-        xy[0], xy[1]
-    );
+    let off = "[dr]\nstart_acc_eps_mps2 = 0.0\n";
+    let (ours, seed_only) = dr_with_and_without(d.path(), &dir, off);
+    eprintln!("gentle t1: DR xy {ours:.2} m, with the seed's extraction alone {seed_only:.2} m");
     // the seed's worst DR (Tables 7.6–7.9) is 5.5 m
-    assert!(xy[0] <= 5.5, "DR {} m", xy[0]);
+    assert!(ours <= 5.5, "DR {ours} m");
     assert!(
-        xy[1] > 2.0 * xy[0],
-        "the seed's extraction alone: {} m",
-        xy[1]
+        seed_only > 2.0 * ours,
+        "the seed's extraction alone: {seed_only} m"
     );
 }
 
@@ -296,24 +291,10 @@ fn the_lost_milps_lock_after_rec2s_stop_is_found_and_recovered() {
         ],
     );
     let smoothed = dir.join("fuse/milps+smooth.parquet");
-    let unwatched_smoothed = d.path().join("unwatched+smooth.parquet");
-    run_ok(
-        "evaluate",
-        &[
-            c,
-            "-q",
-            "--plots",
-            "png",
-            "--track",
-            smoothed.to_str().unwrap(),
-            "--track",
-            unwatched_smoothed.to_str().unwrap(),
-        ],
+    let xy = xy_of(
+        &dir,
+        &[&smoothed, &d.path().join("unwatched+smooth.parquet")],
     );
-    let xy = Table::read(&dir.join("eval/summary.csv"))
-        .unwrap()
-        .f64s("mqa_xy_m")
-        .unwrap();
     eprintln!(
         "rec2 IMU/MILPS smoothed: {:.3} m with the lock watched ({relock} relock updates), {:.3} m without",
         xy[0], xy[1]
@@ -382,15 +363,8 @@ fn a_platform_driven_down_the_ramps_is_not_taken_to_roll() {
             out
         });
     }
-    let mut args = vec![c, "-q", "--plots", "png"];
-    for t in &tracks {
-        args.extend(["--track", t.to_str().unwrap()]);
-    }
-    run_ok("evaluate", &args);
-    let xy = Table::read(&dir.join("eval/summary.csv"))
-        .unwrap()
-        .f64s("mqa_xy_m")
-        .unwrap();
+    let tracks: Vec<&Path> = tracks.iter().map(|t| t.as_path()).collect();
+    let xy = xy_of(&dir, &tracks);
     eprintln!(
         "driven downhill t1: DR {:.2} m, IMU/UWB smoothed {:.3} m; rolling always: {:.2} m, {:.2} m",
         xy[0], xy[1], xy[2], xy[3]
@@ -414,39 +388,9 @@ fn a_platform_creeping_onto_a_ramp_keeps_its_tilt() {
         "t1c",
         "[motion]\nspeed_mps = 0.33\nramp_lookahead_m = 0.9\n",
     );
-    let c = dir.to_str().unwrap();
-    run_ok("sync", &[c, "-q"]);
-    run_ok("fuse", &[c, "--method", "dr", "-q"]);
-    let seed = d.path().join("seed.toml");
-    std::fs::write(&seed, "[dr]\ntilt_smoothed_rates = false\n").unwrap();
-    let seed_track = d.path().join("seed.parquet");
-    let (s, t) = (seed.to_str().unwrap(), seed_track.to_str().unwrap());
-    run_ok(
-        "fuse",
-        &[c, "--method", "dr", "-q", "--config", s, "--out", t],
-    );
-    let ours = dir.join("fuse/dr.parquet");
-    run_ok(
-        "evaluate",
-        &[
-            c,
-            "-q",
-            "--plots",
-            "png",
-            "--track",
-            ours.to_str().unwrap(),
-            "--track",
-            t,
-        ],
-    );
-    let xy = Table::read(&dir.join("eval/summary.csv"))
-        .unwrap()
-        .f64s("mqa_xy_m")
-        .unwrap();
-    eprintln!(
-        "creeping onto the ramps: DR {:.2} m, with the seed's tilt {:.1} m",
-        xy[0], xy[1]
-    );
-    assert!(xy[0] <= 10.0, "DR {} m", xy[0]);
-    assert!(xy[1] > 100.0, "the seed's tilt: {} m", xy[1]);
+    let seed = "[dr]\ntilt_smoothed_rates = false\n";
+    let (ours, seed_tilt) = dr_with_and_without(d.path(), &dir, seed);
+    eprintln!("creeping onto the ramps: DR {ours:.2} m, with the seed's tilt {seed_tilt:.1} m");
+    assert!(ours <= 10.0, "DR {ours} m");
+    assert!(seed_tilt > 100.0, "the seed's tilt: {seed_tilt} m");
 }

@@ -77,25 +77,6 @@ fn with_nhc<'e>(events: &'e [Event], t: &[f64], cfg: &FuseConfig) -> Cow<'e, [Ev
     Cow::Owned(merged)
 }
 
-fn empty_diag(e: &Event, n_obs: usize) -> Diag {
-    Diag {
-        t: e.t(),
-        kind: e.kind(),
-        n_obs,
-        n_innov_rejected: 0,
-        n_chi2_rejected: 0,
-        rejected: false,
-        nis: f64::NAN,
-        dof: 0,
-        obs_share: f64::NAN,
-        p_failure: f64::NAN,
-        t_scale: f64::NAN,
-        iterations: 0,
-        max_innov: f64::NAN,
-        lock: LockState::Held,
-    }
-}
-
 impl<'a> Engine<'a> {
     fn new(inp: &'a Inputs<'a>) -> Self {
         let (cfg, start) = (inp.cfg, inp.start);
@@ -153,7 +134,7 @@ impl<'a> Engine<'a> {
     fn update(&mut self, e: &Event, k: usize, pp: &mut Cov) -> bool {
         let (cfg, geo) = (self.inp.cfg, self.inp.geo);
         let er = rows_of(e, &self.x, cfg, geo);
-        let mut d = empty_diag(e, er.rows.len());
+        let mut d = Diag::empty(e.t(), e.kind(), er.rows.len());
         if er.rows.is_empty() {
             self.out.diag.push(d);
             return false;

@@ -193,20 +193,8 @@ mod tests {
 
     fn diag(t: f64, kind: EventKind, rejected: bool) -> Diag {
         Diag {
-            t,
-            kind,
-            n_obs: 3,
-            n_innov_rejected: 0,
-            n_chi2_rejected: 0,
             rejected,
-            nis: f64::NAN,
-            dof: 0,
-            obs_share: f64::NAN,
-            p_failure: f64::NAN,
-            t_scale: f64::NAN,
-            iterations: 0,
-            max_innov: f64::NAN,
-            lock: LockState::Held,
+            ..Diag::empty(t, kind, 3)
         }
     }
 

@@ -41,6 +41,28 @@ pub struct Diag {
     pub lock: LockState,
 }
 
+impl Diag {
+    /// An update of `n_obs` observations before anything is known of it.
+    pub fn empty(t: f64, kind: EventKind, n_obs: usize) -> Self {
+        Diag {
+            t,
+            kind,
+            n_obs,
+            n_innov_rejected: 0,
+            n_chi2_rejected: 0,
+            rejected: false,
+            nis: f64::NAN,
+            dof: 0,
+            obs_share: f64::NAN,
+            p_failure: f64::NAN,
+            t_scale: f64::NAN,
+            iterations: 0,
+            max_innov: f64::NAN,
+            lock: LockState::Held,
+        }
+    }
+}
+
 /// The fused track: filtered at every IMU sample, smoothed at the nodes.
 #[derive(Debug, Clone, Default)]
 pub struct FusedTrack {
