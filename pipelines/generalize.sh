@@ -18,7 +18,7 @@ for base in $ROUTES; do
     name="${base}v$i"
     # a distinct vary seed per campaign: route index · 1000 + i
     r=${base#t}
-    "$BIN/simulate" --config "configs/campaigns/$base.toml" --vary $((r * 1000 + i)) --out "$OUT/$name" --force --quiet
+    "$BIN/simulate" --config "configs/campaigns/$base.toml" --vary $((r * 1000 + i)) --name "$name" --out "$OUT/$name" --force --quiet
     names+=("$name")
   done
 done

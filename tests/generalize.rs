@@ -142,6 +142,8 @@ fn make_generalize_runs_every_method_on_varied_campaigns() {
             let s = Table::read(&d.path().join(&c).join("eval/summary.csv"))
                 .unwrap_or_else(|e| panic!("{c}: {e}"));
             let (runs, xy) = (s.strs("run").unwrap(), s.opt_f64s("mqa_xy_m").unwrap());
+            // simulate --name: a varied campaign is named after its folder in every table
+            assert!(s.strs("campaign").unwrap().iter().all(|n| *n == c), "{c}");
             assert_eq!(
                 runs.len(),
                 if route == "t3" { 15 } else { 13 },

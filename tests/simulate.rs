@@ -654,3 +654,20 @@ fn every_campaign_parameter_is_documented() {
         "docs/campaign-config.md lacks {missing:?}"
     );
 }
+
+#[test]
+fn simulate_names_a_campaign_by_name_and_refuses_an_empty_name() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = config("campaigns/t1.toml");
+    let out = d.path().join("renamed");
+    let (c, o) = (cfg.to_str().unwrap(), out.to_str().unwrap());
+    let err = run_err("simulate", &["--config", c, "--out", o, "-q", "--name", ""]);
+    assert!(err.contains("--name"), "{err}");
+    assert!(!out.exists(), "nothing written for a refused name");
+    run_ok(
+        "simulate",
+        &["--config", c, "--out", o, "-q", "--name", "hall-1"],
+    );
+    let toml = std::fs::read_to_string(out.join("campaign.toml")).unwrap();
+    assert!(toml.lines().any(|l| l == "name = \"hall-1\""), "{toml}");
+}

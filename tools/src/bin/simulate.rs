@@ -16,9 +16,9 @@ Example:
       camera_events.csv} and out/t1/truth/{trajectory.parquet, clocks.csv, milps.parquet,
       crossings.csv}; the same config and seed give the same files.
   simulate --config configs/campaigns/t2.toml --out out/t2 --seed 7 --force
-  simulate --config configs/campaigns/t1.toml --out out/t1-v3 --vary 3
-      t1 with its start, speed, turns, vibration, hard iron, screen readings and UWB varied
-      (draws of seed 3; campaign.toml's [vary] lists them)
+  simulate --config configs/campaigns/t1.toml --out out/t1-v3 --vary 3 --name t1-v3
+      t1 with its start, speed, turns, ramps, vibration, hard iron, screen readings and UWB
+      varied (draws of seed 3; campaign.toml's [vary] lists them), named t1-v3 in its tables
 
 Every parameter has the seed's value as its default (docs/campaign-config.md). The output folder is
 assembled aside and moved into place only when complete; an existing folder is replaced only with
@@ -39,10 +39,15 @@ struct Args {
     #[arg(long)]
     seed: Option<u64>,
     /// vary what real campaigns vary (start and stop accelerations, rest, speed, turn radii,
-    /// vibration, hard-iron offset, screen readings, the tags' read phase, gross UWB rate) with
-    /// draws of this seed from the ranges of docs/generalize.md; written into campaign.toml [vary]
+    /// vibration, hard-iron offset, screen readings, the tags' read phase, gross UWB rate, the
+    /// way down the ramps, slowing before an uphill ramp) with draws of this seed from the ranges
+    /// of docs/generalize.md; written into campaign.toml [vary]
     #[arg(long)]
     vary: Option<u64>,
+    /// the campaign's name in campaign.toml and in every table made from it (default: the
+    /// config's `name`)
+    #[arg(long, value_parser = campaign_name)]
+    name: Option<String>,
     /// replace an existing output folder
     #[arg(long)]
     force: bool,
@@ -51,9 +56,20 @@ struct Args {
     quiet: bool,
 }
 
+/// A campaign name: not empty, one line.
+fn campaign_name(s: &str) -> Result<String, String> {
+    if s.trim().is_empty() || s.contains(['\n', '\r']) {
+        return Err("a campaign name is one non-empty line".into());
+    }
+    Ok(s.to_string())
+}
+
 fn run() -> anyhow::Result<()> {
     let args = nlos_tools::parse_args::<Args>("simulate");
     let mut campaign = load_campaign(&args.config)?;
+    if let Some(name) = &args.name {
+        campaign.config.name = name.clone();
+    }
     if let Some(v) = args.vary {
         nlos_sim::vary::vary(&mut campaign.config, v);
         campaign
