@@ -124,11 +124,12 @@ impl Motion {
                         m.speed_mps
                     }
                 };
-                // a driver who slows for the ramp ahead
-                let ahead = (s + m.ramp_lookahead_m).min(len);
-                let (pa, ha, ka) = path.at(ahead);
-                let pitch_ahead = -terrain.along_path(pa, ha, ka).1.atan();
-                let mut target = slope_target(pitch).min(slope_target(pitch_ahead));
+                // a driver who slows for the ramp ahead (none: the ramp under the platform only)
+                let mut target = slope_target(pitch);
+                if m.ramp_lookahead_m > 0.0 {
+                    let (pa, ha, ka) = path.at((s + m.ramp_lookahead_m).min(len));
+                    target = target.min(slope_target(-terrain.along_path(pa, ha, ka).1.atan()));
+                }
                 let brake_limit = (2.0 * m.brake_mps2 * (s_stop - s).max(0.0)).sqrt();
                 let braking = brake_limit < target;
                 target = target.min(brake_limit);
