@@ -60,6 +60,7 @@ $(eval $(call RUN,uwb+baro,--method uwb --baro --smooth,,$$(S)/uwb.csv $$(S)/imu
 $(eval $(call RUN,milps,--method milps --smooth,$$(OUT)/%/milps/extract.done,$$(OUT)/$$*/milps/cycles.parquet))
 $(eval $(call RUN,milps+baro,--method milps --baro --smooth,$$(OUT)/%/milps/extract.done,$$(OUT)/$$*/milps/cycles.parquet $$(S)/imu_ref.parquet))
 $(eval $(call RUN,milps-akf-ll,--method milps --filter akf-ll,$$(OUT)/%/milps/extract.done,$$(OUT)/$$*/milps/cycles.parquet))
+$(eval $(call RUN,milps-akf-xx,--method milps --filter akf-xx,$$(OUT)/%/milps/extract.done,$$(OUT)/$$*/milps/cycles.parquet))
 $(eval $(call RUN,milps-free,--method milps --milps-free,$$(OUT)/%/milps/extract.done,$$(OUT)/$$*/milps/cycles.parquet))
 $(eval $(call RUN,uwb+baseline,--method uwb+baseline --smooth,$$(OUT)/%/baselines/lsq.done,$$(S)/uwb.csv $$(OUT)/$$*/baselines/baselines.parquet))
 
@@ -67,7 +68,7 @@ $(OUT)/%/baselines/lsq.done: $(OUT)/%/fuse/dr.done $(BIN)/baseline-lsq
 	@mkdir -p $(OUT)/$*/baselines
 	pipelines/need.sh $@ $(S)/uwb.csv $(OUT)/$*/fuse/dr.parquet -- sh -c '$(BIN)/baseline-lsq $(OUT)/$* --track $(OUT)/$*/fuse/dr.parquet 2> $(OUT)/$*/baselines/lsq.log || { cat $(OUT)/$*/baselines/lsq.log >&2; exit 1; }; printf "tool = \"pipeline\"\n" > $(OUT)/$*/baselines/.lsq.log.nlos'
 
-KALMAN = uwb uwb+baro milps milps+baro milps-akf-ll milps-free
+KALMAN = uwb uwb+baro milps milps+baro milps-akf-ll milps-akf-xx milps-free
 runs = dr dr+baro strapdown $(KALMAN) $(if $(filter $(1),$(BASELINE_CAMPAIGNS)),uwb+baseline)
 stamps = $(foreach r,$(call runs,$(1)),$(OUT)/$(1)/fuse/$(r).done)
 

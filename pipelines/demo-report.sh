@@ -82,14 +82,14 @@ seedk() { case $1 in t1) echo "0.72 0.62 0.57 0.36 0.66 0.36";; t2) echo "0.89 0
 echo
 echo "## IMU/UWB and IMU/MILPS (seed Tables 7.6–7.9 and the IKF/AKF comparison 7.10–7.13; MQA, m)"
 echo
-echo "| campaign | UWB xy seed | UWB xy ours | +smooth | UWB z seed | UWB z ours | MILPS xy seed | MILPS xy ours | +smooth | MILPS z seed | MILPS z ours | z_baro ours (UWB / MILPS) | AKF xy seed | AKF xy ours | AKF z seed | AKF z ours | MILPS orientation-free xy |"
-echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+echo "| campaign | UWB xy seed | UWB xy ours | +smooth | UWB z seed | UWB z ours | MILPS xy seed | MILPS xy ours | +smooth | MILPS z seed | MILPS z ours | z_baro ours (UWB / MILPS) | AKF xy seed | AKF xy ours | AKF z seed | AKF z ours | AKF (Q_xx) xy ours | MILPS orientation-free xy |"
+echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 for c in "$@"; do
   d=$out/$c
   [ -f "$d/eval/summary.csv" ] || continue
   case $c in t3|t3r) continue;; esac
   read -r su sm suz smz sa saz <<< "$(seedk "$c")"
-  echo "| $c | $su | $(val "$d" uwb mqa_xy_m) | $(val "$d" uwb+smooth mqa_xy_m) | $suz | $(val "$d" uwb mqa_z_m) | $sm | $(val "$d" milps mqa_xy_m) | $(val "$d" milps+smooth mqa_xy_m) | $smz | $(val "$d" milps mqa_z_m) | $(val "$d" uwb+baro mqa_z_m) / $(val "$d" milps+baro mqa_z_m) | $sa | $(val "$d" milps/akf-ll mqa_xy_m) | $saz | $(val "$d" milps/akf-ll mqa_z_m) | $(val "$d" milps-free mqa_xy_m) |"
+  echo "| $c | $su | $(val "$d" uwb mqa_xy_m) | $(val "$d" uwb+smooth mqa_xy_m) | $suz | $(val "$d" uwb mqa_z_m) | $sm | $(val "$d" milps mqa_xy_m) | $(val "$d" milps+smooth mqa_xy_m) | $smz | $(val "$d" milps mqa_z_m) | $(val "$d" uwb+baro mqa_z_m) / $(val "$d" milps+baro mqa_z_m) | $sa | $(val "$d" milps/akf-ll mqa_xy_m) | $saz | $(val "$d" milps/akf-ll mqa_z_m) | $(val "$d" milps/akf-xx mqa_xy_m) | $(val "$d" milps-free mqa_xy_m) |"
 done
 echo
 echo "## Route 3: baselines (seed Tables 7.15, 7.16; yaw MQA in degrees, xy in m)"

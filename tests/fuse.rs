@@ -802,3 +802,47 @@ fn the_student_scale_tightens_imu_uwb_on_t2r_and_logs_its_factor() {
         .iter()
         .all(|v| v.is_nan()));
 }
+
+/// The AKF with Q_xx (6.13) on t2, where scaling the whole prior (attitude included) broke away
+/// (make demo: 17.0 m against the IKF's 0.40 m): with the translation scaled (the default
+/// `filter.akf_xx_states`) both adaptive filters stay within twice the IKF; the seed's whole-Q⁻
+/// scaling, kept as `akf_xx_states = "all"`, does not.
+#[test]
+fn the_adaptive_filters_stay_within_twice_the_ikf_on_t2() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = simulate_synced_milps(d.path(), "t2");
+    let c = dir.to_str().unwrap();
+    let all = d.path().join("all.toml");
+    std::fs::write(&all, "[filter]\nakf_xx_states = \"all\"\n").unwrap();
+    let mut xy = std::collections::BTreeMap::new();
+    for (name, extra) in [
+        ("ikf", vec!["--filter", "ikf"]),
+        ("akf-ll", vec!["--filter", "akf-ll"]),
+        ("akf-xx", vec!["--filter", "akf-xx"]),
+        (
+            "akf-xx-all",
+            vec!["--filter", "akf-xx", "--config", all.to_str().unwrap()],
+        ),
+    ] {
+        let track = d.path().join(format!("{name}.parquet"));
+        let mut args = vec![
+            c,
+            "--method",
+            "milps",
+            "-q",
+            "--out",
+            track.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        run_ok("fuse", &args);
+        let s = evaluate_track(c, &track, &d.path().join(format!("ev-{name}")));
+        xy.insert(name, s.f64s("mqa_xy_m").unwrap()[0]);
+    }
+    eprintln!("t2 IMU/MILPS xy MQA: {xy:?}");
+    let ikf = xy["ikf"];
+    assert!(
+        xy["akf-ll"] <= 2.0 * ikf && xy["akf-xx"] <= 2.0 * ikf,
+        "{xy:?}"
+    );
+    assert!(xy["akf-xx-all"] > 2.0 * ikf, "the seed's scaling: {xy:?}");
+}

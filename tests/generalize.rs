@@ -114,7 +114,7 @@ fn evaluate_measures_the_clocks_against_the_truth() {
 /// Three varied campaigns per route through pipelines/generalize.sh (make generalize's small
 /// version): the whole chain runs, every method gives a track, and the pooled figures keep the
 /// issue's limits where nine campaigns can say so — the medians of IMU/UWB and IMU/MILPS smoothed,
-/// the IMU/UWB tail and every clock; the MILPS and DR tails (route 2's MILPS, the slow DR) are
+/// the IMU/UWB tail and every clock, the adaptive filters within twice the IKF; the MILPS and DR tails (route 2's MILPS, the slow DR) are
 /// bounded as regressions only (docs/generalize.md). Vary seed 1001 is the t1 whose short rests
 /// and strong vibration made sync refuse the mobile IMU's pairing (620 ppm) before the rest
 /// detector took its thresholds from the quietest second.
@@ -146,13 +146,23 @@ fn make_generalize_runs_every_method_on_varied_campaigns() {
             assert!(s.strs("campaign").unwrap().iter().all(|n| *n == c), "{c}");
             assert_eq!(
                 runs.len(),
-                if route == "t3" { 15 } else { 13 },
+                if route == "t3" { 16 } else { 14 },
                 "{c}: {runs:?}"
             );
             for (r, v) in runs.iter().zip(&xy) {
                 let v = v.unwrap_or(f64::NAN);
                 assert!(v.is_finite(), "{c} {r}: no MQA");
                 pooled.entry(r.clone()).or_default().push(v);
+            }
+            // the adaptive filters within twice the IKF on the same campaign
+            let of = |r: &str| xy[runs.iter().position(|x| x == r).unwrap()].unwrap();
+            for r in ["milps-akf-ll", "milps-akf-xx"] {
+                assert!(
+                    of(r) <= 2.0 * of("milps"),
+                    "{c}: {r} {} against the IKF's {}",
+                    of(r),
+                    of("milps")
+                );
             }
             let clocks = Table::read(&d.path().join(&c).join("eval/clocks.csv")).unwrap();
             for e in clocks.f64s("max_error_ms").unwrap() {

@@ -1,6 +1,7 @@
 //! The table of `make generalize` (pipelines/generalize.sh): over varied campaigns, per route and
 //! run, the median, p90 and max of the xy MQA and the yaw MQA at the crossings, and of every
-//! clock's mapping error against the truth; and which runs produced no track.
+//! clock's mapping error against the truth; the adaptive filters' xy against the IKF's on the
+//! same campaign; and which runs produced no track.
 //!
 //! Usage: generalize_table DIR CAMPAIGN... > table.md   (each DIR/CAMPAIGN/eval/ from evaluate)
 
@@ -56,6 +57,8 @@ fn main() {
     let mut xy: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
     let mut yaw: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
     let mut clocks: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    // AKF run → (campaign, its xy over the IKF's, `milps`)
+    let mut akf: BTreeMap<String, Vec<(String, f64)>> = BTreeMap::new();
     let mut per_route: BTreeMap<String, usize> = BTreeMap::new();
     let mut no_eval = Vec::new();
     for c in campaigns {
@@ -71,7 +74,13 @@ fn main() {
             s.opt_f64s("mqa_xy_m").unwrap(),
             s.opt_f64s("mqa_yaw_deg").unwrap(),
         );
+        let ikf = runs.iter().position(|r| r == "milps").and_then(|i| x[i]);
         for i in 0..runs.len() {
+            if let (true, Some(a), Some(b)) = (runs[i].starts_with("milps-akf"), x[i], ikf) {
+                akf.entry(runs[i].clone())
+                    .or_default()
+                    .push((c.clone(), a / b));
+            }
             let key = (route.clone(), runs[i].clone());
             xy.entry(key.clone())
                 .or_default()
@@ -120,6 +129,27 @@ fn main() {
         println!(
             "| {c} | {} | {:.2} | {:.2} | {:.2} |",
             s.n, s.median, s.p90, s.max
+        );
+    }
+    println!(
+        "\nThe adaptive filters against the IKF (`milps`) on the same campaign, xy MQA ratio:\n"
+    );
+    println!("| run | campaigns | median | max | worst campaign | above 2 |");
+    println!("| --- | --- | --- | --- | --- | --- |");
+    for (run, v) in &akf {
+        let ratios: Vec<f64> = v.iter().map(|(_, r)| *r).collect();
+        let s = stats(&ratios);
+        let worst = v
+            .iter()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|w| w.0.as_str());
+        let above = ratios.iter().filter(|r| **r > 2.0).count();
+        println!(
+            "| {run} | {} | {:.2} | {:.2} | {} | {above} |",
+            s.n,
+            s.median,
+            s.max,
+            worst.unwrap_or("-")
         );
     }
     if !no_eval.is_empty() {

@@ -191,7 +191,8 @@ impl<'a> Engine<'a> {
         let adaptive = matches!(cfg.filter.kind, FilterKind::AkfLl | FilterKind::AkfXx);
         if let (Some(u), true) = (&merged.attempt.u, kind == EventKind::Milps && adaptive) {
             if u.innov.len() == 3 || cfg.obs.milps_orientation_free {
-                self.akf.observe(&cfg.filter, u, &merged.attempt.rk);
+                self.akf
+                    .observe(&cfg.filter, &u.innov, &merged.attempt.q_vv_model);
             }
         }
         self.absorb(&xu, &pu, kind, &mut d);

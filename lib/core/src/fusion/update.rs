@@ -4,7 +4,7 @@
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
-use super::config::{FilterKind, FuseConfig};
+use super::config::{AkfStates, FilterKind, FuseConfig};
 use super::events::{EventKind, Geometry};
 use super::model::{tag_pos, Obs, Row};
 use super::track::Diag;
@@ -42,6 +42,9 @@ pub(super) struct Attempt {
     pub(super) n_chi2_rejected: usize,
     /// Q_ll of the rows used
     pub(super) rk: DMatrix<f64>,
+    /// the model's own Q_vv = H Q⁻ Hᵀ + Q_ll of the rows used, before any AKF scaling (the
+    /// adaptive filters' reference (6.12); empty unless the filter is adaptive)
+    pub(super) q_vv_model: DMatrix<f64>,
     /// ln of the likelihood of `keep0`'s readings under this prior: the rows used by Laplace's
     /// approximation at the solution, each dropped row by ln α − ½ (c + ln Q_vv,ii + ln 2π) with
     /// c = χ²₁,₁₋α — the density at the test's bound, times the test's rate of dropping a good
@@ -106,6 +109,7 @@ pub(super) fn attempt(
         keep: Vec::new(),
         n_chi2_rejected: n_chi2,
         rk: DMatrix::zeros(0, 0),
+        q_vv_model: DMatrix::zeros(0, 0),
         loglik: if c.with_loglik {
             dropped_ll(&[])
         } else {
@@ -118,10 +122,19 @@ pub(super) fn attempt(
     let sub = obs(&keep);
     let lk = DVector::from_iterator(keep.len(), keep.iter().map(|&i| c.l[i]));
     let rk = diag_r(&keep);
-    let mut pd_use = pd.clone();
-    if matches!(cfg.filter.kind, FilterKind::AkfXx) && c.kind == EventKind::Milps {
-        pd_use *= c.akf_lambda;
-    }
+    let adaptive = matches!(cfg.filter.kind, FilterKind::AkfLl | FilterKind::AkfXx);
+    let q_vv_model = if adaptive && c.kind == EventKind::Milps {
+        let h = sub.jacobian(xd);
+        let var = DVector::from_iterator(keep.len(), keep.iter().map(|&i| c.var[i]));
+        &h * pd * h.transpose() + DMatrix::from_diagonal(&var)
+    } else {
+        DMatrix::zeros(0, 0)
+    };
+    let pd_use = if cfg.filter.kind == FilterKind::AkfXx && c.kind == EventKind::Milps {
+        akf_xx_prior(pd, c.akf_lambda, cfg.filter.akf_xx_states)
+    } else {
+        pd.clone()
+    };
     let upd = filter_update(cfg, xd, &pd_use, &lk, &rk, &sub);
     let Some(u) = upd else {
         return rejected(n_chi2);
@@ -140,6 +153,7 @@ pub(super) fn attempt(
             keep,
             n_chi2_rejected: n_chi2,
             rk,
+            q_vv_model,
         };
     }
     let Some(gauss) = laplace_loglik(&sub, &u, xd, &pd_use, &lk, &rk) else {
@@ -151,7 +165,20 @@ pub(super) fn attempt(
         keep,
         n_chi2_rejected: n_chi2,
         rk,
+        q_vv_model,
     }
+}
+
+/// The `akf-xx` prior (6.13): Q⁻ scaled by λ, whole or (`AkfStates::Translation`) as D Q⁻ D
+/// with D = √λ on the position and velocity and 1 on the rest (congruent: stays symmetric
+/// positive semi-definite).
+pub(super) fn akf_xx_prior(pd: &DMatrix<f64>, lambda: f64, states: AkfStates) -> DMatrix<f64> {
+    if states == AkfStates::All {
+        return pd * lambda;
+    }
+    let r = lambda.sqrt();
+    let d = |i: usize| if i < 6 { r } else { 1.0 };
+    DMatrix::from_fn(pd.nrows(), pd.ncols(), |i, j| pd[(i, j)] * d(i) * d(j))
 }
 
 /// The innovation tests on the prior (7.3.2): an AoA reading whose angle residual, as a distance

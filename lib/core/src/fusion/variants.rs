@@ -4,8 +4,7 @@
 use nalgebra::{DMatrix, DVector};
 use std::collections::VecDeque;
 
-use super::config::{FilterConfig, FilterKind};
-use crate::kalman::Update;
+use super::config::FilterConfig;
 use crate::motion::{self, Cov, State};
 
 /// The gyro z bias state (`filter.gyro_z_bias`): its estimate, variance and cross-covariance
@@ -109,14 +108,11 @@ impl AkfWindow {
         }
     }
 
-    /// Take one MILPS update. Q_vv is the model's own H Q⁻ Hᵀ + Q_ll: the update's was computed
-    /// with the current λ (on Q_ll or on Q⁻), and a ratio against that would undo λ at every step.
-    pub fn observe(&mut self, cfg: &FilterConfig, u: &Update, rk: &DMatrix<f64>) {
-        let s_model = match cfg.kind {
-            FilterKind::AkfLl => &u.s - rk * (1.0 - 1.0 / self.lambda),
-            _ => (&u.s - rk) / self.lambda + rk,
-        };
-        self.hist.push_back((u.innov.clone(), s_model));
+    /// Take one MILPS update: its innovations and the model's own Q_vv (H Q⁻ Hᵀ + Q_ll before
+    /// any scaling: a ratio against the scaled one would undo λ at every step).
+    pub fn observe(&mut self, cfg: &FilterConfig, innov: &DVector<f64>, q_vv_model: &DMatrix<f64>) {
+        let (innov, s_model) = (innov.clone(), q_vv_model.clone());
+        self.hist.push_back((innov, s_model));
         if self.hist.len() > cfg.akf_m {
             self.hist.pop_front();
         }
