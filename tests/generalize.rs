@@ -51,6 +51,8 @@ fn a_varied_campaign_records_its_draws_and_repeats_with_its_seed() {
         "uwb.read_phase",
         "uwb.gross_error_rate",
         "camera.screen_frames",
+        "motion.start_offset_m.east",
+        "motion.start_yaw_deg",
     ] {
         assert!(rec.drawn.contains_key(key), "{key} not recorded");
     }

@@ -167,6 +167,37 @@ fn the_path_stays_in_the_corridors_and_crosses_the_points_in_route_order() {
     }
 }
 
+/// `motion.start_offset_m` and `start_yaw_deg` (drawn by `--vary`, ±0.1 m and ±10°): the platform
+/// stands off the start point, turned, and still crosses every point of the route.
+#[test]
+fn a_platform_placed_off_the_start_point_starts_there_and_drives_the_route() {
+    let d = tempfile::tempdir().unwrap();
+    let plain = simulate(d.path(), "t3");
+    let placed = variant(
+        d.path(),
+        "t3",
+        "placed",
+        "[motion]\nstart_offset_m = [0.08, -0.06]\nstart_yaw_deg = 9.0\n",
+    );
+    let first = |dir: &Path| {
+        let tr = read(dir, "truth/trajectory.parquet");
+        let f = |c: &str| tr.f64s(c).unwrap()[0];
+        let q = Vector4::new(f("q0"), f("q1"), f("q2"), f("q3"));
+        ([f("x"), f("y")], nlos_core::rotation::yaw_of(&q))
+    };
+    let ((p0, y0), (p1, y1)) = (first(&plain), first(&placed));
+    let dyaw = nlos_core::rotation::wrap_pi(y1 - y0).to_degrees();
+    assert!((dyaw - 9.0).abs() < 0.05, "start yaw {dyaw}°");
+    // the IMU's lever arm turns with the 9°: within 2 cm of the offset
+    let (dx, dy) = (p1[0] - p0[0], p1[1] - p0[1]);
+    assert!(
+        (dx - 0.08).hypot(dy + 0.06) < 0.02,
+        "start moved by ({dx:.3}, {dy:.3})"
+    );
+    let points = |dir: &Path| read(dir, "truth/crossings.csv").strs("point").unwrap();
+    assert_eq!(points(&placed), points(&plain));
+}
+
 #[test]
 fn imu_at_rest_reads_plus_g_on_z_with_the_configured_noise() {
     let d = tempfile::tempdir().unwrap();

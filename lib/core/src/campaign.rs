@@ -191,6 +191,12 @@ pub struct Motion {
     pub downhill: Downhill,
     /// the driver slows to an uphill ramp's speed (5.46) this far before the ramp, m (0: on it)
     pub ramp_lookahead_m: f64,
+    /// where the platform stands at the start, off the start control point: east, north, m
+    pub start_offset_m: [f64; 2],
+    /// its heading at the start, off the path's direction towards the next vertex, degrees
+    /// (counter-clockwise); with an offset or a yaw the path first steers onto the line to the
+    /// next vertex
+    pub start_yaw_deg: f64,
 }
 
 /// How the platform goes down a ramp steeper than α_max.
@@ -218,6 +224,8 @@ impl Default for Motion {
             joint_spacing_m: 3.0,
             downhill: Downhill::Roll,
             ramp_lookahead_m: 0.0,
+            start_offset_m: [0.0, 0.0],
+            start_yaw_deg: 0.0,
         }
     }
 }
@@ -653,6 +661,19 @@ impl CampaignConfig {
         non_negative("motion.stop_after_lap_s", m.stop_after_lap_s)?;
         non_negative("motion.joint_spacing_m", m.joint_spacing_m)?;
         non_negative("motion.ramp_lookahead_m", m.ramp_lookahead_m)?;
+        let off = m.start_offset_m[0].hypot(m.start_offset_m[1]);
+        if !(off <= 1.0) {
+            return Err(ConfigError {
+                key: "motion.start_offset_m".into(),
+                message: format!("must lie within 1 m of the start point (got {off} m)"),
+            });
+        }
+        if !(m.start_yaw_deg.abs() <= 45.0) {
+            return Err(ConfigError {
+                key: "motion.start_yaw_deg".into(),
+                message: format!("must lie in [-45, 45] (got {})", m.start_yaw_deg),
+            });
+        }
         positive("vehicle.mass_kg", self.vehicle.mass_kg)?;
         positive("vehicle.wheelbase_m", self.vehicle.wheelbase_m)?;
         if !(self.vehicle.alpha_max_deg > 0.0 && self.vehicle.alpha_max_deg < 90.0) {

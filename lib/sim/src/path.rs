@@ -318,6 +318,10 @@ pub struct CurveParams {
     pub corner_radius: f64,
     /// keyhole radius at dead ends, m
     pub uturn_radius: f64,
+    /// the platform's start off the first vertex (east, north, m) …
+    pub start_offset: P2,
+    /// … and off the direction to the second, rad
+    pub start_yaw: f64,
 }
 
 /// From `p` with `heading`, turn towards `next` on an arc of radius ≤ `radius` and drive the tangent
@@ -384,11 +388,24 @@ pub fn build_path(vertices: &[(String, P2)], params: CurveParams) -> Path {
     }
     path.marks.push((v[0].0.clone(), 0.0));
     let h0 = (v[1].1[1] - v[0].1[1]).atan2(v[1].1[0] - v[0].1[0]);
-    path.push(Segment::Line {
-        start: v[0].1,
-        heading: h0,
-        len: dist(v[0].1, v[1].1),
-    });
+    if params.start_offset == [0.0, 0.0] && params.start_yaw == 0.0 {
+        path.push(Segment::Line {
+            start: v[0].1,
+            heading: h0,
+            len: dist(v[0].1, v[1].1),
+        });
+    } else {
+        // placed off the point: steer from where it stands onto the line to the second vertex
+        let o = params.start_offset;
+        let p0 = [v[0].1[0] + o[0], v[0].1[1] + o[1]];
+        pursue(
+            &mut path,
+            p0,
+            h0 + params.start_yaw,
+            v[1].1,
+            params.corner_radius,
+        );
+    }
     for k in 1..v.len() - 1 {
         path.marks.push((v[k].0.clone(), path.len()));
         let (p, heading) = path.end().unwrap();
@@ -457,6 +474,8 @@ mod tests {
             CurveParams {
                 corner_radius: 0.6,
                 uturn_radius: 0.45,
+                start_offset: [0.0, 0.0],
+                start_yaw: 0.0,
             },
         );
         check_continuous(&p);
@@ -482,6 +501,8 @@ mod tests {
             CurveParams {
                 corner_radius: 0.6,
                 uturn_radius: r,
+                start_offset: [0.0, 0.0],
+                start_yaw: 0.0,
             },
         );
         check_continuous(&p);
@@ -501,5 +522,38 @@ mod tests {
         assert!((max_y - r).abs() < 1e-3, "{max_y}");
         let (e, h, _) = p.at(p.len());
         assert!(dist(e, [0.0, 0.0]) < 1e-9 && wrap_pi(h - PI).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_start_off_the_point_steers_onto_the_line_to_the_next_vertex() {
+        let v = vec![
+            ("a".to_string(), [0.0, 0.0]),
+            ("b".into(), [5.0, 0.0]),
+            ("c".into(), [5.0, 4.0]),
+        ];
+        let p = build_path(
+            &v,
+            CurveParams {
+                corner_radius: 0.6,
+                uturn_radius: 0.45,
+                start_offset: [0.05, -0.1],
+                start_yaw: 10f64.to_radians(),
+            },
+        );
+        check_continuous(&p);
+        let (q0, h0, _) = p.at(0.0);
+        assert!(dist(q0, [0.05, -0.1]) < 1e-12 && (h0 - 10f64.to_radians()).abs() < 1e-12);
+        // it still passes through b and c
+        for (id, s) in p.marks.iter().skip(1) {
+            let want = v.iter().find(|x| &x.0 == id).unwrap().1;
+            assert!(dist(p.at(*s).0, want) < 1e-9, "{id}");
+        }
+        // having turned right from its 10° onto a line to b (b lies 1.2° left of +x from q0)
+        let (_, hb, _) = p.at(p.marks[1].1);
+        assert!(
+            hb.to_degrees() > 0.0 && hb.to_degrees() < 2.0,
+            "{}",
+            hb.to_degrees()
+        );
     }
 }

@@ -235,6 +235,8 @@ pub fn plan(cfg: &CampaignConfig, tf: &TestField) -> Result<Plan, SimError> {
         CurveParams {
             corner_radius: cfg.motion.corner_radius_m,
             uturn_radius: cfg.motion.uturn_radius_m,
+            start_offset: cfg.motion.start_offset_m,
+            start_yaw: cfg.motion.start_yaw_deg.to_radians(),
         },
     );
     let marks: Vec<f64> = path

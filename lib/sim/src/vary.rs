@@ -36,6 +36,10 @@ pub mod ranges {
     pub const DRIVEN_DOWNHILL_SHARE: f64 = 0.5;
     /// how far before an uphill ramp the driver slows to its speed (`motion.ramp_lookahead_m`), m
     pub const RAMP_LOOKAHEAD_M: [f64; 2] = [0.0, 1.0];
+    /// placement on the start point (`motion.start_offset_m`), ± m per axis
+    pub const START_OFFSET_M: f64 = 0.1;
+    /// heading at the start off the path's (`motion.start_yaw_deg`), ± degrees
+    pub const START_YAW_DEG: f64 = 10.0;
 }
 
 /// Draw every varied parameter from [`ranges`] with the stream `vary` of `seed` and set it in
@@ -126,6 +130,14 @@ pub fn vary(cfg: &mut CampaignConfig, seed: u64) -> VaryRecord {
         &mut rng,
         &mut rec,
     );
+    // drawn last, so that the draws above stay those of the campaigns before the placement
+    let o = [-START_OFFSET_M, START_OFFSET_M];
+    cfg.motion.start_offset_m = [
+        draw("motion.start_offset_m.east", o, &mut rng, &mut rec),
+        draw("motion.start_offset_m.north", o, &mut rng, &mut rec),
+    ];
+    let y = [-START_YAW_DEG, START_YAW_DEG];
+    cfg.motion.start_yaw_deg = draw("motion.start_yaw_deg", y, &mut rng, &mut rec);
     cfg.vary = Some(rec.clone());
     rec
 }
@@ -176,6 +188,8 @@ mod tests {
             );
             driven += usize::from(m.downhill == Downhill::Driven);
             assert!((0.0..=1.0).contains(&m.ramp_lookahead_m));
+            assert!(m.start_offset_m.iter().all(|o| o.abs() <= 0.1));
+            assert!(m.start_yaw_deg.abs() <= 10.0);
             let mut b = CampaignConfig::default_for_tests();
             assert_eq!(vary(&mut b, seed), rec);
             assert_eq!(a, b);

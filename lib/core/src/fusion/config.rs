@@ -39,7 +39,7 @@ pub enum FilterKind {
     Ukf,
 }
 
-/// Which block of Q⁻ the `akf-xx` filter scales by λ (6.13).
+/// Which block of Q⁻ the `akf-xx` filter scales by λ (6.12).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum AkfStates {

@@ -43,7 +43,7 @@ pub(super) struct Attempt {
     /// Q_ll of the rows used
     pub(super) rk: DMatrix<f64>,
     /// the model's own Q_vv = H Q⁻ Hᵀ + Q_ll of the rows used, before any AKF scaling (the
-    /// adaptive filters' reference (6.12); empty unless the filter is adaptive)
+    /// adaptive filters' reference, the Q_vv of (6.11); empty unless the filter is adaptive)
     pub(super) q_vv_model: DMatrix<f64>,
     /// ln of the likelihood of `keep0`'s readings under this prior: the rows used by Laplace's
     /// approximation at the solution, each dropped row by ln α − ½ (c + ln Q_vv,ii + ln 2π) with
@@ -169,7 +169,7 @@ pub(super) fn attempt(
     }
 }
 
-/// The `akf-xx` prior (6.13): Q⁻ scaled by λ, whole or (`AkfStates::Translation`) as D Q⁻ D
+/// The `akf-xx` prior (6.12): Q⁻ scaled by λ, whole or (`AkfStates::Translation`) as D Q⁻ D
 /// with D = √λ on the position and velocity and 1 on the rest (congruent: stays symmetric
 /// positive semi-definite).
 pub(super) fn akf_xx_prior(pd: &DMatrix<f64>, lambda: f64, states: AkfStates) -> DMatrix<f64> {
@@ -331,5 +331,31 @@ fn filter_update(
             };
             ikf_update(xd, pd, lk, rk, sub, &ikf)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The translation block takes λ, its cross terms with the attitude √λ, the attitude 1; the
+    /// result is D P D, so it stays positive definite; `All` is λ·P.
+    #[test]
+    fn the_akf_xx_prior_scales_the_translation_block_congruently() {
+        let a = DMatrix::from_fn(10, 10, |i, j| ((i * 7 + j * 3) % 5) as f64 * 0.1);
+        let p = &a * a.transpose() + DMatrix::identity(10, 10);
+        let q = akf_xx_prior(&p, 4.0, AkfStates::Translation);
+        for i in 0..10 {
+            for j in 0..10 {
+                let f = match (i < 6, j < 6) {
+                    (true, true) => 4.0,
+                    (false, false) => 1.0,
+                    _ => 2.0,
+                };
+                assert!((q[(i, j)] - f * p[(i, j)]).abs() < 1e-12, "({i}, {j})");
+            }
+        }
+        assert!(q.clone().cholesky().is_some());
+        assert_eq!(akf_xx_prior(&p, 4.0, AkfStates::All), &p * 4.0);
     }
 }

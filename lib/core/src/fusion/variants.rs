@@ -89,8 +89,9 @@ pub fn to_cov(p: &DMatrix<f64>) -> Cov {
     Cov::from_column_slice(p.as_slice())
 }
 
-/// The adaptive filters' factor λ (6.10)–(6.13): tr(Q̂_vv) / tr(Q_vv) over the last m MILPS
-/// innovations, on Q_ll (`akf-ll`) or on Q⁻ (`akf-xx`).
+/// The adaptive filters' factor λ (6.10)–(6.11): tr(Q̂_vv) / tr(Q_vv) over the last m MILPS
+/// innovations, on Q⁻ (`akf-xx`, (6.12)) or on Q_ll (`akf-ll`, (6.13)); λ = 1 until m
+/// innovations are in the window (Q̂_vv of (6.10) needs m).
 #[derive(Debug, Clone)]
 pub struct AkfWindow {
     /// the last m innovations and the model's own Q_vv
@@ -117,7 +118,7 @@ impl AkfWindow {
             self.hist.pop_front();
         }
         let n = self.hist[0].0.len();
-        if self.hist.iter().all(|(v, _)| v.len() == n) {
+        if self.hist.len() == cfg.akf_m && self.hist.iter().all(|(v, _)| v.len() == n) {
             let len = self.hist.len() as f64;
             let est: f64 = self.hist.iter().map(|(v, _)| v.norm_squared()).sum::<f64>() / len;
             let th: f64 = self.hist.iter().map(|(_, s)| s.trace()).sum::<f64>() / len;
@@ -162,4 +163,39 @@ pub fn student_scale(
         }
     }
     f
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// λ (6.11) stays 1 until m innovations are in, then is the traces' ratio, held ≥ the floor.
+    #[test]
+    fn the_akf_factor_waits_for_a_full_window_and_is_the_traces_ratio() {
+        let cfg = FilterConfig {
+            akf_m: 3,
+            akf_min_lambda: 0.0,
+            ..FilterConfig::default()
+        };
+        let s = DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 2.0, 3.0]));
+        let mut w = AkfWindow::new();
+        let v = |a: f64| DVector::from_vec(vec![a, 0.0, 0.0]);
+        w.observe(&cfg, &v(6.0), &s);
+        w.observe(&cfg, &v(6.0), &s);
+        assert_eq!(w.lambda, 1.0, "two of three innovations");
+        w.observe(&cfg, &v(0.0), &s);
+        // Σ|v|²/m = 24, tr(Q_vv) = 6
+        assert!((w.lambda - 4.0).abs() < 1e-12, "{}", w.lambda);
+        // the oldest leaves the window: (36 + 0 + 0)/3 / 6 = 2
+        w.observe(&cfg, &v(0.0), &s);
+        assert!((w.lambda - 2.0).abs() < 1e-12, "{}", w.lambda);
+        let floored = FilterConfig {
+            akf_min_lambda: 1.0,
+            ..cfg
+        };
+        for _ in 0..3 {
+            w.observe(&floored, &v(0.0), &s);
+        }
+        assert_eq!(w.lambda, 1.0);
+    }
 }
