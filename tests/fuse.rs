@@ -803,17 +803,17 @@ fn the_student_scale_tightens_imu_uwb_on_t2r_and_logs_its_factor() {
         .all(|v| v.is_nan()));
 }
 
-/// The AKF with Q_xx (6.13) on t2, where scaling the whole prior (attitude included) broke away
-/// (make demo: 17.0 m against the IKF's 0.40 m): with the translation scaled (the default
-/// `filter.akf_xx_states`) both adaptive filters stay within twice the IKF; the seed's whole-Q⁻
-/// scaling, kept as `akf_xx_states = "all"`, does not.
+/// The AKF with Q_xx (6.12) on t2, where carrying the scaled posterior on broke away (make demo:
+/// 17.0 m against the IKF's 0.40 m; λ compounds over a run of cycles): with the covariance of the
+/// unscaled update carried on (the default `filter.akf_xx_posterior`) both adaptive filters stay
+/// within twice the IKF; the seed's recursion, kept as `akf_xx_posterior = "scaled"`, does not.
 #[test]
 fn the_adaptive_filters_stay_within_twice_the_ikf_on_t2() {
     let d = tempfile::tempdir().unwrap();
     let dir = simulate_synced_milps(d.path(), "t2");
     let c = dir.to_str().unwrap();
     let all = d.path().join("all.toml");
-    std::fs::write(&all, "[filter]\nakf_xx_states = \"all\"\n").unwrap();
+    std::fs::write(&all, "[filter]\nakf_xx_posterior = \"scaled\"\n").unwrap();
     let mut xy = std::collections::BTreeMap::new();
     for (name, extra) in [
         ("ikf", vec!["--filter", "ikf"]),

@@ -39,16 +39,14 @@ pub enum FilterKind {
     Ukf,
 }
 
-/// Which block of Q⁻ the `akf-xx` filter scales by λ (6.12).
+/// What the `akf-xx` filter carries on after an update on the scaled prior (6.12).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
-pub enum AkfStates {
-    /// position and velocity (states 0–5; their cross terms with the attitude take √λ): λ
-    /// measures how far the MILPS positions miss, and an attitude widened with them lets the
-    /// field's heading rows turn the platform
-    Translation,
-    /// the whole Q⁻, the seed's
-    All,
+pub enum AkfPosterior {
+    /// the state from the scaled prior, the covariance of the update on the unscaled one
+    Nominal,
+    /// the scaled update's covariance (the seed's recursion: λ compounds over the cycles)
+    Scaled,
 }
 
 impl FilterKind {
@@ -81,8 +79,8 @@ pub struct FilterConfig {
     /// not in the seed: the AKF's λ is held at or above this (1: the adaptation only inflates
     /// the noise the model gives; 0: the seed's, which lets ten innovations shrink it)
     pub akf_min_lambda: f64,
-    /// not in the seed: which states `akf-xx` scales (translation; all = the seed's)
-    pub akf_xx_states: AkfStates,
+    /// not in the seed: the covariance `akf-xx` carries on (nominal; scaled = the seed's)
+    pub akf_xx_posterior: AkfPosterior,
     /// UKF scaling ζ of the sigma points (A.3): spread sqrt(u + ζ)·σ, u = 10 states; ζ > −10
     pub ukf_zeta: f64,
     /// the seed's outlook (8.2): estimate the gyro z bias as an 11th state (subtracted from the
@@ -134,7 +132,7 @@ impl Default for FilterConfig {
             line_search: true,
             akf_m: 10,
             akf_min_lambda: 1.0,
-            akf_xx_states: AkfStates::Translation,
+            akf_xx_posterior: AkfPosterior::Nominal,
             ukf_zeta: 1.0,
             gyro_z_bias: false,
             sigma_gyro_z_bias_dps: 0.2,

@@ -148,6 +148,64 @@ fn the_update_likelihood_is_the_exact_gaussian_for_a_linear_model_and_prices_dro
     assert!((a.loglik - want).abs() < 1e-9, "{} vs {want}", a.loglik);
 }
 
+/// `akf-xx` on a linear model (two heights): the state is the Kalman update on λ·Q⁻ (6.12), the
+/// covariance carried on that of the update on Q⁻ (`AkfPosterior::Nominal`), or of λ·Q⁻ (`Scaled`).
+#[test]
+fn the_akf_xx_update_takes_the_scaled_gain_and_the_nominal_covariance() {
+    let g = geo();
+    let rows = vec![Row::Height, Row::Height];
+    let xd = DVector::from_vec(vec![1.0, 2.0, 0.3, 0.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+    let mut pd = DMatrix::<f64>::identity(10, 10) * 0.01;
+    pd[(2, 2)] = 0.04;
+    let (var, l) = (vec![0.01, 0.02], [0.35, 0.28]);
+    let h = DMatrix::from_fn(2, 10, |_, c| if c == 2 { 1.0 } else { 0.0 });
+    let r = DMatrix::from_diagonal(&DVector::from_vec(var.clone()));
+    let v = DVector::from_vec(vec![l[0] - xd[2], l[1] - xd[2]]);
+    // the textbook update on a prior p
+    let kalman = |p: &DMatrix<f64>| {
+        let s = &h * p * h.transpose() + &r;
+        let k = p * h.transpose() * s.try_inverse().unwrap();
+        let i = DMatrix::<f64>::identity(10, 10);
+        (&xd + &k * &v, (&i - &k * &h) * p)
+    };
+    let lambda = 4.0;
+    for (posterior, want_p) in [
+        (config::AkfPosterior::Nominal, kalman(&pd).1),
+        (config::AkfPosterior::Scaled, kalman(&(&pd * lambda)).1),
+    ] {
+        let mut cfg = FuseConfig::default();
+        cfg.filter.kind = FilterKind::AkfXx;
+        cfg.filter.akf_xx_posterior = posterior;
+        cfg.outliers.chi2 = false;
+        let full = Obs {
+            rows: rows.clone(),
+            geo: &g,
+            lag: 0.0,
+            slot: None,
+        };
+        let v0 = full.residual(&DVector::from_vec(l.to_vec()), &xd);
+        let ctx = UpdateCtx {
+            cfg: &cfg,
+            geo: &g,
+            rows: &rows,
+            l: &l,
+            var: &var,
+            v0: &v0,
+            kind: EventKind::Milps,
+            lag: 0.0,
+            scale_ll: 1.0,
+            akf_lambda: lambda,
+            prior_pos: Vector3::new(xd[0], xd[1], xd[2]),
+            with_loglik: false,
+            slot: None,
+        };
+        let u = attempt(&ctx, &xd, &pd, &[0, 1]).u.expect("an update");
+        let want_x = kalman(&(&pd * lambda)).0;
+        assert!((&u.x - &want_x).amax() < 1e-9, "{posterior:?}: x");
+        assert!((&u.p - &want_p).amax() < 1e-9, "{posterior:?}: p");
+    }
+}
+
 #[test]
 fn every_observation_jacobian_passes_finite_differences() {
     let g = geo();

@@ -4,7 +4,7 @@
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
-use super::config::{AkfStates, FilterKind, FuseConfig};
+use super::config::{AkfPosterior, FilterKind, FuseConfig};
 use super::events::{EventKind, Geometry};
 use super::model::{tag_pos, Obs, Row};
 use super::track::Diag;
@@ -72,6 +72,15 @@ pub(super) fn attempt(
             idx.iter().map(|&i| c.var[i] * c.scale_ll),
         ))
     };
+    // the model's own Q_ll: the χ² test judges the readings against it, so that the AKF's λ,
+    // which weights them in the update, cannot widen the gate (a drifting filter's large
+    // innovations would raise λ and let more of them through: akf-ll broke away so)
+    let model_r = |idx: &[usize]| {
+        DMatrix::from_diagonal(&DVector::from_iterator(
+            idx.len(),
+            idx.iter().map(|&i| c.var[i]),
+        ))
+    };
     let ln2pi = (2.0 * std::f64::consts::PI).ln();
     // Q_vv of keep0 under this prior: the χ² test's and the dropped rows' likelihood (neither
     // wanted: not computed)
@@ -80,7 +89,7 @@ pub(super) fn attempt(
     } else {
         let h = obs(keep0).jacobian(xd);
         (
-            &h * pd * h.transpose() + diag_r(keep0),
+            &h * pd * h.transpose() + model_r(keep0),
             DVector::from_iterator(keep0.len(), keep0.iter().map(|&i| c.v0[i])),
         )
     };
@@ -125,17 +134,11 @@ pub(super) fn attempt(
     let adaptive = matches!(cfg.filter.kind, FilterKind::AkfLl | FilterKind::AkfXx);
     let q_vv_model = if adaptive && c.kind == EventKind::Milps {
         let h = sub.jacobian(xd);
-        let var = DVector::from_iterator(keep.len(), keep.iter().map(|&i| c.var[i]));
-        &h * pd * h.transpose() + DMatrix::from_diagonal(&var)
+        &h * pd * h.transpose() + model_r(&keep)
     } else {
         DMatrix::zeros(0, 0)
     };
-    let pd_use = if cfg.filter.kind == FilterKind::AkfXx && c.kind == EventKind::Milps {
-        akf_xx_prior(pd, c.akf_lambda, cfg.filter.akf_xx_states)
-    } else {
-        pd.clone()
-    };
-    let upd = filter_update(cfg, xd, &pd_use, &lk, &rk, &sub);
+    let upd = akf_xx_update(cfg, c, xd, pd, (&lk, &rk, &sub));
     let Some(u) = upd else {
         return rejected(n_chi2);
     };
@@ -156,7 +159,7 @@ pub(super) fn attempt(
             q_vv_model,
         };
     }
-    let Some(gauss) = laplace_loglik(&sub, &u, xd, &pd_use, &lk, &rk) else {
+    let Some(gauss) = laplace_loglik(&sub, &u, xd, &akf_xx_prior(c, pd), &lk, &rk) else {
         return rejected(n_chi2);
     };
     Attempt {
@@ -169,16 +172,36 @@ pub(super) fn attempt(
     }
 }
 
-/// The `akf-xx` prior (6.12): Q⁻ scaled by λ, whole or (`AkfStates::Translation`) as D Q⁻ D
-/// with D = √λ on the position and velocity and 1 on the rest (congruent: stays symmetric
-/// positive semi-definite).
-pub(super) fn akf_xx_prior(pd: &DMatrix<f64>, lambda: f64, states: AkfStates) -> DMatrix<f64> {
-    if states == AkfStates::All {
-        return pd * lambda;
+/// The prior the update's gain is computed with: Q⁻ scaled by λ for an `akf-xx` MILPS update
+/// ((6.12), the whole Q⁻), else Q⁻.
+pub(super) fn akf_xx_prior(c: &UpdateCtx, pd: &DMatrix<f64>) -> DMatrix<f64> {
+    if c.cfg.filter.kind == FilterKind::AkfXx && c.kind == EventKind::Milps {
+        pd * c.akf_lambda
+    } else {
+        pd.clone()
     }
-    let r = lambda.sqrt();
-    let d = |i: usize| if i < 6 { r } else { 1.0 };
-    DMatrix::from_fn(pd.nrows(), pd.ncols(), |i, j| pd[(i, j)] * d(i) * d(j))
+}
+
+/// The filter's update; for `akf-xx` on MILPS with λ ≠ 1 the state from the scaled prior (6.12)
+/// and, with `filter.akf_xx_posterior` nominal, the covariance of the update on the unscaled
+/// prior: carried on, the scaled posterior would be scaled again at the next cycle, λⁿ over a
+/// run of cycles with λ > 1, and the track followed every cycle away.
+fn akf_xx_update(
+    cfg: &FuseConfig,
+    c: &UpdateCtx,
+    xd: &DVector<f64>,
+    pd: &DMatrix<f64>,
+    (lk, rk, sub): (&DVector<f64>, &DMatrix<f64>, &Obs),
+) -> Option<Update> {
+    let scaled = akf_xx_prior(c, pd);
+    let mut upd = filter_update(cfg, xd, &scaled, lk, rk, sub)?;
+    let adapted = cfg.filter.kind == FilterKind::AkfXx && c.kind == EventKind::Milps;
+    if adapted && c.akf_lambda != 1.0 && cfg.filter.akf_xx_posterior == AkfPosterior::Nominal {
+        if let Some(nominal) = filter_update(cfg, xd, pd, lk, rk, sub) {
+            upd.p = nominal.p;
+        }
+    }
+    Some(upd)
 }
 
 /// The innovation tests on the prior (7.3.2): an AoA reading whose angle residual, as a distance
@@ -331,31 +354,5 @@ fn filter_update(
             };
             ikf_update(xd, pd, lk, rk, sub, &ikf)
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The translation block takes λ, its cross terms with the attitude √λ, the attitude 1; the
-    /// result is D P D, so it stays positive definite; `All` is λ·P.
-    #[test]
-    fn the_akf_xx_prior_scales_the_translation_block_congruently() {
-        let a = DMatrix::from_fn(10, 10, |i, j| ((i * 7 + j * 3) % 5) as f64 * 0.1);
-        let p = &a * a.transpose() + DMatrix::identity(10, 10);
-        let q = akf_xx_prior(&p, 4.0, AkfStates::Translation);
-        for i in 0..10 {
-            for j in 0..10 {
-                let f = match (i < 6, j < 6) {
-                    (true, true) => 4.0,
-                    (false, false) => 1.0,
-                    _ => 2.0,
-                };
-                assert!((q[(i, j)] - f * p[(i, j)]).abs() < 1e-12, "({i}, {j})");
-            }
-        }
-        assert!(q.clone().cholesky().is_some());
-        assert_eq!(akf_xx_prior(&p, 4.0, AkfStates::All), &p * 4.0);
     }
 }
