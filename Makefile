@@ -62,6 +62,7 @@ bench: build
 ## agreement with Python peers, installed into virtual environments under out/ (not part of make test)
 crosscheck: build
 	pipelines/crosscheck-evo.sh
+	pipelines/check-kalibr.sh
 	pipelines/crosscheck-filterpy.sh
 	pipelines/bench-allan.sh
 

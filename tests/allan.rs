@@ -477,3 +477,91 @@ fn the_same_input_gives_the_same_bytes_whatever_the_thread_count() {
         assert_eq!(outs[0], outs[2], "{kind}: 1 vs 3 threads");
     }
 }
+
+/// `allan --kalibr` on the ADIS16405 recording: Kalibr's keys, each density the largest over the
+/// axes of the −½ line, against the published overlapping ADEV (σ(τ)·√τ at τ = 0.16 s, inside
+/// every axis' fitted range), converted to SI (deg/s → rad/s, g → m/s²).
+#[test]
+fn kalibr_imu_yaml_of_the_adis16405_matches_the_published_curve() {
+    let data = shared().join("data/allan");
+    let d = tempfile::tempdir().unwrap();
+    let yaml = d.path().join("imu.yaml");
+    run_ok(
+        "allan",
+        &[
+            data.join("adis_16405_imu1.csv.gz").to_str().unwrap(),
+            "--columns",
+            "gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z",
+            "--rate",
+            "100",
+            "--kind",
+            "oadev",
+            "--unit",
+            "gyr=deg/s,acc=g",
+            "--out",
+            d.path().join("o.csv").to_str().unwrap(),
+            "--kalibr",
+            yaml.to_str().unwrap(),
+            "--rostopic",
+            "/adis/imu",
+            "-q",
+        ],
+    );
+    let text = std::fs::read_to_string(&yaml).unwrap();
+    let value = |key: &str| -> String {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(&format!("{key}:")))
+            .unwrap_or_else(|| panic!("no {key} in {text}"));
+        let v = line[key.len() + 1..].split('#').next().unwrap().trim();
+        v.to_string()
+    };
+    let num = |key: &str| value(key).parse::<f64>().unwrap();
+    let refs = Table::read(&data.join("adis_av_reference.csv")).unwrap();
+    let (rch, rtau, rdev) = (
+        refs.strs("channel").unwrap(),
+        refs.f64s("tau_s").unwrap(),
+        refs.f64s("adev").unwrap(),
+    );
+    let published = |prefix: &str, si: f64| {
+        (0..rch.len())
+            .filter(|&i| rch[i].starts_with(prefix) && (rtau[i] - 0.16).abs() < 1e-9)
+            .map(|i| rdev[i] * rtau[i].sqrt() * si)
+            .fold(0.0, f64::max)
+    };
+    let gyr = published("gyr", std::f64::consts::PI / 180.0);
+    let acc = published("acc", 9.80665);
+    let (g, a) = (
+        num("gyroscope_noise_density"),
+        num("accelerometer_noise_density"),
+    );
+    eprintln!("ADIS16405 Kalibr: gyroscope {g:e} (published curve {gyr:e}), accelerometer {a:e} ({acc:e})");
+    assert!((g / gyr - 1.0).abs() < 0.05, "gyroscope {g} vs {gyr}");
+    assert!((a / acc - 1.0).abs() < 0.05, "accelerometer {a} vs {acc}");
+    // the random walks are positive and in SI (K of gyr_z: 8.894e-4 deg/s/√s in the printout)
+    let gk = num("gyroscope_random_walk");
+    assert!((gk - 8.8940e-4f64.to_radians()).abs() < 1e-3 * gk, "{gk}");
+    assert!(num("accelerometer_random_walk") > 0.0);
+    assert_eq!(value("rostopic"), "\"/adis/imu\"");
+    assert_eq!(num("update_rate"), 100.0);
+    // a gyro-only run cannot fill the file: refused, nothing written
+    let err = run_err(
+        "allan",
+        &[
+            data.join("adis_16405_imu1.csv.gz").to_str().unwrap(),
+            "--columns",
+            "gyr_x",
+            "--rate",
+            "100",
+            "--unit",
+            "deg/s",
+            "--out",
+            d.path().join("g.csv").to_str().unwrap(),
+            "--kalibr",
+            d.path().join("g.yaml").to_str().unwrap(),
+            "-q",
+        ],
+    );
+    assert!(err.contains("accelerometer channels"), "{err}");
+    assert!(!d.path().join("g.yaml").exists() && !d.path().join("g.csv").exists());
+}

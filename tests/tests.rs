@@ -10,6 +10,7 @@ mod baseline;
 mod evaluate;
 mod fuse;
 mod generalize;
+mod import;
 mod milps;
 mod pipeline;
 mod regression;

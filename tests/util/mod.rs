@@ -35,6 +35,7 @@ pub fn bin(name: &str) -> PathBuf {
         "sync" => PathBuf::from(env!("CARGO_BIN_EXE_sync")),
         "fuse" => PathBuf::from(env!("CARGO_BIN_EXE_fuse")),
         "baseline-lsq" => PathBuf::from(env!("CARGO_BIN_EXE_baseline-lsq")),
+        "import" => PathBuf::from(env!("CARGO_BIN_EXE_import")),
         other => panic!("unknown tool {other}"),
     }
 }

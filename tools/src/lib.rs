@@ -18,6 +18,7 @@ pub mod cycles;
 pub mod evaluate;
 pub mod events;
 pub mod fuse;
+pub mod import;
 pub mod milps_extract;
 pub mod sync;
 pub mod uwb;

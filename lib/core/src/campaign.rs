@@ -662,13 +662,13 @@ impl CampaignConfig {
         non_negative("motion.joint_spacing_m", m.joint_spacing_m)?;
         non_negative("motion.ramp_lookahead_m", m.ramp_lookahead_m)?;
         let off = m.start_offset_m[0].hypot(m.start_offset_m[1]);
-        if !(off <= 1.0) {
+        if off.is_nan() || off > 1.0 {
             return Err(ConfigError {
                 key: "motion.start_offset_m".into(),
                 message: format!("must lie within 1 m of the start point (got {off} m)"),
             });
         }
-        if !(m.start_yaw_deg.abs() <= 45.0) {
+        if m.start_yaw_deg.is_nan() || m.start_yaw_deg.abs() > 45.0 {
             return Err(ConfigError {
                 key: "motion.start_yaw_deg".into(),
                 message: format!("must lie in [-45, 45] (got {})", m.start_yaw_deg),

@@ -2,10 +2,12 @@
 //! and a log-log plot (seed 3.3.3, eqs. 3.12–3.15).
 
 mod input;
+mod kalibr;
 mod plot;
 mod report;
 mod tables;
 
+pub use kalibr::yaml_float;
 pub use report::coefficient_report;
 
 use nlos_core::allan::{coefficients, deviations, Coefficients, Kind, Point, Prefix, Taus};
@@ -37,8 +39,13 @@ pub struct Request {
     pub coeffs: Option<PathBuf>,
     /// probability of the confidence interval
     pub conf: f64,
-    /// the signals' unit (else by column name)
+    /// the signals' unit: one for all (`deg/s`) or per column prefix (`acc=g,gyr=deg/s`); else
+    /// by column name
     pub unit: Option<String>,
+    /// Kalibr's imu.yaml
+    pub kalibr: Option<PathBuf>,
+    /// the rostopic written into it
+    pub rostopic: String,
     /// the rows with T0 ≤ t ≤ T1
     pub window: Option<(f64, f64)>,
     /// print the time spent reading and computing
@@ -79,6 +86,21 @@ fn default_unit(col: &str) -> &'static str {
     }
 }
 
+/// The unit of column `col`: `--unit` for all, or its `prefix=unit` entry whose prefix the column
+/// starts with, else by the column's name.
+fn unit_of(unit: &Option<String>, col: &str) -> String {
+    match unit {
+        Some(u) if u.contains('=') => u
+            .split(',')
+            .filter_map(|e| e.split_once('='))
+            .find(|(p, _)| col.starts_with(p.trim()))
+            .map(|(_, v)| v.trim().to_string())
+            .unwrap_or_else(|| default_unit(col).to_string()),
+        Some(u) => u.clone(),
+        None => default_unit(col).to_string(),
+    }
+}
+
 impl Request {
     /// The settings that mean nothing, refused before anything is read.
     pub fn check(&self) -> anyhow::Result<()> {
@@ -96,6 +118,12 @@ impl Request {
         }
         for p in &self.plot {
             nlos_plot::check_type(p)?;
+        }
+        if let Some(k) = &self.kalibr {
+            let ext = k.extension().and_then(|e| e.to_str()).unwrap_or("");
+            if !matches!(ext, "yaml" | "yml") {
+                anyhow::bail!("--kalibr {}: expected a .yaml file", k.display());
+            }
         }
         Ok(())
     }
@@ -168,10 +196,7 @@ fn analyse(req: &Request, tau0: f64, rows: Option<RowRange>) -> anyhow::Result<V
         });
         drop(prefix);
         t_compute += t_channel.elapsed();
-        let unit = req
-            .unit
-            .clone()
-            .unwrap_or_else(|| default_unit(&name).to_string());
+        let unit = unit_of(&req.unit, &name);
         let coeffs = coefficients(&points);
         channels.push(Channel {
             name,
@@ -200,6 +225,7 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
     outs.input(&req.input)?;
     let out_tmp = outs.file(&req.out)?;
     let coeffs_tmp = req.coeffs.as_ref().map(|p| outs.file(p)).transpose()?;
+    let kalibr_tmp = req.kalibr.as_ref().map(|p| outs.file(p)).transpose()?;
     let plot_tmps: Vec<PathBuf> = req
         .plot
         .iter()
@@ -220,6 +246,15 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
     tables::deviations_table(&channels, req.kind).write(&out_tmp, &prov)?;
     if let Some(path) = &coeffs_tmp {
         tables::coefficient_table(&tables::coefficient_rows(&channels)).write(path, &prov)?;
+    }
+    if let Some(path) = &kalibr_tmp {
+        let source = format!(
+            "{} ({kind}, τ {}, {rate} Hz)",
+            req.input.display(),
+            req.taus.1
+        );
+        let text = kalibr::kalibr_yaml(&channels, rate, &req.rostopic, &source)?;
+        std::fs::write(path, text).map_err(|e| nlos_io::IoError::os(path, e))?;
     }
     if !plot_tmps.is_empty() {
         let name = req

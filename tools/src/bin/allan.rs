@@ -14,6 +14,10 @@ Example:
       from the t column; prints N (random walk), B (bias instability) and K (rate random walk)
       per channel and draws all curves with their fitted lines.
   allan imu1.csv.gz --columns gyr_x --rate 100 --unit deg/s --kind oadev --taus log:10 --out o.csv
+  allan adis.csv.gz --columns gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z --rate 100 --kind oadev \
+      --unit gyr=deg/s,acc=g --out o.csv --kalibr imu.yaml --rostopic /imu/data
+      also Kalibr's imu.yaml: accelerometer and gyroscope noise density (N) and random walk (K)
+      in SI units, each the largest over the three axes, with the τ range of each fit.
 
 Output columns: channel, tau_s, n_clusters, dev, ci_low, ci_high (68.3 % by default, from
 equivalent degrees of freedom and the chi-square distribution; docs/allan.md), edf, m, kind.";
@@ -48,9 +52,17 @@ struct Args {
     /// probability of the confidence interval
     #[arg(long, default_value_t = 0.683, allow_negative_numbers = true)]
     conf: f64,
-    /// unit of the input signals, for the coefficients (default by column name: acc_* m/s², gyr_* rad/s, mag_* mGs)
+    /// unit of the input signals, for the coefficients: one for all (deg/s) or per column prefix
+    /// (acc=g,gyr=deg/s); default by column name: acc_* m/s², gyr_* rad/s, mag_* mGs
     #[arg(long)]
     unit: Option<String>,
+    /// also write Kalibr's IMU noise file (imu.yaml: the acc_* and gyr_* channels' N and K in SI
+    /// units, the largest over the axes)
+    #[arg(long, value_name = "IMU.yaml")]
+    kalibr: Option<PathBuf>,
+    /// the rostopic written into the Kalibr file
+    #[arg(long, default_value = "/imu0")]
+    rostopic: String,
     /// analyse only the rows with T0 ≤ t ≤ T1 (seconds of the t column), e.g. a campaign's rest
     #[arg(long, value_name = "T0,T1", allow_hyphen_values = true, value_parser = parse_window)]
     window: Option<(f64, f64)>,
@@ -81,6 +93,8 @@ fn run() -> anyhow::Result<()> {
         coeffs: a.coeffs,
         conf: a.conf,
         unit: a.unit,
+        kalibr: a.kalibr,
+        rostopic: a.rostopic,
         window: a.window,
         timing: a.timing,
         quiet: a.quiet,
