@@ -82,8 +82,32 @@ pub fn chi2_cdf(x: f64, k: f64) -> f64 {
     gamma_p(k / 2.0, x / 2.0)
 }
 
-/// Chi-square quantile: the x with `chi2_cdf(x, k) = p`, by bisection to 1e-12 relative.
+thread_local! {
+    /// The quantiles computed on this thread, by (p, k) bits: the filters ask for the same few
+    /// (α and a handful of degrees of freedom) at every update, and each costs a bisection.
+    static QUANTILES: std::cell::RefCell<std::collections::HashMap<(u64, u64), f64>> =
+        Default::default();
+}
+
+/// Chi-square quantile: the x with `chi2_cdf(x, k) = p`, by bisection to 1e-12 relative
+/// (remembered per thread: the same arguments give the same bits).
 pub fn chi2_quantile(p: f64, k: f64) -> f64 {
+    let key = (p.to_bits(), k.to_bits());
+    if let Some(x) = QUANTILES.with(|q| q.borrow().get(&key).copied()) {
+        return x;
+    }
+    let x = chi2_quantile_bisect(p, k);
+    QUANTILES.with(|q| {
+        let mut q = q.borrow_mut();
+        if q.len() >= 4096 {
+            q.clear();
+        }
+        q.insert(key, x);
+    });
+    x
+}
+
+fn chi2_quantile_bisect(p: f64, k: f64) -> f64 {
     let (mut lo, mut hi) = (0.0, k.max(1.0));
     while chi2_cdf(hi, k) < p {
         hi *= 2.0;
@@ -105,6 +129,15 @@ pub fn chi2_quantile(p: f64, k: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_remembered_quantile_is_the_bisection_s_bits() {
+        for (p, k) in [(0.99, 1.0), (0.99, 3.0), (0.995, 7.5), (0.01, 2.0)] {
+            let first = chi2_quantile(p, k);
+            assert_eq!(first.to_bits(), chi2_quantile_bisect(p, k).to_bits());
+            assert_eq!(first.to_bits(), chi2_quantile(p, k).to_bits());
+        }
+    }
 
     #[test]
     fn reference_values() {
