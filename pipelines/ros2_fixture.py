@@ -17,77 +17,24 @@ from pathlib import Path
 
 from mcap_ros2.writer import Writer
 
+SEP = "=" * 80 + "\n"
+HEADER_DEFS = (SEP + "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+               + SEP + "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n")
+VECTOR3_DEF = SEP + "MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n"
+QUATERNION_DEF = SEP + "MSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 w\n"
+# each message's definition as ROS 2 concatenates it: its fields, then every type it uses
 DEFS = {
-    "sensor_msgs/msg/Imu": """std_msgs/Header header
-geometry_msgs/Quaternion orientation
-float64[9] orientation_covariance
-geometry_msgs/Vector3 angular_velocity
-float64[9] angular_velocity_covariance
-geometry_msgs/Vector3 linear_acceleration
-float64[9] linear_acceleration_covariance
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-================================================================================
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w
-================================================================================
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z
-""",
-    "sensor_msgs/msg/MagneticField": """std_msgs/Header header
-geometry_msgs/Vector3 magnetic_field
-float64[9] magnetic_field_covariance
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-================================================================================
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z
-""",
-    "sensor_msgs/msg/FluidPressure": """std_msgs/Header header
-float64 fluid_pressure
-float64 variance
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-""",
-    "sensor_msgs/msg/Temperature": """std_msgs/Header header
-float64 temperature
-float64 variance
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-""",
-    "std_msgs/msg/String": """string data
-""",
+    "sensor_msgs/msg/Imu": "std_msgs/Header header\ngeometry_msgs/Quaternion orientation\n"
+    "float64[9] orientation_covariance\ngeometry_msgs/Vector3 angular_velocity\n"
+    "float64[9] angular_velocity_covariance\ngeometry_msgs/Vector3 linear_acceleration\n"
+    "float64[9] linear_acceleration_covariance\n" + HEADER_DEFS + QUATERNION_DEF + VECTOR3_DEF,
+    "sensor_msgs/msg/MagneticField": "std_msgs/Header header\ngeometry_msgs/Vector3 magnetic_field\n"
+    "float64[9] magnetic_field_covariance\n" + HEADER_DEFS + VECTOR3_DEF,
+    "sensor_msgs/msg/FluidPressure": "std_msgs/Header header\nfloat64 fluid_pressure\nfloat64 variance\n"
+    + HEADER_DEFS,
+    "sensor_msgs/msg/Temperature": "std_msgs/Header header\nfloat64 temperature\nfloat64 variance\n"
+    + HEADER_DEFS,
+    "std_msgs/msg/String": "string data\n",
 }
 SEC0 = 1_734_500_000  # the recording's first second (a UNIX time, as a ROS 2 clock gives)
 

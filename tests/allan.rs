@@ -110,23 +110,13 @@ fn reproduces_the_published_adis16405_overlapping_adev_within_1e_5() {
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("adis.csv");
     let plot = d.path().join("adis.png");
-    let o = run_ok(
-        "allan",
-        &[
-            data.join("adis_16405_imu1.csv.gz").to_str().unwrap(),
-            "--columns",
-            "gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z",
-            "--rate",
-            "100",
-            "--kind",
-            "oadev",
-            "--out",
-            out.to_str().unwrap(),
-            "--plot",
-            plot.to_str().unwrap(),
-            "-q",
-        ],
-    );
+    let o = adis_oadev(&[
+        "--out",
+        out.to_str().unwrap(),
+        "--plot",
+        plot.to_str().unwrap(),
+        "-q",
+    ]);
     let ours = Table::read(&out).unwrap();
     let (ch, tau, dev) = (
         ours.strs("channel").unwrap(),
@@ -486,27 +476,17 @@ fn kalibr_imu_yaml_of_the_adis16405_matches_the_published_curve() {
     let data = shared().join("data/allan");
     let d = tempfile::tempdir().unwrap();
     let yaml = d.path().join("imu.yaml");
-    run_ok(
-        "allan",
-        &[
-            data.join("adis_16405_imu1.csv.gz").to_str().unwrap(),
-            "--columns",
-            "gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z",
-            "--rate",
-            "100",
-            "--kind",
-            "oadev",
-            "--unit",
-            "gyr=deg/s,acc=g",
-            "--out",
-            d.path().join("o.csv").to_str().unwrap(),
-            "--kalibr",
-            yaml.to_str().unwrap(),
-            "--rostopic",
-            "/adis/imu",
-            "-q",
-        ],
-    );
+    adis_oadev(&[
+        "--unit",
+        "gyr=deg/s,acc=g",
+        "--out",
+        d.path().join("o.csv").to_str().unwrap(),
+        "--kalibr",
+        yaml.to_str().unwrap(),
+        "--rostopic",
+        "/adis/imu",
+        "-q",
+    ]);
     let text = std::fs::read_to_string(&yaml).unwrap();
     let value = |key: &str| -> String {
         let line = text
@@ -564,4 +544,20 @@ fn kalibr_imu_yaml_of_the_adis16405_matches_the_published_curve() {
     );
     assert!(err.contains("accelerometer channels"), "{err}");
     assert!(!d.path().join("g.yaml").exists() && !d.path().join("g.csv").exists());
+}
+
+/// `allan` on the shared ADIS16405 recording: six channels, 100 Hz, oadev, and `extra`.
+fn adis_oadev(extra: &[&str]) -> std::process::Output {
+    let file = shared().join("data/allan/adis_16405_imu1.csv.gz");
+    let mut args = vec![
+        file.to_str().unwrap(),
+        "--columns",
+        "gyr_x,gyr_y,gyr_z,acc_x,acc_y,acc_z",
+        "--rate",
+        "100",
+        "--kind",
+        "oadev",
+    ];
+    args.extend(extra);
+    run_ok("allan", &args)
 }
