@@ -43,6 +43,20 @@ def header(stamp_ns, frame):
     return {"stamp": {"sec": stamp_ns // 10**9, "nanosec": stamp_ns % 10**9}, "frame_id": frame}
 
 
+def environment(prefix, ns, h, mag, pa, temp, delays):
+    """An IMU's MagneticField (left out when `mag` is None), FluidPressure and Temperature messages
+    at stamp `ns`, each logged its own delay (ns) later."""
+    out = []
+    if mag is not None:
+        out.append((ns + delays[0], prefix + "/mag", "sensor_msgs/msg/MagneticField", {
+            "header": h, "magnetic_field": dict(zip("xyz", mag)), "magnetic_field_covariance": [0.0] * 9}))
+    out.append((ns + delays[1], prefix + "/pressure", "sensor_msgs/msg/FluidPressure", {
+        "header": h, "fluid_pressure": pa, "variance": 0.0}))
+    out.append((ns + delays[2], prefix + "/temperature", "sensor_msgs/msg/Temperature", {
+        "header": h, "temperature": temp, "variance": 0.0}))
+    return out
+
+
 def t_of(stamp_ns):
     """The t column `import` writes: sec + nanosec * 1e-9, in that order of operations."""
     return float(stamp_ns // 10**9) + float(stamp_ns % 10**9) * 1e-9
@@ -73,14 +87,8 @@ def main(out):
             "linear_acceleration": dict(zip("xyz", acc)),
             "linear_acceleration_covariance": [0.0] * 9,
         }))
-        if k != no_mag:
-            msgs.append((ns + 800_000, "/mobile/mag", "sensor_msgs/msg/MagneticField", {
-                "header": h, "magnetic_field": dict(zip("xyz", mag_t)),
-                "magnetic_field_covariance": [0.0] * 9}))
-        msgs.append((ns + 900_000, "/mobile/pressure", "sensor_msgs/msg/FluidPressure", {
-            "header": h, "fluid_pressure": pa, "variance": 0.0}))
-        msgs.append((ns + 950_000, "/mobile/temperature", "sensor_msgs/msg/Temperature", {
-            "header": h, "temperature": temp, "variance": 0.0}))
+        msgs += environment("/mobile", ns, h, mag_t if k != no_mag else None, pa, temp,
+                            (800_000, 900_000, 950_000))
         if k != no_mag:
             mobile.append([t_of(ns)] + acc + gyr + [m * 1e7 for m in mag_t] + [pa / 100.0, temp])
         if k % 4 == 0:  # the reference IMU at 50 Hz, on its own clock and frame
@@ -89,13 +97,7 @@ def main(out):
             rpa = 100_820.0 + rng.gauss(0, 3.0)
             rtemp = 20.0 - 0.002 * k
             rh = header(rns, "ref_link")
-            msgs.append((rns + 500_000, "/ref/mag", "sensor_msgs/msg/MagneticField", {
-                "header": rh, "magnetic_field": dict(zip("xyz", rmag)),
-                "magnetic_field_covariance": [0.0] * 9}))
-            msgs.append((rns + 600_000, "/ref/pressure", "sensor_msgs/msg/FluidPressure", {
-                "header": rh, "fluid_pressure": rpa, "variance": 0.0}))
-            msgs.append((rns + 700_000, "/ref/temperature", "sensor_msgs/msg/Temperature", {
-                "header": rh, "temperature": rtemp, "variance": 0.0}))
+            msgs += environment("/ref", rns, rh, rmag, rpa, rtemp, (500_000, 600_000, 700_000))
             ref.append([t_of(rns)] + [m * 1e7 for m in rmag] + [rpa / 100.0, rtemp])
         if k % 100 == 0:
             msgs.append((ns, "/chatter", "std_msgs/msg/String", {"data": f"sample {k}"}))
