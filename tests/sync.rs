@@ -15,6 +15,16 @@ fn models(path: &Path) -> HashMap<String, (f64, f64)> {
     (0..c.len()).map(|i| (c[i].clone(), (o[i], d[i]))).collect()
 }
 
+/// The bound sync states for the UWB clock.
+fn uwb_bound(path: &Path) -> f64 {
+    let t = Table::read(path).unwrap();
+    let (c, b) = (
+        t.strs("clock").unwrap(),
+        t.f64s_with_nan("bound_s").unwrap(),
+    );
+    b[c.iter().position(|c| c == "uwb").unwrap()]
+}
+
 fn to_ref(m: (f64, f64), t: f64) -> f64 {
     m.0 + (1.0 + m.1 * 1e-6) * t
 }
@@ -59,6 +69,15 @@ fn recovered_clocks_match_the_truth() {
             eprintln!("{name} {clock}: max time error over the recording {:.2} ms, drift error {derr:.2} ppm", err * 1e3);
             // the camera's frame resolution is ±17 ms
             assert!(err < 0.017, "{name} {clock}: {err} s");
+            if clock == "uwb" {
+                // the screen's slots bound the clock: the truth lies within what sync states
+                let bound = uwb_bound(&dir.join("synced/clock_models.csv"));
+                eprintln!("{name} uwb: bound {:.2} ms", bound * 1e3);
+                assert!(
+                    bound.is_finite() && err <= bound,
+                    "{name} uwb: {err} s beyond the bound {bound} s"
+                );
+            }
             assert!(
                 derr < max_drift_err,
                 "{name} {clock}: drift {} vs {}",

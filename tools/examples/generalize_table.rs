@@ -57,6 +57,8 @@ fn main() {
     let mut xy: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
     let mut yaw: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
     let mut clocks: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    // clock → (campaigns with a stated bound, errors within it, largest bound in ms)
+    let mut bounded: BTreeMap<String, (usize, usize, f64)> = BTreeMap::new();
     // AKF run → (campaign, its xy over the IKF's, `milps`)
     let mut akf: BTreeMap<String, Vec<(String, f64)>> = BTreeMap::new();
     let mut per_route: BTreeMap<String, usize> = BTreeMap::new();
@@ -89,8 +91,17 @@ fn main() {
         }
         if let Ok(t) = Table::read(&d.join("eval/clocks.csv")) {
             let (n, e) = (t.strs("clock").unwrap(), t.f64s("max_error_ms").unwrap());
+            let b = t
+                .f64s_with_nan("bound_ms")
+                .unwrap_or_else(|_| vec![f64::NAN; n.len()]);
             for i in 0..n.len() {
                 clocks.entry(n[i].clone()).or_default().push(e[i]);
+                if b[i].is_finite() {
+                    let w = bounded.entry(n[i].clone()).or_default();
+                    w.0 += 1;
+                    w.1 += usize::from(e[i] <= b[i]);
+                    w.2 = w.2.max(b[i]);
+                }
             }
         }
     }
@@ -122,12 +133,16 @@ fn main() {
             a.n, a.median, a.p90, a.max, b.median, b.p90, b.max
         );
     }
-    println!("\n| clock | campaigns | mapping error median (ms) | p90 (ms) | max (ms) |");
-    println!("| --- | --- | --- | --- | --- |");
+    println!("\n| clock | campaigns | mapping error median (ms) | p90 (ms) | max (ms) | within sync's bound | largest bound (ms) |");
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
     for (c, v) in &clocks {
         let s = stats(v);
+        let (within, largest) = match bounded.get(c) {
+            Some(&(n, k, b)) => (format!("{k}/{n}"), format!("{b:.2}")),
+            None => ("–".into(), "–".into()),
+        };
         println!(
-            "| {c} | {} | {:.2} | {:.2} | {:.2} |",
+            "| {c} | {} | {:.2} | {:.2} | {:.2} | {within} | {largest} |",
             s.n, s.median, s.p90, s.max
         );
     }

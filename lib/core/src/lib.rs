@@ -25,6 +25,7 @@ pub mod allan;
 pub mod baro;
 pub mod baseline;
 pub mod campaign;
+pub mod clock_window;
 pub mod coil;
 pub mod dr;
 pub mod eval;

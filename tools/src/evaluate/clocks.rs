@@ -12,6 +12,8 @@ pub struct ClockError {
     pub at_start: f64,
     /// at its end, s
     pub at_end: f64,
+    /// the bound sync stated for the model (NaN where it states none), s
+    pub bound: f64,
 }
 
 impl ClockError {
@@ -21,11 +23,32 @@ impl ClockError {
     }
 }
 
-/// (offset_s, drift_ppm) by clock name.
-fn models(path: &Path) -> anyhow::Result<Vec<(String, f64, f64)>> {
+/// A clock model as a file states it.
+struct Model {
+    clock: String,
+    offset_s: f64,
+    drift_ppm: f64,
+    /// `bound_s` where the file has it, else NaN
+    bound_s: f64,
+}
+
+/// The models of a clock_models.csv or truth/clocks.csv.
+fn models(path: &Path) -> anyhow::Result<Vec<Model>> {
     let t = Table::read(path)?;
     let (c, o, d) = (t.strs("clock")?, t.f64s("offset_s")?, t.f64s("drift_ppm")?);
-    Ok((0..c.len()).map(|i| (c[i].clone(), o[i], d[i])).collect())
+    let b = if t.has("bound_s") {
+        t.f64s_with_nan("bound_s")?
+    } else {
+        vec![f64::NAN; c.len()]
+    };
+    Ok((0..c.len())
+        .map(|i| Model {
+            clock: c[i].clone(),
+            offset_s: o[i],
+            drift_ppm: d[i],
+            bound_s: b[i],
+        })
+        .collect())
 }
 
 /// Every clock of synced/clock_models.csv against truth/clocks.csv over reference times
@@ -40,10 +63,11 @@ pub fn clock_errors(dir: &Path, t_end: f64) -> anyhow::Result<Option<Vec<ClockEr
     }
     let truth = models(&truth)?;
     let mut out = Vec::new();
-    for (clock, o, d) in models(&est)? {
-        let Some((_, to, td)) = truth.iter().find(|(c, _, _)| *c == clock) else {
+    for m in models(&est)? {
+        let Some(tm) = truth.iter().find(|t| t.clock == m.clock) else {
             continue;
         };
+        let (o, d, to, td) = (m.offset_s, m.drift_ppm, tm.offset_s, tm.drift_ppm);
         // the sensor times of reference 0 and t_end under the true model
         let to_clock = |r: f64| (r - to) / (1.0 + td * 1e-6);
         let err = |r: f64| {
@@ -51,9 +75,10 @@ pub fn clock_errors(dir: &Path, t_end: f64) -> anyhow::Result<Option<Vec<ClockEr
             (o + (1.0 + d * 1e-6) * tc) - r
         };
         out.push(ClockError {
-            clock,
+            clock: m.clock,
             at_start: err(0.0),
             at_end: err(t_end),
+            bound: m.bound_s,
         });
     }
     Ok(Some(out))
@@ -75,4 +100,5 @@ pub fn clocks_table(campaign: &str, rows: &[ClockError]) -> Table {
         .with("error_start_ms", ms(&|r| r.at_start))
         .with("error_end_ms", ms(&|r| r.at_end))
         .with("max_error_ms", ms(&|r| r.max()))
+        .with("bound_ms", ms(&|r| r.bound))
 }

@@ -3,6 +3,7 @@
 //! reference IMU through every coil flip (seed 7.2.2).
 
 use anyhow::bail;
+use nlos_core::clock_window::quantized_window;
 use nlos_core::milps::{detect_edges, edge_threshold};
 use nlos_core::sync::{fit_clock, flip_ties, motion_events, pair_motion, ClockFit, Tie, TieKind};
 use nlos_io::Table;
@@ -42,6 +43,8 @@ pub struct Clock {
     pub ties: Vec<Tie>,
     /// warnings for the report and stderr
     pub warnings: Vec<String>,
+    /// the largest mapping error a model consistent with quantized ties can have, s (UWB only)
+    pub bound_s: Option<f64>,
 }
 
 /// How ties are fitted: the outlier limit K·1.4826·MAD.
@@ -63,8 +66,14 @@ fn edges(tab: &Table, t: &[f64]) -> anyhow::Result<Vec<f64>> {
     ))
 }
 
-/// UWB ↔ camera: the slot shown on the filmed screen was running at the frame's time.
-pub fn uwb_clock(cam: &Camera, slot_s: f64, rule: FitRule) -> anyhow::Result<Clock> {
+/// UWB ↔ camera: the slot shown on the filmed screen was running at the frame's time. `span`:
+/// the UWB stream's first slot start and last slot end (UWB clock, s), which the bound covers.
+pub fn uwb_clock(
+    cam: &Camera,
+    slot_s: f64,
+    span: (f64, f64),
+    rule: FitRule,
+) -> anyhow::Result<Clock> {
     let mut warnings = Vec::new();
     let mut ties: Vec<Tie> = Vec::new();
     for i in cam.of_kind(crate::camera::EventKind::UwbScreen) {
@@ -90,15 +99,27 @@ pub fn uwb_clock(cam: &Camera, slot_s: f64, rule: FitRule) -> anyhow::Result<Clo
             cam.path.display()
         );
     }
-    let fit = fit_clock(&mut ties, 60.0, rule.k, 0.02)?;
-    if !fit.with_drift {
+    let lsq = fit_clock(&mut ties, 60.0, rule.k, 0.02)?;
+    if !lsq.with_drift {
         warnings.push("the uwb_screen readings span less than 60 s (none after the run?): offset only, drift set to 0".into());
+    }
+    // a frame places its slot within half a slot: the window's middle beats least squares
+    let (fit, bound_s) = match quantized_window(&ties, 0.5 * slot_s, 60.0, span) {
+        Some(w) => (w.fit, Some(w.bound_s)),
+        None => {
+            warnings.push("no clock meets every uwb_screen reading within half a slot (a misread or a late frame?): least squares kept, no bound".into());
+            (lsq, None)
+        }
+    };
+    for t in ties.iter_mut() {
+        t.residual = t.t_ref - fit.to_ref(t.t_clock);
     }
     Ok(Clock {
         name: ClockName::Uwb,
         fit,
         ties,
         warnings,
+        bound_s,
     })
 }
 
@@ -171,6 +192,7 @@ pub fn mobile_clock(
         fit,
         ties,
         warnings,
+        bound_s: None,
     })
 }
 
@@ -202,5 +224,6 @@ pub fn reference_clock(
         fit,
         ties,
         warnings,
+        bound_s: None,
     })
 }

@@ -148,8 +148,10 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         .collect();
     let raw_uwb = read_uwb(&uwb_path, &campaign, req.skip_bad_rows)?;
     let mut clocks: Vec<Clock> = Vec::new();
-    if raw_uwb.is_some() {
-        clocks.push(clocks::uwb_clock(&cam, cfg.uwb.slot_s, rule)?);
+    if let Some((raw, bad)) = &raw_uwb {
+        let rows: Vec<usize> = bad.iter().map(|b| b.row).collect();
+        let span = tables::slot_span(&raw.without_rows(&rows), cfg.uwb.slot_s)?;
+        clocks.push(clocks::uwb_clock(&cam, cfg.uwb.slot_s, span, rule)?);
     }
     let imu_path = dir.join("raw/imu_mobile.parquet");
     let imu = Table::read(&imu_path)?;

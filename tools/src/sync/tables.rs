@@ -37,7 +37,18 @@ pub fn synced_uwb(
     Ok(uwb)
 }
 
-/// clock_models.csv: one row per clock.
+/// The UWB stream's span on its own clock: the first slot's start to the last slot's end, s.
+pub fn slot_span(raw: &Table, slot_s: f64) -> anyhow::Result<(f64, f64)> {
+    let slots = raw.i64s("slot")?;
+    let (lo, hi) = (slots.iter().min(), slots.iter().max());
+    Ok(match (lo, hi) {
+        (Some(&lo), Some(&hi)) => (lo as f64 * slot_s, (hi + 1) as f64 * slot_s),
+        _ => (f64::NAN, f64::NAN),
+    })
+}
+
+/// clock_models.csv: one row per clock (CONTRACT.md's columns, then `bound_s`: NaN where the
+/// ties are not quantized).
 pub fn clock_models(clocks: &[Clock]) -> Table {
     let num =
         |f: &dyn Fn(&ClockFit) -> f64| Column::F64(clocks.iter().map(|c| f(&c.fit)).collect());
@@ -53,6 +64,15 @@ pub fn clock_models(clocks: &[Clock]) -> Table {
             Column::I64(clocks.iter().map(|c| c.fit.n_ties as i64).collect()),
         )
         .with("rms_residual_s", num(&|f| f.rms_residual_s))
+        .with(
+            "bound_s",
+            Column::F64(
+                clocks
+                    .iter()
+                    .map(|c| c.bound_s.unwrap_or(f64::NAN))
+                    .collect(),
+            ),
+        )
 }
 
 /// ties.csv: every tie of every clock.
