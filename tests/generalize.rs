@@ -116,8 +116,9 @@ fn evaluate_measures_the_clocks_against_the_truth() {
 /// Three varied campaigns per route through pipelines/generalize.sh (make generalize's small
 /// version): the whole chain runs, every method gives a track, and the pooled figures keep the
 /// issue's limits where nine campaigns can say so — the medians of IMU/UWB and IMU/MILPS smoothed,
-/// the IMU/UWB tail and every clock, the adaptive filters within twice the IKF; the MILPS and DR tails (route 2's MILPS, the slow DR) are
-/// bounded as regressions only (docs/generalize.md). Vary seed 1001 is the t1 whose short rests
+/// the IMU/UWB tail and every clock, the adaptive filters within twice the IKF, the DR within the
+/// seed's worst on each; the MILPS tail (route 2) is bounded as a regression only
+/// (docs/generalize.md). Vary seed 1001 is the t1 whose short rests
 /// and strong vibration made sync refuse the mobile IMU's pairing (620 ppm) before the rest
 /// detector took its thresholds from the quietest second.
 #[test]
@@ -167,8 +168,15 @@ fn make_generalize_runs_every_method_on_varied_campaigns() {
                 );
             }
             let clocks = Table::read(&d.path().join(&c).join("eval/clocks.csv")).unwrap();
-            for e in clocks.f64s("max_error_ms").unwrap() {
-                assert!(e <= 10.0, "{c}: a clock {e} ms off");
+            let bounds = clocks.f64s_with_nan("bound_ms").unwrap();
+            for (e, b) in clocks.f64s("max_error_ms").unwrap().iter().zip(&bounds) {
+                assert!(*e <= 10.0, "{c}: a clock {e} ms off");
+                // the UWB clock within the bound sync states (0.01 ms: the campaign's first and
+                // last instants may lie a few slots beyond the UWB stream the bound covers)
+                assert!(
+                    b.is_nan() || *e <= b + 0.01,
+                    "{c}: {e} ms beyond the stated {b} ms"
+                );
             }
         }
     }
@@ -187,5 +195,7 @@ fn make_generalize_runs_every_method_on_varied_campaigns() {
         milps.0 <= 0.5 && milps.1 <= 2.5,
         "IMU/MILPS smoothed {milps:?}"
     );
-    assert!(dr.0 <= 5.5 && dr.1 <= 10.0, "DR {dr:?}");
+    // the seed's worst DR (5.5 m) on each of the nine (t1v1 was 7.20 m before the curve and
+    // ramp-foot rules of docs/fuse.md "Slow platforms")
+    assert!(dr.0 <= 5.5 && dr.1 <= 5.5, "DR {dr:?}");
 }

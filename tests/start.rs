@@ -394,3 +394,28 @@ fn a_platform_creeping_onto_a_ramp_keeps_its_tilt() {
     assert!(ours <= 10.0, "DR {ours} m");
     assert!(seed_tilt > 100.0, "the seed's tilt: {seed_tilt} m");
 }
+
+/// make generalize's t1v15 (`simulate --vary 1015`): a slow platform (0.39 m/s) in wide curves
+/// (0.94 m) with strong vibration (×1.6 at 35 Hz), rolling down the ramps; its DR was 17.5 m. Three
+/// rules of `dr` keep the speed: the curve's samples chosen by the rate (`curve_select =
+/// "predicted"`; chosen by the measured lateral acceleration, which sits at its 0.15 m/s²
+/// threshold, the noise-lifted ones made the curve's speed 18 % high), a model's speed along the
+/// body axis (`speed_along_body`) and the vertical peak at a ramp's foot not integrated
+/// (`exit_hold_z`): without them 0.55 instead of 0.39 m/s followed each roll.
+#[test]
+fn a_slow_platform_keeps_its_speed_through_wide_curves_and_ramp_feet() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path().join("t1v15");
+    let cfg = config("campaigns/t1.toml");
+    let (c, o) = (cfg.to_str().unwrap(), dir.to_str().unwrap());
+    run_ok(
+        "simulate",
+        &["--config", c, "--out", o, "--vary", "1015", "-q"],
+    );
+    let seed = "[dr]\ncurve_select = \"measured\"\nspeed_along_body = false\nexit_hold_z = false\n";
+    let (ours, seed_rules) = dr_with_and_without(d.path(), &dir, seed);
+    eprintln!("t1v15: DR {ours:.2} m, with the seed's curve and speed rules {seed_rules:.2} m");
+    // the seed's worst DR (Tables 7.6–7.9) is 5.5 m
+    assert!(ours <= 5.5, "DR {ours} m");
+    assert!(seed_rules > 2.0 * ours, "the seed's rules: {seed_rules} m");
+}

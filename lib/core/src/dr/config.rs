@@ -48,6 +48,8 @@ pub struct DrConfig {
     pub centripetal: bool,
     /// the lateral dynamic acceleration counts as significant above this, m/s²
     pub centripetal_min_mps2: f64,
+    /// which samples of a z-rate peak are the curve's (5.35)
+    pub curve_select: CurveSelect,
     /// not in the seed: after a curve of at least `centripetal_min_s`, keep the curve's
     /// least-squares speed Σÿφ̇z/Σφ̇z² (5.35) as the straight-line speed instead of restoring the
     /// speed before the curve (corrects the speed lost in the flanks of the start peak)
@@ -61,6 +63,16 @@ pub struct DrConfig {
     pub brake_max_s: f64,
     /// slope physics (5.44)/(5.46)
     pub slope: bool,
+    /// not in the seed: a speed a model sets (curve, slope, the flat speed restored) lies along
+    /// the body x-axis, as a wheeled platform moves, instead of along the velocity's direction,
+    /// which keeps what the integration put across or up the body (at a ramp's foot the pitch
+    /// turns level under a velocity still pointing down the ramp, and the vertical peak integrated
+    /// at the model's speed ends as body-z velocity that the level attitude lays into the speed)
+    pub speed_along_body: bool,
+    /// not in the seed: when a curve or slope ends inside a vertical acceleration peak, the rest of
+    /// that peak is not integrated (as the seed's modifications already treat the longitudinal
+    /// one): at a ramp's foot it is the path's curvature at the ramp's speed
+    pub exit_hold_z: bool,
     /// the platform is on a slope where |pitch| exceeds this, degrees
     pub slope_min_deg: f64,
     /// not in the seed: the tilt (5.2.2) integrates the smoothed roll and pitch rates instead of
@@ -130,6 +142,19 @@ pub struct DrConfig {
     pub baro: BaroConfig,
 }
 
+/// Which samples of a z-rate peak (5.35) takes as the curve's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CurveSelect {
+    /// the seed: where the measured lateral acceleration ÿ exceeds `centripetal_min_mps2`. Near
+    /// that threshold (a slow platform, a wide curve) it keeps the samples that noise pushed up,
+    /// and the curve's speed comes out high
+    Measured,
+    /// not in the seed: where the flat speed and the z-rate predict it, v_flat·|φ̇z| >
+    /// `centripetal_min_mps2`; ÿ's noise then averages out of the curve's speed
+    Predicted,
+}
+
 /// Barometric height (seed 5.3.2.4).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -179,11 +204,14 @@ impl Default for DrConfig {
             zupt_eps: 1e-3,
             centripetal: true,
             centripetal_min_mps2: 0.15,
+            curve_select: CurveSelect::Predicted,
             centripetal_keep: true,
             centripetal_min_s: 1.0,
             brake_after_roll: false,
             brake_max_s: 3.0,
             slope: true,
+            speed_along_body: true,
+            exit_hold_z: true,
             slope_min_deg: 3.0,
             tilt_smoothed_rates: true,
             tilt_calm_dps: 1.0,

@@ -17,7 +17,7 @@ mod run;
 mod signals;
 mod state;
 
-pub use config::{BaroConfig, ConfigError, DrConfig};
+pub use config::{BaroConfig, ConfigError, CurveSelect, DrConfig};
 pub use predictor::{add_heading_variance, Predictor};
 pub use run::{nees_diag, run, strapdown};
 pub use signals::{median_dt, process, ImuSlices, Signals};

@@ -1,6 +1,6 @@
 //! One prediction step after another (5.22)/(5.52) with the modifications of 5.3.2, as a state machine over the speed's phases.
 
-use super::config::DrConfig;
+use super::config::{CurveSelect, DrConfig};
 use super::signals::Signals;
 use super::state::{
     apply_velocity_rows, level_state, level_state_cov, set_speed, zero_velocity, Flags,
@@ -96,6 +96,9 @@ pub struct Predictor {
     /// after a curve, slope or braking, the rest of the acceleration peak that overlaps its end
     /// is the transition's, not a speed change on the flat: it is not integrated
     exit_peak: bool,
+    /// the same for the vertical acceleration (`dr.exit_hold_z`): at a ramp's foot its peak is the
+    /// path's curvature under the ramp's speed, which a model has already replaced
+    exit_peak_z: bool,
     /// least-squares fit of (5.35) over the current curve: Σ ÿ·φ̇z, Σ φ̇z²·Δt and Σ Δt
     curve_sums: (f64, f64, f64),
     /// angle turned in the current z-rate peak, rad
@@ -119,8 +122,9 @@ struct StepView {
     wz: f64,
     ax: f64,
     ay: f64,
-    /// the extracted x-acceleration after the exit-peak hold
+    /// the extracted x- and z-acceleration after the exit-peak holds
     u0: f64,
+    uz: f64,
     pitch: f64,
     level: bool,
     /// the speed before the step
@@ -137,6 +141,7 @@ impl Predictor {
             v_flat: speed,
             phase: Phase::Flat,
             exit_peak: false,
+            exit_peak_z: false,
             curve_sums: (0.0, 0.0, 0.0),
             turn: 0.0,
             roll: RollEvidence::default(),
@@ -167,6 +172,13 @@ impl Predictor {
             sig.acc[1].extracted[k],
             sig.acc[2].extracted[k],
         );
+        if self.exit_peak_z {
+            if u[2] == 0.0 {
+                self.exit_peak_z = false;
+            } else {
+                u[2] = 0.0;
+            }
+        }
         if self.exit_peak {
             if u[0] == 0.0 {
                 self.exit_peak = false;
@@ -229,6 +241,7 @@ impl Predictor {
             ax: sig.acc[0].smooth[k],
             ay: sig.acc[1].smooth[k],
             u0: u[0],
+            uz: u[2],
             pitch,
             level,
             speed_before,
@@ -246,6 +259,7 @@ impl Predictor {
             self.v_flat = 0.0;
             self.phase = Phase::Flat;
             self.exit_peak = false;
+            self.exit_peak_z = false;
             self.curve_sums = (0.0, 0.0, 0.0);
             fl.zupt = true;
             gb.fixed_rows_mut::<3>(3).fill(0.0);
@@ -260,11 +274,14 @@ impl Predictor {
     /// whether a model started or stopped setting the speed (its covariance gets the model's σ).
     fn modify(&mut self, s: &StepView, x: &mut State, fl: &mut Flags) -> bool {
         let cfg = &self.cfg;
+        let lateral = match cfg.curve_select {
+            CurveSelect::Measured => s.ay.abs() > cfg.centripetal_min_mps2 && s.ay * s.wz > 0.0,
+            CurveSelect::Predicted => self.v_flat * s.wz.abs() > cfg.centripetal_min_mps2,
+        };
         let in_curve = cfg.centripetal
             && s.in_peak
             && s.wz.abs() > cfg.gyro_eps_dps.to_radians()
-            && s.ay.abs() > cfg.centripetal_min_mps2
-            && s.ay * s.wz > 0.0
+            && lateral
             // while the speed changes (an extracted longitudinal peak) the integration holds
             && s.u0 == 0.0
             && !self.exit_peak;
@@ -312,7 +329,11 @@ impl Predictor {
     /// (5.35): |v| = ÿ / φ̇z, capped at three times the flat speed; the curve's sums for its
     /// least-squares speed.
     fn curve_speed(&mut self, s: &StepView, x: &mut State) {
-        set_speed(x, (s.ay / s.wz).min(3.0 * self.v_flat));
+        set_speed(
+            x,
+            self.cfg.speed_along_body,
+            (s.ay / s.wz).min(3.0 * self.v_flat),
+        );
         self.curve_sums.0 += s.ay * s.wz * s.dt;
         self.curve_sums.1 += s.wz * s.wz * s.dt;
         self.curve_sums.2 += s.dt;
@@ -324,24 +345,29 @@ impl Predictor {
     fn slope_speed(&mut self, s: &StepView, x: &mut State, downhill: bool, rolled: bool) -> bool {
         let cfg = &self.cfg;
         if !downhill {
-            set_speed(x, (self.v_flat + cfg.c_mps() * (-s.pitch).sin()).max(0.0));
+            set_speed(
+                x,
+                self.cfg.speed_along_body,
+                (self.v_flat + cfg.c_mps() * (-s.pitch).sin()).max(0.0),
+            );
             return rolled;
         }
         let alpha_max = cfg.alpha_max_deg.to_radians();
         let rolling = rolled && cfg.brake_after_roll && s.speed_before > self.v_flat;
         if !(s.pitch > alpha_max || rolling) {
-            set_speed(x, self.v_flat);
+            set_speed(x, self.cfg.speed_along_body, self.v_flat);
             return rolled;
         }
         let mu = alpha_max.tan();
         let a = G0 * s.pitch.sin() - mu * G0 * s.pitch.cos();
         if s.pitch > alpha_max && !self.roll.supports(s, a, cfg.roll_evidence) {
-            set_speed(x, self.v_flat);
+            set_speed(x, self.cfg.speed_along_body, self.v_flat);
             return rolled;
         }
         let v = s.speed_before + a * s.dt;
         set_speed(
             x,
+            self.cfg.speed_along_body,
             if s.pitch > alpha_max {
                 v
             } else {
@@ -369,9 +395,10 @@ impl Predictor {
                 elapsed: 0.0,
             };
         } else {
-            set_speed(x, self.v_flat);
+            set_speed(x, self.cfg.speed_along_body, self.v_flat);
             fl.speed_set = true;
             self.exit_peak = s.u0 != 0.0;
+            self.exit_peak_z = cfg.exit_hold_z && s.uz != 0.0;
             self.phase = Phase::Flat;
         }
     }
@@ -387,7 +414,7 @@ impl Predictor {
         elapsed: f64,
     ) -> bool {
         if motion::vel(x).norm() <= target || elapsed > self.cfg.brake_max_s {
-            set_speed(x, target);
+            set_speed(x, self.cfg.speed_along_body, target);
             fl.speed_set = true;
             self.phase = Phase::Flat;
             // the rest of the braking peak is not a speed change on the flat

@@ -85,11 +85,13 @@ pub fn initial_cov(cfg: &DrConfig) -> Cov {
     c
 }
 
-/// Scale the velocity of `x` to `speed`, keeping its direction (or the heading r if it is zero).
-pub(super) fn set_speed(x: &mut State, speed: f64) {
+/// Scale the velocity of `x` to `speed`, along the body x-axis (`along_body`: a wheeled platform
+/// moves where it points) or keeping the velocity's direction (the seed; the body x-axis if the
+/// velocity is zero).
+pub(super) fn set_speed(x: &mut State, along_body: bool, speed: f64) {
     let v = motion::vel(x);
     let n = v.norm();
-    let dir = if n > 1e-9 {
+    let dir = if n > 1e-9 && !along_body {
         v / n
     } else {
         rot_matrix(&motion::quat(x)).column(0).into_owned()
