@@ -69,7 +69,11 @@ fn dead_reckoning_is_metre_class_and_strapdown_far_worse() {
         eprintln!("{name}: dr {dr:?} dr+baro {baro:?} strapdown {sd:?}");
         // within the seed's DR band (Tables 7.6–7.9: 1.2–5.5 m); since the curve and ramp-foot
         // rules (docs/fuse.md, "Slow platforms") t1 and t2r lie at 2.0× and 2.3× the seed's own
-        eprintln!("{name}: DR xy {:.2} m, {:.2}× the seed's {seed_xy} m", dr.1, dr.1 / seed_xy);
+        eprintln!(
+            "{name}: DR xy {:.2} m, {:.2}× the seed's {seed_xy} m",
+            dr.1,
+            dr.1 / seed_xy
+        );
         assert!(
             dr.1 <= 5.5 && dr.1 > 0.05,
             "{name}: DR xy MQA {} m vs the seed's {seed_xy} m",

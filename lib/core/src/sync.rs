@@ -130,6 +130,44 @@ fn solve(ties: &[Tie], used: &[usize], min_span_s: f64) -> (f64, f64, f64, bool)
     }
 }
 
+/// Above this many ties the leave-one-out errors come from the leverages (O(n)) rather than
+/// from a refit without each tie (O(n²): 16 000 coil flips of a 10-hour reference IMU took 18 s).
+const LOO_BY_REFIT_MAX: usize = 200;
+
+/// Each used tie's prediction error by the fit to the others. With many ties, from the full
+/// fit's residual and the tie's leverage h: r / (1 − h), h = w·(1/Σw + (x − x̄)²/Sxx) for the line
+/// (w/Σw offset only), the same in exact arithmetic while dropping one tie leaves the drift fitted.
+fn leave_one_out(ties: &[Tie], used: &[usize], min_span_s: f64) -> Vec<f64> {
+    if used.len() <= LOO_BY_REFIT_MAX {
+        return used
+            .iter()
+            .map(|&i| {
+                let others: Vec<usize> = used.iter().copied().filter(|&j| j != i).collect();
+                let (a, b, c, _) = solve(ties, &others, min_span_s);
+                ties[i].t_ref - (a + b * (ties[i].t_clock - c))
+            })
+            .collect();
+    }
+    let (a, b, c, with_drift) = solve(ties, used, min_span_s);
+    let w: Vec<f64> = used.iter().map(|&i| ties[i].sigma.powi(-2)).collect();
+    let sw: f64 = w.iter().sum();
+    let x: Vec<f64> = used.iter().map(|&i| ties[i].t_clock - c).collect();
+    let mx = w.iter().zip(&x).map(|(w, x)| w * x).sum::<f64>() / sw;
+    let sxx: f64 = w.iter().zip(&x).map(|(w, x)| w * (x - mx).powi(2)).sum();
+    used.iter()
+        .enumerate()
+        .map(|(q, &i)| {
+            let r = ties[i].t_ref - (a + b * x[q]);
+            let lev = if with_drift {
+                w[q] * (1.0 / sw + (x[q] - mx).powi(2) / sxx)
+            } else {
+                w[q] / sw
+            };
+            r / (1.0 - lev)
+        })
+        .collect()
+}
+
 /// Fit offset and drift by weighted least squares (drift only if the used ties span at least
 /// `min_span_s` on the sensor clock, else offset only).
 ///
@@ -154,14 +192,7 @@ pub fn fit_clock(
             return Err(SyncError::NoTies(ties.len()));
         }
         if used.len() > 3 {
-            let loo: Vec<f64> = used
-                .iter()
-                .map(|&i| {
-                    let others: Vec<usize> = used.iter().copied().filter(|&j| j != i).collect();
-                    let (a, b, c, _) = solve(ties, &others, min_span_s);
-                    ties[i].t_ref - (a + b * (ties[i].t_clock - c))
-                })
-                .collect();
+            let loo = leave_one_out(ties, &used, min_span_s);
             let mut r: Vec<f64> = loo.iter().map(|v| v.abs()).collect();
             r.sort_by(|p, q| p.partial_cmp(q).unwrap());
             let mad = r[r.len() / 2];
@@ -448,6 +479,45 @@ pub fn flip_ties(
         .collect()
 }
 
+/// Ties of every switching edge of a clock that only the flips tie (the reference IMU), its
+/// first edge at the schedule's first instant `first`. A model without drift maps the edges only
+/// while the clock's drift has moved them less than `tol` (−23 ppm: a quarter of a 0.5 s half
+/// period after 1.5 hours), so the edges are matched over a window that doubles, from
+/// `start_span_s`, each time with the model fitted to the ties so far (`fit_clock`, k and floor as
+/// there); the last fit's ties are returned.
+pub fn tracked_flip_ties(
+    edges: &[f64],
+    first: f64,
+    h: f64,
+    tol: f64,
+    sigma: f64,
+    start_span_s: f64,
+) -> Vec<Tie> {
+    let Some(&e0) = edges.first() else {
+        return Vec::new();
+    };
+    let end = edges[edges.len() - 1];
+    let mut model = ClockFit {
+        offset_s: first - e0,
+        drift_ppm: 0.0,
+        n_ties: 0,
+        rms_residual_s: 0.0,
+        with_drift: false,
+    };
+    let mut span = start_span_s.max(h);
+    loop {
+        let upto = edges.partition_point(|&e| e <= e0 + span);
+        let mut ties = flip_ties(&edges[..upto], &|x| model.to_ref(x), first, h, tol, sigma);
+        if e0 + span >= end {
+            return ties;
+        }
+        if let Ok(fit) = fit_clock(&mut ties, 60.0, 5.0, 0.02) {
+            model = fit;
+        }
+        span *= 2.0;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -494,6 +564,69 @@ mod tests {
             (f.offset_s - off).abs() < 1e-9 && (f.drift_ppm - drift).abs() < 1e-6,
             "{f:?}"
         );
+    }
+
+    #[test]
+    fn leave_one_out_by_leverage_equals_the_refit() {
+        let mut rng = crate::rng::Rng::new(3);
+        let ties: Vec<Tie> = (0..300)
+            .map(|j| {
+                let x = j as f64 * 7.3;
+                let sigma = if j % 3 == 0 { 0.002 } else { 0.0096 };
+                Tie::new(
+                    TieKind::CoilFlip,
+                    x,
+                    4.8 + (1.0 - 20e-6) * x + sigma * rng.normal(),
+                    sigma,
+                )
+            })
+            .collect();
+        let used: Vec<usize> = (0..ties.len()).collect();
+        let fast = leave_one_out(&ties, &used, 60.0);
+        for (q, &i) in used.iter().enumerate() {
+            let others: Vec<usize> = used.iter().copied().filter(|&j| j != i).collect();
+            let (a, b, c, _) = solve(&ties, &others, 60.0);
+            let slow = ties[i].t_ref - (a + b * (ties[i].t_clock - c));
+            assert!(
+                (fast[q] - slow).abs() < 1e-9,
+                "tie {i}: {} vs {slow}",
+                fast[q]
+            );
+        }
+    }
+
+    #[test]
+    fn flips_over_ten_hours_of_a_drifting_clock_are_all_matched() {
+        // −23 ppm over 10 h moves the last edge 0.83 s: beyond a half period of 0.5 s
+        let (first, h, drift) = (4.87, 0.5, -23e-6);
+        let edges: Vec<f64> = (0..72_000)
+            .map(|j| (first + j as f64 * h - 4.8) / (1.0 + drift))
+            .collect();
+        let naive = flip_ties(
+            &edges,
+            &|x| first + (x - edges[0]),
+            first,
+            h,
+            0.25 * h,
+            0.002,
+        );
+        assert!(
+            naive.len() < edges.len() / 2,
+            "{} of {}",
+            naive.len(),
+            edges.len()
+        );
+        let mut ties = tracked_flip_ties(&edges, first, h, 0.25 * h, 0.002, 60.0);
+        assert_eq!(ties.len(), edges.len());
+        let fit = fit_clock(&mut ties, 60.0, 5.0, 0.02).unwrap();
+        assert!(
+            (fit.drift_ppm - drift * 1e6).abs() < 1e-3,
+            "{}",
+            fit.drift_ppm
+        );
+        for (j, t) in ties.iter().enumerate() {
+            assert!((t.t_ref - (first + j as f64 * h)).abs() < 1e-9, "tie {j}");
+        }
     }
 
     #[test]

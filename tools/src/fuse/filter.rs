@@ -173,10 +173,15 @@ pub fn run_filter(
     ))
 }
 
+/// The lost locks the warning line spells out; the rest are counted (the diag table's `lock`
+/// column has every one).
+const LOST_LOCKS_SHOWN: usize = 5;
+
 /// One warning line for the lost locks of a run (docs/fuse.md "Lost lock").
 fn lost_lock_warning(run_name: &str, lost: &[fusion::LostLock]) -> Option<String> {
-    let each: Vec<String> = lost
+    let mut each: Vec<String> = lost
         .iter()
+        .take(LOST_LOCKS_SHOWN)
         .map(|l| {
             let from = match l.rerun_from_t {
                 Some(t) => format!("re-run from {t:.1} s with a widened prior"),
@@ -188,11 +193,18 @@ fn lost_lock_warning(run_name: &str, lost: &[fusion::LostLock]) -> Option<String
             )
         })
         .collect();
+    if lost.len() > LOST_LOCKS_SHOWN {
+        each.push(format!(
+            "and {} more, the last at {:.1} s (the diag table's lock column)",
+            lost.len() - LOST_LOCKS_SHOWN,
+            lost[lost.len() - 1].detected_t
+        ));
+    }
     (!each.is_empty()).then(|| {
         format!(
             "fuse: warning: {run_name}: lost lock {} time{}: {}",
-            each.len(),
-            if each.len() == 1 { "" } else { "s" },
+            lost.len(),
+            if lost.len() == 1 { "" } else { "s" },
             each.join("; ")
         )
     })
@@ -219,4 +231,42 @@ fn update_counts(dg: &[Diag]) -> String {
         ));
     }
     log
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn loss(t: f64) -> fusion::LostLock {
+        fusion::LostLock {
+            kind: EventKind::Milps,
+            first_rejected_t: t - 4.0,
+            detected_t: t,
+            rejected: 4,
+            window: 10,
+            rerun_from_t: Some(t - 5.0),
+        }
+    }
+
+    #[test]
+    fn the_lost_lock_line_names_five_and_counts_the_rest() {
+        assert_eq!(lost_lock_warning("milps", &[]), None);
+        let one = lost_lock_warning("milps", &[loss(10.0)]).unwrap();
+        assert!(
+            one.contains("lost lock 1 time: at 10.0 s") && !one.contains("more"),
+            "{one}"
+        );
+        let many: Vec<_> = (1..=7).map(|i| loss(10.0 * i as f64)).collect();
+        let line = lost_lock_warning("milps", &many).unwrap();
+        assert!(
+            line.starts_with("fuse: warning: milps: lost lock 7 times: at 10.0 s"),
+            "{line}"
+        );
+        assert_eq!(line.matches("updates rejected").count(), 5, "{line}");
+        assert!(
+            line.ends_with("and 2 more, the last at 70.0 s (the diag table's lock column)"),
+            "{line}"
+        );
+        assert!(!line.contains('\n'));
+    }
 }

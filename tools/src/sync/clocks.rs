@@ -5,7 +5,9 @@
 use anyhow::bail;
 use nlos_core::clock_window::quantized_window;
 use nlos_core::milps::{detect_edges, edge_threshold};
-use nlos_core::sync::{fit_clock, flip_ties, motion_events, pair_motion, ClockFit, Tie, TieKind};
+use nlos_core::sync::{
+    fit_clock, flip_ties, motion_events, pair_motion, tracked_flip_ties, ClockFit, Tie, TieKind,
+};
 use nlos_io::Table;
 use std::path::Path;
 
@@ -216,8 +218,7 @@ pub fn reference_clock(
     if e[0] - rt[0] < 0.5 * h {
         warnings.push("the coils were already switching when the reference IMU started: its first edge is taken as the first switch-on all the same".into());
     }
-    let coarse = |x: f64| first + (x - e[0]);
-    let mut ties = flip_ties(&e, &coarse, first, h, 0.25 * h, 0.002);
+    let mut ties = tracked_flip_ties(&e, first, h, 0.25 * h, 0.002, 600.0);
     let fit = fit_clock(&mut ties, 60.0, rule.k, 0.02)?;
     Ok(Clock {
         name: ClockName::ImuRef,
