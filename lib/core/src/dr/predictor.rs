@@ -347,7 +347,7 @@ impl Predictor {
         if !downhill {
             set_speed(
                 x,
-                self.cfg.speed_along_body,
+                cfg.speed_along_body,
                 (self.v_flat + cfg.c_mps() * (-s.pitch).sin()).max(0.0),
             );
             return rolled;
@@ -355,19 +355,19 @@ impl Predictor {
         let alpha_max = cfg.alpha_max_deg.to_radians();
         let rolling = rolled && cfg.brake_after_roll && s.speed_before > self.v_flat;
         if !(s.pitch > alpha_max || rolling) {
-            set_speed(x, self.cfg.speed_along_body, self.v_flat);
+            set_speed(x, cfg.speed_along_body, self.v_flat);
             return rolled;
         }
         let mu = alpha_max.tan();
         let a = G0 * s.pitch.sin() - mu * G0 * s.pitch.cos();
         if s.pitch > alpha_max && !self.roll.supports(s, a, cfg.roll_evidence) {
-            set_speed(x, self.cfg.speed_along_body, self.v_flat);
+            set_speed(x, cfg.speed_along_body, self.v_flat);
             return rolled;
         }
         let v = s.speed_before + a * s.dt;
         set_speed(
             x,
-            self.cfg.speed_along_body,
+            cfg.speed_along_body,
             if s.pitch > alpha_max {
                 v
             } else {
@@ -395,7 +395,7 @@ impl Predictor {
                 elapsed: 0.0,
             };
         } else {
-            set_speed(x, self.cfg.speed_along_body, self.v_flat);
+            set_speed(x, cfg.speed_along_body, self.v_flat);
             fl.speed_set = true;
             self.exit_peak = s.u0 != 0.0;
             self.exit_peak_z = cfg.exit_hold_z && s.uz != 0.0;
