@@ -450,34 +450,53 @@ fn write_csv(t: &Table, path: &Path) -> Result<()> {
     Ok(())
 }
 
-fn to_polars(name: &str, c: &Column) -> pl::Column {
+/// Rows of a Parquet row group (polars' own default): the file is written one row group at a
+/// time, so only one group's copy of the columns exists beside the table (a 10-hour track held a
+/// second full copy, about 1.5 GB).
+const ROW_GROUP: usize = 512 * 512;
+
+/// Rows `r` of column `c` as a polars column.
+fn to_polars(name: &str, c: &Column, r: std::ops::Range<usize>) -> pl::Column {
     let n: pl::PlSmallStr = name.into();
     let s = match c {
-        Column::F64(v) => pl::Series::new(n, v.as_slice()),
-        Column::OptF64(v) => pl::Series::new(n, v.as_slice()),
-        Column::I64(v) => pl::Series::new(n, v.as_slice()),
-        Column::Str(v) => pl::Series::new(n, v.as_slice()),
-        Column::OptStr(v) => pl::Series::new(n, v.as_slice()),
-        Column::Bool(v) => pl::Series::new(n, v.as_slice()),
-        Column::Raw(v) => pl::Series::new(n, v.as_slice()),
+        Column::F64(v) => pl::Series::new(n, &v[r]),
+        Column::OptF64(v) => pl::Series::new(n, &v[r]),
+        Column::I64(v) => pl::Series::new(n, &v[r]),
+        Column::Str(v) => pl::Series::new(n, &v[r]),
+        Column::OptStr(v) => pl::Series::new(n, &v[r]),
+        Column::Bool(v) => pl::Series::new(n, &v[r]),
+        Column::Raw(v) => pl::Series::new(n, &v[r]),
     };
     s.into()
 }
 
-fn write_parquet(t: &Table, path: &Path, prov: &Provenance) -> Result<()> {
+/// Rows `r` of the table as a polars frame.
+fn frame(t: &Table, r: std::ops::Range<usize>, path: &Path) -> Result<pl::DataFrame> {
     let cols: Vec<pl::Column> = t
         .names
         .iter()
         .zip(&t.columns)
-        .map(|(n, c)| to_polars(n, c))
+        .map(|(n, c)| to_polars(n, c, r.clone()))
         .collect();
-    let mut df =
-        pl::DataFrame::new(t.nrows(), cols).map_err(|e| IoError::content(path, e.to_string()))?;
+    pl::DataFrame::new(r.len(), cols).map_err(|e| IoError::content(path, e.to_string()))
+}
+
+fn write_parquet(t: &Table, path: &Path, prov: &Provenance) -> Result<()> {
+    let bad = |e: pl::PolarsError| IoError::content(path, e.to_string());
+    let n = t.nrows();
+    let first = frame(t, 0..n.min(ROW_GROUP), path)?;
     let file = std::fs::File::create(path).map_err(|e| IoError::os(path, e))?;
-    pl::ParquetWriter::new(file)
+    let mut w = pl::ParquetWriter::new(file)
         .with_key_value_metadata(Some(pl::KeyValueMetadata::from_static(prov.pairs())))
-        .finish(&mut df)
-        .map_err(|e| IoError::content(path, e.to_string()))?;
+        .batched(first.schema())
+        .map_err(bad)?;
+    w.write_batch(&first).map_err(bad)?;
+    drop(first);
+    for start in (ROW_GROUP..n).step_by(ROW_GROUP) {
+        w.write_batch(&frame(t, start..(start + ROW_GROUP).min(n), path)?)
+            .map_err(bad)?;
+    }
+    w.finish().map_err(bad)?;
     Ok(())
 }
 
