@@ -312,39 +312,62 @@ where
 /// filtered estimate and is listed in `failed`.
 pub fn rts<D: Dim + DimMin<D, Output = D>>(
     nodes: &[RtsNode<D>],
-    mut fix: impl FnMut(&mut OVector<f64, D>),
+    fix: impl FnMut(&mut OVector<f64, D>),
 ) -> RtsRun<D>
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D> + Allocator<nalgebra::U1, D>,
+{
+    let mut ps: Vec<OMatrix<f64, D, D>> = Vec::with_capacity(nodes.len());
+    let (xs, failed) = rts_each(nodes, fix, |_, p| ps.push(p.clone()));
+    ps.reverse();
+    RtsRun { xs, ps, failed }
+}
+
+/// [`rts`] without keeping the smoothed covariances: `each(k, P^s_k)` sees them from the last
+/// node back to the first, and only the one the next step needs is held (a 10-hour run's 737 041
+/// nodes would hold 590 MB of them). Returns the smoothed means and the failed nodes; the
+/// arithmetic is [`rts`]'s, bit for bit.
+pub fn rts_each<D: Dim + DimMin<D, Output = D>>(
+    nodes: &[RtsNode<D>],
+    mut fix: impl FnMut(&mut OVector<f64, D>),
+    mut each: impl FnMut(usize, &OMatrix<f64, D, D>),
+) -> (Vec<OVector<f64, D>>, Vec<usize>)
 where
     DefaultAllocator: Allocator<D> + Allocator<D, D> + Allocator<nalgebra::U1, D>,
 {
     let n = nodes.len();
     let mut xs: Vec<OVector<f64, D>> = nodes.iter().map(|nd| nd.xf.clone()).collect();
-    let mut ps: Vec<OMatrix<f64, D, D>> = nodes.iter().map(|nd| nd.pf.clone()).collect();
     let mut failed = Vec::new();
-    for i in (0..n.saturating_sub(1)).rev() {
+    let Some(last) = nodes.last() else {
+        return (xs, failed);
+    };
+    let mut p_next = last.pf.clone();
+    each(n - 1, &p_next);
+    for i in (0..n - 1).rev() {
         let nx = &nodes[i + 1];
         let (r, c) = nx.pp.shape_generic();
         let ppj = &nx.pp + OMatrix::<f64, D, D>::identity_generic(r, c) * 1e-12;
         let rhs = &nx.f * &nodes[i].pf;
-        let ct = match ppj.clone().cholesky() {
-            Some(ch) => ch.solve(&rhs),
-            None => match ppj.lu().solve(&rhs) {
-                Some(v) => v,
-                None => {
-                    failed.push(i);
-                    continue;
-                }
-            },
+        let solved = match ppj.clone().cholesky() {
+            Some(ch) => Some(ch.solve(&rhs)),
+            None => ppj.lu().solve(&rhs),
+        };
+        let Some(ct) = solved else {
+            failed.push(i);
+            p_next = nodes[i].pf.clone();
+            each(i, &p_next);
+            continue;
         };
         let c = ct.transpose();
         let dx = &xs[i + 1] - &nx.xp;
         xs[i] = &nodes[i].xf + &c * dx;
-        let pn = &nodes[i].pf + &c * (&ps[i + 1] - &nx.pp) * c.transpose();
-        ps[i] = (&pn + pn.transpose()) * 0.5;
+        let pn = &nodes[i].pf + &c * (&p_next - &nx.pp) * c.transpose();
+        p_next = (&pn + pn.transpose()) * 0.5;
         fix(&mut xs[i]);
+        each(i, &p_next);
     }
     failed.reverse();
-    RtsRun { xs, ps, failed }
+    (xs, failed)
 }
 
 /// Kalman filter and fixed-interval Rauch–Tung–Striebel smoother ([`rts`]) over `z` (one

@@ -1,5 +1,5 @@
 //! The filter loop: the dead-reckoning prediction at every IMU sample, the updates of the events
-//! up to it, the smoother's nodes, and the RTS pass over them ([`crate::kalman::rts`]).
+//! up to it, the smoother's nodes, and the RTS pass over them ([`crate::kalman::rts_each`]).
 
 use nalgebra::{DMatrix, DVector};
 use std::borrow::Cow;
@@ -13,7 +13,7 @@ use super::track::{Diag, FusedTrack};
 use super::update::{fill_diag, hypotheses, innovation_tests, UpdateCtx};
 use super::variants::{dm, dv, student_scale, to_cov, to_state, AkfWindow, BiasState};
 use crate::dr::{add_heading_variance, Predictor, Signals, Start};
-use crate::kalman::{rts, Model, RtsNode};
+use crate::kalman::{rts_each, Model, RtsNode};
 use crate::motion::{self, Cov, State};
 use crate::rotation::quat_normalize;
 
@@ -329,14 +329,19 @@ impl<'a> Engine<'a> {
         if self.nodes.is_empty() {
             return;
         }
-        let run = rts(&self.nodes, |x| {
-            let qn = quat_normalize(&motion::quat(x));
-            x.fixed_rows_mut::<4>(6).copy_from(&qn);
-        });
-        let sd = |p: &Cov| [0, 1, 2].map(|i| p[(i, i)].max(0.0).sqrt());
-        self.out.smooth_sd = run.ps.iter().map(sd).collect();
-        self.out.smooth_x = run.xs;
-        self.out.smoother_failures = run.failed.len();
+        // the smoothed covariances are seen once, back to front: only their σ is kept
+        let mut sd = vec![[0.0; 3]; self.nodes.len()];
+        let (xs, failed) = rts_each(
+            &self.nodes,
+            |x| {
+                let qn = quat_normalize(&motion::quat(x));
+                x.fixed_rows_mut::<4>(6).copy_from(&qn);
+            },
+            |k, p: &Cov| sd[k] = [0, 1, 2].map(|i| p[(i, i)].max(0.0).sqrt()),
+        );
+        self.out.smooth_sd = sd;
+        self.out.smooth_x = xs;
+        self.out.smoother_failures = failed.len();
     }
 }
 
