@@ -148,9 +148,13 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         .collect();
     let raw_uwb = read_uwb(&uwb_path, &campaign, req.skip_bad_rows)?;
     let mut clocks: Vec<Clock> = Vec::new();
-    if let Some((raw, bad)) = &raw_uwb {
+    // the UWB readings without the rows left out: the bound's span and synced/uwb.csv
+    let kept_uwb = raw_uwb.as_ref().map(|(raw, bad)| {
         let rows: Vec<usize> = bad.iter().map(|b| b.row).collect();
-        let span = tables::slot_span(&raw.without_rows(&rows), cfg.uwb.slot_s)?;
+        raw.without_rows(&rows)
+    });
+    if let Some(kept) = &kept_uwb {
+        let span = tables::slot_span(kept, cfg.uwb.slot_s)?;
         clocks.push(clocks::uwb_clock(&cam, cfg.uwb.slot_s, span, rule)?);
     }
     let imu_path = dir.join("raw/imu_mobile.parquet");
@@ -176,9 +180,8 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
             .write(&out.path("imu_ref.parquet")?, &prov)?;
     }
     let skipped: &[BadRow] = raw_uwb.as_ref().map_or(&[], |(_, bad)| bad);
-    if let Some((raw, bad)) = &raw_uwb {
-        let rows: Vec<usize> = bad.iter().map(|b| b.row).collect();
-        let uwb = tables::synced_uwb(raw, &rows, model(ClockName::Uwb), cfg.uwb.slot_s)?;
+    if let Some(kept) = kept_uwb {
+        let uwb = tables::synced_uwb(kept, model(ClockName::Uwb), cfg.uwb.slot_s)?;
         uwb.write(&out.path("uwb.csv")?, &prov)?;
     }
     cam.table.write(&out.path("camera_events.csv")?, &prov)?;

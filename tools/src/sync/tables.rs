@@ -18,15 +18,10 @@ pub fn remap(tab: &Table, fit: ClockFit) -> anyhow::Result<Table> {
     Ok(t)
 }
 
-/// synced/uwb.csv: raw/uwb.csv without the rows left out, and a t column first (the slot's
-/// start on the reference clock).
-pub fn synced_uwb(
-    raw: &Table,
-    skipped_rows: &[usize],
-    fit: ClockFit,
-    slot_s: f64,
-) -> anyhow::Result<Table> {
-    let mut uwb = raw.without_rows(skipped_rows);
+/// synced/uwb.csv: raw/uwb.csv without the rows left out (`kept`), and a t column first (the
+/// slot's start on the reference clock).
+pub fn synced_uwb(kept: Table, fit: ClockFit, slot_s: f64) -> anyhow::Result<Table> {
+    let mut uwb = kept;
     let slots = uwb.i64s("slot")?;
     uwb.names.insert(0, "t".into());
     let t = slots
