@@ -2,9 +2,7 @@
 
 use super::config::{CurveSelect, DrConfig};
 use super::signals::Signals;
-use super::state::{
-    apply_velocity_rows, level_state, level_state_cov, set_speed, zero_velocity, Flags,
-};
+use super::state::{apply_velocity_rows, level_state, level_state_cov, zero_velocity, Flags};
 
 use crate::motion::{self, Cov, State};
 use crate::rotation::quat_normalize;
@@ -154,6 +152,11 @@ impl Predictor {
     /// Propagate state `x` and covariance `q` from sample k−1 to sample k.
     pub fn step(&mut self, sig: &Signals, k: usize, x: &mut State, q: &mut Cov) -> Flags {
         self.step_with_transition(sig, k, x, q).0
+    }
+
+    /// Set the speed as the modifications do (along the body axis with `dr.speed_along_body`).
+    fn set_speed(&self, x: &mut State, speed: f64) {
+        super::state::set_speed(x, self.cfg.speed_along_body, speed);
     }
 
     /// The step's rates (the bias subtracted inside a z-rate peak) and accelerations (the
@@ -329,11 +332,7 @@ impl Predictor {
     /// (5.35): |v| = ÿ / φ̇z, capped at three times the flat speed; the curve's sums for its
     /// least-squares speed.
     fn curve_speed(&mut self, s: &StepView, x: &mut State) {
-        set_speed(
-            x,
-            self.cfg.speed_along_body,
-            (s.ay / s.wz).min(3.0 * self.v_flat),
-        );
+        self.set_speed(x, (s.ay / s.wz).min(3.0 * self.v_flat));
         self.curve_sums.0 += s.ay * s.wz * s.dt;
         self.curve_sums.1 += s.wz * s.wz * s.dt;
         self.curve_sums.2 += s.dt;
@@ -345,29 +344,24 @@ impl Predictor {
     fn slope_speed(&mut self, s: &StepView, x: &mut State, downhill: bool, rolled: bool) -> bool {
         let cfg = &self.cfg;
         if !downhill {
-            set_speed(
-                x,
-                cfg.speed_along_body,
-                (self.v_flat + cfg.c_mps() * (-s.pitch).sin()).max(0.0),
-            );
+            self.set_speed(x, (self.v_flat + cfg.c_mps() * (-s.pitch).sin()).max(0.0));
             return rolled;
         }
         let alpha_max = cfg.alpha_max_deg.to_radians();
         let rolling = rolled && cfg.brake_after_roll && s.speed_before > self.v_flat;
         if !(s.pitch > alpha_max || rolling) {
-            set_speed(x, cfg.speed_along_body, self.v_flat);
+            self.set_speed(x, self.v_flat);
             return rolled;
         }
         let mu = alpha_max.tan();
         let a = G0 * s.pitch.sin() - mu * G0 * s.pitch.cos();
         if s.pitch > alpha_max && !self.roll.supports(s, a, cfg.roll_evidence) {
-            set_speed(x, cfg.speed_along_body, self.v_flat);
+            self.set_speed(x, self.v_flat);
             return rolled;
         }
         let v = s.speed_before + a * s.dt;
-        set_speed(
+        self.set_speed(
             x,
-            cfg.speed_along_body,
             if s.pitch > alpha_max {
                 v
             } else {
@@ -395,7 +389,7 @@ impl Predictor {
                 elapsed: 0.0,
             };
         } else {
-            set_speed(x, cfg.speed_along_body, self.v_flat);
+            self.set_speed(x, self.v_flat);
             fl.speed_set = true;
             self.exit_peak = s.u0 != 0.0;
             self.exit_peak_z = cfg.exit_hold_z && s.uz != 0.0;
@@ -414,7 +408,7 @@ impl Predictor {
         elapsed: f64,
     ) -> bool {
         if motion::vel(x).norm() <= target || elapsed > self.cfg.brake_max_s {
-            set_speed(x, self.cfg.speed_along_body, target);
+            self.set_speed(x, target);
             fl.speed_set = true;
             self.phase = Phase::Flat;
             // the rest of the braking peak is not a speed change on the flat
