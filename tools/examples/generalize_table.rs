@@ -47,6 +47,15 @@ fn route_of(dir: &Path) -> String {
         .unwrap_or_else(|| "?".into())
 }
 
+/// A clock's campaigns with a bound stated by sync, those whose error lies within it, and the
+/// largest bound (ms).
+#[derive(Default)]
+struct Bounded {
+    campaigns: usize,
+    within: usize,
+    largest_ms: f64,
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let Some((dir, campaigns)) = args.split_first() else {
@@ -57,8 +66,7 @@ fn main() {
     let mut xy: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
     let mut yaw: BTreeMap<(String, String), Vec<f64>> = BTreeMap::new();
     let mut clocks: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-    // clock → (campaigns with a stated bound, errors within it, largest bound in ms)
-    let mut bounded: BTreeMap<String, (usize, usize, f64)> = BTreeMap::new();
+    let mut bounded: BTreeMap<String, Bounded> = BTreeMap::new();
     // AKF run → (campaign, its xy over the IKF's, `milps`)
     let mut akf: BTreeMap<String, Vec<(String, f64)>> = BTreeMap::new();
     let mut per_route: BTreeMap<String, usize> = BTreeMap::new();
@@ -98,9 +106,9 @@ fn main() {
                 clocks.entry(n[i].clone()).or_default().push(e[i]);
                 if b[i].is_finite() {
                     let w = bounded.entry(n[i].clone()).or_default();
-                    w.0 += 1;
-                    w.1 += usize::from(e[i] <= b[i]);
-                    w.2 = w.2.max(b[i]);
+                    w.campaigns += 1;
+                    w.within += usize::from(e[i] <= b[i]);
+                    w.largest_ms = w.largest_ms.max(b[i]);
                 }
             }
         }
@@ -138,7 +146,10 @@ fn main() {
     for (c, v) in &clocks {
         let s = stats(v);
         let (within, largest) = match bounded.get(c) {
-            Some(&(n, k, b)) => (format!("{k}/{n}"), format!("{b:.2}")),
+            Some(w) => (
+                format!("{}/{}", w.within, w.campaigns),
+                format!("{:.2}", w.largest_ms),
+            ),
             None => ("–".into(), "–".into()),
         };
         println!(
