@@ -91,43 +91,82 @@ pub enum SyncError {
     NoTies(usize),
 }
 
-/// Weighted least squares of `t_ref = a + b·(t_clock − c)` over the ties `used` (b = 1 when the
-/// drift is not fitted): returns (a, b, c, with_drift).
-fn solve(ties: &[Tie], used: &[usize], min_span_s: f64) -> (f64, f64, f64, bool) {
+/// What a weighted line fit over the ties `used` takes from their clock times: the centre c
+/// (their mean), the weights 1/σ², the centred times x = t_clock − c, Σw, the weighted mean x̄ of
+/// x and Sxx = Σw(x − x̄)².
+struct Design {
+    c: f64,
+    w: Vec<f64>,
+    x: Vec<f64>,
+    sw: f64,
+    mx: f64,
+    sxx: f64,
+}
+
+impl Design {
+    fn of(ties: &[Tie], used: &[usize]) -> Self {
+        let c = used.iter().map(|&i| ties[i].t_clock).sum::<f64>() / used.len() as f64;
+        let w: Vec<f64> = used.iter().map(|&i| 1.0 / ties[i].sigma.powi(2)).collect();
+        let sw: f64 = w.iter().sum();
+        let x: Vec<f64> = used.iter().map(|&i| ties[i].t_clock - c).collect();
+        let mx = w.iter().zip(&x).map(|(w, x)| w * x).sum::<f64>() / sw;
+        let sxx: f64 = w.iter().zip(&x).map(|(w, x)| w * (x - mx).powi(2)).sum();
+        Self {
+            c,
+            w,
+            x,
+            sw,
+            mx,
+            sxx,
+        }
+    }
+}
+
+impl Design {
+    /// Weighted least squares of `t_ref = a + b·(t_clock − c)` (b = 1 without the drift): (a, b).
+    fn fit(&self, ties: &[Tie], used: &[usize], with_drift: bool) -> (f64, f64) {
+        let Design {
+            w, x, sw, mx, sxx, ..
+        } = self;
+        let y: Vec<f64> = used.iter().map(|&i| ties[i].t_ref).collect();
+        if with_drift {
+            let my = w.iter().zip(&y).map(|(w, y)| w * y).sum::<f64>() / sw;
+            let sxy: f64 = w
+                .iter()
+                .zip(x.iter().zip(&y))
+                .map(|(w, (x, y))| w * (x - mx) * (y - my))
+                .sum();
+            let b = sxy / sxx;
+            (my - b * mx, b)
+        } else {
+            let a = w
+                .iter()
+                .zip(x.iter().zip(&y))
+                .map(|(w, (x, y))| w * (y - x))
+                .sum::<f64>()
+                / sw;
+            (a, 1.0)
+        }
+    }
+}
+
+/// Whether the ties `used` fit a drift: at least three, spanning `min_span_s` on the sensor clock.
+fn fits_drift(ties: &[Tie], used: &[usize], min_span_s: f64) -> bool {
     let (lo, hi) = used
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |a, &i| {
             (a.0.min(ties[i].t_clock), a.1.max(ties[i].t_clock))
         });
-    let with_drift = hi - lo >= min_span_s && used.len() >= 3;
-    let c = used.iter().map(|&i| ties[i].t_clock).sum::<f64>() / used.len() as f64;
-    let w: Vec<f64> = used.iter().map(|&i| 1.0 / ties[i].sigma.powi(2)).collect();
-    let sw: f64 = w.iter().sum();
-    let x: Vec<f64> = used.iter().map(|&i| ties[i].t_clock - c).collect();
-    let y: Vec<f64> = used.iter().map(|&i| ties[i].t_ref).collect();
-    if with_drift {
-        let mx = w.iter().zip(&x).map(|(w, x)| w * x).sum::<f64>() / sw;
-        let my = w.iter().zip(&y).map(|(w, y)| w * y).sum::<f64>() / sw;
-        let sxx: f64 = w.iter().zip(&x).map(|(w, x)| w * (x - mx).powi(2)).sum();
-        let sxy: f64 = w
-            .iter()
-            .zip(x.iter().zip(&y))
-            .map(|(w, (x, y))| w * (x - mx) * (y - my))
-            .sum();
-        let b = sxy / sxx;
-        (my - b * mx, b, c, true)
-    } else {
-        (
-            w.iter()
-                .zip(x.iter().zip(&y))
-                .map(|(w, (x, y))| w * (y - x))
-                .sum::<f64>()
-                / sw,
-            1.0,
-            c,
-            false,
-        )
-    }
+    hi - lo >= min_span_s && used.len() >= 3
+}
+
+/// Weighted least squares of `t_ref = a + b·(t_clock − c)` over the ties `used` (b = 1 when the
+/// drift is not fitted): returns (a, b, c, with_drift).
+fn solve(ties: &[Tie], used: &[usize], min_span_s: f64) -> (f64, f64, f64, bool) {
+    let with_drift = fits_drift(ties, used, min_span_s);
+    let d = Design::of(ties, used);
+    let (a, b) = d.fit(ties, used, with_drift);
+    (a, b, d.c, with_drift)
 }
 
 /// Above this many ties the leave-one-out errors come from the leverages (O(n)) rather than
@@ -148,12 +187,12 @@ fn leave_one_out(ties: &[Tie], used: &[usize], min_span_s: f64) -> Vec<f64> {
             })
             .collect();
     }
-    let (a, b, c, with_drift) = solve(ties, used, min_span_s);
-    let w: Vec<f64> = used.iter().map(|&i| ties[i].sigma.powi(-2)).collect();
-    let sw: f64 = w.iter().sum();
-    let x: Vec<f64> = used.iter().map(|&i| ties[i].t_clock - c).collect();
-    let mx = w.iter().zip(&x).map(|(w, x)| w * x).sum::<f64>() / sw;
-    let sxx: f64 = w.iter().zip(&x).map(|(w, x)| w * (x - mx).powi(2)).sum();
+    let with_drift = fits_drift(ties, used, min_span_s);
+    let d = Design::of(ties, used);
+    let (a, b) = d.fit(ties, used, with_drift);
+    let Design {
+        w, x, sw, mx, sxx, ..
+    } = &d;
     used.iter()
         .enumerate()
         .map(|(q, &i)| {
