@@ -301,7 +301,7 @@ fn bad_input_gets_a_clear_one_line_error_and_no_output() {
                 "--columns".into(),
                 "y".into(),
             ],
-            "row 3, column `t`",
+            "row 3 (line 4), column `t`",
         ),
         (
             vec![
@@ -410,6 +410,37 @@ fn window_analyses_exactly_the_rows_inside_it() {
         ],
     );
     assert!(e.contains("holds 0 rows"), "{e}");
+    // a gap inside the window is named by its row in the file (line 2001 holds row 2000), and
+    // an unsorted row outside the window is refused too (the window is found by the t order)
+    let mut gap = rows.clone();
+    for r in gap.iter_mut().skip(1999) {
+        r.0 += 0.05;
+    }
+    let mut unsorted = rows.clone();
+    unsorted.swap(100, 101);
+    for (name, spoiled, want) in [
+        ("gap.csv", gap, "row 2000 (line 2001), column `t`: step"),
+        ("unsorted.csv", unsorted, "row 102 (line 103), column `t`"),
+    ] {
+        let text: String = std::iter::once("t,x".to_string())
+            .chain(spoiled.iter().map(|(t, x)| format!("{t},{x}")))
+            .collect::<Vec<_>>()
+            .join("\n");
+        let f = write(d.path(), name, &text);
+        let e = run_err(
+            "allan",
+            &[
+                &f,
+                "--columns",
+                "x",
+                "--window",
+                "5,30",
+                "--out",
+                oa.to_str().unwrap(),
+            ],
+        );
+        assert!(e.contains(want), "{name}: {e}");
+    }
 }
 
 #[test]

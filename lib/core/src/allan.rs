@@ -126,6 +126,118 @@ fn kernel3(
         + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]))
 }
 
+/// Builds a [`Prefix`] from a signal handed over piece by piece (the batches of a Parquet column
+/// as they are read), so that memory holds the prefix sums and one piece, never the signal. The
+/// first block is kept until it is complete (its mean is the centring constant); every sum is the
+/// one of a single sequential pass, so the result is the same however the signal is cut.
+#[derive(Debug, Default)]
+pub struct PrefixBuilder {
+    /// the first block's samples, until the centring constant is known
+    head: Vec<f64>,
+    /// the centring constant, once the first block is complete
+    c: Option<f64>,
+    s: Vec<f64>,
+    a_hi: Vec<f64>,
+    a_lo: Vec<f64>,
+    /// the sum so far of the current block
+    local: f64,
+    /// S at the current block's start, in double-double
+    hi: f64,
+    lo: f64,
+}
+
+impl PrefixBuilder {
+    /// A builder for about `n` samples (memory for the sums is reserved once).
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            s: Vec::with_capacity(n + 1),
+            a_hi: Vec::with_capacity((n >> SHIFT) + 2),
+            a_lo: Vec::with_capacity((n >> SHIFT) + 2),
+            ..Default::default()
+        }
+    }
+
+    /// The next samples of the signal.
+    pub fn push(&mut self, xs: &[f64]) {
+        if let Some(c) = self.c {
+            self.feed(xs, c);
+            return;
+        }
+        self.head.extend_from_slice(xs);
+        if self.head.len() >= BLOCK {
+            let head = std::mem::take(&mut self.head);
+            let c = mean_of_first_block(&head);
+            self.c = Some(c);
+            self.feed(&head, c);
+        }
+    }
+
+    /// The local sums of `xs`, a block at a time; each new block's anchor is the running total.
+    fn feed(&mut self, mut xs: &[f64], c: f64) {
+        while !xs.is_empty() {
+            let at = self.s.len() & (BLOCK - 1);
+            if at == 0 {
+                self.start_block();
+            }
+            let take = (BLOCK - at).min(xs.len());
+            let mut local = self.local;
+            for &x in &xs[..take] {
+                self.s.push(local);
+                local += x - c;
+            }
+            self.local = local;
+            xs = &xs[take..];
+        }
+    }
+
+    /// Close the block before (its sum into the double-double total) and anchor the next.
+    fn start_block(&mut self) {
+        if !self.s.is_empty() {
+            let (t, e) = two_sum(self.hi, self.local);
+            let (h2, l2) = two_sum(t, self.lo + e);
+            self.hi = h2;
+            self.lo = l2;
+        }
+        self.a_hi.push(self.hi);
+        self.a_lo.push(self.lo);
+        self.local = 0.0;
+    }
+
+    /// The prefix sums S_0 … S_N.
+    pub fn finish(mut self) -> Prefix {
+        if self.c.is_none() {
+            let head = std::mem::take(&mut self.head);
+            let c = mean_of_first_block(&head);
+            self.feed(&head, c);
+        }
+        let n = self.s.len();
+        if n.is_multiple_of(BLOCK) {
+            // S_N starts a new block: its anchor, local part 0
+            self.start_block();
+        }
+        self.s.push(self.local);
+        Prefix {
+            n,
+            s: self.s,
+            a_hi: self.a_hi,
+            a_lo: self.a_lo,
+        }
+    }
+}
+
+/// The mean of the first block's samples (of all when fewer), summed in order; 0 for none.
+fn mean_of_first_block(y: &[f64]) -> f64 {
+    let head = y.len().min(BLOCK);
+    if head == 0 {
+        return 0.0;
+    }
+    let mut sum = 0.0;
+    for &x in &y[..head] {
+        sum += x;
+    }
+    sum / head as f64
+}
+
 /// Block-anchored prefix sums of a centred signal (see the module doc).
 #[derive(Debug, Clone)]
 pub struct Prefix {
@@ -141,90 +253,13 @@ impl Prefix {
         Self::from_chunks(&[y])
     }
 
-    /// As [`Prefix::new`] for a signal held in consecutive pieces (the row groups of a Parquet
-    /// column), without first joining them. The blocks' local prefixes are computed in parallel
-    /// (rayon), then the double-double anchors in one sequential scan of the block totals: every
-    /// operation is the one of a sequential build, in the same order, so the result is
-    /// bit-identical whatever the number of threads or the way the signal is cut.
+    /// As [`Prefix::new`] for a signal held in consecutive pieces.
     pub fn from_chunks(chunks: &[&[f64]]) -> Self {
-        use rayon::prelude::*;
-        let n: usize = chunks.iter().map(|c| c.len()).sum();
-        // start of each piece in the signal
-        let starts: Vec<usize> = chunks
-            .iter()
-            .scan(0usize, |acc, c| {
-                let s0 = *acc;
-                *acc += c.len();
-                Some(s0)
-            })
-            .collect();
-        // visit y[g0..g1) piece by piece
-        let visit = |g0: usize, g1: usize, f: &mut dyn FnMut(&[f64])| {
-            let mut k = starts.partition_point(|&s0| s0 <= g0).saturating_sub(1);
-            let mut g = g0;
-            while g < g1 {
-                let c = chunks[k];
-                let off = g - starts[k];
-                if off < c.len() {
-                    let take = (c.len() - off).min(g1 - g);
-                    f(&c[off..off + take]);
-                    g += take;
-                }
-                k += 1;
-            }
-        };
-        let head = n.min(BLOCK);
-        let c = if head == 0 {
-            0.0
-        } else {
-            let mut sum = 0.0;
-            visit(0, head, &mut |piece| {
-                for &x in piece {
-                    sum += x;
-                }
-            });
-            sum / head as f64
-        };
-        // zeroed allocation: fresh pages, written once below
-        let mut s = vec![0.0f64; n + 1];
-        let totals: Vec<f64> = s[..n]
-            .par_chunks_mut(BLOCK)
-            .enumerate()
-            .with_min_len(64)
-            .map(|(b, out)| {
-                let g0 = b * BLOCK;
-                let mut local = 0.0f64;
-                let mut i = 0;
-                visit(g0, g0 + out.len(), &mut |piece| {
-                    for &x in piece {
-                        out[i] = local;
-                        local += x - c;
-                        i += 1;
-                    }
-                });
-                local
-            })
-            .collect();
-        let nb = (n >> SHIFT) + 1;
-        let mut a_hi = Vec::with_capacity(nb);
-        let mut a_lo = Vec::with_capacity(nb);
-        let (mut hi, mut lo) = (0.0f64, 0.0f64);
-        for &local in &totals {
-            a_hi.push(hi);
-            a_lo.push(lo);
-            let (t, e) = two_sum(hi, local);
-            let (h2, l2) = two_sum(t, lo + e);
-            hi = h2;
-            lo = l2;
+        let mut b = PrefixBuilder::with_capacity(chunks.iter().map(|c| c.len()).sum());
+        for c in chunks {
+            b.push(c);
         }
-        if n.is_multiple_of(BLOCK) {
-            // S_N starts a new block: its anchor, local part 0
-            a_hi.push(hi);
-            a_lo.push(lo);
-        } else {
-            s[n] = totals[totals.len() - 1];
-        }
-        Self { n, s, a_hi, a_lo }
+        b.finish()
     }
 
     /// Number of samples.

@@ -50,11 +50,17 @@ fn check_names(path: &Path, have: &[String], want: &[String]) -> Result<()> {
     Ok(())
 }
 
-fn bad(path: &Path, fmt: Format, row: usize, col: &str, what: String) -> IoError {
-    let r = match fmt {
+/// How an error names row `row` (0-based) of a table: `row 5`, and for CSV also its line
+/// (`row 5 (line 6)`, after the header).
+pub fn row_label(fmt: Format, row: usize) -> String {
+    match fmt {
         Format::Parquet => format!("row {}", row + 1),
         _ => format!("row {} (line {})", row + 1, row + 2),
-    };
+    }
+}
+
+fn bad(path: &Path, fmt: Format, row: usize, col: &str, what: String) -> IoError {
+    let r = row_label(fmt, row);
     IoError::content(path, format!("{r}, column `{col}`: {what}"))
 }
 
@@ -128,25 +134,140 @@ fn with_parquet_column<T>(
     each(&pieces)
 }
 
-/// Read numeric columns, each handed to `each` as consecutive pieces (for Parquet the row groups
-/// as decoded, without joining them: a caller that can work on pieces saves a copy of the
-/// column). Every cell is checked as in [`for_each_f64_column`]; for Parquet, memory holds one
-/// column at a time.
-pub fn for_each_f64_column_pieces(
+/// Where the batches of [`for_each_f64_column_batches`] go: `begin` once per column with its row
+/// count, `batch` for each consecutive run of its rows, `end` after its last row.
+pub trait ColumnSink {
+    /// Column `column` (an index into the names) starts; it has `rows` rows.
+    fn begin(&mut self, column: usize, rows: usize) -> Result<()>;
+    /// Rows `row0 ..` of the column (0-based, in order, each row once).
+    fn batch(&mut self, row0: usize, values: &[f64]) -> Result<()>;
+    /// The column's rows are all handed over.
+    fn end(&mut self) -> Result<()>;
+}
+
+/// Most rows a Parquet batch holds (32 MB of f64): a row group larger than this is read in slices
+/// (polars decodes a whole row group to slice it, so slices cost more; most files have smaller
+/// groups).
+pub const BATCH_ROWS: usize = 1 << 22;
+
+/// Read numeric columns one after the other, each in consecutive batches. For Parquet the batches
+/// are its row groups (sliced to at most [`BATCH_ROWS`] rows), read one at a time, so memory holds
+/// one batch, never a whole column; for CSV every column is read in one pass and handed over as
+/// one batch. Every cell is checked as in [`for_each_f64_column`], rows named from the file's start.
+pub fn for_each_f64_column_batches(
     path: &Path,
     names: &[String],
-    mut each: impl FnMut(usize, &[&[f64]]) -> Result<()>,
+    sink: &mut impl ColumnSink,
 ) -> Result<()> {
     match Format::of(path)? {
         Format::Parquet => {
             let have = column_names(path)?;
             check_names(path, &have, names)?;
+            let meta = parquet_metadata(path)?;
             for (i, n) in names.iter().enumerate() {
-                with_parquet_column(path, n, |pieces| each(i, pieces))?;
+                sink.begin(i, meta.num_rows)?;
+                parquet_batches(path, &meta, n, BATCH_ROWS, sink)?;
+                sink.end()?;
             }
             Ok(())
         }
-        _ => for_each_f64_column(path, names, |i, c| each(i, &[&c])),
+        _ => for_each_f64_column(path, names, |i, c| {
+            sink.begin(i, c.len())?;
+            sink.batch(0, &c)?;
+            sink.end()
+        }),
+    }
+}
+
+/// A Parquet file's metadata (row groups and their sizes), read once.
+fn parquet_metadata(path: &Path) -> Result<pl::FileMetadataRef> {
+    let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
+    crate::guard::no_panic(path, || {
+        pl::ParquetReader::new(file)
+            .get_metadata()
+            .cloned()
+            .map_err(|e| IoError::content(path, format!("not a readable Parquet file: {e}")))
+    })
+}
+
+/// Column `name` of a Parquet file handed to `sink` batch by batch: each row group, in slices of at
+/// most `max_rows`, read alone (projection and slice), checked, then dropped.
+fn parquet_batches(
+    path: &Path,
+    meta: &pl::FileMetadataRef,
+    name: &str,
+    max_rows: usize,
+    sink: &mut impl ColumnSink,
+) -> Result<()> {
+    let mut row0 = 0usize;
+    for rg in &meta.row_groups {
+        let rows = rg.num_rows();
+        let mut off = 0usize;
+        while off < rows {
+            let len = (rows - off).min(max_rows);
+            let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
+            let df = crate::guard::no_panic(path, || {
+                let mut r = pl::ParquetReader::new(file);
+                r.set_metadata(meta.clone());
+                r.with_columns(Some(vec![name.to_string()]))
+                    .with_slice(Some((row0 + off, len)))
+                    .read_parallel(pl::ParallelStrategy::None)
+                    .finish()
+                    .map_err(|e| {
+                        IoError::content(path, format!("not a readable Parquet file: {e}"))
+                    })
+            })?;
+            let ca = f64_values(path, name, &df)?;
+            let mut row = row0 + off;
+            for arr in ca.downcast_iter() {
+                let values = arr.values().as_slice();
+                if let Some(valid) = arr.validity() {
+                    if let Some(i) = (0..values.len()).find(|&i| !valid.get_bit(i)) {
+                        return Err(bad(
+                            path,
+                            Format::Parquet,
+                            row + i,
+                            name,
+                            "empty cell".into(),
+                        ));
+                    }
+                }
+                check_finite(path, name, row, values)?;
+                sink.batch(row, values)?;
+                row += values.len();
+            }
+            off += len;
+        }
+        row0 += rows;
+    }
+    Ok(())
+}
+
+/// The one column of `df` as f64 (integers are widened), or why it is not numeric.
+fn f64_values(path: &Path, name: &str, df: &pl::DataFrame) -> Result<pl::Float64Chunked> {
+    let col = &df.columns()[0];
+    let s = col.cast(&pl::DataType::Float64).map_err(|_| {
+        IoError::content(
+            path,
+            format!("column `{name}` is not numeric ({})", col.dtype()),
+        )
+    })?;
+    s.f64()
+        .cloned()
+        .map_err(|e| IoError::content(path, e.to_string()))
+}
+
+/// A non-finite value in one decoded piece starting at `row0`, named by row.
+fn check_finite(path: &Path, name: &str, row0: usize, values: &[f64]) -> Result<()> {
+    match first_non_finite(&[values]) {
+        Some((i, x)) => Err(bad(
+            path,
+            Format::Parquet,
+            row0 + i,
+            name,
+            format!("{x} is not a finite number"),
+        )),
+        None => Ok(()),
     }
 }
 
@@ -292,10 +413,10 @@ mod tests {
         v[12_345] = f64::NAN;
         let t = Table::new().with("a", Column::F64(v.clone()));
         t.write(&d.path().join("deep.parquet"), &prov).unwrap();
-        let e = for_each_f64_column_pieces(
+        let e = for_each_f64_column_batches(
             &d.path().join("deep.parquet"),
             &["a".into()],
-            |_, _| Ok(()),
+            &mut Collect::default(),
         )
         .unwrap_err()
         .to_string();
@@ -307,13 +428,105 @@ mod tests {
         v[12_345] = 0.5;
         let t = Table::new().with("a", Column::F64(v.clone()));
         t.write(&d.path().join("clean.parquet"), &prov).unwrap();
-        let mut joined = Vec::new();
-        for_each_f64_column_pieces(&d.path().join("clean.parquet"), &["a".into()], |_, p| {
-            joined = p.concat();
+        let mut got = Collect::default();
+        for_each_f64_column_batches(&d.path().join("clean.parquet"), &["a".into()], &mut got)
+            .unwrap();
+        assert_eq!(got.columns, vec![v]);
+    }
+
+    /// The columns a sink was handed, joined, with a check that rows came in order.
+    #[derive(Default)]
+    struct Collect {
+        columns: Vec<Vec<f64>>,
+        rows: Vec<usize>,
+        batches: usize,
+    }
+
+    impl ColumnSink for Collect {
+        fn begin(&mut self, column: usize, rows: usize) -> Result<()> {
+            assert_eq!(column, self.columns.len());
+            self.columns.push(Vec::new());
+            self.rows.push(rows);
             Ok(())
-        })
-        .unwrap();
-        assert_eq!(joined, v);
+        }
+        fn batch(&mut self, row0: usize, values: &[f64]) -> Result<()> {
+            let c = self.columns.last_mut().unwrap();
+            assert_eq!(row0, c.len(), "batches in order, each row once");
+            c.extend_from_slice(values);
+            self.batches += 1;
+            Ok(())
+        }
+        fn end(&mut self) -> Result<()> {
+            assert_eq!(
+                self.columns.last().unwrap().len(),
+                *self.rows.last().unwrap()
+            );
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn row_groups_and_their_slices_come_back_in_order_and_bad_rows_are_named_from_the_start() {
+        let d = tempfile::tempdir().unwrap();
+        let prov = Provenance::now("t", "0", vec![]);
+        // 600 000 rows: three row groups as written (262 144 rows each at most)
+        let n = 600_000;
+        let a: Vec<f64> = (0..n).map(|i| i as f64 * 0.5).collect();
+        let b: Vec<f64> = (0..n).map(|i| (i % 7) as f64).collect();
+        let p = d.path().join("long.parquet");
+        Table::new()
+            .with("a", Column::F64(a.clone()))
+            .with("b", Column::F64(b.clone()))
+            .write(&p, &prov)
+            .unwrap();
+        let meta = parquet_metadata(&p).unwrap();
+        assert!(
+            meta.row_groups.len() >= 3,
+            "{} row groups",
+            meta.row_groups.len()
+        );
+        let mut got = Collect::default();
+        for_each_f64_column_batches(&p, &["b".into(), "a".into()], &mut got).unwrap();
+        assert_eq!(got.columns, vec![b.clone(), a.clone()]);
+        // slices of 100 000 rows inside the row groups
+        let mut sliced = Collect::default();
+        sliced.begin(0, n).unwrap();
+        parquet_batches(&p, &meta, "a", 100_000, &mut sliced).unwrap();
+        sliced.end().unwrap();
+        assert_eq!(sliced.columns, vec![a.clone()]);
+        assert_eq!(
+            sliced.batches,
+            3 + 3 + 1,
+            "262 144, 262 144 and 75 712 rows in slices of 100 000"
+        );
+        // a NaN in the third row group, found in a slice: named by its row in the file
+        let mut bad_a = a;
+        bad_a[555_555] = f64::NAN;
+        Table::new()
+            .with("a", Column::F64(bad_a))
+            .write(&p, &prov)
+            .unwrap();
+        let meta = parquet_metadata(&p).unwrap();
+        let mut sink = Collect::default();
+        sink.begin(0, n).unwrap();
+        let e = parquet_batches(&p, &meta, "a", 100_000, &mut sink)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("row 555556, column `a`") && e.contains("NaN"),
+            "{e}"
+        );
+        // an empty cell deep in the file
+        let mut opt: Vec<Option<f64>> = (0..n).map(|i| Some(i as f64)).collect();
+        opt[300_001] = None;
+        Table::new()
+            .with("a", Column::OptF64(opt))
+            .write(&p, &prov)
+            .unwrap();
+        let e = for_each_f64_column_batches(&p, &["a".into()], &mut Collect::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("row 300002, column `a`: empty cell"), "{e}");
     }
 
     #[test]

@@ -1,9 +1,11 @@
 //! The input's rate and rows: the t column (uniform, strictly increasing), the --window, and the
-//! magnitude check of the sums of squares.
+//! magnitude check of the sums of squares. The t column is streamed (one batch in memory).
 
 use anyhow::{bail, Context};
-use nlos_io::columns::{column_names, for_each_f64_column};
-use std::path::Path;
+use nlos_io::columns::{column_names, for_each_f64_column_batches, row_label, ColumnSink};
+use nlos_io::table::Format;
+use nlos_io::IoError;
+use std::path::{Path, PathBuf};
 
 /// Rows [i0, i1) of the input that are analysed.
 #[derive(Debug, Clone, Copy)]
@@ -22,24 +24,123 @@ pub struct Sampling {
     pub rows: Option<RowRange>,
 }
 
-/// Rate from a t column: strictly increasing, uniform to 1 %, no gaps.
-pub fn rate_from_t(path: &Path, t: &[f64]) -> anyhow::Result<f64> {
-    if t.len() < 2 {
-        bail!("{}: the t column needs at least two rows", path.display());
+/// Steps whose median is the reference every step is held to (all of them in shorter windows).
+const REFERENCE_STEPS: usize = 1 << 16;
+
+/// One step of the t column: the row (0-based) of its later sample, and its length.
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    row: usize,
+    dt: f64,
+}
+
+/// The t column read batch by batch: strictly increasing over the whole file; inside the window,
+/// every step within 1 % of the median of the window's first [`REFERENCE_STEPS`] steps.
+struct TScan {
+    path: PathBuf,
+    format: Format,
+    window: (f64, f64),
+    prev: Option<f64>,
+    /// first row inside the window, and one past the last
+    i0: Option<usize>,
+    i1: Option<usize>,
+    first: f64,
+    last: f64,
+    /// the first steps, until the reference is known
+    head: Vec<Step>,
+    reference: Option<f64>,
+}
+
+impl TScan {
+    fn new(path: &Path, window: Option<(f64, f64)>) -> nlos_io::Result<Self> {
+        Ok(Self {
+            path: path.to_path_buf(),
+            format: Format::of(path)?,
+            window: window.unwrap_or((f64::NEG_INFINITY, f64::INFINITY)),
+            prev: None,
+            i0: None,
+            i1: None,
+            first: f64::NAN,
+            last: f64::NAN,
+            head: Vec::new(),
+            reference: None,
+        })
     }
-    crate::check_increasing(path, t)?;
-    let dts: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
-    let mut sorted = dts.clone();
-    sorted.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    let med = sorted[sorted.len() / 2];
-    if let Some((i, dt)) = dts
-        .iter()
-        .enumerate()
-        .find(|(_, dt)| (*dt - med).abs() > 0.01 * med)
-    {
-        bail!("{}: row {}, column `t`: step {:.6} s differs from the median step {:.6} s (a gap or jitter; Allan deviations need uniform sampling)", path.display(), i + 2, dt, med);
+
+    /// A step inside the window: held to the reference, or kept until it is known.
+    fn step(&mut self, s: Step) -> nlos_io::Result<()> {
+        match self.reference {
+            Some(med) => self.check(s, med),
+            None => {
+                self.head.push(s);
+                if self.head.len() == REFERENCE_STEPS {
+                    self.settle()?;
+                }
+                Ok(())
+            }
+        }
     }
-    Ok((t.len() - 1) as f64 / (t[t.len() - 1] - t[0]))
+
+    /// The reference from the steps kept, and those steps checked against it.
+    fn settle(&mut self) -> nlos_io::Result<()> {
+        let mut dts: Vec<f64> = self.head.iter().map(|s| s.dt).collect();
+        dts.sort_by(|a, b| a.total_cmp(b));
+        let med = dts[dts.len() / 2];
+        self.reference = Some(med);
+        for s in std::mem::take(&mut self.head) {
+            self.check(s, med)?;
+        }
+        Ok(())
+    }
+
+    fn check(&self, s: Step, med: f64) -> nlos_io::Result<()> {
+        if (s.dt - med).abs() > 0.01 * med {
+            return Err(IoError::content(&self.path, format!("{}, column `t`: step {:.6} s differs from the median step {:.6} s (a gap or jitter; Allan deviations need uniform sampling)", row_label(self.format, s.row), s.dt, med)));
+        }
+        Ok(())
+    }
+}
+
+impl ColumnSink for TScan {
+    fn begin(&mut self, _column: usize, _rows: usize) -> nlos_io::Result<()> {
+        Ok(())
+    }
+
+    fn batch(&mut self, row0: usize, values: &[f64]) -> nlos_io::Result<()> {
+        let (t0, t1) = self.window;
+        for (k, &t) in values.iter().enumerate() {
+            let row = row0 + k;
+            if let Some(p) = self.prev {
+                if t <= p {
+                    return Err(IoError::content(&self.path, format!("{}, column `t`: {} is not after {} (times must increase strictly: a duplicated or unsorted row)", row_label(self.format, row), crate::num(t), crate::num(p))));
+                }
+            }
+            let inside = t >= t0 && t <= t1;
+            if inside {
+                match self.i0 {
+                    None => {
+                        self.i0 = Some(row);
+                        self.first = t;
+                    }
+                    Some(_) => self.step(Step {
+                        row,
+                        dt: t - self.last,
+                    })?,
+                }
+                self.last = t;
+                self.i1 = Some(row + 1);
+            }
+            self.prev = Some(t);
+        }
+        Ok(())
+    }
+
+    fn end(&mut self) -> nlos_io::Result<()> {
+        if self.reference.is_none() && !self.head.is_empty() {
+            self.settle()?;
+        }
+        Ok(())
+    }
 }
 
 /// The rate from the t column (checked against --rate) or from --rate alone, and the rows of
@@ -61,74 +162,61 @@ pub fn sampling(
         })?;
         return Ok(Sampling { rate, rows: None });
     }
-    let mut t = Vec::new();
-    for_each_f64_column(input, &["t".to_string()], |_, c| {
-        t = c;
-        Ok(())
-    })?;
-    let mut rows = None;
-    if let Some((t0, t1)) = window {
-        let i0 = t.partition_point(|&x| x < t0);
-        let i1 = t.partition_point(|&x| x <= t1);
-        if i1 < i0 + 2 {
-            bail!(
+    let mut scan = TScan::new(input, window)?;
+    for_each_f64_column_batches(input, &["t".to_string()], &mut scan)?;
+    let (i0, i1) = (scan.i0.unwrap_or(0), scan.i1.unwrap_or(0));
+    if i1 < i0 + 2 {
+        match window {
+            Some((t0, t1)) => bail!(
                 "{}: --window {t0},{t1} holds {} rows of the t column",
                 input.display(),
                 i1.saturating_sub(i0)
-            );
+            ),
+            None => bail!("{}: the t column needs at least two rows", input.display()),
         }
-        t = t[i0..i1].to_vec();
-        rows = Some(RowRange { i0, i1 });
     }
-    let rt = rate_from_t(input, &t)?;
+    let rt = (i1 - i0 - 1) as f64 / (scan.last - scan.first);
     if let Some(r) = rate {
         if ((r - rt) / rt).abs() > 1e-3 {
             bail!(
                 "{}: --rate {r} Hz contradicts the t column ({rt:.6} Hz over {} rows)",
                 input.display(),
-                t.len()
+                i1 - i0
             );
         }
     }
     Ok(Sampling {
         rate: rate.unwrap_or(rt),
-        rows,
+        rows: window.map(|_| RowRange { i0, i1 }),
     })
 }
 
-/// Rows [i0, i1) of a signal held in consecutive pieces, as pieces (no copy).
-pub fn rows_of<'a>(pieces: &[&'a [f64]], r: RowRange) -> Vec<&'a [f64]> {
-    let mut out = Vec::new();
-    let mut start = 0usize;
-    for p in pieces {
-        let (a, b) = (r.i0.max(start), r.i1.min(start + p.len()));
-        if a < b {
-            out.push(&p[a - start..b - start]);
-        }
-        start += p.len();
-    }
-    out
+/// The largest magnitude a sample of a signal of `n` samples may have: the prefix sums of squares
+/// would overflow above it (1e150 over the square of the sample count; the deviations would come
+/// out as 0 or NaN).
+pub fn magnitude_limit(n: usize) -> f64 {
+    1e150 / (n.max(1) as f64).powi(2)
 }
 
-/// Refuse samples so large that the prefix sums of squares would overflow (1e150 over the
-/// square of the sample count): the deviations would come out as 0 or NaN.
-pub fn check_magnitude(path: &Path, column: &str, pieces: &[&[f64]]) -> nlos_io::Result<()> {
-    let n: usize = pieces.iter().map(|p| p.len()).sum();
-    let limit = 1e150 / (n.max(1) as f64).powi(2);
-    let mut row = 0;
-    for p in pieces {
-        if let Some(i) = p.iter().position(|x| x.abs() > limit) {
-            return Err(nlos_io::IoError::content(
-                path,
-                format!(
-                    "row {}, column `{column}`: {} is too large for the sums of squares over {n} samples (|x| must stay below {}); rescale the column",
-                    row + i + 1,
-                    crate::num(p[i]),
-                    crate::num(limit)
-                ),
-            ));
-        }
-        row += p.len();
+/// Refuse a sample above [`magnitude_limit`] in `values` (rows from `row0`, 0-based).
+pub fn check_magnitude(
+    path: &Path,
+    column: &str,
+    n: usize,
+    row0: usize,
+    values: &[f64],
+) -> nlos_io::Result<()> {
+    let limit = magnitude_limit(n);
+    match values.iter().position(|x| x.abs() > limit) {
+        Some(i) => Err(IoError::content(
+            path,
+            format!(
+                "{}, column `{column}`: {} is too large for the sums of squares over {n} samples (|x| must stay below {}); rescale the column",
+                row_label(Format::of(path)?, row0 + i),
+                crate::num(values[i]),
+                crate::num(limit)
+            ),
+        )),
+        None => Ok(()),
     }
-    Ok(())
 }

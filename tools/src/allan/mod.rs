@@ -10,14 +10,14 @@ mod tables;
 pub use kalibr::yaml_float;
 pub use report::coefficient_report;
 
-use nlos_core::allan::{coefficients, deviations, Coefficients, Kind, Point, Prefix, Taus};
-use nlos_io::columns::for_each_f64_column_pieces;
+use nlos_core::allan::{coefficients, deviations, Coefficients, Kind, Point, PrefixBuilder, Taus};
+use nlos_io::columns::{for_each_f64_column_batches, ColumnSink};
 use nlos_io::outputs::Outputs;
 use nlos_io::table::Format;
 use std::path::PathBuf;
 
 use crate::{progress, provenance};
-use input::{check_magnitude, rows_of, RowRange};
+use input::{check_magnitude, RowRange};
 
 /// One run, as the command line gives it.
 pub struct Request {
@@ -171,52 +171,110 @@ fn cluster_sizes(req: &Request, name: &str, n: usize, tau0: f64) -> Result<Vec<u
     Ok(ms)
 }
 
-/// Every channel's deviations and coefficients, each built from the row groups as read.
-fn analyse(req: &Request, tau0: f64, rows: Option<RowRange>) -> anyhow::Result<Vec<Channel>> {
-    let mut channels = Vec::new();
-    let pb = progress(0, "allan", req.quiet);
-    let t_start = std::time::Instant::now();
-    let mut t_compute = std::time::Duration::ZERO;
-    for_each_f64_column_pieces(&req.input, &req.columns, |i, pieces| {
-        let pieces = match rows {
-            Some(r) => rows_of(pieces, r),
-            None => pieces.to_vec(),
+/// The column being read: its name, the samples analysed, their cluster sizes, the sums so far.
+struct Reading {
+    name: String,
+    n: usize,
+    ms: Vec<usize>,
+    prefix: PrefixBuilder,
+}
+
+/// Each channel's deviations and coefficients: the prefix sums built from the batches as they
+/// are read (only the window's rows), the deviations once the column is complete.
+struct Analysis<'a> {
+    req: &'a Request,
+    tau0: f64,
+    rows: Option<RowRange>,
+    pb: indicatif::ProgressBar,
+    /// the column being read
+    current: Option<Reading>,
+    channels: Vec<Channel>,
+    t_compute: std::time::Duration,
+}
+
+impl ColumnSink for Analysis<'_> {
+    fn begin(&mut self, column: usize, rows: usize) -> nlos_io::Result<()> {
+        let name = self.req.columns[column].clone();
+        let n = match self.rows {
+            Some(r) => r.i1.min(rows).saturating_sub(r.i0),
+            None => rows,
         };
-        let n: usize = pieces.iter().map(|p| p.len()).sum();
-        let t_channel = std::time::Instant::now();
-        let name = req.columns[i].clone();
-        let ms = cluster_sizes(req, &name, n, tau0)
-            .map_err(|e| nlos_io::IoError::content(&req.input, e))?;
-        check_magnitude(&req.input, &name, &pieces)?;
-        pb.inc_length(ms.len() as u64);
-        pb.set_message(name.clone());
-        let prefix = Prefix::from_chunks(&pieces);
-        let points = deviations(&prefix, req.kind, &ms, tau0, req.conf, &|k| {
+        let ms = cluster_sizes(self.req, &name, n, self.tau0)
+            .map_err(|e| nlos_io::IoError::content(&self.req.input, e))?;
+        self.pb.inc_length(ms.len() as u64);
+        self.pb.set_message(name.clone());
+        self.current = Some(Reading {
+            name,
+            n,
+            ms,
+            prefix: PrefixBuilder::with_capacity(n),
+        });
+        Ok(())
+    }
+
+    fn batch(&mut self, row0: usize, values: &[f64]) -> nlos_io::Result<()> {
+        let (i0, i1) = self.rows.map_or((0, usize::MAX), |r| (r.i0, r.i1));
+        let (a, b) = (i0.max(row0), i1.min(row0 + values.len()));
+        if a >= b {
+            return Ok(());
+        }
+        let cur = self.current.as_mut().expect("begin before batch");
+        let piece = &values[a - row0..b - row0];
+        check_magnitude(&self.req.input, &cur.name, cur.n, a, piece)?;
+        let t = std::time::Instant::now();
+        cur.prefix.push(piece);
+        self.t_compute += t.elapsed();
+        Ok(())
+    }
+
+    fn end(&mut self) -> nlos_io::Result<()> {
+        let Reading {
+            name, ms, prefix, ..
+        } = self.current.take().expect("begin before end");
+        let req = self.req;
+        let t = std::time::Instant::now();
+        let prefix = prefix.finish();
+        let pb = &self.pb;
+        let points = deviations(&prefix, req.kind, &ms, self.tau0, req.conf, &|k| {
             pb.inc(k as u64)
         });
         drop(prefix);
-        t_compute += t_channel.elapsed();
-        let unit = unit_of(&req.unit, &name);
+        self.t_compute += t.elapsed();
         let coeffs = coefficients(&points);
-        channels.push(Channel {
+        self.channels.push(Channel {
+            unit: unit_of(&req.unit, &name),
             name,
-            unit,
             points,
             coeffs,
         });
         Ok(())
-    })?;
-    pb.finish_and_clear();
+    }
+}
+
+/// Every channel's deviations and coefficients, each column streamed batch by batch.
+fn analyse(req: &Request, tau0: f64, rows: Option<RowRange>) -> anyhow::Result<Vec<Channel>> {
+    let t_start = std::time::Instant::now();
+    let mut a = Analysis {
+        req,
+        tau0,
+        rows,
+        pb: progress(0, "allan", req.quiet),
+        current: None,
+        channels: Vec::new(),
+        t_compute: std::time::Duration::ZERO,
+    };
+    for_each_f64_column_batches(&req.input, &req.columns, &mut a)?;
+    a.pb.finish_and_clear();
     if req.timing {
         let total = t_start.elapsed();
         eprintln!(
             "allan: timing: reading {:.3} s, prefix sums and deviations {:.3} s ({} channels)",
-            (total - t_compute).as_secs_f64(),
-            t_compute.as_secs_f64(),
+            (total - a.t_compute).as_secs_f64(),
+            a.t_compute.as_secs_f64(),
             req.columns.len()
         );
     }
-    Ok(channels)
+    Ok(a.channels)
 }
 
 /// Run one request: read, compute, write the staged outputs (the caller commits them).
