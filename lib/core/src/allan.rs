@@ -238,6 +238,43 @@ fn mean_of_first_block(y: &[f64]) -> f64 {
     sum / head as f64
 }
 
+/// [`kernel3`] for the second difference (1, −2, 1), without the products: 1·a and −2·b are exact,
+/// so `(a − (b + b)) + c` is bit for bit `1·a + (−2)·b + 1·c`, in four additions instead of three
+/// products and two additions (the overlapping ADEV's inner loop).
+#[inline(always)]
+fn kernel_second_difference(
+    a: &[f64],
+    b: &[f64],
+    c: &[f64],
+    base: f64,
+    f: &mut impl FnMut(f64),
+) -> f64 {
+    const L: usize = 8;
+    let n = a.len();
+    let (b, c) = (&b[..n], &c[..n]);
+    let mut lanes = [0.0f64; L];
+    let (mut ia, mut ib, mut ic) = (a.chunks_exact(L), b.chunks_exact(L), c.chunks_exact(L));
+    for ((x, y), z) in (&mut ia).zip(&mut ib).zip(&mut ic) {
+        for l in 0..L {
+            let d = base + ((x[l] - (y[l] + y[l])) + z[l]);
+            f(d);
+            lanes[l] += d * d;
+        }
+    }
+    for ((x, y), z) in ia
+        .remainder()
+        .iter()
+        .zip(ib.remainder())
+        .zip(ic.remainder())
+    {
+        let d = base + ((x - (y + y)) + z);
+        f(d);
+        lanes[0] += d * d;
+    }
+    ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3]))
+        + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]))
+}
+
 /// Block-anchored prefix sums of a centred signal (see the module doc).
 #[derive(Debug, Clone)]
 pub struct Prefix {
@@ -332,6 +369,15 @@ impl Prefix {
                 let len = end - j;
                 let mut acc = 0.0f64;
                 match nc {
+                    3 if coeffs == [1.0, -2.0, 1.0] => {
+                        acc = kernel_second_difference(
+                            &self.s[j..j + len],
+                            &self.s[j + m..j + m + len],
+                            &self.s[j + 2 * m..j + 2 * m + len],
+                            base,
+                            &mut f,
+                        );
+                    }
                     3 => {
                         acc = kernel3(
                             &self.s[j..j + len],

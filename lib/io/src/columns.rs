@@ -151,8 +151,8 @@ pub trait ColumnSink {
 pub const BATCH_ROWS: usize = 1 << 22;
 
 /// Read numeric columns one after the other, each in consecutive batches. For Parquet the batches
-/// are its row groups (sliced to at most [`BATCH_ROWS`] rows), read one at a time, so memory holds
-/// one batch, never a whole column; for CSV every column is read in one pass and handed over as
+/// are its row groups (sliced to at most [`BATCH_ROWS`] rows), decoded a few at a time (one per
+/// thread), so memory holds those batches, never a whole column; for CSV every column is read in one pass and handed over as
 /// one batch. Every cell is checked as in [`for_each_f64_column`], rows named from the file's start.
 pub fn for_each_f64_column_batches(
     path: &Path,
@@ -190,8 +190,35 @@ fn parquet_metadata(path: &Path) -> Result<pl::FileMetadataRef> {
     })
 }
 
-/// Column `name` of a Parquet file handed to `sink` batch by batch: each row group, in slices of at
-/// most `max_rows`, read alone (projection and slice), checked, then dropped.
+/// Rows [row0, row0 + len) of a Parquet file: one row group, or a slice of a large one.
+#[derive(Debug, Clone, Copy)]
+struct Slice {
+    row0: usize,
+    len: usize,
+}
+
+/// The row groups of a file, those above `max_rows` cut into slices of at most that many rows.
+fn slices(meta: &pl::FileMetadataRef, max_rows: usize) -> Vec<Slice> {
+    let mut out = Vec::new();
+    let mut row0 = 0usize;
+    for rg in &meta.row_groups {
+        let rows = rg.num_rows();
+        let mut off = 0usize;
+        while off < rows {
+            let len = (rows - off).min(max_rows);
+            out.push(Slice {
+                row0: row0 + off,
+                len,
+            });
+            off += len;
+        }
+        row0 += rows;
+    }
+    out
+}
+
+/// Column `name` of a Parquet file handed to `sink` batch by batch, in row order: as many slices
+/// as there are threads decoded at once (projection and slice), checked, handed over, dropped.
 fn parquet_batches(
     path: &Path,
     meta: &pl::FileMetadataRef,
@@ -199,27 +226,16 @@ fn parquet_batches(
     max_rows: usize,
     sink: &mut impl ColumnSink,
 ) -> Result<()> {
-    let mut row0 = 0usize;
-    for rg in &meta.row_groups {
-        let rows = rg.num_rows();
-        let mut off = 0usize;
-        while off < rows {
-            let len = (rows - off).min(max_rows);
-            let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
-            let df = crate::guard::no_panic(path, || {
-                let mut r = pl::ParquetReader::new(file);
-                r.set_metadata(meta.clone());
-                r.with_columns(Some(vec![name.to_string()]))
-                    .with_slice(Some((row0 + off, len)))
-                    .read_parallel(pl::ParallelStrategy::None)
-                    .finish()
-                    .map_err(|e| {
-                        IoError::content(path, format!("not a readable Parquet file: {e}"))
-                    })
-            })?;
-            let ca = f64_values(path, name, &df)?;
-            let mut row = row0 + off;
-            for arr in ca.downcast_iter() {
+    use rayon::prelude::*;
+    let all = slices(meta, max_rows);
+    for group in all.chunks(rayon::current_num_threads().max(1)) {
+        let decoded: Vec<Result<pl::Float64Chunked>> = group
+            .par_iter()
+            .map(|sl| read_slice(path, meta, name, *sl))
+            .collect();
+        for (sl, ca) in group.iter().zip(decoded) {
+            let mut row = sl.row0;
+            for arr in ca?.downcast_iter() {
                 let values = arr.values().as_slice();
                 if let Some(valid) = arr.validity() {
                     if let Some(i) = (0..values.len()).find(|&i| !valid.get_bit(i)) {
@@ -236,11 +252,29 @@ fn parquet_batches(
                 sink.batch(row, values)?;
                 row += values.len();
             }
-            off += len;
         }
-        row0 += rows;
     }
     Ok(())
+}
+
+/// One slice of column `name`, decoded alone, as f64.
+fn read_slice(
+    path: &Path,
+    meta: &pl::FileMetadataRef,
+    name: &str,
+    sl: Slice,
+) -> Result<pl::Float64Chunked> {
+    let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
+    let df = crate::guard::no_panic(path, || {
+        let mut r = pl::ParquetReader::new(file);
+        r.set_metadata(meta.clone());
+        r.with_columns(Some(vec![name.to_string()]))
+            .with_slice(Some((sl.row0, sl.len)))
+            .read_parallel(pl::ParallelStrategy::None)
+            .finish()
+            .map_err(|e| IoError::content(path, format!("not a readable Parquet file: {e}")))
+    })?;
+    f64_values(path, name, &df)
 }
 
 /// The one column of `df` as f64 (integers are widened), or why it is not numeric.
