@@ -419,3 +419,69 @@ fn a_slow_platform_keeps_its_speed_through_wide_curves_and_ramp_feet() {
     assert!(ours <= 5.5, "DR {ours} m");
     assert!(seed_rules > 2.0 * ours, "the seed's rules: {seed_rules} m");
 }
+
+/// The files under a track folder's `.start-search`.
+fn kept_searches(fuse: &Path) -> Vec<PathBuf> {
+    match std::fs::read_dir(fuse.join(".start-search")) {
+        Ok(rd) => rd.map(|e| e.unwrap().path()).collect(),
+        Err(_) => Vec::new(),
+    }
+}
+
+/// The start line of a fuse log.
+fn start_line(o: &std::process::Output) -> String {
+    let log = String::from_utf8_lossy(&o.stderr).to_string();
+    let at = log.find("start from").expect("a start line");
+    log[at..].split(';').next().unwrap().to_string()
+}
+
+#[test]
+fn a_campaigns_runs_share_one_start_search_and_get_the_same_tracks() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = simulate(d.path(), "t1");
+    let c = dir.to_str().unwrap();
+    run_ok("sync", &[c, "-q"]);
+    let fuse = dir.join("fuse");
+    let first = run_ok("fuse", &[c, "--method", "dr"]);
+    let kept = kept_searches(&fuse);
+    assert_eq!(kept.len(), 1, "{kept:?}");
+    let dr = Table::read(&fuse.join("dr.parquet")).unwrap();
+    // strapdown searches the same readings with the same settings: the kept search serves it
+    let o = run_ok("fuse", &[c, "--method", "strapdown"]);
+    assert_eq!(start_line(&o), start_line(&first));
+    assert_eq!(kept_searches(&fuse), kept);
+    // the UWB filter scores the same UWB slots: the same search
+    let o = run_ok("fuse", &[c, "--method", "uwb"]);
+    assert_eq!(start_line(&o), start_line(&first));
+    assert_eq!(kept_searches(&fuse), kept);
+    // other settings, another search: a second one is kept
+    let route3 = config("fuse-route3.toml");
+    run_ok(
+        "fuse",
+        &[c, "--method", "dr", "--config", route3.to_str().unwrap()],
+    );
+    assert_eq!(kept_searches(&fuse).len(), 2);
+    // with every search gone the run searches again and writes the same track
+    std::fs::remove_dir_all(fuse.join(".start-search")).unwrap();
+    let again = run_ok("fuse", &[c, "--method", "dr"]);
+    assert_eq!(start_line(&again), start_line(&first));
+    let dr2 = Table::read(&fuse.join("dr.parquet")).unwrap();
+    assert_eq!(dr.columns, dr2.columns);
+    // the kept search is what a run reads: a heading written into it is the start taken
+    let kept = kept_searches(&fuse);
+    let text = std::fs::read_to_string(&kept[0]).unwrap();
+    let (_, rest) = text.split_once(' ').unwrap();
+    let yaw = format!("{:016x}", 0.5f64.to_bits());
+    std::fs::write(&kept[0], format!("{yaw} {rest}")).unwrap();
+    let o = run_ok("fuse", &[c, "--method", "dr"]);
+    assert!(
+        start_line(&o).contains("heading 28.6°"),
+        "{}",
+        start_line(&o)
+    );
+    // a spoilt file is no cache: the search runs again and is kept afresh
+    std::fs::write(&kept[0], "spoilt").unwrap();
+    let o = run_ok("fuse", &[c, "--method", "dr"]);
+    assert_eq!(start_line(&o), start_line(&first));
+    assert_ne!(std::fs::read_to_string(&kept[0]).unwrap(), "spoilt");
+}

@@ -160,6 +160,62 @@ pub struct HeadingProblem<'a> {
     pub events: &'a [Event],
 }
 
+/// The samples a search scores: from the first at or after the motion's start (`i0`) to `k`
+/// (exclusive), the `window_s` after it, and the readings up to `t_end`.
+struct Window {
+    i0: usize,
+    k: usize,
+    t_end: f64,
+}
+
+impl Window {
+    fn of(hp: &HeadingProblem, sc: &SearchConfig) -> Self {
+        let t = hp.t;
+        let i0 = t
+            .partition_point(|&x| x < hp.motion_start)
+            .min(t.len().saturating_sub(1));
+        let t_end = t[i0] + sc.window_s;
+        let k = t.partition_point(|&x| x <= t_end).max(i0 + 1);
+        Self { i0, k, t_end }
+    }
+}
+
+/// FNV-1a over text (the `Debug` form of the search's inputs: f64 print exactly).
+struct Fnv(u64);
+
+impl std::fmt::Write for Fnv {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        for b in s.bytes() {
+            self.0 = (self.0 ^ b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+        Ok(())
+    }
+}
+
+/// A fingerprint of everything [`search_heading`] reads (the window's signals, times and
+/// readings, the start point, configuration, geometry and search settings): two problems with
+/// the same fingerprint have the same search, so a caller may keep its result (fuse shares one
+/// search between a campaign's runs).
+pub fn fingerprint(hp: &HeadingProblem, sc: &SearchConfig) -> u64 {
+    use std::fmt::Write;
+    let w = Window::of(hp, sc);
+    let mut h = Fnv(0xcbf2_9ce4_8422_2325);
+    let ev: Vec<&Event> = hp.events.iter().filter(|e| e.t() <= w.t_end).collect();
+    let _ = write!(
+        h,
+        "{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
+        w.i0,
+        &hp.t[..w.k],
+        hp.sig.prefix(w.k),
+        hp.pos,
+        hp.cfg,
+        hp.geo,
+        ev,
+        sc
+    );
+    h.0
+}
+
 /// Search the start heading (see the module doc) over the `window_s` after `motion_start` (the
 /// first start of motion, reference clock, s: [`crate::sync::motion_events`]); `None` when the
 /// window holds no reading.
@@ -167,17 +223,14 @@ pub fn search_heading(hp: &HeadingProblem, sc: &SearchConfig) -> Option<HeadingS
     let HeadingProblem {
         sig,
         t,
-        motion_start,
         pos,
         cfg,
         geo,
         events,
+        ..
     } = *hp;
-    let i0 = t
-        .partition_point(|&x| x < motion_start)
-        .min(t.len().saturating_sub(1));
-    let t_end = t[i0] + sc.window_s;
-    let k = t.partition_point(|&x| x <= t_end).max(i0 + 1);
+    let w = Window::of(hp, sc);
+    let (i0, k, t_end) = (w.i0, w.k, w.t_end);
     let sig_k = sig.prefix(k);
     let ev: Vec<Event> = events.iter().filter(|e| e.t() <= t_end).cloned().collect();
     if ev

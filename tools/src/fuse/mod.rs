@@ -7,6 +7,7 @@ pub mod method;
 mod plan;
 mod plots;
 mod start;
+mod start_cache;
 mod tables;
 
 pub use start::parse_start;
@@ -130,6 +131,8 @@ pub(crate) struct Ctx<'a> {
     bridged: usize,
     sig: &'a dr::Signals,
     geo: &'a nlos_core::fusion::Geometry,
+    /// where the start search is kept for the campaign's other runs (beside the track)
+    search_dir: &'a Path,
 }
 
 /// Run one request: read, compute, write the staged outputs (the caller commits them).
@@ -152,6 +155,7 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         true => filter::method_events(req, &cfg, &campaign, &imu, &mut geo)?,
         false => start::search_events(req, &cfg, &campaign, &imu, &mut geo)?,
     };
+    let search_dir = plan.out.parent().map(Path::to_path_buf).unwrap_or_default();
     let ctx = Ctx {
         req,
         cfg: &cfg,
@@ -162,6 +166,7 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         bridged,
         sig: &sig,
         geo: &geo,
+        search_dir: &search_dir,
     };
     let (start, start_from) = start::start_pose(&ctx, &loaded.events)?;
     let log = match req.method.is_filter() {

@@ -123,7 +123,8 @@ pub fn start_pose(ctx: &Ctx, events: &[Event]) -> anyhow::Result<(Start, String)
     }
 }
 
-/// The heading search from the first motion, by IKF, against every reading but the barometer.
+/// The heading search from the first motion, by IKF, against every reading but the barometer
+/// (shared with the campaign's other runs that search the same: [`super::start_cache`]).
 fn search(
     ctx: &Ctx,
     pos: &Vector3<f64>,
@@ -150,5 +151,5 @@ fn search(
         geo: ctx.geo,
         events: &readings,
     };
-    nlos_core::start::search_heading(&problem, &nlos_core::start::SearchConfig::default())
+    super::start_cache::search(ctx.search_dir, &problem, &Default::default())
 }
