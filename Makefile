@@ -54,10 +54,12 @@ N ?= 20
 generalize: build
 	pipelines/generalize.sh $(N) out/generalize
 
-## timings (docs/benchmarks.md): the simulator, allan against allantools (installed into out/bench/allan/venv),
+## timings (docs/benchmarks.md; fuse needs make demo first): the simulator, one fuse call with and without
+## the kept start search, allan against allantools (installed into out/bench/allan/venv),
 ## and the chain on a 10-hour campaign (wall time and peak RSS per tool)
 bench: build
 	pipelines/bench-simulate.sh
+	pipelines/bench-fuse.sh $(DEMO)/t2
 	pipelines/bench-allan.sh
 	pipelines/bench-long.sh 10 out/bench-long
 

@@ -986,8 +986,12 @@ fn stream_cases() -> Vec<Case> {
             &["fuse", "no tracks"],
         )
         .with(|c| {
+            // every track and diagnostics file (the kept start search stays: it is no track)
             for e in std::fs::read_dir(c.join("fuse")).unwrap() {
-                std::fs::remove_file(e.unwrap().path()).unwrap();
+                let p = e.unwrap().path();
+                if p.is_file() {
+                    std::fs::remove_file(p).unwrap();
+                }
             }
         }),
     );

@@ -101,37 +101,82 @@ impl TScan {
     }
 }
 
+impl TScan {
+    fn unsorted(&self, row: usize, t: f64, before: f64) -> IoError {
+        IoError::content(&self.path, format!("{}, column `t`: {} is not after {} (times must increase strictly: a duplicated or unsorted row)", row_label(self.format, row), crate::num(t), crate::num(before)))
+    }
+
+    /// The steps into `xs` (rows from `row0`) from `before`, the row ahead of them: kept one by
+    /// one until the reference is known, then checked in one tight pass.
+    fn steps(&mut self, row0: usize, before: f64, xs: &[f64]) -> nlos_io::Result<()> {
+        let mut prev = before;
+        let mut k = 0;
+        while k < xs.len() && self.reference.is_none() {
+            self.step(Step {
+                row: row0 + k,
+                dt: xs[k] - prev,
+            })?;
+            prev = xs[k];
+            k += 1;
+        }
+        let (Some(med), true) = (self.reference, k < xs.len()) else {
+            return Ok(());
+        };
+        self.check(
+            Step {
+                row: row0 + k,
+                dt: xs[k] - prev,
+            },
+            med,
+        )?;
+        let off = |w: &[f64]| ((w[1] - w[0]) - med).abs() > 0.01 * med;
+        match xs[k..].windows(2).position(off) {
+            Some(j) => self.check(
+                Step {
+                    row: row0 + k + j + 1,
+                    dt: xs[k + j + 1] - xs[k + j],
+                },
+                med,
+            ),
+            None => Ok(()),
+        }
+    }
+}
+
 impl ColumnSink for TScan {
     fn begin(&mut self, _column: usize, _rows: usize) -> nlos_io::Result<()> {
         Ok(())
     }
 
     fn batch(&mut self, row0: usize, values: &[f64]) -> nlos_io::Result<()> {
-        let (t0, t1) = self.window;
-        for (k, &t) in values.iter().enumerate() {
-            let row = row0 + k;
-            if let Some(p) = self.prev {
-                if t <= p {
-                    return Err(IoError::content(&self.path, format!("{}, column `t`: {} is not after {} (times must increase strictly: a duplicated or unsorted row)", row_label(self.format, row), crate::num(t), crate::num(p))));
-                }
-            }
-            let inside = t >= t0 && t <= t1;
-            if inside {
-                match self.i0 {
-                    None => {
-                        self.i0 = Some(row);
-                        self.first = t;
-                    }
-                    Some(_) => self.step(Step {
-                        row,
-                        dt: t - self.last,
-                    })?,
-                }
-                self.last = t;
-                self.i1 = Some(row + 1);
-            }
-            self.prev = Some(t);
+        let Some(&v0) = values.first() else {
+            return Ok(());
+        };
+        if let Some(p) = self.prev.filter(|&p| v0 <= p) {
+            return Err(self.unsorted(row0, v0, p));
         }
+        if let Some(k) = values.windows(2).position(|w| w[1] <= w[0]) {
+            return Err(self.unsorted(row0 + k + 1, values[k + 1], values[k]));
+        }
+        self.prev = values.last().copied();
+        // sorted: the window's rows of this batch are one run
+        let (t0, t1) = self.window;
+        let a = values.partition_point(|&x| x < t0);
+        let b = values.partition_point(|&x| x <= t1);
+        if a >= b {
+            return Ok(());
+        }
+        let inside = &values[a..b];
+        match self.i0 {
+            None => {
+                self.i0 = Some(row0 + a);
+                self.first = inside[0];
+                self.steps(row0 + a + 1, inside[0], &inside[1..])?;
+            }
+            Some(_) => self.steps(row0 + a, self.last, inside)?,
+        }
+        self.last = inside[inside.len() - 1];
+        self.i1 = Some(row0 + b);
         Ok(())
     }
 
