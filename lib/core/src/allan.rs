@@ -88,16 +88,15 @@ fn two_sum(a: f64, b: f64) -> (f64, f64) {
     (s, (a - (s - bb)) + (b - bb))
 }
 
-/// Σ_i (base + c0·a_i + c1·b_i + c2·c_i)² over equal-length stretches, in eight lanes (written
-/// with exact chunks so that the compiler sees no bounds checks and keeps the lanes in vector
-/// registers); `f` sees every term.
+/// Σ_i d_i² with d_i = `term`(a_i, b_i, c_i) over equal-length stretches, in eight lanes
+/// (written with exact chunks so that the compiler sees no bounds checks and keeps the lanes in
+/// vector registers); `f` sees every term.
 #[inline(always)]
-fn kernel3(
+fn lanes3(
     a: &[f64],
     b: &[f64],
     c: &[f64],
-    base: f64,
-    k: [f64; 3],
+    term: impl Fn(f64, f64, f64) -> f64,
     f: &mut impl FnMut(f64),
 ) -> f64 {
     const L: usize = 8;
@@ -107,7 +106,7 @@ fn kernel3(
     let (mut ia, mut ib, mut ic) = (a.chunks_exact(L), b.chunks_exact(L), c.chunks_exact(L));
     for ((x, y), z) in (&mut ia).zip(&mut ib).zip(&mut ic) {
         for l in 0..L {
-            let d = base + (k[0] * x[l] + k[1] * y[l] + k[2] * z[l]);
+            let d = term(x[l], y[l], z[l]);
             f(d);
             lanes[l] += d * d;
         }
@@ -118,12 +117,45 @@ fn kernel3(
         .zip(ib.remainder())
         .zip(ic.remainder())
     {
-        let d = base + (k[0] * x + k[1] * y + k[2] * z);
+        let d = term(*x, *y, *z);
         f(d);
         lanes[0] += d * d;
     }
     ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3]))
         + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]))
+}
+
+/// Σ_i (base + c0·a_i + c1·b_i + c2·c_i)² over equal-length stretches.
+#[inline(always)]
+fn kernel3(
+    a: &[f64],
+    b: &[f64],
+    c: &[f64],
+    base: f64,
+    k: [f64; 3],
+    f: &mut impl FnMut(f64),
+) -> f64 {
+    lanes3(
+        a,
+        b,
+        c,
+        |x, y, z| base + (k[0] * x + k[1] * y + k[2] * z),
+        f,
+    )
+}
+
+/// [`kernel3`] for the second difference (1, −2, 1), without the products: 1·a and −2·b are exact,
+/// so `(a − (b + b)) + c` is bit for bit `1·a + (−2)·b + 1·c`, in four additions instead of three
+/// products and two additions (the overlapping ADEV's inner loop).
+#[inline(always)]
+fn kernel_second_difference(
+    a: &[f64],
+    b: &[f64],
+    c: &[f64],
+    base: f64,
+    f: &mut impl FnMut(f64),
+) -> f64 {
+    lanes3(a, b, c, |x, y, z| base + ((x - (y + y)) + z), f)
 }
 
 /// Builds a [`Prefix`] from a signal handed over piece by piece (the batches of a Parquet column
@@ -236,43 +268,6 @@ fn mean_of_first_block(y: &[f64]) -> f64 {
         sum += x;
     }
     sum / head as f64
-}
-
-/// [`kernel3`] for the second difference (1, −2, 1), without the products: 1·a and −2·b are exact,
-/// so `(a − (b + b)) + c` is bit for bit `1·a + (−2)·b + 1·c`, in four additions instead of three
-/// products and two additions (the overlapping ADEV's inner loop).
-#[inline(always)]
-fn kernel_second_difference(
-    a: &[f64],
-    b: &[f64],
-    c: &[f64],
-    base: f64,
-    f: &mut impl FnMut(f64),
-) -> f64 {
-    const L: usize = 8;
-    let n = a.len();
-    let (b, c) = (&b[..n], &c[..n]);
-    let mut lanes = [0.0f64; L];
-    let (mut ia, mut ib, mut ic) = (a.chunks_exact(L), b.chunks_exact(L), c.chunks_exact(L));
-    for ((x, y), z) in (&mut ia).zip(&mut ib).zip(&mut ic) {
-        for l in 0..L {
-            let d = base + ((x[l] - (y[l] + y[l])) + z[l]);
-            f(d);
-            lanes[l] += d * d;
-        }
-    }
-    for ((x, y), z) in ia
-        .remainder()
-        .iter()
-        .zip(ib.remainder())
-        .zip(ic.remainder())
-    {
-        let d = base + ((x - (y + y)) + z);
-        f(d);
-        lanes[0] += d * d;
-    }
-    ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3]))
-        + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]))
 }
 
 /// Block-anchored prefix sums of a centred signal (see the module doc).

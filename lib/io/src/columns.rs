@@ -99,14 +99,7 @@ fn with_parquet_column<T>(
             .finish()
             .map_err(|e| IoError::content(path, format!("not a readable Parquet file: {e}")))
     })?;
-    let col = &df.columns()[0];
-    let s = col.cast(&pl::DataType::Float64).map_err(|_| {
-        IoError::content(
-            path,
-            format!("column `{name}` is not numeric ({})", col.dtype()),
-        )
-    })?;
-    let ca = s.f64().map_err(|e| IoError::content(path, e.to_string()))?;
+    let ca = f64_values(path, name, &df)?;
     if ca.null_count() > 0 {
         let mut row = 0usize;
         for arr in ca.downcast_iter() {
