@@ -104,6 +104,8 @@ pub struct Table {
     pub source: Option<(String, Format)>,
     /// key-value metadata read from a Parquet file
     pub metadata: Vec<(String, String)>,
+    /// every column of the file, where only some were read ([`Table::read_columns`])
+    pub file_columns: Option<Vec<String>>,
 }
 
 impl Table {
@@ -163,6 +165,7 @@ impl Table {
             columns,
             source: self.source.clone(),
             metadata: self.metadata.clone(),
+            file_columns: self.file_columns.clone(),
         }
     }
 
@@ -182,7 +185,7 @@ impl Table {
             Some(i) => Ok(&self.columns[i]),
             None => Err(self.err(format!(
                 "missing column `{name}` (columns: {})",
-                self.names.join(", ")
+                self.file_columns.as_ref().unwrap_or(&self.names).join(", ")
             ))),
         }
     }
@@ -275,8 +278,34 @@ impl Table {
         }
     }
 
+    /// As [`Table::f64s_with_nan`], the column taken out of the table (no copy of a float
+    /// column; asking for it again is a missing column).
+    pub fn take_f64s_with_nan(&mut self, name: &str) -> Result<Vec<f64>> {
+        let v = match self.column(name)? {
+            Column::F64(_) => Vec::new(),
+            _ => self.f64s_with_nan(name)?,
+        };
+        let i = self
+            .names
+            .iter()
+            .position(|n| n == name)
+            .expect("found above");
+        self.names.remove(i);
+        match self.columns.remove(i) {
+            Column::F64(taken) => Ok(taken),
+            _ => Ok(v),
+        }
+    }
+
     /// Numbers, every cell present and finite.
     pub fn f64s(&self, name: &str) -> Result<Vec<f64>> {
+        // a float column straight (one copy; the general path builds the options first)
+        if let Ok(Column::F64(v)) = self.column(name) {
+            return match v.iter().position(|x| !x.is_finite()) {
+                Some(i) => Err(self.cell_err(i, name, format!("{} is not a finite number", v[i]))),
+                None => Ok(v.clone()),
+            };
+        }
         let v = self.opt_f64s(name)?;
         v.iter()
             .enumerate()
@@ -339,16 +368,45 @@ impl Table {
 
     /// Read a table; the extension decides the format.
     pub fn read(path: &Path) -> Result<Table> {
+        Self::read_projected(path, None)
+    }
+
+    /// Read only the columns `wanted` of a table (those it has: asking for an absent one later
+    /// gives the usual error). Parquet reads no other column; CSV is parsed whole, then cut.
+    pub fn read_columns(path: &Path, wanted: &[&str]) -> Result<Table> {
+        Self::read_projected(path, Some(wanted))
+    }
+
+    fn read_projected(path: &Path, wanted: Option<&[&str]>) -> Result<Table> {
         let fmt = Format::of(path)?;
         if !path.exists() {
             return Err(IoError::content(path, "no such file"));
         }
         let mut t = match fmt {
-            Format::Csv | Format::CsvGz => read_csv(path, fmt)?,
-            Format::Parquet => crate::guard::no_panic(path, || read_parquet(path))?,
+            Format::Csv | Format::CsvGz => {
+                let all = read_csv(path, fmt)?;
+                match wanted {
+                    Some(w) => all.keep(w),
+                    None => all,
+                }
+            }
+            Format::Parquet => crate::guard::no_panic(path, || read_parquet(path, wanted))?,
         };
         t.source = Some((path.display().to_string(), fmt));
         Ok(t)
+    }
+
+    /// The table with only the columns named in `wanted` (in the table's order).
+    fn keep(self, wanted: &[&str]) -> Table {
+        let mut t = Table::new();
+        t.metadata = self.metadata;
+        t.file_columns = Some(self.names.clone());
+        for (n, c) in self.names.into_iter().zip(self.columns) {
+            if wanted.contains(&n.as_str()) {
+                t.push(&n, c);
+            }
+        }
+        t
     }
 
     /// Write the table atomically; the extension decides the format. Parquet files carry the
@@ -500,7 +558,9 @@ fn write_parquet(t: &Table, path: &Path, prov: &Provenance) -> Result<()> {
     Ok(())
 }
 
-fn read_parquet(path: &Path) -> Result<Table> {
+/// A Parquet file as a table (with `wanted`, only those of its columns). Each polars column is
+/// dropped as soon as it is converted, so memory holds the table about once, not twice.
+fn read_parquet(path: &Path, wanted: Option<&[&str]>) -> Result<Table> {
     let bad =
         |e: pl::PolarsError| IoError::content(path, format!("not a readable Parquet file: {e}"));
     let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
@@ -515,9 +575,22 @@ fn read_parquet(path: &Path) -> Result<Table> {
                 .collect()
         })
         .unwrap_or_default();
+    let mut file_columns = None;
+    if let Some(w) = wanted {
+        let all: Vec<String> = reader
+            .schema()
+            .map_err(bad)?
+            .iter_names()
+            .map(|n| n.to_string())
+            .collect();
+        let names = all.iter().filter(|n| w.contains(&n.as_str())).cloned();
+        reader = reader.with_columns(Some(names.collect()));
+        file_columns = Some(all);
+    }
     let df = reader.finish().map_err(bad)?;
     let mut t = Table::new();
-    for col in df.columns() {
+    t.file_columns = file_columns;
+    for col in df.into_columns() {
         let name = col.name().to_string();
         let c = match col.dtype() {
             pl::DataType::Float64 | pl::DataType::Float32 => {
@@ -641,6 +714,38 @@ mod tests {
                     .any(|(k, v)| k == "nlos.tool" && v == "test"));
                 assert!(back.metadata.iter().any(|(k, _)| k == "nlos.created"));
             }
+        }
+    }
+
+    #[test]
+    fn read_columns_reads_only_those_and_names_every_column_of_the_file() {
+        let d = tempfile::tempdir().unwrap();
+        let prov = Provenance::now("test", "0", vec![]);
+        for ext in ["csv", "parquet"] {
+            let p = d.path().join(format!("a.{ext}"));
+            sample().write(&p, &prov).unwrap();
+            let all = Table::read(&p).unwrap();
+            let some = Table::read_columns(&p, &["tdoa", "t", "absent"]).unwrap();
+            assert_eq!(some.names, vec!["t", "tdoa"], "{ext}: in the file's order");
+            assert_eq!(some.column("t").unwrap(), all.column("t").unwrap());
+            assert_eq!(some.column("tdoa").unwrap(), all.column("tdoa").unwrap());
+            let e = some.f64s("slot").unwrap_err().to_string();
+            assert!(
+                e.contains("missing column `slot` (columns: t, slot, tag, tdoa, ref)"),
+                "{ext}: {e}"
+            );
+            assert!(some.f64s("absent").is_err());
+            // a taken column is the column, and gone from the table
+            let mut some = some;
+            let want = all.f64s_with_nan("tdoa").unwrap();
+            let got = some.take_f64s_with_nan("tdoa").unwrap();
+            assert_eq!(format!("{got:?}"), format!("{want:?}"), "{ext}");
+            assert_eq!(some.names, vec!["t"]);
+            assert!(some.take_f64s_with_nan("tdoa").is_err());
+            assert_eq!(
+                some.take_f64s_with_nan("t").unwrap(),
+                all.f64s("t").unwrap()
+            );
         }
     }
 

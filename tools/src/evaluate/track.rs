@@ -19,7 +19,12 @@ pub struct TrackFile {
 /// Read a track table: t, x, y, z and optionally q0..q3 and sd_x, sd_y, sd_z. NaN and empty
 /// cells are kept as NaN (counted, and reported per crossing); text is an error.
 pub fn read_track(path: &Path) -> anyhow::Result<TrackFile> {
-    let t = Table::read(path)?;
+    let t = Table::read_columns(
+        path,
+        &[
+            "t", "x", "y", "z", "q0", "q1", "q2", "q3", "sd_x", "sd_y", "sd_z",
+        ],
+    )?;
     let num = |c: &str| -> anyhow::Result<Vec<f64>> { Ok(t.f64s_with_nan(c)?) };
     let time = t.f64s("t")?;
     crate::check_increasing(path, &time)?;

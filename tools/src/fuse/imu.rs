@@ -31,6 +31,19 @@ impl Imu {
     }
 }
 
+/// The mobile IMU's columns `fuse` reads.
+const IMU_COLUMNS: [&str; 9] = [
+    "t",
+    "acc_x",
+    "acc_y",
+    "acc_z",
+    "gyr_x",
+    "gyr_y",
+    "gyr_z",
+    "pressure",
+    "temperature",
+];
+
 /// Read and check the mobile IMU: every cell finite, times strictly increasing, no gap longer
 /// than `max_gap`, no saturated sample.
 pub fn read_imu(path: &Path, cfg: &dr::DrConfig) -> anyhow::Result<(Imu, usize)> {
@@ -40,7 +53,8 @@ pub fn read_imu(path: &Path, cfg: &dr::DrConfig) -> anyhow::Result<(Imu, usize)>
             path.display()
         );
     }
-    let tab = Table::read(path)?;
+    // only the columns dead reckoning reads (the magnetometer's stay on disk)
+    let tab = Table::read_columns(path, &IMU_COLUMNS)?;
     let t = tab.f64s("t")?;
     if t.len() < cfg.window.max(3) {
         bail!(
@@ -157,7 +171,7 @@ pub fn load_baro(ctx: &Ctx, inputs: &mut Vec<String>) -> anyhow::Result<BaroData
             ref_path.display()
         );
     }
-    let rt = Table::read(&ref_path)?;
+    let rt = Table::read_columns(&ref_path, &["t", "pressure"])?;
     let t_ref = rt.f64s("t")?;
     crate::check_increasing(&ref_path, &t_ref)?;
     let p_ref = rt.f64s("pressure")?;

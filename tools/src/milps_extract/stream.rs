@@ -21,20 +21,24 @@ pub struct MagStream {
 /// must increase strictly. NaN samples are allowed: the slots that hold them are skipped and
 /// reported.
 pub fn read_mag(path: &Path, clk: ClockMap, gyro: bool) -> anyhow::Result<MagStream> {
-    let t = Table::read(path)?;
+    let mut t = Table::read_columns(
+        path,
+        &["t", "mag_x", "mag_y", "mag_z", "gyr_x", "gyr_y", "gyr_z"],
+    )?;
     let time = t.f64s("t")?;
     if time.len() < 2 {
         bail!("{}: fewer than two rows", path.display());
     }
     crate::check_increasing(path, &time)?;
+    // each column taken out of the table, not copied (10-hour recordings)
     let mag = [
-        t.f64s_with_nan("mag_x")?,
-        t.f64s_with_nan("mag_y")?,
-        t.f64s_with_nan("mag_z")?,
+        t.take_f64s_with_nan("mag_x")?,
+        t.take_f64s_with_nan("mag_y")?,
+        t.take_f64s_with_nan("mag_z")?,
     ];
     let gyr = if gyro {
-        let col = |c: &str| {
-            t.f64s_with_nan(c)
+        let mut col = |c: &str| {
+            t.take_f64s_with_nan(c)
                 .context("--method derotate needs the stream's gyro; --method trend does without")
         };
         Some([col("gyr_x")?, col("gyr_y")?, col("gyr_z")?])
