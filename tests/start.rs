@@ -461,9 +461,14 @@ fn a_campaigns_runs_share_one_start_search_and_get_the_same_tracks() {
         &[c, "--method", "dr", "--config", route3.to_str().unwrap()],
     );
     assert_eq!(kept_searches(&fuse).len(), 2);
-    // with every search gone the run searches again and writes the same track
+    // with every search gone the run searches again and writes the same track; what another
+    // build of fuse kept is removed then
     std::fs::remove_dir_all(fuse.join(".start-search")).unwrap();
+    std::fs::create_dir(fuse.join(".start-search")).unwrap();
+    let stale = fuse.join(".start-search/1234abcd-0123456789abcdef.txt");
+    std::fs::write(&stale, "kept by another build").unwrap();
     let again = run_ok("fuse", &[c, "--method", "dr"]);
+    assert!(!stale.exists(), "another build's search is removed");
     assert_eq!(start_line(&again), start_line(&first));
     let dr2 = Table::read(&fuse.join("dr.parquet")).unwrap();
     assert_eq!(dr.columns, dr2.columns);

@@ -1,6 +1,7 @@
 //! One start-heading search shared by a campaign's runs: the search's result is kept beside the
-//! track, under `.start-search/<key>.txt`, keyed by the fingerprint of everything the search reads
-//! and by the `fuse` binary itself (a rebuilt binary searches again). A run whose search has the
+//! track, under `.start-search/<build>-<fingerprint>.txt`, keyed by the `fuse` binary itself (a
+//! rebuilt binary searches again, and removes what other builds kept) and by the fingerprint of
+//! everything the search reads. A run whose search has the
 //! same key reads the result instead of running the 30-odd filters again; the result is the same
 //! to the bit (f64 kept as their bits). A cache that cannot be read or written is no cache: the
 //! search runs, nothing else changes.
@@ -11,27 +12,54 @@ use std::path::{Path, PathBuf};
 
 /// The search of `hp`, from the cache under `dir` when it holds it, else run (and kept there).
 pub fn search(dir: &Path, hp: &HeadingProblem, sc: &SearchConfig) -> Option<HeadingSearch> {
-    let path = key_path(dir, hp, sc);
-    if let Some(h) = path.as_deref().and_then(read) {
+    let key = key_path(dir, hp, sc);
+    if let Some(h) = key.as_ref().and_then(|k| read(&k.path)) {
         return Some(h);
     }
     let h = search_heading(hp, sc)?;
-    if let Some(p) = &path {
-        write(p, &h);
+    if let Some(k) = &key {
+        forget_other_builds(k);
+        write(&k.path, &h);
     }
     Some(h)
 }
 
-/// `.start-search/<key>.txt` under `dir`; `None` when the binary cannot be identified.
-fn key_path(dir: &Path, hp: &HeadingProblem, sc: &SearchConfig) -> Option<PathBuf> {
+/// Where a search is kept: `.start-search/<build>-<fingerprint>.txt` under `dir`.
+struct KeyPath {
+    /// the folder of kept searches
+    dir: PathBuf,
+    /// the binary's identity (size and build time), the file name's first part
+    build: String,
+    /// the whole file
+    path: PathBuf,
+}
+
+/// The key of `hp`'s search; `None` when the binary cannot be identified.
+fn key_path(dir: &Path, hp: &HeadingProblem, sc: &SearchConfig) -> Option<KeyPath> {
     let exe = std::fs::metadata(std::env::current_exe().ok()?).ok()?;
     let built = exe
         .modified()
         .ok()?
         .duration_since(std::time::UNIX_EPOCH)
         .ok()?;
-    let key = fingerprint(hp, sc) ^ (exe.len().rotate_left(32) ^ built.as_nanos() as u64);
-    Some(dir.join(".start-search").join(format!("{key:016x}.txt")))
+    let build = format!("{:x}", exe.len().rotate_left(32) ^ built.as_nanos() as u64);
+    let dir = dir.join(".start-search");
+    let path = dir.join(format!("{build}-{:016x}.txt", fingerprint(hp, sc)));
+    Some(KeyPath { dir, build, path })
+}
+
+/// Remove the searches kept by other builds of `fuse` (they would never be read again).
+fn forget_other_builds(k: &KeyPath) {
+    let Ok(entries) = std::fs::read_dir(&k.dir) else {
+        return;
+    };
+    let mine = format!("{}-", k.build);
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.ends_with(".txt") && !name.starts_with(&mine) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
 }
 
 /// The kept search: `yaw cost runner_up t0 t1` and one `yaw cost readings` line per candidate,
