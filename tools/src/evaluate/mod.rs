@@ -64,14 +64,15 @@ pub struct Request {
     pub plots: Vec<PlotFormat>,
 }
 
-/// A track read, with its run and method names.
+/// A track scored, with its run and method names and what its plots draw (the track itself is
+/// dropped once scored and exported: a 10-hour track is 0.6 GB).
 pub struct LoadedTrack {
     /// file stem
     pub run: String,
     /// method name
     pub method: String,
-    /// the track
-    pub track: Track,
+    /// the track's share of the plots
+    pub plot: plots::TrackPlot,
 }
 
 /// Everything evaluated for one campaign, before it is written.
@@ -163,13 +164,16 @@ fn declare_outputs(
     Ok((outs, out, tum_files))
 }
 
-/// Score every track at the crossings.
+/// Score every track at the crossings, write its TUM files where asked, and keep what its plots
+/// need. The yaw is judged against `yaw_ref`, else the truth.
 fn score_tracks(
     ev: &mut Evaluated,
     paths: &[PathBuf],
     req: &Request,
     yaw_ref: Option<&Track>,
+    tum_files: &[TumFiles],
 ) -> anyhow::Result<()> {
+    let yaw_ref = yaw_ref.or(ev.truth.as_ref());
     let checks: Vec<PointCheck> = ev
         .crossings
         .list
@@ -207,10 +211,13 @@ fn score_tracks(
         let (summary, points) = summary::score_track(&scoring, &tf, &run, &method);
         ev.summaries.push(summary);
         ev.points.extend(points);
+        if let Some(files) = tum_files.get(k) {
+            tum::write_tum(&tf.track, ev.truth.as_ref(), files)?;
+        }
         ev.tracks.push(LoadedTrack {
             run,
             method,
-            track: tf.track,
+            plot: plots::track_plot(&tf.track, ev.truth.as_ref()),
         });
     }
     Ok(())
@@ -236,7 +243,7 @@ pub fn evaluate_campaign(
     };
     let yaw_ref = match &req.yaw_ref {
         Some(p) => Some(read_track(p)?.track),
-        None => truth.clone(),
+        None => None,
     };
     let mut ev = Evaluated {
         cfg,
@@ -250,7 +257,7 @@ pub fn evaluate_campaign(
         readings: None,
         clocks: None,
     };
-    score_tracks(&mut ev, &paths, req, yaw_ref.as_ref())?;
+    score_tracks(&mut ev, &paths, req, yaw_ref.as_ref(), &tum_files)?;
     if let Some(tr) = &ev.truth {
         let at = Against {
             cfg,
@@ -264,9 +271,6 @@ pub fn evaluate_campaign(
         ev.clocks = clocks::clock_errors(dir, tr.t[tr.t.len() - 1])?;
     }
     write_campaign(&ev, &out, &paths, &truth_path, req)?;
-    for (lt, files) in ev.tracks.iter().zip(&tum_files) {
-        tum::write_tum(&lt.track, ev.truth.as_ref(), files)?;
-    }
     Ok((ev.summaries, outs))
 }
 

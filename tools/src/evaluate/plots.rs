@@ -1,7 +1,7 @@
 //! evaluate's figures: deviations per crossing, the tracks on the floor plan, the error over
 //! time against the truth, and the readings' mean z².
 
-use nlos_core::eval::Deviation;
+use nlos_core::eval::{Deviation, Track};
 use nlos_plot::{Bars, FloorPlan, TimeSeries};
 use std::collections::HashSet;
 use std::path::Path;
@@ -131,15 +131,8 @@ fn floor_plan(ev: &Evaluated, off: &OffScale) -> Figure {
         if off.runs.contains(&lt.run) {
             continue;
         }
-        let xy = lt
-            .track
-            .pos
-            .iter()
-            .step_by(10)
-            .filter(|p| p[0].is_finite() && p[1].is_finite())
-            .map(|p| (p[0], p[1]))
-            .collect();
-        fp.tracks.push((lt.method.clone(), i, xy));
+        fp.tracks
+            .push((lt.method.clone(), i, lt.plot.floor_xy.clone()));
     }
     Figure {
         name: "floorplan",
@@ -147,25 +140,60 @@ fn floor_plan(ev: &Evaluated, off: &OffScale) -> Figure {
     }
 }
 
+/// What the plots draw of one track: every tenth finite position for the floor plan and, with a
+/// truth, the horizontal error at every sample.
+pub struct TrackPlot {
+    /// (x, y) of every tenth sample where both are finite
+    pub floor_xy: Vec<(f64, f64)>,
+    /// with a truth, the horizontal error at every sample
+    pub error: Option<ErrorSeries>,
+}
+
+/// A track's horizontal error against the truth over time.
+pub struct ErrorSeries {
+    /// the track's times, s
+    pub t: Vec<f64>,
+    /// |error xy| there, m (NaN outside the truth)
+    pub e: Vec<f64>,
+}
+
+/// The plots' share of a track.
+pub fn track_plot(track: &Track, truth: Option<&Track>) -> TrackPlot {
+    let floor_xy = track
+        .pos
+        .iter()
+        .step_by(10)
+        .filter(|p| p[0].is_finite() && p[1].is_finite())
+        .map(|p| (p[0], p[1]))
+        .collect();
+    let error = truth.map(|tr| {
+        let e: Vec<f64> = track
+            .t
+            .iter()
+            .zip(&track.pos)
+            .map(|(t, p)| {
+                tr.at(*t)
+                    .map(|(pt, _)| (p - pt).xy().norm())
+                    .unwrap_or(f64::NAN)
+            })
+            .collect();
+        ErrorSeries {
+            t: track.t.clone(),
+            e,
+        }
+    });
+    TrackPlot { floor_xy, error }
+}
+
 fn error_over_time(ev: &Evaluated, off: &OffScale) -> Option<Figure> {
-    let tr = ev.truth.as_ref()?;
+    ev.truth.as_ref()?;
     let series: Vec<(String, Vec<f64>, Vec<f64>)> = ev
         .tracks
         .iter()
         .filter(|lt| !off.runs.contains(&lt.run))
-        .map(|lt| {
-            let e: Vec<f64> = lt
-                .track
-                .t
-                .iter()
-                .zip(&lt.track.pos)
-                .map(|(t, p)| {
-                    tr.at(*t)
-                        .map(|(pt, _)| (p - pt).xy().norm())
-                        .unwrap_or(f64::NAN)
-                })
-                .collect();
-            (lt.method.clone(), lt.track.t.clone(), e)
+        .filter_map(|lt| {
+            let err = lt.plot.error.as_ref()?;
+            Some((lt.method.clone(), err.t.clone(), err.e.clone()))
         })
         .collect();
     let ts = TimeSeries {
