@@ -297,14 +297,23 @@ impl Table {
         }
     }
 
+    /// As [`Table::f64s`], borrowed where the column already holds floats (no copy of a 10-hour
+    /// stream), else converted.
+    pub fn f64s_cow(&self, name: &str) -> Result<std::borrow::Cow<'_, [f64]>> {
+        match self.column(name)? {
+            Column::F64(v) => match v.iter().position(|x| !x.is_finite()) {
+                Some(i) => Err(self.cell_err(i, name, format!("{} is not a finite number", v[i]))),
+                None => Ok(std::borrow::Cow::Borrowed(v.as_slice())),
+            },
+            _ => self.f64s(name).map(std::borrow::Cow::Owned),
+        }
+    }
+
     /// Numbers, every cell present and finite.
     pub fn f64s(&self, name: &str) -> Result<Vec<f64>> {
         // a float column straight (one copy; the general path builds the options first)
-        if let Ok(Column::F64(v)) = self.column(name) {
-            return match v.iter().position(|x| !x.is_finite()) {
-                Some(i) => Err(self.cell_err(i, name, format!("{} is not a finite number", v[i]))),
-                None => Ok(v.clone()),
-            };
+        if let Ok(Column::F64(_)) = self.column(name) {
+            return self.f64s_cow(name).map(|v| v.into_owned());
         }
         let v = self.opt_f64s(name)?;
         v.iter()
@@ -742,10 +751,14 @@ mod tests {
             assert_eq!(format!("{got:?}"), format!("{want:?}"), "{ext}");
             assert_eq!(some.names, vec!["t"]);
             assert!(some.take_f64s_with_nan("tdoa").is_err());
+            let t = all.f64s("t").unwrap();
+            assert_eq!(&*some.f64s_cow("t").unwrap(), t.as_slice());
             assert_eq!(
-                some.take_f64s_with_nan("t").unwrap(),
-                all.f64s("t").unwrap()
+                matches!(some.f64s_cow("t").unwrap(), std::borrow::Cow::Borrowed(_)),
+                ext == "parquet",
+                "{ext}: a float column is lent, CSV text is converted"
             );
+            assert_eq!(some.take_f64s_with_nan("t").unwrap(), t);
         }
     }
 

@@ -58,7 +58,11 @@ pub struct FitRule {
 
 /// The switching edges of a magnetometer stream (sensor clock).
 fn edges(tab: &Table, t: &[f64]) -> anyhow::Result<Vec<f64>> {
-    let m = [tab.f64s("mag_x")?, tab.f64s("mag_y")?, tab.f64s("mag_z")?];
+    let m = [
+        tab.f64s_cow("mag_x")?,
+        tab.f64s_cow("mag_y")?,
+        tab.f64s_cow("mag_z")?,
+    ];
     Ok(detect_edges(
         t,
         [&m[0], &m[1], &m[2]],
@@ -142,13 +146,13 @@ pub fn mobile_clock(
     sw: Switching,
     rule: FitRule,
 ) -> anyhow::Result<Clock> {
-    let it = imu.f64s("t")?;
+    let it = imu.f64s_cow("t")?;
     let mut warnings = Vec::new();
     let (ax, gx, gy, gz) = (
-        imu.f64s("acc_x")?,
-        imu.f64s("gyr_x")?,
-        imu.f64s("gyr_y")?,
-        imu.f64s("gyr_z")?,
+        imu.f64s_cow("acc_x")?,
+        imu.f64s_cow("gyr_x")?,
+        imu.f64s_cow("gyr_y")?,
+        imu.f64s_cow("gyr_z")?,
     );
     let (starts, stops) = motion_events(&it, &ax, [&gx, &gy, &gz], &Default::default());
     use crate::camera::EventKind;

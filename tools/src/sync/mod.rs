@@ -114,7 +114,7 @@ fn read_stream(path: &std::path::Path) -> anyhow::Result<Option<Table>> {
         return Ok(None);
     }
     let t = Table::read(path)?;
-    crate::check_increasing(path, &t.f64s("t")?)?;
+    crate::check_increasing(path, &t.f64s_cow("t")?)?;
     Ok(Some(t))
 }
 
@@ -159,11 +159,17 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
     }
     let imu_path = dir.join("raw/imu_mobile.parquet");
     let imu = Table::read(&imu_path)?;
-    crate::check_increasing(&imu_path, &imu.f64s("t")?)?;
-    clocks.push(clocks::mobile_clock(&imu, &imu_path, &cam, sw, rule)?);
-    let rimu = read_stream(&ref_path)?;
-    if let Some(rimu) = &rimu {
-        clocks.push(clocks::reference_clock(rimu, &ref_path, sw, rule)?);
+    crate::check_increasing(&imu_path, &imu.f64s_cow("t")?)?;
+    let prov = provenance("sync", vec![dir.join("raw").display().to_string()]);
+    // each IMU stream tied, then written with its clock mapped and dropped, before the next is
+    // read: one 10-hour table in memory at a time (the outputs are staged either way)
+    let mobile = clocks::mobile_clock(&imu, &imu_path, &cam, sw, rule)?;
+    tables::remap(imu, mobile.fit)?.write(&out.path("imu_mobile.parquet")?, &prov)?;
+    clocks.push(mobile);
+    if let Some(rimu) = read_stream(&ref_path)? {
+        let reference = clocks::reference_clock(&rimu, &ref_path, sw, rule)?;
+        tables::remap(rimu, reference.fit)?.write(&out.path("imu_ref.parquet")?, &prov)?;
+        clocks.push(reference);
     }
     let model = |n: ClockName| {
         clocks
@@ -172,13 +178,6 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
             .expect("fitted above")
             .fit
     };
-    let prov = provenance("sync", vec![dir.join("raw").display().to_string()]);
-    tables::remap(&imu, model(ClockName::ImuMobile))?
-        .write(&out.path("imu_mobile.parquet")?, &prov)?;
-    if let Some(rimu) = &rimu {
-        tables::remap(rimu, model(ClockName::ImuRef))?
-            .write(&out.path("imu_ref.parquet")?, &prov)?;
-    }
     let skipped: &[BadRow] = raw_uwb.as_ref().map_or(&[], |(_, bad)| bad);
     if let Some(kept) = kept_uwb {
         let uwb = tables::synced_uwb(kept, model(ClockName::Uwb), cfg.uwb.slot_s)?;

@@ -5,15 +5,15 @@ use nlos_io::{Column, Table};
 
 use super::clocks::Clock;
 
-/// A stream's table with its t column mapped onto the reference clock.
-pub fn remap(tab: &Table, fit: ClockFit) -> anyhow::Result<Table> {
-    let mut t = tab.clone();
+/// A stream's table with its t column mapped onto the reference clock (the table is taken, not
+/// copied: a 10-hour IMU table is 0.7 GB).
+pub fn remap(mut t: Table, fit: ClockFit) -> anyhow::Result<Table> {
     let i = t
         .names
         .iter()
         .position(|n| n == "t")
         .expect("read with a t column");
-    let v = tab.f64s("t")?.iter().map(|&x| fit.to_ref(x)).collect();
+    let v = t.f64s("t")?.iter().map(|&x| fit.to_ref(x)).collect();
     t.columns[i] = Column::F64(v);
     Ok(t)
 }
