@@ -420,10 +420,13 @@ fn a_slow_platform_keeps_its_speed_through_wide_curves_and_ramp_feet() {
     assert!(seed_rules > 2.0 * ours, "the seed's rules: {seed_rules} m");
 }
 
-/// The files under a track folder's `.start-search`.
+/// The searches kept under a track folder's `.start-search` (its output marker aside).
 fn kept_searches(fuse: &Path) -> Vec<PathBuf> {
     match std::fs::read_dir(fuse.join(".start-search")) {
-        Ok(rd) => rd.map(|e| e.unwrap().path()).collect(),
+        Ok(rd) => rd
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "txt"))
+            .collect(),
         Err(_) => Vec::new(),
     }
 }
@@ -489,4 +492,18 @@ fn a_campaigns_runs_share_one_start_search_and_get_the_same_tracks() {
     let o = run_ok("fuse", &[c, "--method", "dr"]);
     assert_eq!(start_line(&o), start_line(&first));
     assert_ne!(std::fs::read_to_string(&kept[0]).unwrap(), "spoilt");
+    // the kept searches are fuse's: simulating the campaign afresh replaces them with it
+    let cfg = config("campaigns/t1.toml");
+    run_ok(
+        "simulate",
+        &[
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            c,
+            "--force",
+            "--quiet",
+        ],
+    );
+    assert!(kept_searches(&fuse).is_empty());
 }

@@ -191,6 +191,17 @@ fn dir_marker_text(tool: &str, dir: &Path) -> String {
     text
 }
 
+/// Mark `dir` as a folder `tool` keeps for itself beside its staged outputs (fuse's kept start
+/// searches): the other tools then count it as written by a tool, not as a user's, and replace
+/// it with the folder that holds it.
+pub fn mark_kept_folder(dir: &Path, tool: &str) -> Result<()> {
+    let marker = dir.join(DIR_MARKER);
+    if marker_tool(&marker).is_some_and(|(t, _)| t == tool) {
+        return Ok(());
+    }
+    fs::write(&marker, marker_text(tool, None)).map_err(|e| IoError::os(&marker, e))
+}
+
 fn marker_text(tool: &str, bytes: Option<u64>) -> String {
     match bytes {
         Some(b) => format!("tool = \"{tool}\"\nbytes = {b}\n"),

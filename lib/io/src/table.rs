@@ -169,6 +169,11 @@ impl Table {
         }
     }
 
+    /// Each column's kind (its variant), in order.
+    fn kinds(&self) -> Vec<std::mem::Discriminant<Column>> {
+        self.columns.iter().map(std::mem::discriminant).collect()
+    }
+
     /// Number of rows.
     pub fn nrows(&self) -> usize {
         self.columns.first().map(|c| c.len()).unwrap_or(0)
@@ -570,10 +575,19 @@ fn write_parquet(t: &Table, path: &Path, prov: &Provenance) -> Result<()> {
 /// A Parquet file as a table (with `wanted`, only those of its columns). Each polars column is
 /// dropped as soon as it is converted, so memory holds the table about once, not twice.
 fn read_parquet(path: &Path, wanted: Option<&[&str]>) -> Result<Table> {
+    read_parquet_rows(path, wanted, None)
+}
+
+/// As [`read_parquet`], only the rows [start, start + len) with `rows`.
+fn read_parquet_rows(
+    path: &Path,
+    wanted: Option<&[&str]>,
+    rows: Option<(usize, usize)>,
+) -> Result<Table> {
     let bad =
         |e: pl::PolarsError| IoError::content(path, format!("not a readable Parquet file: {e}"));
     let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
-    let mut reader = pl::ParquetReader::new(file);
+    let mut reader = pl::ParquetReader::new(file).with_slice(rows);
     let metadata = reader
         .get_metadata()
         .ok()
@@ -597,8 +611,70 @@ fn read_parquet(path: &Path, wanted: Option<&[&str]>) -> Result<Table> {
         file_columns = Some(all);
     }
     let df = reader.finish().map_err(bad)?;
-    let mut t = Table::new();
+    let mut t = table_of(df, path)?;
     t.file_columns = file_columns;
+    t.metadata = metadata;
+    Ok(t)
+}
+
+/// The rows of a Parquet file.
+fn parquet_rows(path: &Path) -> Result<usize> {
+    let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
+    pl::ParquetReader::new(file)
+        .num_rows()
+        .map_err(|e| IoError::content(path, format!("not a readable Parquet file: {e}")))
+}
+
+/// Copy a Parquet table to `dst` a row group at a time: each slice of the rows is read as
+/// [`Table::read`] reads the file, changed by `each`, written and dropped, so memory holds one row
+/// group, never the table. The file written is the one `Table::read(src)`, changed and written,
+/// would give (the same row groups), provided `each` keeps the rows and the columns' kinds.
+pub fn rewrite_parquet(
+    src: &Path,
+    dst: &Path,
+    prov: &Provenance,
+    mut each: impl FnMut(&mut Table) -> Result<()>,
+) -> Result<()> {
+    let n = crate::guard::no_panic(src, || parquet_rows(src))?;
+    let mut slice = |start: usize| -> Result<Table> {
+        let rows = Some((start, ROW_GROUP.min(n - start)));
+        let mut t = crate::guard::no_panic(src, || read_parquet_rows(src, None, rows))?;
+        t.source = Some((src.display().to_string(), Format::Parquet));
+        each(&mut t)?;
+        Ok(t)
+    };
+    if n <= ROW_GROUP {
+        return slice(0)?.write(dst, prov);
+    }
+    write_atomic(dst, |tmp| {
+        let bad = |e: pl::PolarsError| IoError::content(tmp, e.to_string());
+        let first = slice(0)?;
+        let kinds = first.kinds();
+        let frame0 = frame(&first, 0..first.nrows(), tmp)?;
+        let file = std::fs::File::create(tmp).map_err(|e| IoError::os(tmp, e))?;
+        let mut w = pl::ParquetWriter::new(file)
+            .with_key_value_metadata(Some(pl::KeyValueMetadata::from_static(prov.pairs())))
+            .batched(frame0.schema())
+            .map_err(bad)?;
+        w.write_batch(&frame0).map_err(bad)?;
+        drop((first, frame0));
+        for start in (ROW_GROUP..n).step_by(ROW_GROUP) {
+            let t = slice(start)?;
+            if let Some(c) = (0..kinds.len()).find(|&c| t.kinds()[c] != kinds[c]) {
+                return Err(IoError::content(src, format!("column `{}` holds another kind of value from row {} on than before (a null in an integer column?); it cannot be copied a row group at a time", t.names[c], start + 1)));
+            }
+            w.write_batch(&frame(&t, 0..t.nrows(), tmp)?).map_err(bad)?;
+        }
+        w.finish().map_err(bad)?;
+        Ok(())
+    })
+}
+
+/// A polars frame as a table, each polars column dropped as soon as it is converted.
+fn table_of(df: pl::DataFrame, path: &Path) -> Result<Table> {
+    let bad =
+        |e: pl::PolarsError| IoError::content(path, format!("not a readable Parquet file: {e}"));
+    let mut t = Table::new();
     for col in df.into_columns() {
         let name = col.name().to_string();
         let c = match col.dtype() {
@@ -667,7 +743,6 @@ fn read_parquet(path: &Path, wanted: Option<&[&str]>) -> Result<Table> {
         };
         t.push(&name, c);
     }
-    t.metadata = metadata;
     Ok(t)
 }
 

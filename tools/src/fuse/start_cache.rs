@@ -3,7 +3,8 @@
 //! rebuilt binary searches again, and removes what other builds kept) and by the fingerprint of
 //! everything the search reads. A run whose search has the
 //! same key reads the result instead of running the 30-odd filters again; the result is the same
-//! to the bit (f64 kept as their bits). A cache that cannot be read or written is no cache: the
+//! to the bit (f64 kept as their bits). The folder carries fuse's output marker, so that `simulate
+//! --force` and the other tools replace it with the campaign instead of refusing a user's files. A cache that cannot be read or written is no cache: the
 //! search runs, nothing else changes.
 
 use nlos_core::start::SearchConfig;
@@ -113,7 +114,9 @@ fn read(path: &Path) -> Option<HeadingSearch> {
 /// Keep the search (written whole, then renamed: a run beside it reads all of it or nothing).
 fn write(path: &Path, h: &HeadingSearch) {
     let Some(dir) = path.parent() else { return };
-    if std::fs::create_dir_all(dir).is_err() {
+    if std::fs::create_dir_all(dir).is_err()
+        || nlos_io::outputs::mark_kept_folder(dir, "fuse").is_err()
+    {
         return;
     }
     let tmp = path.with_extension(format!("tmp{}", std::process::id()));

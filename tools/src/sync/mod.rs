@@ -6,6 +6,7 @@ mod tables;
 
 use anyhow::{bail, Context};
 use nlos_io::outputs::Outputs;
+use nlos_io::table::rewrite_parquet;
 use nlos_io::Table;
 use std::path::PathBuf;
 
@@ -108,12 +109,18 @@ fn read_uwb(
     Ok(Some((tab, bad)))
 }
 
-/// A stream's table with strictly increasing t, if the file exists.
+/// The IMU columns the clock fits read: the motion (t, acc_x, the rates) and the coil flips
+/// (the magnetometer).
+const FIT_COLUMNS: [&str; 8] = [
+    "t", "acc_x", "gyr_x", "gyr_y", "gyr_z", "mag_x", "mag_y", "mag_z",
+];
+
+/// A stream's fit columns with strictly increasing t, if the file exists.
 fn read_stream(path: &std::path::Path) -> anyhow::Result<Option<Table>> {
     if !path.exists() {
         return Ok(None);
     }
-    let t = Table::read(path)?;
+    let t = Table::read_columns(path, &FIT_COLUMNS)?;
     crate::check_increasing(path, &t.f64s_cow("t")?)?;
     Ok(Some(t))
 }
@@ -158,17 +165,25 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         clocks.push(clocks::uwb_clock(&cam, cfg.uwb.slot_s, span, rule)?);
     }
     let imu_path = dir.join("raw/imu_mobile.parquet");
-    let imu = Table::read(&imu_path)?;
+    let imu = Table::read_columns(&imu_path, &FIT_COLUMNS)?;
     crate::check_increasing(&imu_path, &imu.f64s_cow("t")?)?;
     let prov = provenance("sync", vec![dir.join("raw").display().to_string()]);
-    // each IMU stream tied, then written with its clock mapped and dropped, before the next is
-    // read: one 10-hour table in memory at a time (the outputs are staged either way)
+    // each IMU stream tied from the columns the fit reads, then copied with its clock mapped a
+    // row group at a time: no whole IMU table in memory (the outputs are staged either way)
     let mobile = clocks::mobile_clock(&imu, &imu_path, &cam, sw, rule)?;
-    tables::remap(imu, mobile.fit)?.write(&out.path("imu_mobile.parquet")?, &prov)?;
+    drop(imu);
+    let fit = mobile.fit;
+    rewrite_parquet(&imu_path, &out.path("imu_mobile.parquet")?, &prov, |t| {
+        tables::map_t(t, fit)
+    })?;
     clocks.push(mobile);
     if let Some(rimu) = read_stream(&ref_path)? {
         let reference = clocks::reference_clock(&rimu, &ref_path, sw, rule)?;
-        tables::remap(rimu, reference.fit)?.write(&out.path("imu_ref.parquet")?, &prov)?;
+        drop(rimu);
+        let fit = reference.fit;
+        rewrite_parquet(&ref_path, &out.path("imu_ref.parquet")?, &prov, |t| {
+            tables::map_t(t, fit)
+        })?;
         clocks.push(reference);
     }
     let model = |n: ClockName| {

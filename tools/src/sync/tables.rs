@@ -5,17 +5,17 @@ use nlos_io::{Column, Table};
 
 use super::clocks::Clock;
 
-/// A stream's table with its t column mapped onto the reference clock (the table is taken, not
-/// copied: a 10-hour IMU table is 0.7 GB).
-pub fn remap(mut t: Table, fit: ClockFit) -> anyhow::Result<Table> {
+/// A stream's t column mapped onto the reference clock, in place (one row group of it at a time,
+/// [`nlos_io::table::rewrite_parquet`]).
+pub fn map_t(t: &mut Table, fit: ClockFit) -> nlos_io::Result<()> {
+    let v = t.f64s("t")?.iter().map(|&x| fit.to_ref(x)).collect();
     let i = t
         .names
         .iter()
         .position(|n| n == "t")
-        .expect("read with a t column");
-    let v = t.f64s("t")?.iter().map(|&x| fit.to_ref(x)).collect();
+        .expect("f64s found it");
     t.columns[i] = Column::F64(v);
-    Ok(t)
+    Ok(())
 }
 
 /// synced/uwb.csv: raw/uwb.csv without the rows left out (`kept`), and a t column first (the
