@@ -169,9 +169,19 @@ impl Table {
         }
     }
 
-    /// Each column's kind (its variant), in order.
-    fn kinds(&self) -> Vec<std::mem::Discriminant<Column>> {
-        self.columns.iter().map(std::mem::discriminant).collect()
+    /// Each column's kind as Parquet stores it, in order (floats with and without empty cells
+    /// are one kind, as are texts).
+    fn kinds(&self) -> Vec<StoredKind> {
+        self.columns
+            .iter()
+            .map(|c| match c {
+                Column::F64(_) | Column::OptF64(_) => StoredKind::Float,
+                Column::I64(_) => StoredKind::Int,
+                Column::Str(_) | Column::OptStr(_) => StoredKind::Text,
+                Column::Bool(_) => StoredKind::Bool,
+                Column::Raw(_) => StoredKind::Raw,
+            })
+            .collect()
     }
 
     /// Number of rows.
@@ -670,6 +680,16 @@ pub fn rewrite_parquet(
     })
 }
 
+/// How a column is stored in Parquet: [`rewrite_parquet`] needs the same in every row group.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum StoredKind {
+    Float,
+    Int,
+    Text,
+    Bool,
+    Raw,
+}
+
 /// A polars frame as a table, each polars column dropped as soon as it is converted.
 fn table_of(df: pl::DataFrame, path: &Path) -> Result<Table> {
     let bad =
@@ -835,6 +855,72 @@ mod tests {
             );
             assert_eq!(some.take_f64s_with_nan("t").unwrap(), t);
         }
+    }
+
+    #[test]
+    fn a_table_rewritten_a_row_group_at_a_time_equals_the_one_read_changed_and_written() {
+        let d = tempfile::tempdir().unwrap();
+        let prov = Provenance::now("test", "0", vec![]);
+        let n = 2 * ROW_GROUP + 1234;
+        let src = d.path().join("src.parquet");
+        let mut pressure: Vec<Option<f64>> = (0..n).map(|i| Some(i as f64 * 0.25)).collect();
+        pressure[ROW_GROUP + 7] = None;
+        Table::new()
+            .with("t", Column::F64((0..n).map(|i| i as f64 / 200.0).collect()))
+            .with("pressure", Column::OptF64(pressure))
+            .with("slot", Column::I64((0..n as i64).collect()))
+            .write(&src, &prov)
+            .unwrap();
+        let double = |t: &mut Table| -> Result<()> {
+            let v = t.f64s("t")?.iter().map(|x| 2.0 * x).collect();
+            t.columns[0] = Column::F64(v);
+            Ok(())
+        };
+        let (whole, rows) = (
+            d.path().join("whole.parquet"),
+            d.path().join("rows.parquet"),
+        );
+        let mut all = Table::read(&src).unwrap();
+        double(&mut all).unwrap();
+        all.write(&whole, &prov).unwrap();
+        let mut calls = 0;
+        rewrite_parquet(&src, &rows, &prov, |t| {
+            calls += 1;
+            double(t)
+        })
+        .unwrap();
+        assert_eq!(calls, 3, "one call per row group");
+        let (a, b) = (Table::read(&whole).unwrap(), Table::read(&rows).unwrap());
+        assert_eq!(a.names, b.names);
+        assert_eq!(a.f64s("t").unwrap(), b.f64s("t").unwrap());
+        assert_eq!(a.i64s("slot").unwrap(), b.i64s("slot").unwrap());
+        assert_eq!(
+            a.opt_f64s("pressure").unwrap(),
+            b.opt_f64s("pressure").unwrap()
+        );
+        // an integer column with an empty cell in a later row group cannot keep its kind
+        let mut slot: Vec<Option<f64>> = (0..n).map(|i| Some(i as f64)).collect();
+        slot[ROW_GROUP + 3] = None;
+        let ints = d.path().join("ints.parquet");
+        let s = pl::Series::new(
+            "slot".into(),
+            (0..n)
+                .map(|i| slot[i].map(|x| x as i64))
+                .collect::<Vec<_>>(),
+        );
+        let mut df = pl::DataFrame::new(n, vec![s.into()]).unwrap();
+        pl::ParquetWriter::new(std::fs::File::create(&ints).unwrap())
+            .with_row_group_size(Some(ROW_GROUP))
+            .finish(&mut df)
+            .unwrap();
+        let e = rewrite_parquet(&ints, &d.path().join("x.parquet"), &prov, |_| Ok(()))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("column `slot`") && e.contains("row 262145"),
+            "{e}"
+        );
+        assert!(!d.path().join("x.parquet").exists(), "nothing written");
     }
 
     #[test]
