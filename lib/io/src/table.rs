@@ -563,17 +563,26 @@ fn frame(t: &Table, r: std::ops::Range<usize>, path: &Path) -> Result<pl::DataFr
     pl::DataFrame::new(r.len(), cols).map_err(|e| IoError::content(path, e.to_string()))
 }
 
-fn write_parquet(t: &Table, path: &Path, prov: &Provenance) -> Result<()> {
+/// A Parquet writer at `path` with the provenance, its schema and first row group from `first`.
+fn batched_writer(
+    path: &Path,
+    prov: &Provenance,
+    first: &pl::DataFrame,
+) -> Result<pl::BatchedWriter<std::fs::File>> {
     let bad = |e: pl::PolarsError| IoError::content(path, e.to_string());
-    let n = t.nrows();
-    let first = frame(t, 0..n.min(ROW_GROUP), path)?;
     let file = std::fs::File::create(path).map_err(|e| IoError::os(path, e))?;
     let mut w = pl::ParquetWriter::new(file)
         .with_key_value_metadata(Some(pl::KeyValueMetadata::from_static(prov.pairs())))
         .batched(first.schema())
         .map_err(bad)?;
-    w.write_batch(&first).map_err(bad)?;
-    drop(first);
+    w.write_batch(first).map_err(bad)?;
+    Ok(w)
+}
+
+fn write_parquet(t: &Table, path: &Path, prov: &Provenance) -> Result<()> {
+    let bad = |e: pl::PolarsError| IoError::content(path, e.to_string());
+    let n = t.nrows();
+    let mut w = batched_writer(path, prov, &frame(t, 0..n.min(ROW_GROUP), path)?)?;
     for start in (ROW_GROUP..n).step_by(ROW_GROUP) {
         w.write_batch(&frame(t, start..(start + ROW_GROUP).min(n), path)?)
             .map_err(bad)?;
@@ -660,14 +669,8 @@ pub fn rewrite_parquet(
         let bad = |e: pl::PolarsError| IoError::content(tmp, e.to_string());
         let first = slice(0)?;
         let kinds = first.kinds();
-        let frame0 = frame(&first, 0..first.nrows(), tmp)?;
-        let file = std::fs::File::create(tmp).map_err(|e| IoError::os(tmp, e))?;
-        let mut w = pl::ParquetWriter::new(file)
-            .with_key_value_metadata(Some(pl::KeyValueMetadata::from_static(prov.pairs())))
-            .batched(frame0.schema())
-            .map_err(bad)?;
-        w.write_batch(&frame0).map_err(bad)?;
-        drop((first, frame0));
+        let mut w = batched_writer(tmp, prov, &frame(&first, 0..first.nrows(), tmp)?)?;
+        drop(first);
         for start in (ROW_GROUP..n).step_by(ROW_GROUP) {
             let t = slice(start)?;
             if let Some(c) = (0..kinds.len()).find(|&c| t.kinds()[c] != kinds[c]) {

@@ -109,6 +109,19 @@ fn read_uwb(
     Ok(Some((tab, bad)))
 }
 
+/// An IMU stream copied into synced/ with its t on the reference clock, a row group at a time.
+fn copy_synced(
+    raw: &std::path::Path,
+    staged: &std::path::Path,
+    prov: &nlos_io::provenance::Provenance,
+    clock: &Clock,
+) -> anyhow::Result<()> {
+    let fit = clock.fit;
+    Ok(rewrite_parquet(raw, staged, prov, |t| {
+        tables::map_t(t, fit)
+    })?)
+}
+
 /// The IMU columns the clock fits read: the motion (t, acc_x, the rates) and the coil flips
 /// (the magnetometer).
 const FIT_COLUMNS: [&str; 8] = [
@@ -172,18 +185,12 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
     // row group at a time: no whole IMU table in memory (the outputs are staged either way)
     let mobile = clocks::mobile_clock(&imu, &imu_path, &cam, sw, rule)?;
     drop(imu);
-    let fit = mobile.fit;
-    rewrite_parquet(&imu_path, &out.path("imu_mobile.parquet")?, &prov, |t| {
-        tables::map_t(t, fit)
-    })?;
+    copy_synced(&imu_path, &out.path("imu_mobile.parquet")?, &prov, &mobile)?;
     clocks.push(mobile);
     if let Some(rimu) = read_stream(&ref_path)? {
         let reference = clocks::reference_clock(&rimu, &ref_path, sw, rule)?;
         drop(rimu);
-        let fit = reference.fit;
-        rewrite_parquet(&ref_path, &out.path("imu_ref.parquet")?, &prov, |t| {
-            tables::map_t(t, fit)
-        })?;
+        copy_synced(&ref_path, &out.path("imu_ref.parquet")?, &prov, &reference)?;
         clocks.push(reference);
     }
     let model = |n: ClockName| {
