@@ -23,26 +23,75 @@ pub const IMU_MOBILE_COLUMNS: [&str; 12] = [
 /// Columns of `raw/imu_ref` (CONTRACT.md).
 pub const IMU_REF_COLUMNS: [&str; 6] = ["t", "mag_x", "mag_y", "mag_z", "pressure", "temperature"];
 
-fn imu_table(s: &ImuStream, with_inertial: bool) -> Table {
-    let mut t = Table::new().with("t", Column::F64(s.t.clone()));
+/// A stream's table; the stream's columns are moved into it, not copied (a 10-hour stream is
+/// 0.7 GB).
+fn imu_table(s: ImuStream, with_inertial: bool) -> Table {
+    let ImuStream {
+        t: time,
+        acc,
+        gyr,
+        mag,
+        pressure,
+        temperature,
+    } = s;
+    let mut t = Table::new().with("t", Column::F64(time));
     if with_inertial {
-        for (i, a) in ["x", "y", "z"].iter().enumerate() {
-            t.push(&format!("acc_{a}"), Column::F64(s.acc[i].clone()));
+        for (a, v) in ["x", "y", "z"].iter().zip(acc) {
+            t.push(&format!("acc_{a}"), Column::F64(v));
         }
-        for (i, a) in ["x", "y", "z"].iter().enumerate() {
-            t.push(&format!("gyr_{a}"), Column::F64(s.gyr[i].clone()));
+        for (a, v) in ["x", "y", "z"].iter().zip(gyr) {
+            t.push(&format!("gyr_{a}"), Column::F64(v));
         }
     }
-    for (i, a) in ["x", "y", "z"].iter().enumerate() {
-        t.push(&format!("mag_{a}"), Column::F64(s.mag[i].clone()));
+    for (a, v) in ["x", "y", "z"].iter().zip(mag) {
+        t.push(&format!("mag_{a}"), Column::F64(v));
     }
-    t.push("pressure", Column::F64(s.pressure.clone()));
-    t.push("temperature", Column::F64(s.temperature.clone()));
+    t.push("pressure", Column::F64(pressure));
+    t.push("temperature", Column::F64(temperature));
     t
 }
 
-/// All tables of a simulated campaign, by relative path.
-pub fn campaign_tables(c: &Campaign) -> Vec<(&'static str, Table)> {
+/// Write every table of a simulated campaign into an output folder being assembled, one at a
+/// time: the IMU streams and the truth are taken out of `c` as their tables are made, and each
+/// table is dropped once written, so memory never holds a stream twice.
+pub fn write_campaign_tables(
+    out: &OutputDir,
+    c: &mut Campaign,
+    prov: &Provenance,
+) -> nlos_io::Result<()> {
+    let mobile = imu_table(std::mem::take(&mut c.imu_mobile), true);
+    mobile.write(&out.path("raw/imu_mobile.parquet")?, prov)?;
+    drop(mobile);
+    let reference = imu_table(std::mem::take(&mut c.imu_ref), false);
+    reference.write(&out.path("raw/imu_ref.parquet")?, prov)?;
+    drop(reference);
+    let traj = trajectory_table(&std::mem::take(&mut c.truth));
+    traj.write(&out.path("truth/trajectory.parquet")?, prov)?;
+    drop(traj);
+    for (rel, t) in small_tables(c) {
+        t.write(&out.path(rel)?, prov)?;
+    }
+    Ok(())
+}
+
+/// truth/trajectory.parquet: t, position, velocity, orientation.
+fn trajectory_table(tr: &[nlos_sim::sensors::TruthSample]) -> Table {
+    let mut traj = Table::new().with("t", Column::F64(tr.iter().map(|s| s.t).collect()));
+    for (i, n) in ["x", "y", "z"].iter().enumerate() {
+        traj.push(n, Column::F64(tr.iter().map(|s| s.pos[i]).collect()));
+    }
+    for (i, n) in ["vx", "vy", "vz"].iter().enumerate() {
+        traj.push(n, Column::F64(tr.iter().map(|s| s.vel[i]).collect()));
+    }
+    for (i, n) in ["q0", "q1", "q2", "q3"].iter().enumerate() {
+        traj.push(n, Column::F64(tr.iter().map(|s| s.q[i]).collect()));
+    }
+    traj
+}
+
+/// The campaign's small tables (readings, events, truth tables other than the trajectory), by
+/// relative path.
+fn small_tables(c: &Campaign) -> Vec<(&'static str, Table)> {
     let uwb = Table::new()
         .with("slot", Column::I64(c.uwb.iter().map(|r| r.slot).collect()))
         .with(
@@ -94,17 +143,6 @@ pub fn campaign_tables(c: &Campaign) -> Vec<(&'static str, Table)> {
                     .collect(),
             ),
         );
-    let tr = &c.truth;
-    let mut traj = Table::new().with("t", Column::F64(tr.iter().map(|s| s.t).collect()));
-    for (i, n) in ["x", "y", "z"].iter().enumerate() {
-        traj.push(n, Column::F64(tr.iter().map(|s| s.pos[i]).collect()));
-    }
-    for (i, n) in ["vx", "vy", "vz"].iter().enumerate() {
-        traj.push(n, Column::F64(tr.iter().map(|s| s.vel[i]).collect()));
-    }
-    for (i, n) in ["q0", "q1", "q2", "q3"].iter().enumerate() {
-        traj.push(n, Column::F64(tr.iter().map(|s| s.q[i]).collect()));
-    }
     let clocks = Table::new()
         .with(
             "clock",
@@ -142,25 +180,10 @@ pub fn campaign_tables(c: &Campaign) -> Vec<(&'static str, Table)> {
             Column::I64(c.crossings.iter().map(|x| x.visit as i64).collect()),
         );
     vec![
-        ("raw/imu_mobile.parquet", imu_table(&c.imu_mobile, true)),
-        ("raw/imu_ref.parquet", imu_table(&c.imu_ref, false)),
         ("raw/uwb.csv", uwb),
         ("raw/camera_events.csv", cam),
-        ("truth/trajectory.parquet", traj),
         ("truth/clocks.csv", clocks),
         ("truth/milps.parquet", milps),
         ("truth/crossings.csv", crossings),
     ]
-}
-
-/// Write the tables into an output folder being assembled.
-pub fn write_tables(
-    out: &OutputDir,
-    tables: &[(&'static str, Table)],
-    prov: &Provenance,
-) -> nlos_io::Result<()> {
-    for (rel, t) in tables {
-        t.write(&out.path(rel)?, prov)?;
-    }
-    Ok(())
 }

@@ -4,7 +4,7 @@ use anyhow::Context;
 use clap::Parser;
 use nlos_io::config::{load_campaign, to_toml};
 use nlos_io::outputs::Outputs;
-use nlos_tools::campaign_files::{campaign_tables, write_tables};
+use nlos_tools::campaign_files::write_campaign_tables;
 use nlos_tools::{main_with, progress, provenance};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -90,7 +90,7 @@ fn run() -> anyhow::Result<()> {
     let out = outs.dir(&args.out)?;
     let pb = progress(1000, "simulate", args.quiet);
     let t0 = Instant::now();
-    let sim = nlos_sim::simulate(
+    let mut sim = nlos_sim::simulate(
         &campaign.config,
         &campaign.testfield,
         seed,
@@ -108,8 +108,8 @@ fn run() -> anyhow::Result<()> {
         format!("seed={seed}"),
     ];
     let prov = provenance("simulate", inputs);
-    let tables = campaign_tables(&sim);
-    write_tables(&out, &tables, &prov)?;
+    let imu_samples = sim.imu_mobile.t.len();
+    write_campaign_tables(&out, &mut sim, &prov)?;
     let resolved = campaign.resolved(seed);
     let header = format!(
         "# Written by simulate {} from {} (seed {seed}); the test field is inline so the folder stands alone.\n",
@@ -126,7 +126,7 @@ fn run() -> anyhow::Result<()> {
         dir.display(),
         sim.duration_s,
         sim.path_length_m,
-        sim.imu_mobile.t.len(),
+        imu_samples,
         sim.uwb.len(),
         sim.crossings.len(),
         t_sim.as_secs_f64(),
