@@ -22,13 +22,31 @@ fn splitmix64(x: &mut u64) -> u64 {
     z ^ (z >> 31)
 }
 
-fn fnv1a(name: &str) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in name.bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01B3);
+/// FNV-1a over text, fed through `fmt::Write` (so `write!` can hash a value's `Debug` form
+/// without building the string): names of random streams here, the start search's inputs in
+/// [`crate::start::fingerprint`].
+pub(crate) struct Fnv1a(pub(crate) u64);
+
+impl Fnv1a {
+    pub(crate) fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
     }
-    h
+}
+
+impl std::fmt::Write for Fnv1a {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        for b in s.bytes() {
+            self.0 ^= b as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01B3);
+        }
+        Ok(())
+    }
+}
+
+fn fnv1a(name: &str) -> u64 {
+    let mut h = Fnv1a::new();
+    std::fmt::Write::write_str(&mut h, name).expect("hashing cannot fail");
+    h.0
 }
 
 impl Rng {

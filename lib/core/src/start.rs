@@ -180,18 +180,6 @@ impl Window {
     }
 }
 
-/// FNV-1a over text (the `Debug` form of the search's inputs: f64 print exactly).
-struct Fnv(u64);
-
-impl std::fmt::Write for Fnv {
-    fn write_str(&mut self, s: &str) -> std::fmt::Result {
-        for b in s.bytes() {
-            self.0 = (self.0 ^ b as u64).wrapping_mul(0x100_0000_01b3);
-        }
-        Ok(())
-    }
-}
-
 /// A fingerprint of everything [`search_heading`] reads (the window's signals, times and
 /// readings, the start point, configuration, geometry and search settings): two problems with
 /// the same fingerprint have the same search, so a caller may keep its result (fuse shares one
@@ -199,7 +187,8 @@ impl std::fmt::Write for Fnv {
 pub fn fingerprint(hp: &HeadingProblem, sc: &SearchConfig) -> u64 {
     use std::fmt::Write;
     let w = Window::of(hp, sc);
-    let mut h = Fnv(0xcbf2_9ce4_8422_2325);
+    // the inputs' Debug form: f64 print exactly
+    let mut h = crate::rng::Fnv1a::new();
     let ev: Vec<&Event> = hp.events.iter().filter(|e| e.t() <= w.t_end).collect();
     let _ = write!(
         h,

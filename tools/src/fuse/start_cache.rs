@@ -1,11 +1,11 @@
-//! One start-heading search shared by a campaign's runs: the search's result is kept beside the
-//! track, under `.start-search/<build>-<fingerprint>.txt`, keyed by the `fuse` binary itself (a
-//! rebuilt binary searches again, and removes what other builds kept) and by the fingerprint of
-//! everything the search reads. A run whose search has the
-//! same key reads the result instead of running the 30-odd filters again; the result is the same
-//! to the bit (f64 kept as their bits). The folder carries fuse's output marker, so that `simulate
-//! --force` and the other tools replace it with the campaign instead of refusing a user's files. A cache that cannot be read or written is no cache: the
-//! search runs, nothing else changes.
+//! One start-heading search shared by a campaign's runs. The search's result is kept beside the
+//! track, under `.start-search/<build>-<fingerprint>.txt`: the `fuse` binary itself (a rebuilt
+//! binary searches again, and removes what other builds kept) and the fingerprint of everything
+//! the search reads. A run whose search has the same key reads the result instead of running the
+//! 30-odd filters again; the result is the same to the bit (f64 kept as their bits). The folder
+//! carries fuse's output marker, so that `simulate --force` and the other tools replace it with
+//! the campaign instead of refusing a user's files. A cache that cannot be read or written is no
+//! cache: the search runs, nothing else changes.
 
 use nlos_core::start::SearchConfig;
 use nlos_core::start::{fingerprint, search_heading, Candidate, HeadingProblem, HeadingSearch};
