@@ -31,14 +31,27 @@ impl Fnv1a {
     pub(crate) fn new() -> Self {
         Self(0xcbf2_9ce4_8422_2325)
     }
+
+    /// Hash bytes.
+    pub(crate) fn bytes(&mut self, b: &[u8]) {
+        for &x in b {
+            self.0 ^= x as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01B3);
+        }
+    }
+
+    /// Hash numbers by their bits (exact, and far faster than their `Debug` text), with their count.
+    pub(crate) fn f64s(&mut self, v: &[f64]) {
+        self.bytes(&(v.len() as u64).to_le_bytes());
+        for x in v {
+            self.bytes(&x.to_bits().to_le_bytes());
+        }
+    }
 }
 
 impl std::fmt::Write for Fnv1a {
     fn write_str(&mut self, s: &str) -> std::fmt::Result {
-        for b in s.bytes() {
-            self.0 ^= b as u64;
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01B3);
-        }
+        self.bytes(s.as_bytes());
         Ok(())
     }
 }

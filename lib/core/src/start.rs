@@ -187,20 +187,23 @@ impl Window {
 pub fn fingerprint(hp: &HeadingProblem, sc: &SearchConfig) -> u64 {
     use std::fmt::Write;
     let w = Window::of(hp, sc);
-    // the inputs' Debug form: f64 print exactly
     let mut h = crate::rng::Fnv1a::new();
+    // the window's samples by their bits, the rest by its Debug form (f64 print exactly)
+    h.f64s(&hp.t[..w.k]);
+    for col in hp.sig.f64_columns() {
+        h.f64s(&col[..w.k.min(col.len())]);
+    }
+    let level = &hp.sig.gravity.level;
+    let flags: Vec<u8> = level[..w.k.min(level.len())]
+        .iter()
+        .map(|&b| b as u8)
+        .collect();
+    h.bytes(&flags);
     let ev: Vec<&Event> = hp.events.iter().filter(|e| e.t() <= w.t_end).collect();
     let _ = write!(
         h,
-        "{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
-        w.i0,
-        &hp.t[..w.k],
-        hp.sig.prefix(w.k),
-        hp.pos,
-        hp.cfg,
-        hp.geo,
-        ev,
-        sc
+        "{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
+        w.i0, hp.pos, hp.cfg, hp.geo, ev, sc
     );
     h.0
 }
@@ -300,5 +303,72 @@ mod tests {
         // at the edge of the grid, no neighbour: the grid point
         let edge = refine(&all[..8], all[7], step);
         assert_eq!(edge.yaw, all[7].yaw);
+    }
+
+    #[test]
+    fn the_fingerprint_changes_with_every_sample_inside_the_window_and_no_other() {
+        let n = 3000; // 30 s at 100 Hz; the window is the 10 s from 5 s
+        let t: Vec<f64> = (0..n).map(|i| i as f64 * 0.01).collect();
+        let col = |c: f64| (0..n).map(|i| c + i as f64 * 1e-3).collect::<Vec<f64>>();
+        let chan = |c: f64| crate::inertial::Channel {
+            smooth: col(c),
+            var: col(c + 1.0),
+            extracted: col(c + 2.0),
+        };
+        let sig = Signals {
+            dt: col(0.0),
+            gyr: [chan(1.0), chan(2.0), chan(3.0)],
+            gravity: crate::inertial::Gravity {
+                roll: col(4.0),
+                pitch: col(5.0),
+                level: vec![false; n],
+                dynamic: [col(6.0), col(7.0), col(8.0)],
+            },
+            acc: [chan(9.0), chan(10.0), chan(11.0)],
+            acc_raw_var: [col(12.0), col(13.0), col(14.0)],
+        };
+        let (pos, cfg, geo) = (
+            Vector3::new(1.0, 2.0, 0.3),
+            FuseConfig::default(),
+            Geometry::default(),
+        );
+        let sc = SearchConfig {
+            window_s: 10.0,
+            ..Default::default()
+        };
+        let fp = |sig: &Signals, t: &[f64]| {
+            let hp = HeadingProblem {
+                sig,
+                t,
+                motion_start: 5.0,
+                pos: &pos,
+                cfg: &cfg,
+                geo: &geo,
+                events: &[],
+            };
+            fingerprint(&hp, &sc)
+        };
+        let base = fp(&sig, &t);
+        assert_eq!(fp(&sig.clone(), &t), base);
+        assert_eq!(sig.f64_columns().len(), 27);
+        // the first, a middle and the last column, at the window's first and last samples
+        let edits: [fn(&mut Signals); 4] = [
+            |s| s.dt[0] += 1e-12,
+            |s| s.gyr[1].var[1400] += 1e-12,
+            |s| s.acc_raw_var[2][1499] += 1e-12,
+            |s| s.gravity.level[700] = true,
+        ];
+        for (k, edit) in edits.iter().enumerate() {
+            let mut s2 = sig.clone();
+            edit(&mut s2);
+            assert_ne!(fp(&s2, &t), base, "edit {k}");
+        }
+        // after the window's end (15 s, sample 1500) nothing counts
+        let mut s2 = sig.clone();
+        s2.acc[2].extracted[2000] = 99.0;
+        s2.gravity.level[2500] = true;
+        let mut t2 = t.clone();
+        t2[2999] += 0.001;
+        assert_eq!(fp(&s2, &t2), base);
     }
 }

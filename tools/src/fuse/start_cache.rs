@@ -4,8 +4,10 @@
 //! the search reads. A run whose search has the same key reads the result instead of running the
 //! 30-odd filters again; the result is the same to the bit (f64 kept as their bits). The folder
 //! carries fuse's output marker, so that `simulate --force` and the other tools replace it with
-//! the campaign instead of refusing a user's files. A cache that cannot be read or written is no
-//! cache: the search runs, nothing else changes.
+//! the campaign instead of refusing a user's files. Runs started together (make -j) search once:
+//! the first takes the key's lock file (`<key>.lock`), the others wait for it and read its result.
+//! A cache that cannot be read, locked or written is no cache: the search runs, nothing else
+//! changes.
 
 use nlos_core::start::SearchConfig;
 use nlos_core::start::{fingerprint, search_heading, Candidate, HeadingProblem, HeadingSearch};
@@ -13,16 +15,49 @@ use std::path::{Path, PathBuf};
 
 /// The search of `hp`, from the cache under `dir` when it holds it, else run (and kept there).
 pub fn search(dir: &Path, hp: &HeadingProblem, sc: &SearchConfig) -> Option<HeadingSearch> {
-    let key = key_path(dir, hp, sc);
-    if let Some(h) = key.as_ref().and_then(|k| read(&k.path)) {
+    kept_or_run(key_path(dir, hp, sc).as_ref(), || search_heading(hp, sc))
+}
+
+/// The search kept under `key`, else `run`'s (kept there): one run per key at a time searches,
+/// a run beside it waits on the lock and then reads what the first kept.
+fn kept_or_run(
+    key: Option<&KeyPath>,
+    run: impl FnOnce() -> Option<HeadingSearch>,
+) -> Option<HeadingSearch> {
+    if let Some(h) = key.and_then(|k| read(&k.path)) {
         return Some(h);
     }
-    let h = search_heading(hp, sc)?;
-    if let Some(k) = &key {
+    let _lock = key.and_then(lock);
+    if let Some(h) = key.and_then(|k| read(&k.path)) {
+        return Some(h);
+    }
+    let h = run()?;
+    if let Some(k) = key {
         forget_other_builds(k);
         write(&k.path, &h);
     }
     Some(h)
+}
+
+/// The key's lock file, held (released when dropped); `None` where the folder cannot be made
+/// or the file system cannot lock.
+fn lock(k: &KeyPath) -> Option<std::fs::File> {
+    if !prepare_folder(&k.dir) {
+        return None;
+    }
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(k.path.with_extension("lock"))
+        .ok()?;
+    f.lock().ok()?;
+    Some(f)
+}
+
+/// Make the folder of kept searches, with fuse's output marker; false when it cannot be.
+fn prepare_folder(dir: &Path) -> bool {
+    std::fs::create_dir_all(dir).is_ok() && nlos_io::outputs::mark_kept_folder(dir, "fuse").is_ok()
 }
 
 /// Where a search is kept: `.start-search/<build>-<fingerprint>.txt` under `dir`.
@@ -49,7 +84,8 @@ fn key_path(dir: &Path, hp: &HeadingProblem, sc: &SearchConfig) -> Option<KeyPat
     Some(KeyPath { dir, build, path })
 }
 
-/// Remove the searches kept by other builds of `fuse` (they would never be read again).
+/// Remove the searches (and their lock files) kept by other builds of `fuse` (they would never
+/// be read again).
 fn forget_other_builds(k: &KeyPath) {
     let Ok(entries) = std::fs::read_dir(&k.dir) else {
         return;
@@ -57,7 +93,8 @@ fn forget_other_builds(k: &KeyPath) {
     let mine = format!("{}-", k.build);
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        if name.ends_with(".txt") && !name.starts_with(&mine) {
+        let kept = name.ends_with(".txt") || name.ends_with(".lock");
+        if kept && !name.starts_with(&mine) {
             let _ = std::fs::remove_file(e.path());
         }
     }
@@ -114,9 +151,7 @@ fn read(path: &Path) -> Option<HeadingSearch> {
 /// Keep the search (written whole, then renamed: a run beside it reads all of it or nothing).
 fn write(path: &Path, h: &HeadingSearch) {
     let Some(dir) = path.parent() else { return };
-    if std::fs::create_dir_all(dir).is_err()
-        || nlos_io::outputs::mark_kept_folder(dir, "fuse").is_err()
-    {
+    if !prepare_folder(dir) {
         return;
     }
     let tmp = path.with_extension(format!("tmp{}", std::process::id()));
@@ -162,5 +197,49 @@ mod tests {
         // a spoilt file is no cache
         std::fs::write(&p, "zz\n").unwrap();
         assert!(read(&p).is_none());
+    }
+
+    #[test]
+    fn runs_started_together_search_once_and_read_the_same_result() {
+        let d = tempfile::tempdir().unwrap();
+        let dir = d.path().join(".start-search");
+        let key = KeyPath {
+            path: dir.join("b0-f0.txt"),
+            build: "b0".into(),
+            dir,
+        };
+        let searches = std::sync::atomic::AtomicUsize::new(0);
+        let run = || {
+            searches.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            // long enough that the other threads arrive while this one searches
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            Some(HeadingSearch {
+                yaw: 0.25,
+                cost: 3.0,
+                runner_up: 9.0,
+                window: (1.0, 61.0),
+                candidates: Vec::new(),
+            })
+        };
+        let yaws: Vec<f64> = std::thread::scope(|s| {
+            let hs: Vec<_> = (0..4)
+                .map(|_| s.spawn(|| kept_or_run(Some(&key), run).unwrap().yaw))
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        assert_eq!(yaws, vec![0.25; 4]);
+        assert_eq!(searches.load(std::sync::atomic::Ordering::SeqCst), 1);
+        // another build's search and lock file are removed when this build keeps one
+        let other = [key.dir.join("b9-f0.txt"), key.dir.join("b9-f0.lock")];
+        for p in &other {
+            std::fs::write(p, "").unwrap();
+        }
+        let key2 = KeyPath {
+            path: key.dir.join("b0-f1.txt"),
+            ..key
+        };
+        assert!(kept_or_run(Some(&key2), run).is_some());
+        assert!(other.iter().all(|p| !p.exists()));
+        assert!(key2.path.exists() && key2.path.with_extension("lock").exists());
     }
 }

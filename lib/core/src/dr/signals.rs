@@ -33,6 +33,29 @@ pub struct Signals {
 }
 
 impl Signals {
+    /// Every per-sample number column (all but the level flags), in a fixed order.
+    pub fn f64_columns(&self) -> Vec<&[f64]> {
+        let Signals {
+            dt,
+            gyr,
+            gravity,
+            acc,
+            acc_raw_var,
+        } = self;
+        let crate::inertial::Gravity {
+            roll,
+            pitch,
+            level: _,
+            dynamic,
+        } = gravity;
+        let mut cols: Vec<&[f64]> = vec![dt, roll, pitch];
+        for c in gyr.iter().chain(acc) {
+            cols.extend([&c.smooth[..], &c.var, &c.extracted]);
+        }
+        cols.extend(dynamic.iter().chain(acc_raw_var).map(|v| &v[..]));
+        cols
+    }
+
     /// The signals of the first `k` samples (a window at the recording's start).
     pub fn prefix(&self, k: usize) -> Signals {
         let cut = |v: &Vec<f64>| v[..k.min(v.len())].to_vec();
