@@ -285,6 +285,7 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
     let dir = simulate_synced_milps(d.path(), "t1");
     let c = dir.to_str().unwrap();
     run_ok("fuse", &[c, "--method", "uwb", "--smooth", "-q"]);
+    smoother_nodes_kept_on_disk_give_the_same_tracks(c, d.path());
     run_ok("fuse", &[c, "--method", "milps", "-q"]);
     run_ok("fuse", &[c, "--method", "dr", "-q"]);
     run_ok("evaluate", &[c, "-q", "--plots", "png"]);
@@ -614,6 +615,49 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
         e.contains("uwb.csv") && e.contains("run `sync` first"),
         "{e}"
     );
+}
+
+/// `fuse --smoother-memory 0` (every node but the last two in a temporary file) writes the
+/// same tracks as the run that held them in memory, and leaves no file behind.
+fn smoother_nodes_kept_on_disk_give_the_same_tracks(c: &str, d: &Path) {
+    let out = d.join("spilled/uwb.parquet");
+    let o = run_ok(
+        "fuse",
+        &[
+            c,
+            "--method",
+            "uwb",
+            "--smooth",
+            "--smoother-memory",
+            "0",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        log.contains("smoother nodes waited in a temporary file"),
+        "{log}"
+    );
+    for (mine, kept) in [
+        ("uwb.parquet", "uwb.parquet"),
+        ("uwb+smooth.parquet", "uwb+smooth.parquet"),
+    ] {
+        let a = Table::read(&Path::new(c).join("fuse").join(kept)).unwrap();
+        let b = Table::read(&d.join("spilled").join(mine)).unwrap();
+        assert_eq!(a.names, b.names);
+        assert!(
+            a.columns == b.columns,
+            "{mine} differs from the run in memory"
+        );
+    }
+    let mut left: Vec<String> = std::fs::read_dir(d.join("spilled"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.starts_with('.'))
+        .collect();
+    left.sort();
+    assert_eq!(left, ["uwb+smooth.parquet", "uwb-diag.csv", "uwb.parquet"]);
 }
 
 /// t1 with `extra` TOML appended, simulated into `dir/<name>` and synced.

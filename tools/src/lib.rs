@@ -57,13 +57,21 @@ pub fn parse_args<T: clap::Parser>(tool: &str) -> T {
                 e.exit();
             }
             let text = e.render().to_string();
-            let first = text
-                .lines()
-                .find(|l| !l.trim().is_empty())
+            let mut lines = text.lines().skip_while(|l| l.trim().is_empty());
+            let mut first = lines
+                .next()
                 .unwrap_or("invalid arguments")
                 .trim()
                 .trim_start_matches("error: ")
                 .to_string();
+            // "the following required arguments were not provided:" lists them below
+            if first.ends_with(':') {
+                let listed: Vec<&str> = lines
+                    .take_while(|l| l.starts_with(' ') && !l.trim().is_empty())
+                    .map(str::trim)
+                    .collect();
+                first = format!("{} {}", first, listed.join(", "));
+            }
             let tip = text
                 .lines()
                 .find(|l| l.trim_start().starts_with("tip:"))

@@ -9,6 +9,8 @@
 use nalgebra::allocator::Allocator;
 use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, DimMin, OMatrix, OVector};
 
+use crate::store::Store;
+
 /// A measurement model: value f(x) and Jacobian H(x) (rows: observations), and the residual
 /// l − f(x) (angles wrapped by the model).
 pub trait Model {
@@ -329,43 +331,66 @@ where
 /// arithmetic is [`rts`]'s, bit for bit.
 pub fn rts_each<D: Dim + DimMin<D, Output = D>>(
     nodes: &[RtsNode<D>],
+    fix: impl FnMut(&mut OVector<f64, D>),
+    each: impl FnMut(usize, &OMatrix<f64, D, D>),
+) -> (Vec<OVector<f64, D>>, Vec<usize>)
+where
+    DefaultAllocator: Allocator<D> + Allocator<D, D> + Allocator<nalgebra::U1, D>,
+{
+    rts_pop(&mut nodes.to_vec(), fix, each)
+}
+
+/// [`rts_each`] over the nodes of a [`Store`], taken from it back to front (it is empty after):
+/// the nodes need not be in memory together. A store that cannot give back all its nodes ends
+/// the pass early, with the means of its last nodes only; the caller asks the store why.
+pub fn rts_pop<D: Dim + DimMin<D, Output = D>>(
+    store: &mut impl Store<RtsNode<D>>,
     mut fix: impl FnMut(&mut OVector<f64, D>),
     mut each: impl FnMut(usize, &OMatrix<f64, D, D>),
 ) -> (Vec<OVector<f64, D>>, Vec<usize>)
 where
     DefaultAllocator: Allocator<D> + Allocator<D, D> + Allocator<nalgebra::U1, D>,
 {
-    let n = nodes.len();
-    let mut xs: Vec<OVector<f64, D>> = nodes.iter().map(|nd| nd.xf.clone()).collect();
+    let n = store.len();
+    // the smoothed means back to front, reversed at the end
+    let mut xs: Vec<OVector<f64, D>> = Vec::with_capacity(n);
     let mut failed = Vec::new();
-    let Some(last) = nodes.last() else {
+    let Some(mut next) = store.pop() else {
         return (xs, failed);
     };
-    let mut p_next = last.pf.clone();
+    let mut p_next = next.pf.clone();
     each(n - 1, &p_next);
+    xs.push(next.xf.clone());
     for i in (0..n - 1).rev() {
-        let nx = &nodes[i + 1];
-        let (r, c) = nx.pp.shape_generic();
-        let ppj = &nx.pp + OMatrix::<f64, D, D>::identity_generic(r, c) * 1e-12;
-        let rhs = &nx.f * &nodes[i].pf;
+        let Some(node) = store.pop() else {
+            break;
+        };
+        let (r, c) = next.pp.shape_generic();
+        let ppj = &next.pp + OMatrix::<f64, D, D>::identity_generic(r, c) * 1e-12;
+        let rhs = &next.f * &node.pf;
         let solved = match ppj.clone().cholesky() {
             Some(ch) => Some(ch.solve(&rhs)),
             None => ppj.lu().solve(&rhs),
         };
         let Some(ct) = solved else {
             failed.push(i);
-            p_next = nodes[i].pf.clone();
+            p_next = node.pf.clone();
             each(i, &p_next);
+            xs.push(node.xf.clone());
+            next = node;
             continue;
         };
         let c = ct.transpose();
-        let dx = &xs[i + 1] - &nx.xp;
-        xs[i] = &nodes[i].xf + &c * dx;
-        let pn = &nodes[i].pf + &c * (&p_next - &nx.pp) * c.transpose();
+        let dx = xs.last().expect("the last node's mean") - &next.xp;
+        let mut xi = &node.xf + &c * dx;
+        let pn = &node.pf + &c * (&p_next - &next.pp) * c.transpose();
         p_next = (&pn + pn.transpose()) * 0.5;
-        fix(&mut xs[i]);
+        fix(&mut xi);
         each(i, &p_next);
+        xs.push(xi);
+        next = node;
     }
+    xs.reverse();
     failed.reverse();
     (xs, failed)
 }

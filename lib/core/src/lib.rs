@@ -41,6 +41,7 @@ pub mod rng;
 pub mod rotation;
 pub mod start;
 pub mod stats;
+pub mod store;
 pub mod sync;
 pub mod testfield;
 

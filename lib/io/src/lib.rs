@@ -13,6 +13,8 @@
 //!   existing output is replaced only if the same tool wrote it (a marker).
 //! - [`provenance`]: the key-value metadata every Parquet output carries (tool, version, creation
 //!   time, inputs). `SOURCE_DATE_EPOCH` fixes the creation time for byte-reproducible outputs.
+//! - [`spill`]: a store of fixed-size records kept in memory up to a bound and in an unnamed
+//!   temporary file beyond it (the smoother's nodes of a long run).
 //! - [`config`]: TOML loading with one-line errors that name the file, the line and the key; the
 //!   campaign configuration with its test field resolved.
 //!
@@ -26,6 +28,7 @@ pub mod config;
 pub mod guard;
 pub mod outputs;
 pub mod provenance;
+pub mod spill;
 pub mod table;
 
 pub use table::{Column, Table};

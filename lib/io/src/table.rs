@@ -439,13 +439,43 @@ impl Table {
         let fmt = Format::of(path)?;
         write_atomic(path, |tmp| match fmt {
             Format::Csv => write_csv(self, tmp),
-            Format::CsvGz => Err(IoError::content(
-                path,
-                "writing .csv.gz is not supported (use .csv or .parquet)",
-            )),
+            Format::CsvGz => Err(no_csv_gz(path)),
             Format::Parquet => write_parquet(self, tmp, prov),
         })
     }
+}
+
+fn no_csv_gz(path: &Path) -> IoError {
+    IoError::content(
+        path,
+        "writing .csv.gz is not supported (use .csv or .parquet)",
+    )
+}
+
+/// Write a table of `nrows` rows given in parts, as [`Table::write`] writes the whole: `part(r)`
+/// builds rows `r` (at most one Parquet row group), so a long table is never held whole (a
+/// 10-hour track is 7.2 M rows). The parts must have the same columns.
+pub fn write_in_parts(
+    path: &Path,
+    prov: &Provenance,
+    nrows: usize,
+    mut part: impl FnMut(std::ops::Range<usize>) -> Table,
+) -> Result<()> {
+    let fmt = Format::of(path)?;
+    write_atomic(path, |tmp| match fmt {
+        Format::Csv => {
+            let mut w = csv_writer(tmp)?;
+            for (i, r) in row_groups(nrows).enumerate() {
+                write_csv_rows(&mut w, &part(r), i == 0, tmp)?;
+            }
+            w.flush().map_err(|e| IoError::os(tmp, e))
+        }
+        Format::CsvGz => Err(no_csv_gz(path)),
+        Format::Parquet => write_parquet_groups(tmp, prov, nrows, |r| {
+            let t = part(r);
+            frame(&t, 0..t.nrows(), tmp)
+        }),
+    })
 }
 
 /// The error of a malformed CSV record at data row `row` (0-based), naming row and line.
@@ -515,20 +545,36 @@ fn read_csv(path: &Path, fmt: Format) -> Result<Table> {
 }
 
 fn write_csv(t: &Table, path: &Path) -> Result<()> {
-    let mut w = csv::WriterBuilder::new()
+    let mut w = csv_writer(path)?;
+    write_csv_rows(&mut w, t, true, path)?;
+    w.flush().map_err(|e| IoError::os(path, e))?;
+    Ok(())
+}
+
+fn csv_writer(path: &Path) -> Result<csv::Writer<std::fs::File>> {
+    csv::WriterBuilder::new()
         .from_path(path)
-        .map_err(|e| IoError::content(path, e.to_string()))?;
-    w.write_record(&t.names)
-        .map_err(|e| IoError::content(path, e.to_string()))?;
+        .map_err(|e| IoError::content(path, e.to_string()))
+}
+
+/// The rows of `t` (after its header when `header`).
+fn write_csv_rows(
+    w: &mut csv::Writer<std::fs::File>,
+    t: &Table,
+    header: bool,
+    path: &Path,
+) -> Result<()> {
+    let bad = |e: csv::Error| IoError::content(path, e.to_string());
+    if header {
+        w.write_record(&t.names).map_err(bad)?;
+    }
     let mut row: Vec<String> = vec![String::new(); t.columns.len()];
     for i in 0..t.nrows() {
         for (c, col) in t.columns.iter().enumerate() {
             row[c] = col.cell(i);
         }
-        w.write_record(&row)
-            .map_err(|e| IoError::content(path, e.to_string()))?;
+        w.write_record(&row).map_err(bad)?;
     }
-    w.flush().map_err(|e| IoError::os(path, e))?;
     Ok(())
 }
 
@@ -580,12 +626,29 @@ fn batched_writer(
 }
 
 fn write_parquet(t: &Table, path: &Path, prov: &Provenance) -> Result<()> {
+    write_parquet_groups(path, prov, t.nrows(), |r| frame(t, r, path))
+}
+
+/// The row ranges of a table's row groups (one empty range for an empty table).
+fn row_groups(nrows: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
+    (0..nrows.max(1))
+        .step_by(ROW_GROUP)
+        .map(move |a| a..(a + ROW_GROUP).min(nrows))
+}
+
+/// A Parquet file of `nrows` rows, a row group at a time from `group(rows)`.
+fn write_parquet_groups(
+    path: &Path,
+    prov: &Provenance,
+    nrows: usize,
+    mut group: impl FnMut(std::ops::Range<usize>) -> Result<pl::DataFrame>,
+) -> Result<()> {
     let bad = |e: pl::PolarsError| IoError::content(path, e.to_string());
-    let n = t.nrows();
-    let mut w = batched_writer(path, prov, &frame(t, 0..n.min(ROW_GROUP), path)?)?;
-    for start in (ROW_GROUP..n).step_by(ROW_GROUP) {
-        w.write_batch(&frame(t, start..(start + ROW_GROUP).min(n), path)?)
-            .map_err(bad)?;
+    let mut groups = row_groups(nrows);
+    let first = groups.next().expect("at least one row group");
+    let mut w = batched_writer(path, prov, &group(first)?)?;
+    for r in groups {
+        w.write_batch(&group(r)?).map_err(bad)?;
     }
     w.finish().map_err(bad)?;
     Ok(())

@@ -2,14 +2,14 @@
 //! the diagnostics.
 
 use anyhow::bail;
-use nlos_core::dr::{self, DrTrack, Start};
+use nlos_core::dr::{self, Start};
 use nlos_core::fusion::{self, Diag, Event, EventKind, FuseConfig, Geometry};
 use std::path::{Path, PathBuf};
 
 use super::imu::Imu;
 use super::method::Obs;
 use super::plan::Plan;
-use super::tables::{diag_table, track_table};
+use super::tables::{diag_table, write_track, TrackRows, Zupt};
 use super::{Ctx, Request};
 use crate::events::Loaded;
 use crate::{progress, provenance};
@@ -90,26 +90,27 @@ fn baro_events(
     Ok(events.len() - n0)
 }
 
-fn as_track(t: &[f64], x: &[nlos_core::motion::State], sd: &[[f64; 3]]) -> DrTrack {
-    DrTrack {
-        t: t.to_vec(),
-        x: x.to_vec(),
-        sd: sd.to_vec(),
-        flags: vec![Default::default(); t.len()],
-        z_baro: vec![f64::NAN; t.len()],
-        cov_end: Default::default(),
-    }
+/// What the filter leaves for the tables and the log line.
+pub struct Filtered {
+    /// the tracks and diagnostics
+    fused: fusion::FusedTrack,
+    /// the files read (the provenance)
+    inputs: Vec<String>,
+    /// what was fused, for the log line
+    sources: Vec<String>,
+    /// IMU samples
+    samples: usize,
+    /// the most smoother nodes that waited in the temporary file at once
+    spilled_nodes: usize,
 }
 
-/// The filter (and smoother) over the loaded events; writes the track, the smoothed track and
-/// the diagnostics; returns the log line.
+/// The filter (and smoother) over the loaded events.
 pub fn run_filter(
     ctx: &Ctx,
     loaded: Loaded,
     start: &Start,
-    start_from: &str,
     plan: &Plan,
-) -> anyhow::Result<String> {
+) -> anyhow::Result<Filtered> {
     let (req, cfg, imu) = (ctx.req, ctx.cfg, ctx.imu);
     let mut inputs = vec![ctx.imu_path.display().to_string()];
     inputs.extend(loaded.inputs);
@@ -131,17 +132,54 @@ pub fn run_filter(
         events: &events,
         smooth: req.smooth,
     };
-    let fused = fusion::run(&run_inputs, |k| pb.set_position(k as u64));
+    let spill_dir = plan.out_tmp.parent().unwrap_or(Path::new("."));
+    let mut nodes = nlos_io::spill::Spill::new(spill_dir, req.smoother_memory);
+    let fused = fusion::run_with(&run_inputs, &mut nodes, |k| pb.set_position(k as u64));
     pb.finish_and_clear();
+    if let Some(e) = nodes.error() {
+        bail!("{run_name}: the smoother's nodes: {e}");
+    }
+    if let Some(w) = nodes.warning() {
+        eprintln!("fuse: warning: {run_name}: the smoother's nodes: {w}");
+    }
+    Ok(Filtered {
+        fused,
+        inputs,
+        sources,
+        samples: imu.t.len(),
+        spilled_nodes: nodes.most_spilled(),
+    })
+}
+
+/// Write the track, the smoothed track and the diagnostics; returns the log line.
+pub fn write_filtered(
+    req: &Request,
+    done: &Filtered,
+    start_from: &str,
+    bridged: usize,
+    plan: &Plan,
+) -> anyhow::Result<String> {
+    let (fused, inputs) = (&done.fused, &done.inputs);
+    let run_name = plan.run_name.as_str();
     let prov = provenance("fuse", inputs.clone()).with("nlos.method", run_name);
-    track_table(&as_track(&fused.t, &fused.x, &fused.sd), req.every, true)
-        .write(&plan.out_tmp, &prov)?;
+    let rows = |t, x, sd| TrackRows {
+        t,
+        x,
+        sd,
+        zupt: Zupt::Never,
+    };
+    write_track(
+        &rows(&fused.t, &fused.x, &fused.sd),
+        req.every,
+        &plan.out_tmp,
+        &prov,
+    )?;
     let mut wrote = vec![plan.out.display().to_string()];
     if let Some((sp, sp_tmp)) = &plan.smooth {
         let sname = format!("{run_name}+smooth");
         let prov = provenance("fuse", inputs.clone()).with("nlos.method", &sname);
-        let smoothed = as_track(&fused.smooth_t, &fused.smooth_x, &fused.smooth_sd);
-        track_table(&smoothed, 1, true).write(sp_tmp, &prov)?;
+        let smoothed = rows(&fused.smooth_t, &fused.smooth_x, &fused.smooth_sd);
+        write_track(&smoothed, 1, sp_tmp, &prov)?;
         wrote.push(sp.display().to_string());
     }
     let (dpath, dpath_tmp) = plan.diag.as_ref().expect("planned for the filter methods");
@@ -149,6 +187,13 @@ pub fn run_filter(
     let mut log = update_counts(&fused.diag);
     if let Some(w) = lost_lock_warning(run_name, &fused.lost_locks) {
         eprintln!("{w}");
+    }
+    if done.spilled_nodes > 0 {
+        log.push_str(&format!(
+            "; {} of the {} smoother nodes waited in a temporary file",
+            done.spilled_nodes,
+            fused.smooth_t.len()
+        ));
     }
     if fused.smoother_failures > 0 {
         log.push_str(&format!(
@@ -163,10 +208,11 @@ pub fn run_filter(
             sd.to_degrees()
         ));
     }
+    let sources = &done.sources;
     Ok(format!(
         "fuse: {run_name}: {} samples ({} gaps bridged), start from {start_from}; {}{log}; wrote {} and {}",
-        imu.t.len(),
-        ctx.bridged,
+        done.samples,
+        bridged,
         if sources.is_empty() { "no observations".to_string() } else { sources.join(", ") },
         wrote.join(", "),
         dpath.display()

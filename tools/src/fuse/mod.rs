@@ -32,6 +32,8 @@ pub struct Request {
     pub filter: Option<FilterKind>,
     /// also the RTS smoother
     pub smooth: bool,
+    /// bytes of smoother nodes held in memory (the older ones go to a temporary file)
+    pub smoother_memory: usize,
     /// MILPS without the heading (3.7)–(3.9)
     pub milps_free: bool,
     /// MILPS cycles (default <campaign>/milps/cycles.parquet)
@@ -170,7 +172,12 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
     };
     let (start, start_from) = start::start_pose(&ctx, &loaded.events)?;
     let log = match req.method.is_filter() {
-        true => filter::run_filter(&ctx, loaded, &start, &start_from, &plan)?,
+        true => {
+            let done = filter::run_filter(&ctx, loaded, &start, &plan)?;
+            // the tables need neither the IMU nor its signals: freed before they are built
+            drop((imu, sig));
+            filter::write_filtered(req, &done, &start_from, bridged, &plan)?
+        }
         false => run_dr(&ctx, &start, &start_from, &plan)?,
     };
     Ok(Finished {
@@ -205,7 +212,8 @@ fn run_dr(ctx: &Ctx, start: &Start, start_from: &str, plan: &Plan) -> anyhow::Re
     };
     pb.finish_and_clear();
     let prov = provenance("fuse", inputs).with("nlos.method", run_name);
-    tables::track_table(&track, req.every, !strapdown).write(&plan.out_tmp, &prov)?;
+    let rows = tables::TrackRows::of_dr(&track, !strapdown);
+    tables::write_track(&rows, req.every, &plan.out_tmp, &prov)?;
     if let (false, Some(p)) = (strapdown, &plan.signals) {
         tables::signals_table(imu, ctx.sig, &track).write(p, &prov)?;
     }

@@ -1,14 +1,70 @@
 //! The tables fuse writes: the track, the extracted signals, the diagnostics per update.
 
-use nlos_core::dr::{DrTrack, Signals};
+use nlos_core::dr::{DrTrack, Flags, Signals};
 use nlos_core::fusion::Diag;
+use nlos_core::motion::State;
 use nlos_core::rotation::yaw_of;
+use nlos_io::provenance::Provenance;
+use nlos_io::table::write_in_parts;
 use nlos_io::{Column, Table};
+use std::path::Path;
 
 use super::imu::Imu;
-/// The track: t, position, velocity, orientation, σ, yaw and (with `zupt`) the ZUPT flag.
-pub fn track_table(tr: &DrTrack, every: usize, zupt: bool) -> Table {
-    let idx: Vec<usize> = (0..tr.t.len()).step_by(every.max(1)).collect();
+/// A track's rows as the filter or the dead reckoning left them (borrowed, not copied).
+pub struct TrackRows<'a> {
+    /// time, s
+    pub t: &'a [f64],
+    /// states
+    pub x: &'a [State],
+    /// σ of x, y, z, m
+    pub sd: &'a [[f64; 3]],
+    /// the `zupt` column
+    pub zupt: Zupt<'a>,
+}
+
+/// Whether the track has a `zupt` column, and from what.
+pub enum Zupt<'a> {
+    /// no column (strapdown)
+    Absent,
+    /// the dead reckoning's flags
+    Flags(&'a [Flags]),
+    /// all false (the Kalman methods, whose velocity is never zeroed by a ZUPT flag)
+    Never,
+}
+
+impl<'a> TrackRows<'a> {
+    /// The dead reckoning's track (with its ZUPT flags, or without the column).
+    pub fn of_dr(tr: &'a DrTrack, zupt: bool) -> Self {
+        Self {
+            t: &tr.t,
+            x: &tr.x,
+            sd: &tr.sd,
+            zupt: match zupt {
+                true => Zupt::Flags(&tr.flags),
+                false => Zupt::Absent,
+            },
+        }
+    }
+}
+
+/// Write the track (every `every`-th sample): t, position, velocity, orientation, σ, yaw and the
+/// ZUPT flag, a row group at a time.
+pub fn write_track(
+    tr: &TrackRows,
+    every: usize,
+    path: &Path,
+    prov: &Provenance,
+) -> nlos_io::Result<()> {
+    let every = every.max(1);
+    let nrows = tr.t.len().div_ceil(every);
+    write_in_parts(path, prov, nrows, |r| {
+        let idx: Vec<usize> = r.map(|i| i * every).collect();
+        track_part(tr, &idx)
+    })
+}
+
+/// The track table's rows at samples `idx`.
+fn track_part(tr: &TrackRows, idx: &[usize]) -> Table {
     let col = |f: &dyn Fn(usize) -> f64| Column::F64(idx.iter().map(|&i| f(i)).collect());
     let mut t = Table::new().with("t", col(&|i| tr.t[i]));
     for (j, n) in ["x", "y", "z", "vx", "vy", "vz", "q0", "q1", "q2", "q3"]
@@ -21,12 +77,12 @@ pub fn track_table(tr: &DrTrack, every: usize, zupt: bool) -> Table {
         t.push(n, col(&|i| tr.sd[i][j]));
     }
     t.push("yaw", col(&|i| yaw_of(&nlos_core::motion::quat(&tr.x[i]))));
-    if zupt {
-        t.push(
-            "zupt",
-            Column::Bool(idx.iter().map(|&i| tr.flags[i].zupt).collect()),
-        );
-    }
+    let zupt = match tr.zupt {
+        Zupt::Absent => return t,
+        Zupt::Flags(f) => idx.iter().map(|&i| f[i].zupt).collect(),
+        Zupt::Never => vec![false; idx.len()],
+    };
+    t.push("zupt", Column::Bool(zupt));
     t
 }
 

@@ -1,5 +1,6 @@
 //! The filter loop: the dead-reckoning prediction at every IMU sample, the updates of the events
-//! up to it, the smoother's nodes, and the RTS pass over them ([`crate::kalman::rts_each`]).
+//! up to it, the smoother's nodes (in a [`Store`]), and the RTS pass over them
+//! ([`crate::kalman::rts_pop`]).
 
 use nalgebra::{DMatrix, DVector};
 use std::borrow::Cow;
@@ -13,9 +14,10 @@ use super::track::{Diag, FusedTrack};
 use super::update::{fill_diag, hypotheses, innovation_tests, UpdateCtx};
 use super::variants::{dm, dv, student_scale, to_cov, to_state, AkfWindow, BiasState};
 use crate::dr::{add_heading_variance, Predictor, Signals, Start};
-use crate::kalman::{rts_each, Model, RtsNode};
+use crate::kalman::{rts_pop, Model, RtsNode};
 use crate::motion::{self, Cov, State};
 use crate::rotation::quat_normalize;
+use crate::store::{Node10, Store};
 
 /// What the run is given.
 pub struct Inputs<'a> {
@@ -36,14 +38,15 @@ pub struct Inputs<'a> {
 }
 
 /// The filter's state between samples.
-struct Engine<'a> {
+struct Engine<'a, 's, S: Store<Node10>> {
     inp: &'a Inputs<'a>,
     x: State,
     p: Cov,
     pred: Predictor,
     bias: Option<BiasState>,
     akf: AkfWindow,
-    nodes: Vec<RtsNode<nalgebra::Const<10>>>,
+    /// the smoother's nodes
+    nodes: &'s mut S,
     /// the transition since the last node
     f_acc: Cov,
     out: FusedTrack,
@@ -77,8 +80,9 @@ fn with_nhc<'e>(events: &'e [Event], t: &[f64], cfg: &FuseConfig) -> Cow<'e, [Ev
     Cow::Owned(merged)
 }
 
-impl<'a> Engine<'a> {
-    fn new(inp: &'a Inputs<'a>) -> Self {
+impl<'a, 's, S: Store<Node10>> Engine<'a, 's, S> {
+    fn new(inp: &'a Inputs<'a>, nodes: &'s mut S) -> Self {
+        nodes.truncate(0);
         let (cfg, start) = (inp.cfg, inp.start);
         let mut x = State::zeros();
         x.fixed_rows_mut::<3>(0).copy_from(&start.pos);
@@ -92,7 +96,7 @@ impl<'a> Engine<'a> {
             pred: Predictor::new(&cfg.dr, start.vel.norm()),
             bias: cfg.filter.gyro_z_bias.then(|| BiasState::new(&cfg.filter)),
             akf: AkfWindow::new(),
-            nodes: Vec::new(),
+            nodes,
             f_acc: Cov::identity(),
             out: FusedTrack::default(),
             monitor: Monitor::default(),
@@ -331,8 +335,8 @@ impl<'a> Engine<'a> {
         }
         // the smoothed covariances are seen once, back to front: only their σ is kept
         let mut sd = vec![[0.0; 3]; self.nodes.len()];
-        let (xs, failed) = rts_each(
-            &self.nodes,
+        let (xs, failed) = rts_pop(
+            &mut *self.nodes,
             |x| {
                 let qn = quat_normalize(&motion::quat(x));
                 x.fixed_rows_mut::<4>(6).copy_from(&qn);
@@ -346,8 +350,20 @@ impl<'a> Engine<'a> {
 }
 
 /// Run the filter over the processed IMU signals and the time-sorted events; with `smooth`,
-/// also the RTS smoother over the nodes. `progress` is called with the sample index.
-pub fn run(inp: &Inputs, mut progress: impl FnMut(usize)) -> FusedTrack {
+/// also the RTS smoother over the nodes (kept in memory). `progress` is called with the sample
+/// index.
+pub fn run(inp: &Inputs, progress: impl FnMut(usize)) -> FusedTrack {
+    run_with(inp, &mut Vec::new(), progress)
+}
+
+/// [`run`] with the smoother's nodes kept in `nodes` (emptied first, and again by the smoother).
+/// A store that could not give back every node leaves fewer smoothed states than node times:
+/// the caller asks it why.
+pub fn run_with(
+    inp: &Inputs,
+    nodes: &mut impl Store<Node10>,
+    mut progress: impl FnMut(usize),
+) -> FusedTrack {
     let t = inp.t;
     let m = t.len();
     if m == 0 {
@@ -359,7 +375,7 @@ pub fn run(inp: &Inputs, mut progress: impl FnMut(usize)) -> FusedTrack {
     let node_every = ((cfg.smoother.node_interval_s / crate::dr::median_dt(t).max(1e-9)).round()
         as usize)
         .max(1);
-    let mut engine = Engine::new(inp);
+    let mut engine = Engine::new(inp, nodes);
     engine.out.t.reserve(m);
     let mut k = 0;
     while k < m {

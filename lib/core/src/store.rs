@@ -1,0 +1,106 @@
+//! Where a run keeps what it must look at again after its forward pass (the smoother's nodes):
+//! a [`Store`] is an append-only list with truncation (a re-run after a lost lock takes back its
+//! last entries) and `pop` from the end (the RTS pass runs back to front). A `Vec` is the store
+//! in memory; `nlos_io::spill` keeps the older entries in a temporary file, so that a ten-hour
+//! run does not hold its 700 000 nodes in memory. This crate never touches files: it only names
+//! what a store must do, and how an entry is written as numbers ([`Record`]).
+
+use crate::kalman::RtsNode;
+use nalgebra::{Const, SMatrix, SVector};
+
+/// An append-only list that may be cut back, and is read back to front.
+pub trait Store<T> {
+    /// Append an entry.
+    fn push(&mut self, x: T);
+    /// The number of entries.
+    fn len(&self) -> usize;
+    /// True when it holds no entry.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Keep the first `n` entries.
+    fn truncate(&mut self, n: usize);
+    /// Take the last entry; `None` when empty (or when it cannot be read back: the store then
+    /// says why, see `nlos_io::spill::Spill::error`).
+    fn pop(&mut self) -> Option<T>;
+}
+
+impl<T> Store<T> for Vec<T> {
+    fn push(&mut self, x: T) {
+        Vec::push(self, x);
+    }
+    fn len(&self) -> usize {
+        Vec::len(self)
+    }
+    fn truncate(&mut self, n: usize) {
+        Vec::truncate(self, n);
+    }
+    fn pop(&mut self) -> Option<T> {
+        Vec::pop(self)
+    }
+}
+
+/// An entry written as a fixed number of f64 (bit for bit: it reads back equal).
+pub trait Record: Sized {
+    /// The number of f64 of one entry.
+    const LEN: usize;
+    /// Write the entry into `out` (`LEN` numbers).
+    fn write(&self, out: &mut [f64]);
+    /// The entry written in `v` (`LEN` numbers).
+    fn read(v: &[f64]) -> Self;
+}
+
+/// The fusion's smoother node: 10-state means, covariances and the transition.
+pub type Node10 = RtsNode<Const<10>>;
+
+impl Record for Node10 {
+    const LEN: usize = 10 + 100 + 10 + 100 + 100;
+
+    fn write(&self, out: &mut [f64]) {
+        let parts: [&[f64]; 5] = [
+            self.xf.as_slice(),
+            self.pf.as_slice(),
+            self.xp.as_slice(),
+            self.pp.as_slice(),
+            self.f.as_slice(),
+        ];
+        let mut at = 0;
+        for p in parts {
+            out[at..at + p.len()].copy_from_slice(p);
+            at += p.len();
+        }
+    }
+
+    fn read(v: &[f64]) -> Self {
+        let m = |at: usize| SMatrix::<f64, 10, 10>::from_column_slice(&v[at..at + 100]);
+        Node10 {
+            xf: SVector::<f64, 10>::from_column_slice(&v[0..10]),
+            pf: m(10),
+            xp: SVector::<f64, 10>::from_column_slice(&v[110..120]),
+            pp: m(120),
+            f: m(220),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_node_reads_back_to_the_bit() {
+        let val = |i: usize| (i as f64 * 0.37).sin() / 3.0;
+        let m = |o: usize| SMatrix::<f64, 10, 10>::from_fn(|r, c| val(o + 10 * c + r));
+        let n = Node10 {
+            xf: SVector::<f64, 10>::from_fn(|r, _| val(r)),
+            pf: m(10),
+            xp: SVector::<f64, 10>::from_fn(|r, _| -val(r + 3)),
+            pp: m(500),
+            f: m(900),
+        };
+        let mut v = vec![0.0; Node10::LEN];
+        n.write(&mut v);
+        let r = Node10::read(&v);
+        assert_eq!((r.xf, r.pf, r.xp, r.pp, r.f), (n.xf, n.pf, n.xp, n.pp, n.f));
+    }
+}

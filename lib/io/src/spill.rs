@@ -1,0 +1,225 @@
+//! A [`Store`] that keeps its newest entries in memory and moves the older ones, a chunk at a
+//! time, to an unnamed temporary file (the system removes it when it is closed, also after a
+//! crash): a ten-hour `fuse --smooth` keeps its 700 000 smoother nodes (1.8 GB) on disk instead
+//! of in memory. Entries read back bit for bit ([`Record`]), so the results do not depend on
+//! where they were kept.
+//!
+//! A file that cannot be made or written is no spill: the entries stay in memory and
+//! [`Spill::warning`] says why. A spilled chunk that cannot be read back ends `pop` early and
+//! [`Spill::error`] says why: the caller must not use what it got.
+
+use nlos_core::store::{Record, Store};
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+/// Entries in memory up to a bound, the older ones in a temporary file.
+pub struct Spill<T: Record> {
+    /// where the temporary file is made
+    dir: PathBuf,
+    /// the newest entries
+    mem: Vec<T>,
+    /// the oldest entries, in the file (its first `on_disk` records)
+    on_disk: usize,
+    file: Option<File>,
+    /// entries moved to (or read back from) the file at a time
+    chunk: usize,
+    /// the most entries the file held at once
+    most_spilled: usize,
+    /// why the entries stay in memory
+    warning: Option<String>,
+    /// why entries were lost
+    error: Option<String>,
+}
+
+impl<T: Record> Spill<T> {
+    /// A store that holds about `mem_bytes` of entries in memory (at least two) and makes its
+    /// file in `dir` when it needs one.
+    pub fn new(dir: &Path, mem_bytes: usize) -> Self {
+        let chunk = (mem_bytes / 2 / Self::record_bytes()).max(1);
+        Self {
+            dir: dir.to_path_buf(),
+            mem: Vec::new(),
+            on_disk: 0,
+            file: None,
+            chunk,
+            most_spilled: 0,
+            warning: None,
+            error: None,
+        }
+    }
+
+    fn record_bytes() -> usize {
+        T::LEN * 8
+    }
+
+    /// Why the entries were kept in memory after all (the file could not be made or written).
+    pub fn warning(&self) -> Option<&str> {
+        self.warning.as_deref()
+    }
+
+    /// Why entries could not be read back (what `pop` gave is then incomplete).
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
+    /// How many entries are in the file now.
+    pub fn spilled(&self) -> usize {
+        self.on_disk
+    }
+
+    /// The most entries the file held at once.
+    pub fn most_spilled(&self) -> usize {
+        self.most_spilled
+    }
+
+    /// Move the oldest chunk of the entries in memory to the file.
+    fn spill(&mut self) -> std::io::Result<()> {
+        let file = match &mut self.file {
+            Some(f) => f,
+            None => self.file.insert(tempfile::tempfile_in(&self.dir)?),
+        };
+        let mut nums = vec![0.0; T::LEN];
+        let mut bytes = Vec::with_capacity(self.chunk * Self::record_bytes());
+        for x in &self.mem[..self.chunk] {
+            x.write(&mut nums);
+            bytes.extend(nums.iter().flat_map(|v| v.to_le_bytes()));
+        }
+        file.seek(SeekFrom::Start(
+            (self.on_disk * Self::record_bytes()) as u64,
+        ))?;
+        file.write_all(&bytes)?;
+        self.mem.drain(..self.chunk);
+        self.on_disk += self.chunk;
+        self.most_spilled = self.most_spilled.max(self.on_disk);
+        Ok(())
+    }
+
+    /// Read the file's last chunk back into memory (which is empty).
+    fn load(&mut self) -> std::io::Result<()> {
+        let k = self.chunk.min(self.on_disk);
+        let file = self.file.as_mut().ok_or(std::io::ErrorKind::NotFound)?;
+        let mut bytes = vec![0u8; k * Self::record_bytes()];
+        let from = self.on_disk - k;
+        file.seek(SeekFrom::Start((from * Self::record_bytes()) as u64))?;
+        file.read_exact(&mut bytes)?;
+        let nums: Vec<f64> = bytes
+            .chunks_exact(8)
+            .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
+            .collect();
+        self.mem = nums.chunks_exact(T::LEN).map(T::read).collect();
+        self.on_disk = from;
+        Ok(())
+    }
+}
+
+impl<T: Record> Store<T> for Spill<T> {
+    fn push(&mut self, x: T) {
+        self.mem.push(x);
+        if self.warning.is_none() && self.mem.len() >= 2 * self.chunk {
+            if let Err(e) = self.spill() {
+                self.warning = Some(format!(
+                    "cannot write a temporary file in {}: {e}; kept in memory",
+                    self.dir.display()
+                ));
+            }
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.on_disk + self.mem.len()
+    }
+
+    fn truncate(&mut self, n: usize) {
+        if n >= self.on_disk {
+            self.mem.truncate(n - self.on_disk);
+        } else {
+            // the file's records past `n` are written over by the next spill
+            self.on_disk = n;
+            self.mem.clear();
+        }
+    }
+
+    fn pop(&mut self) -> Option<T> {
+        if self.mem.is_empty() && self.on_disk > 0 && self.error.is_none() {
+            if let Err(e) = self.load() {
+                self.error = Some(format!(
+                    "cannot read back the temporary file in {}: {e}",
+                    self.dir.display()
+                ));
+            }
+        }
+        self.mem.pop()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A record of three numbers.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    struct R([f64; 3]);
+
+    impl Record for R {
+        const LEN: usize = 3;
+        fn write(&self, out: &mut [f64]) {
+            out.copy_from_slice(&self.0);
+        }
+        fn read(v: &[f64]) -> Self {
+            R([v[0], v[1], v[2]])
+        }
+    }
+
+    fn r(i: usize) -> R {
+        R([i as f64, (i as f64).sqrt(), -1.0 / (i as f64 + 0.5)])
+    }
+
+    #[test]
+    fn a_spilled_store_pushes_truncates_and_pops_as_a_vec() {
+        let d = tempfile::tempdir().unwrap();
+        // 4 records in memory at most: chunks of 2
+        let mut s: Spill<R> = Spill::new(d.path(), 4 * 24);
+        let mut v: Vec<R> = Vec::new();
+        let steps: [(usize, usize); 5] = [(0, 37), (30, 45), (3, 20), (20, 21), (21, 60)];
+        let mut next = 0;
+        for (keep, upto) in steps {
+            Store::truncate(&mut s, keep);
+            v.truncate(keep);
+            while Store::len(&s) < upto {
+                Store::push(&mut s, r(next));
+                v.push(r(next));
+                next += 1;
+            }
+            assert_eq!(Store::len(&s), v.len());
+        }
+        assert!(s.spilled() > 0, "the test must reach the file");
+        assert!(s.most_spilled() >= s.spilled());
+        let mut got = Vec::new();
+        while let Some(x) = Store::pop(&mut s) {
+            got.push(x);
+        }
+        v.reverse();
+        assert_eq!(got, v);
+        assert!(s.error().is_none() && s.warning().is_none());
+        // nothing is left in the folder: the file had no name
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn a_folder_that_cannot_hold_the_file_keeps_the_entries_in_memory() {
+        let d = tempfile::tempdir().unwrap();
+        let mut s: Spill<R> = Spill::new(&d.path().join("missing"), 2 * 24);
+        for i in 0..10 {
+            Store::push(&mut s, r(i));
+        }
+        assert!(
+            s.warning().unwrap().contains("missing"),
+            "{:?}",
+            s.warning()
+        );
+        assert_eq!(s.spilled(), 0);
+        let got: Vec<R> = std::iter::from_fn(|| Store::pop(&mut s)).collect();
+        assert_eq!(got, (0..10).rev().map(r).collect::<Vec<_>>());
+    }
+}
