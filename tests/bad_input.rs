@@ -403,7 +403,7 @@ fn flag_cases() -> Vec<Case> {
         case("baseline-lsq --sigma-tdoa-m nan", "baseline-lsq", "{c} --sigma-tdoa-m nan -q", &["--sigma-tdoa-m"]),
         case("simulate missing config", "simulate", "--config {d}/none.toml --out {d}/x -q", &["none.toml"]),
         case("unknown flag", "fuse", "{c} --methd dr", &["--methd"]),
-        case("a flag without the one it needs", "fuse", "{c} --method uwb --smoother-memory 8", &["not provided: --smooth"]),
+        case("--memory without a Kalman method", "fuse", "{c} --method dr --memory 8", &["--memory belong to the Kalman methods"]),
         case("no campaign", "fuse", "--method dr", &["not provided: <CAMPAIGN>"]),
     ]
 }

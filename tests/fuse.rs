@@ -285,7 +285,7 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
     let dir = simulate_synced_milps(d.path(), "t1");
     let c = dir.to_str().unwrap();
     run_ok("fuse", &[c, "--method", "uwb", "--smooth", "-q"]);
-    smoother_nodes_kept_on_disk_give_the_same_tracks(c, d.path());
+    tracks_and_nodes_kept_on_disk_give_the_same_tracks(c, d.path());
     run_ok("fuse", &[c, "--method", "milps", "-q"]);
     run_ok("fuse", &[c, "--method", "dr", "-q"]);
     run_ok("evaluate", &[c, "-q", "--plots", "png"]);
@@ -617,9 +617,9 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
     );
 }
 
-/// `fuse --smoother-memory 0` (every node but the last two in a temporary file) writes the
+/// `fuse --memory 0` (every track row and node but the last two in temporary files) writes the
 /// same tracks as the run that held them in memory, and leaves no file behind.
-fn smoother_nodes_kept_on_disk_give_the_same_tracks(c: &str, d: &Path) {
+fn tracks_and_nodes_kept_on_disk_give_the_same_tracks(c: &str, d: &Path) {
     let out = d.join("spilled/uwb.parquet");
     let o = run_ok(
         "fuse",
@@ -628,7 +628,7 @@ fn smoother_nodes_kept_on_disk_give_the_same_tracks(c: &str, d: &Path) {
             "--method",
             "uwb",
             "--smooth",
-            "--smoother-memory",
+            "--memory",
             "0",
             "--out",
             out.to_str().unwrap(),
@@ -636,14 +636,11 @@ fn smoother_nodes_kept_on_disk_give_the_same_tracks(c: &str, d: &Path) {
     );
     let log = String::from_utf8_lossy(&o.stderr);
     assert!(
-        log.contains("smoother nodes waited in a temporary file"),
+        log.contains("track rows and smoother nodes waited in temporary files"),
         "{log}"
     );
-    for (mine, kept) in [
-        ("uwb.parquet", "uwb.parquet"),
-        ("uwb+smooth.parquet", "uwb+smooth.parquet"),
-    ] {
-        let a = Table::read(&Path::new(c).join("fuse").join(kept)).unwrap();
+    for mine in ["uwb.parquet", "uwb+smooth.parquet"] {
+        let a = Table::read(&Path::new(c).join("fuse").join(mine)).unwrap();
         let b = Table::read(&d.join("spilled").join(mine)).unwrap();
         assert_eq!(a.names, b.names);
         assert!(
@@ -658,6 +655,24 @@ fn smoother_nodes_kept_on_disk_give_the_same_tracks(c: &str, d: &Path) {
         .collect();
     left.sort();
     assert_eq!(left, ["uwb+smooth.parquet", "uwb-diag.csv", "uwb.parquet"]);
+    // every 7th sample, read back from the file a stretch at a time: the same rows
+    let every = d.join("every/uwb.csv");
+    let e = every.to_str().unwrap();
+    run_ok(
+        "fuse",
+        &[
+            c, "--method", "uwb", "--memory", "0", "--every", "7", "--out", e, "-q",
+        ],
+    );
+    let all = Table::read(&Path::new(c).join("fuse/uwb.parquet")).unwrap();
+    let some = Table::read(&every).unwrap();
+    let n = all.f64s("t").unwrap().len();
+    assert_eq!(some.nrows(), n.div_ceil(7));
+    for col in ["t", "x", "q3", "sd_y", "yaw"] {
+        let want: Vec<f64> = all.f64s(col).unwrap().into_iter().step_by(7).collect();
+        // CSV prints each number exactly (shortest round trip)
+        assert!(some.f64s(col).unwrap() == want, "{col}");
+    }
 }
 
 /// t1 with `extra` TOML appended, simulated into `dir/<name>` and synced.

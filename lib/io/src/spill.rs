@@ -95,19 +95,49 @@ impl<T: Record> Spill<T> {
         Ok(())
     }
 
-    /// Read the file's last chunk back into memory (which is empty).
-    fn load(&mut self) -> std::io::Result<()> {
-        let k = self.chunk.min(self.on_disk);
+    /// Entries `r`, in order, without taking them out (a track written forwards).
+    pub fn read_range(&mut self, r: std::ops::Range<usize>) -> Result<Vec<T>, String>
+    where
+        T: Clone,
+    {
+        let disk_end = r.end.min(self.on_disk);
+        let mut out = match r.start < disk_end {
+            true => self
+                .read_file(r.start..disk_end)
+                .map_err(|e| self.read_error(e))?,
+            false => Vec::new(),
+        };
+        if r.end > self.on_disk {
+            let from = r.start.max(self.on_disk) - self.on_disk;
+            out.extend_from_slice(&self.mem[from..r.end - self.on_disk]);
+        }
+        Ok(out)
+    }
+
+    fn read_error(&self, e: std::io::Error) -> String {
+        format!(
+            "cannot read back the temporary file in {}: {e}",
+            self.dir.display()
+        )
+    }
+
+    /// The file's records `r`.
+    fn read_file(&mut self, r: std::ops::Range<usize>) -> std::io::Result<Vec<T>> {
         let file = self.file.as_mut().ok_or(std::io::ErrorKind::NotFound)?;
-        let mut bytes = vec![0u8; k * Self::record_bytes()];
-        let from = self.on_disk - k;
-        file.seek(SeekFrom::Start((from * Self::record_bytes()) as u64))?;
+        let mut bytes = vec![0u8; r.len() * Self::record_bytes()];
+        file.seek(SeekFrom::Start((r.start * Self::record_bytes()) as u64))?;
         file.read_exact(&mut bytes)?;
         let nums: Vec<f64> = bytes
             .chunks_exact(8)
             .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
             .collect();
-        self.mem = nums.chunks_exact(T::LEN).map(T::read).collect();
+        Ok(nums.chunks_exact(T::LEN).map(T::read).collect())
+    }
+
+    /// Read the file's last chunk back into memory (which is empty).
+    fn load(&mut self) -> std::io::Result<()> {
+        let from = self.on_disk - self.chunk.min(self.on_disk);
+        self.mem = self.read_file(from..self.on_disk)?;
         self.on_disk = from;
         Ok(())
     }
@@ -143,10 +173,7 @@ impl<T: Record> Store<T> for Spill<T> {
     fn pop(&mut self) -> Option<T> {
         if self.mem.is_empty() && self.on_disk > 0 && self.error.is_none() {
             if let Err(e) = self.load() {
-                self.error = Some(format!(
-                    "cannot read back the temporary file in {}: {e}",
-                    self.dir.display()
-                ));
+                self.error = Some(self.read_error(e));
             }
         }
         self.mem.pop()
@@ -195,6 +222,12 @@ mod tests {
         }
         assert!(s.spilled() > 0, "the test must reach the file");
         assert!(s.most_spilled() >= s.spilled());
+        // read forwards across the file's end and memory, without taking anything out
+        let n = v.len();
+        for r in [0..n, 0..1, 5..17, n - 3..n, 7..7] {
+            assert_eq!(s.read_range(r.clone()).unwrap(), v[r.clone()], "{r:?}");
+        }
+        assert_eq!(Store::len(&s), n);
         let mut got = Vec::new();
         while let Some(x) = Store::pop(&mut s) {
             got.push(x);

@@ -459,20 +459,20 @@ pub fn write_in_parts(
     path: &Path,
     prov: &Provenance,
     nrows: usize,
-    mut part: impl FnMut(std::ops::Range<usize>) -> Table,
+    mut part: impl FnMut(std::ops::Range<usize>) -> Result<Table>,
 ) -> Result<()> {
     let fmt = Format::of(path)?;
     write_atomic(path, |tmp| match fmt {
         Format::Csv => {
             let mut w = csv_writer(tmp)?;
             for (i, r) in row_groups(nrows).enumerate() {
-                write_csv_rows(&mut w, &part(r), i == 0, tmp)?;
+                write_csv_rows(&mut w, &part(r)?, i == 0, tmp)?;
             }
             w.flush().map_err(|e| IoError::os(tmp, e))
         }
         Format::CsvGz => Err(no_csv_gz(path)),
         Format::Parquet => write_parquet_groups(tmp, prov, nrows, |r| {
-            let t = part(r);
+            let t = part(r)?;
             frame(&t, 0..t.nrows(), tmp)
         }),
     })

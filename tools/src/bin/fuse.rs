@@ -49,10 +49,11 @@ struct Args {
     /// also run the fixed-interval RTS smoother and write <out stem>+smooth.<ext> beside --out
     #[arg(long)]
     smooth: bool,
-    /// MB of smoother nodes held in memory (about 25 000 nodes, 21 minutes); a longer run keeps
-    /// the older ones in a temporary file beside the track, removed when fuse ends
-    #[arg(long, default_value_t = 64, value_name = "MB", requires = "smooth")]
-    smoother_memory: usize,
+    /// Kalman methods: MB of the filtered track (25 minutes at 200 Hz) and as many of smoother
+    /// nodes (21 minutes) held in memory; a longer run keeps the older ones in temporary files
+    /// beside the track, which the system removes when fuse ends
+    #[arg(long, value_name = "MB")]
+    memory: Option<usize>,
     /// MILPS as distance and elevation (3.7)–(3.9), without the heading
     #[arg(long)]
     milps_free: bool,
@@ -111,7 +112,7 @@ fn run() -> anyhow::Result<()> {
         method: a.method,
         filter: a.filter.map(Into::into),
         smooth: a.smooth,
-        smoother_memory: a.smoother_memory << 20,
+        memory: a.memory,
         milps_free: a.milps_free,
         cycles: a.cycles,
         baselines: a.baselines,

@@ -9,10 +9,13 @@ use std::path::{Path, PathBuf};
 use super::imu::Imu;
 use super::method::Obs;
 use super::plan::Plan;
-use super::tables::{diag_table, write_track, TrackRows, Zupt};
+use super::tables::{diag_table, write_track, TrackPart};
 use super::{Ctx, Request};
 use crate::events::Loaded;
 use crate::{progress, provenance};
+use nlos_core::fusion::TrackRow;
+use nlos_core::store::Store;
+use nlos_io::spill::Spill;
 
 /// The observations the method fuses (uwb, milps, baseline) from their files; a missing one is
 /// an error that says which tool makes it.
@@ -92,16 +95,16 @@ fn baro_events(
 
 /// What the filter leaves for the tables and the log line.
 pub struct Filtered {
-    /// the tracks and diagnostics
-    fused: fusion::FusedTrack,
+    /// the tracks and diagnostics (the filtered rows beyond --memory in a temporary file)
+    fused: fusion::FusedTrack<Spill<TrackRow>>,
     /// the files read (the provenance)
     inputs: Vec<String>,
     /// what was fused, for the log line
     sources: Vec<String>,
     /// IMU samples
     samples: usize,
-    /// the most smoother nodes that waited in the temporary file at once
-    spilled_nodes: usize,
+    /// the most track rows and smoother nodes that waited in temporary files at once
+    spilled: usize,
 }
 
 /// The filter (and smoother) over the loaded events.
@@ -133,9 +136,13 @@ pub fn run_filter(
         smooth: req.smooth,
     };
     let spill_dir = plan.out_tmp.parent().unwrap_or(Path::new("."));
-    let mut nodes = nlos_io::spill::Spill::new(spill_dir, req.smoother_memory);
-    let fused = fusion::run_with(&run_inputs, &mut nodes, |k| pb.set_position(k as u64));
+    let mut nodes = Spill::new(spill_dir, req.memory_bytes());
+    let rows = Spill::new(spill_dir, req.memory_bytes());
+    let fused = fusion::run_with(&run_inputs, &mut nodes, rows, |k| pb.set_position(k as u64));
     pb.finish_and_clear();
+    if let Some(w) = fused.rows.warning() {
+        eprintln!("fuse: warning: {run_name}: the track: {w}");
+    }
     if let Some(e) = nodes.error() {
         bail!("{run_name}: the smoother's nodes: {e}");
     }
@@ -143,43 +150,52 @@ pub fn run_filter(
         eprintln!("fuse: warning: {run_name}: the smoother's nodes: {w}");
     }
     Ok(Filtered {
-        fused,
         inputs,
         sources,
         samples: imu.t.len(),
-        spilled_nodes: nodes.most_spilled(),
+        spilled: nodes.most_spilled() + fused.rows.most_spilled(),
+        fused,
     })
+}
+
+/// The filtered rows at samples `idx` (ascending), read a stretch of at most 65 536 samples at
+/// a time (so that `--every` does not read the whole track at once).
+fn filtered_part(rows: &mut Spill<TrackRow>, idx: &[usize]) -> Result<TrackPart, String> {
+    let mut got = Vec::with_capacity(idx.len());
+    let mut rest = idx;
+    while let Some(&a) = rest.first() {
+        let n = rest.partition_point(|&i| i < a + 65_536);
+        let b = rest[n - 1] + 1;
+        let stretch = rows.read_range(a..b)?;
+        got.extend(rest[..n].iter().map(|&i| stretch[i - a]));
+        rest = &rest[n..];
+    }
+    Ok(TrackPart::of_rows(got.into_iter()))
 }
 
 /// Write the track, the smoothed track and the diagnostics; returns the log line.
 pub fn write_filtered(
     req: &Request,
-    done: &Filtered,
+    done: &mut Filtered,
     start_from: &str,
     bridged: usize,
     plan: &Plan,
 ) -> anyhow::Result<String> {
-    let (fused, inputs) = (&done.fused, &done.inputs);
     let run_name = plan.run_name.as_str();
-    let prov = provenance("fuse", inputs.clone()).with("nlos.method", run_name);
-    let rows = |t, x, sd| TrackRows {
-        t,
-        x,
-        sd,
-        zupt: Zupt::Never,
-    };
-    write_track(
-        &rows(&fused.t, &fused.x, &fused.sd),
-        req.every,
-        &plan.out_tmp,
-        &prov,
-    )?;
+    let prov = provenance("fuse", done.inputs.clone()).with("nlos.method", run_name);
+    let rows = &mut done.fused.rows;
+    write_track(rows.len(), req.every, &plan.out_tmp, &prov, |idx| {
+        filtered_part(rows, idx).map_err(|e| nlos_io::IoError::content(&plan.out, e))
+    })?;
+    let (fused, inputs) = (&done.fused, &done.inputs);
     let mut wrote = vec![plan.out.display().to_string()];
     if let Some((sp, sp_tmp)) = &plan.smooth {
         let sname = format!("{run_name}+smooth");
         let prov = provenance("fuse", inputs.clone()).with("nlos.method", &sname);
-        let smoothed = rows(&fused.smooth_t, &fused.smooth_x, &fused.smooth_sd);
-        write_track(&smoothed, 1, sp_tmp, &prov)?;
+        let (t, x, sd) = (&fused.smooth_t, &fused.smooth_x, &fused.smooth_sd);
+        write_track(t.len(), 1, sp_tmp, &prov, |idx| {
+            Ok(TrackPart::of_slices(t, x, sd, idx))
+        })?;
         wrote.push(sp.display().to_string());
     }
     let (dpath, dpath_tmp) = plan.diag.as_ref().expect("planned for the filter methods");
@@ -188,11 +204,10 @@ pub fn write_filtered(
     if let Some(w) = lost_lock_warning(run_name, &fused.lost_locks) {
         eprintln!("{w}");
     }
-    if done.spilled_nodes > 0 {
+    if done.spilled > 0 {
         log.push_str(&format!(
-            "; {} of the {} smoother nodes waited in a temporary file",
-            done.spilled_nodes,
-            fused.smooth_t.len()
+            "; {} track rows and smoother nodes waited in temporary files (--memory)",
+            done.spilled
         ));
     }
     if fused.smoother_failures > 0 {

@@ -22,6 +22,9 @@ use crate::{progress, provenance};
 use method::{Method, MethodKind, Obs};
 use plan::Plan;
 
+/// The default of `--memory`, MB.
+pub const MEMORY_MB: usize = 64;
+
 /// One run of `fuse`, as the command line gives it.
 pub struct Request {
     /// campaign folder
@@ -32,8 +35,9 @@ pub struct Request {
     pub filter: Option<FilterKind>,
     /// also the RTS smoother
     pub smooth: bool,
-    /// bytes of smoother nodes held in memory (the older ones go to a temporary file)
-    pub smoother_memory: usize,
+    /// MB of the filtered track and as many of smoother nodes held in memory (the older ones
+    /// wait in temporary files; default [`MEMORY_MB`])
+    pub memory: Option<usize>,
     /// MILPS without the heading (3.7)–(3.9)
     pub milps_free: bool,
     /// MILPS cycles (default <campaign>/milps/cycles.parquet)
@@ -80,10 +84,13 @@ impl Request {
         for p in [&self.out, &self.signals, &self.diag].into_iter().flatten() {
             nlos_io::table::Format::of(p)?;
         }
-        if !filter
-            && (self.smooth || self.filter.is_some() || self.milps_free || self.diag.is_some())
-        {
-            bail!("--smooth, --filter, --milps-free and --diag belong to the Kalman methods (uwb, milps, …), not to --method {m}");
+        let kalman_only = self.smooth
+            || self.filter.is_some()
+            || self.milps_free
+            || self.diag.is_some()
+            || self.memory.is_some();
+        if !filter && kalman_only {
+            bail!("--smooth, --filter, --milps-free, --diag and --memory belong to the Kalman methods (uwb, milps, …), not to --method {m}");
         }
         if self.baro && self.method.kind == MethodKind::Strapdown {
             bail!("--baro: the barometer is fused by the dr method, not by strapdown");
@@ -92,6 +99,11 @@ impl Request {
             bail!("--every must be at least 1");
         }
         Ok(())
+    }
+
+    /// Bytes of the filtered track (and as many of smoother nodes) held in memory.
+    fn memory_bytes(&self) -> usize {
+        self.memory.unwrap_or(MEMORY_MB) << 20
     }
 
     /// The parameters: --config (or the seed's defaults) with --filter and --milps-free applied.
@@ -173,10 +185,10 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
     let (start, start_from) = start::start_pose(&ctx, &loaded.events)?;
     let log = match req.method.is_filter() {
         true => {
-            let done = filter::run_filter(&ctx, loaded, &start, &plan)?;
+            let mut done = filter::run_filter(&ctx, loaded, &start, &plan)?;
             // the tables need neither the IMU nor its signals: freed before they are built
             drop((imu, sig));
-            filter::write_filtered(req, &done, &start_from, bridged, &plan)?
+            filter::write_filtered(req, &mut done, &start_from, bridged, &plan)?
         }
         false => run_dr(&ctx, &start, &start_from, &plan)?,
     };
@@ -212,8 +224,9 @@ fn run_dr(ctx: &Ctx, start: &Start, start_from: &str, plan: &Plan) -> anyhow::Re
     };
     pb.finish_and_clear();
     let prov = provenance("fuse", inputs).with("nlos.method", run_name);
-    let rows = tables::TrackRows::of_dr(&track, !strapdown);
-    tables::write_track(&rows, req.every, &plan.out_tmp, &prov)?;
+    tables::write_track(track.t.len(), req.every, &plan.out_tmp, &prov, |idx| {
+        Ok(tables::TrackPart::of_dr(&track, idx, !strapdown))
+    })?;
     if let (false, Some(p)) = (strapdown, &plan.signals) {
         tables::signals_table(imu, ctx.sig, &track).write(p, &prov)?;
     }

@@ -1,7 +1,7 @@
 //! The tables fuse writes: the track, the extracted signals, the diagnostics per update.
 
-use nlos_core::dr::{DrTrack, Flags, Signals};
-use nlos_core::fusion::Diag;
+use nlos_core::dr::{DrTrack, Signals};
+use nlos_core::fusion::{Diag, TrackRow};
 use nlos_core::motion::State;
 use nlos_core::rotation::yaw_of;
 use nlos_io::provenance::Provenance;
@@ -10,80 +10,89 @@ use nlos_io::{Column, Table};
 use std::path::Path;
 
 use super::imu::Imu;
-/// A track's rows as the filter or the dead reckoning left them (borrowed, not copied).
-pub struct TrackRows<'a> {
+/// The track table's rows at some samples: times, states, σ and, where the track has the
+/// column, the ZUPT flags.
+#[derive(Default)]
+pub struct TrackPart {
     /// time, s
-    pub t: &'a [f64],
+    pub t: Vec<f64>,
     /// states
-    pub x: &'a [State],
+    pub x: Vec<State>,
     /// σ of x, y, z, m
-    pub sd: &'a [[f64; 3]],
-    /// the `zupt` column
-    pub zupt: Zupt<'a>,
+    pub sd: Vec<[f64; 3]>,
+    /// the `zupt` column (none for strapdown)
+    pub zupt: Option<Vec<bool>>,
 }
 
-/// Whether the track has a `zupt` column, and from what.
-pub enum Zupt<'a> {
-    /// no column (strapdown)
-    Absent,
-    /// the dead reckoning's flags
-    Flags(&'a [Flags]),
-    /// all false (the Kalman methods, whose velocity is never zeroed by a ZUPT flag)
-    Never,
-}
-
-impl<'a> TrackRows<'a> {
-    /// The dead reckoning's track (with its ZUPT flags, or without the column).
-    pub fn of_dr(tr: &'a DrTrack, zupt: bool) -> Self {
-        Self {
-            t: &tr.t,
-            x: &tr.x,
-            sd: &tr.sd,
-            zupt: match zupt {
-                true => Zupt::Flags(&tr.flags),
-                false => Zupt::Absent,
-            },
+impl TrackPart {
+    /// Samples `idx` of the dead reckoning's track (with its ZUPT flags, or without the column).
+    pub fn of_dr(tr: &DrTrack, idx: &[usize], zupt: bool) -> Self {
+        TrackPart {
+            zupt: zupt.then(|| idx.iter().map(|&i| tr.flags[i].zupt).collect()),
+            ..Self::of_slices(&tr.t, &tr.x, &tr.sd, idx)
         }
+    }
+
+    /// Samples `idx` of a Kalman track given as slices (its `zupt` column all false: no ZUPT
+    /// flag ever zeroes the filter's velocity).
+    pub fn of_slices(t: &[f64], x: &[State], sd: &[[f64; 3]], idx: &[usize]) -> Self {
+        TrackPart {
+            t: idx.iter().map(|&i| t[i]).collect(),
+            x: idx.iter().map(|&i| x[i]).collect(),
+            sd: idx.iter().map(|&i| sd[i]).collect(),
+            zupt: Some(vec![false; idx.len()]),
+        }
+    }
+
+    /// The Kalman filter's rows (its `zupt` column all false).
+    pub fn of_rows(rows: impl Iterator<Item = TrackRow>) -> Self {
+        let mut p = TrackPart::default();
+        for r in rows {
+            p.t.push(r.t);
+            p.x.push(r.x);
+            p.sd.push(r.sd);
+        }
+        p.zupt = Some(vec![false; p.t.len()]);
+        p
+    }
+
+    fn table(&self) -> Table {
+        let col = |f: &dyn Fn(usize) -> f64| Column::F64((0..self.t.len()).map(f).collect());
+        let mut t = Table::new().with("t", Column::F64(self.t.clone()));
+        for (j, n) in ["x", "y", "z", "vx", "vy", "vz", "q0", "q1", "q2", "q3"]
+            .iter()
+            .enumerate()
+        {
+            t.push(n, col(&|i| self.x[i][j]));
+        }
+        for (j, n) in ["sd_x", "sd_y", "sd_z"].iter().enumerate() {
+            t.push(n, col(&|i| self.sd[i][j]));
+        }
+        t.push(
+            "yaw",
+            col(&|i| yaw_of(&nlos_core::motion::quat(&self.x[i]))),
+        );
+        if let Some(z) = &self.zupt {
+            t.push("zupt", Column::Bool(z.clone()));
+        }
+        t
     }
 }
 
-/// Write the track (every `every`-th sample): t, position, velocity, orientation, σ, yaw and the
-/// ZUPT flag, a row group at a time.
+/// Write a track of `samples` samples (every `every`-th): t, position, velocity, orientation,
+/// σ, yaw and the ZUPT flag, a row group at a time, each from `part(samples)`.
 pub fn write_track(
-    tr: &TrackRows,
+    samples: usize,
     every: usize,
     path: &Path,
     prov: &Provenance,
+    mut part: impl FnMut(&[usize]) -> nlos_io::Result<TrackPart>,
 ) -> nlos_io::Result<()> {
     let every = every.max(1);
-    let nrows = tr.t.len().div_ceil(every);
-    write_in_parts(path, prov, nrows, |r| {
+    write_in_parts(path, prov, samples.div_ceil(every), |r| {
         let idx: Vec<usize> = r.map(|i| i * every).collect();
-        track_part(tr, &idx)
+        Ok(part(&idx)?.table())
     })
-}
-
-/// The track table's rows at samples `idx`.
-fn track_part(tr: &TrackRows, idx: &[usize]) -> Table {
-    let col = |f: &dyn Fn(usize) -> f64| Column::F64(idx.iter().map(|&i| f(i)).collect());
-    let mut t = Table::new().with("t", col(&|i| tr.t[i]));
-    for (j, n) in ["x", "y", "z", "vx", "vy", "vz", "q0", "q1", "q2", "q3"]
-        .iter()
-        .enumerate()
-    {
-        t.push(n, col(&|i| tr.x[i][j]));
-    }
-    for (j, n) in ["sd_x", "sd_y", "sd_z"].iter().enumerate() {
-        t.push(n, col(&|i| tr.sd[i][j]));
-    }
-    t.push("yaw", col(&|i| yaw_of(&nlos_core::motion::quat(&tr.x[i]))));
-    let zupt = match tr.zupt {
-        Zupt::Absent => return t,
-        Zupt::Flags(f) => idx.iter().map(|&i| f[i].zupt).collect(),
-        Zupt::Never => vec![false; idx.len()],
-    };
-    t.push("zupt", Column::Bool(zupt));
-    t
 }
 
 /// The extracted signals (--signals).

@@ -10,7 +10,7 @@ use super::events::{Event, EventKind, Geometry};
 use super::integrity::{Checkpoint, Checkpoints, Lengths, LockState, LostLock, Monitor};
 use super::model::Obs;
 use super::rows::rows_of;
-use super::track::{Diag, FusedTrack};
+use super::track::{Diag, FusedTrack, TrackRow};
 use super::update::{fill_diag, hypotheses, innovation_tests, UpdateCtx};
 use super::variants::{dm, dv, student_scale, to_cov, to_state, AkfWindow, BiasState};
 use crate::dr::{add_heading_variance, Predictor, Signals, Start};
@@ -38,7 +38,7 @@ pub struct Inputs<'a> {
 }
 
 /// The filter's state between samples.
-struct Engine<'a, 's, S: Store<Node10>> {
+struct Engine<'a, 's, S: Store<Node10>, R: Store<TrackRow>> {
     inp: &'a Inputs<'a>,
     x: State,
     p: Cov,
@@ -49,7 +49,7 @@ struct Engine<'a, 's, S: Store<Node10>> {
     nodes: &'s mut S,
     /// the transition since the last node
     f_acc: Cov,
-    out: FusedTrack,
+    out: FusedTrack<R>,
     /// runs of rejected updates
     monitor: Monitor,
     /// states to go back to after a lost lock
@@ -80,8 +80,8 @@ fn with_nhc<'e>(events: &'e [Event], t: &[f64], cfg: &FuseConfig) -> Cow<'e, [Ev
     Cow::Owned(merged)
 }
 
-impl<'a, 's, S: Store<Node10>> Engine<'a, 's, S> {
-    fn new(inp: &'a Inputs<'a>, nodes: &'s mut S) -> Self {
+impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
+    fn new(inp: &'a Inputs<'a>, nodes: &'s mut S, rows: R) -> Self {
         nodes.truncate(0);
         let (cfg, start) = (inp.cfg, inp.start);
         let mut x = State::zeros();
@@ -98,7 +98,7 @@ impl<'a, 's, S: Store<Node10>> Engine<'a, 's, S> {
             akf: AkfWindow::new(),
             nodes,
             f_acc: Cov::identity(),
-            out: FusedTrack::default(),
+            out: FusedTrack::with_rows(rows),
             monitor: Monitor::default(),
             checkpoints: Checkpoints::default(),
             last_rerun_t: f64::NEG_INFINITY,
@@ -239,11 +239,11 @@ impl<'a, 's, S: Store<Node10>> Engine<'a, 's, S> {
             self.out.smooth_t.push(self.inp.t[k]);
         }
         let p = &self.p;
-        self.out.t.push(self.inp.t[k]);
-        self.out.x.push(self.x);
-        self.out
-            .sd
-            .push([p[(0, 0)].sqrt(), p[(1, 1)].sqrt(), p[(2, 2)].sqrt()]);
+        self.out.rows.push(TrackRow {
+            t: self.inp.t[k],
+            x: self.x,
+            sd: [p[(0, 0)].sqrt(), p[(1, 1)].sqrt(), p[(2, 2)].sqrt()],
+        });
     }
 
     /// After an update: mark it when it belongs to a re-run, and watch for a lost lock. On a
@@ -294,7 +294,7 @@ impl<'a, 's, S: Store<Node10>> Engine<'a, 's, S> {
             akf: self.akf.clone(),
             f_acc: self.f_acc,
             lengths: Lengths {
-                track: self.out.t.len(),
+                track: self.out.rows.len(),
                 diag: self.out.diag.len(),
                 nodes: self.nodes.len(),
             },
@@ -306,9 +306,7 @@ impl<'a, 's, S: Store<Node10>> Engine<'a, 's, S> {
         (self.x, self.p, self.pred, self.bias, self.akf, self.f_acc) =
             (c.x, c.p, c.pred, c.bias, c.akf, c.f_acc);
         let n = c.lengths;
-        self.out.t.truncate(n.track);
-        self.out.x.truncate(n.track);
-        self.out.sd.truncate(n.track);
+        self.out.rows.truncate(n.track);
         self.out.diag.truncate(n.diag);
         self.nodes.truncate(n.nodes);
         self.out.smooth_t.truncate(n.nodes);
@@ -350,24 +348,25 @@ impl<'a, 's, S: Store<Node10>> Engine<'a, 's, S> {
 }
 
 /// Run the filter over the processed IMU signals and the time-sorted events; with `smooth`,
-/// also the RTS smoother over the nodes (kept in memory). `progress` is called with the sample
-/// index.
+/// also the RTS smoother over the nodes (the track and the nodes kept in memory). `progress` is
+/// called with the sample index.
 pub fn run(inp: &Inputs, progress: impl FnMut(usize)) -> FusedTrack {
-    run_with(inp, &mut Vec::new(), progress)
+    run_with(inp, &mut Vec::new(), Vec::new(), progress)
 }
 
-/// [`run`] with the smoother's nodes kept in `nodes` (emptied first, and again by the smoother).
-/// A store that could not give back every node leaves fewer smoothed states than node times:
-/// the caller asks it why.
-pub fn run_with(
+/// [`run`] with the smoother's nodes kept in `nodes` (emptied first, and again by the smoother)
+/// and the filtered track in `rows` (emptied first). A store that could not give back every
+/// node leaves fewer smoothed states than node times: the caller asks it why.
+pub fn run_with<R: Store<TrackRow>>(
     inp: &Inputs,
     nodes: &mut impl Store<Node10>,
+    rows: R,
     mut progress: impl FnMut(usize),
-) -> FusedTrack {
+) -> FusedTrack<R> {
     let t = inp.t;
     let m = t.len();
     if m == 0 {
-        return FusedTrack::default();
+        return FusedTrack::with_rows(rows);
     }
     let cfg = inp.cfg;
     let events = with_nhc(inp.events, t, cfg);
@@ -375,8 +374,7 @@ pub fn run_with(
     let node_every = ((cfg.smoother.node_interval_s / crate::dr::median_dt(t).max(1e-9)).round()
         as usize)
         .max(1);
-    let mut engine = Engine::new(inp, nodes);
-    engine.out.t.reserve(m);
+    let mut engine = Engine::new(inp, nodes, rows);
     let mut k = 0;
     while k < m {
         if k > 0 {

@@ -4,6 +4,7 @@
 use super::events::EventKind;
 use super::integrity::{LockState, LostLock};
 use crate::motion::State;
+use crate::store::{Record, Store};
 
 /// Diagnostics of one update epoch.
 #[derive(Debug, Clone, PartialEq)]
@@ -63,15 +64,41 @@ impl Diag {
     }
 }
 
-/// The fused track: filtered at every IMU sample, smoothed at the nodes.
+/// One filtered sample of the track.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackRow {
+    /// time, s
+    pub t: f64,
+    /// the filtered state
+    pub x: State,
+    /// σ of x, y, z, m
+    pub sd: [f64; 3],
+}
+
+impl Record for TrackRow {
+    const LEN: usize = 14;
+
+    fn write(&self, out: &mut [f64]) {
+        out[0] = self.t;
+        out[1..11].copy_from_slice(self.x.as_slice());
+        out[11..14].copy_from_slice(&self.sd);
+    }
+
+    fn read(v: &[f64]) -> Self {
+        TrackRow {
+            t: v[0],
+            x: State::from_column_slice(&v[1..11]),
+            sd: [v[11], v[12], v[13]],
+        }
+    }
+}
+
+/// The fused track: filtered at every IMU sample (in a [`Store`] `R`, in memory by default),
+/// smoothed at the nodes.
 #[derive(Debug, Clone, Default)]
-pub struct FusedTrack {
-    /// filtered: time, state, σ of x, y, z
-    pub t: Vec<f64>,
-    /// filtered states
-    pub x: Vec<State>,
-    /// filtered σ of x, y, z
-    pub sd: Vec<[f64; 3]>,
+pub struct FusedTrack<R = Vec<TrackRow>> {
+    /// filtered: time, state, σ of x, y, z at every sample
+    pub rows: R,
     /// smoothed (if asked): node times, states, σ
     pub smooth_t: Vec<f64>,
     /// smoothed states
@@ -86,4 +113,40 @@ pub struct FusedTrack {
     pub smoother_failures: usize,
     /// the lost locks found, in time order, and where the filter went back to
     pub lost_locks: Vec<LostLock>,
+}
+
+impl<R: Store<TrackRow>> FusedTrack<R> {
+    /// An empty track whose filtered rows go to `rows` (emptied).
+    pub fn with_rows(mut rows: R) -> Self {
+        rows.truncate(0);
+        FusedTrack {
+            rows,
+            smooth_t: Vec::new(),
+            smooth_x: Vec::new(),
+            smooth_sd: Vec::new(),
+            diag: Vec::new(),
+            gyro_z_bias: None,
+            smoother_failures: 0,
+            lost_locks: Vec::new(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_track_row_reads_back_to_the_bit() {
+        let r = TrackRow {
+            t: 12.005,
+            x: State::from_fn(|i, _| (i as f64 + 0.5).ln()),
+            sd: [0.1, -0.0, f64::MIN_POSITIVE],
+        };
+        let mut v = [0.0; TrackRow::LEN];
+        r.write(&mut v);
+        let b = TrackRow::read(&v);
+        assert_eq!(b, r);
+        assert_eq!(b.sd[1].to_bits(), (-0.0f64).to_bits());
+    }
 }
