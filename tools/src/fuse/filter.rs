@@ -67,11 +67,12 @@ pub fn cycles_path(req: &Request) -> PathBuf {
 /// The barometric heights as events, one every `obs.baro_interval_s`; returns how many.
 fn baro_events(
     ctx: &Ctx,
+    imu: &Imu,
     inputs: &mut Vec<String>,
     events: &mut Vec<Event>,
 ) -> anyhow::Result<usize> {
-    let (cfg, imu) = (ctx.cfg, ctx.imu);
-    let d = super::imu::load_baro(ctx, inputs)?;
+    let cfg = ctx.cfg;
+    let d = super::imu::load_baro(ctx, imu, inputs)?;
     let b = &cfg.dr.baro;
     let z = nlos_core::inertial::baro_height(
         &d.p_mobile,
@@ -107,31 +108,68 @@ pub struct Filtered {
     spilled: usize,
 }
 
-/// The filter (and smoother) over the loaded events.
-pub fn run_filter(
-    ctx: &Ctx,
-    loaded: Loaded,
-    start: &Start,
-    plan: &Plan,
-) -> anyhow::Result<Filtered> {
-    let (req, cfg, imu) = (ctx.req, ctx.cfg, ctx.imu);
+/// The events a Kalman run fuses (with --baro also the barometric heights), in time order, and
+/// where they came from.
+pub struct Prepared {
+    events: Vec<Event>,
+    /// the files read (the provenance)
+    inputs: Vec<String>,
+    /// what was fused, for the log line
+    sources: Vec<String>,
+}
+
+/// The loaded events with the barometric heights (which need the IMU's pressure), sorted.
+pub fn prepare(ctx: &Ctx, imu: &Imu, loaded: Loaded) -> anyhow::Result<Prepared> {
     let mut inputs = vec![ctx.imu_path.display().to_string()];
     inputs.extend(loaded.inputs);
     let mut events = loaded.events;
     let mut sources = loaded.sources;
-    if req.baro {
-        let n = baro_events(ctx, &mut inputs, &mut events)?;
+    if ctx.req.baro {
+        let n = baro_events(ctx, imu, &mut inputs, &mut events)?;
         sources.push(format!("{n} barometric heights"));
     }
     events.sort_by(|x, y| x.t().total_cmp(&y.t()));
+    Ok(Prepared {
+        events,
+        inputs,
+        sources,
+    })
+}
+
+/// What the filter runs on: the IMU down to its times and signals.
+pub struct FilterRun<'a> {
+    /// the request
+    pub req: &'a Request,
+    /// its parameters
+    pub cfg: &'a FuseConfig,
+    /// sensors, levers, coils
+    pub geo: &'a Geometry,
+    /// the processed IMU
+    pub sig: &'a dr::Signals,
+    /// the IMU's times, s
+    pub t: &'a [f64],
+    /// the start pose
+    pub start: &'a Start,
+    /// the outputs
+    pub plan: &'a Plan,
+}
+
+/// The filter (and smoother) over the prepared events.
+pub fn run_filter(r: &FilterRun, prepared: Prepared) -> anyhow::Result<Filtered> {
+    let (req, plan) = (r.req, r.plan);
+    let Prepared {
+        events,
+        inputs,
+        sources,
+    } = prepared;
     let run_name = plan.run_name.as_str();
-    let pb = progress(imu.t.len() as u64, run_name, req.quiet);
+    let pb = progress(r.t.len() as u64, run_name, req.quiet);
     let run_inputs = fusion::Inputs {
-        sig: ctx.sig,
-        t: &imu.t,
-        start,
-        cfg,
-        geo: ctx.geo,
+        sig: r.sig,
+        t: r.t,
+        start: r.start,
+        cfg: r.cfg,
+        geo: r.geo,
         events: &events,
         smooth: req.smooth,
     };
@@ -152,7 +190,7 @@ pub fn run_filter(
     Ok(Filtered {
         inputs,
         sources,
-        samples: imu.t.len(),
+        samples: r.t.len(),
         spilled: nodes.most_spilled() + fused.rows.most_spilled(),
         fused,
     })

@@ -21,6 +21,15 @@ pub struct Imu {
 }
 
 impl Imu {
+    /// Free everything but the times (the filter reads nothing else once the signals and the
+    /// barometric heights are made).
+    pub fn keep_times(&mut self) {
+        self.acc = Default::default();
+        self.gyr = Default::default();
+        self.pressure = None;
+        self.temperature = None;
+    }
+
     /// The samples as the dead reckoning takes them.
     pub fn slices(&self) -> ImuSlices<'_> {
         ImuSlices {
@@ -159,8 +168,8 @@ pub struct BaroData {
 }
 
 /// The reference IMU's pressure (--ref, else synced/imu_ref.parquet) and the mobile one's.
-pub fn load_baro(ctx: &Ctx, inputs: &mut Vec<String>) -> anyhow::Result<BaroData> {
-    let (a, dir, imu, imu_path, campaign) = (ctx.req, ctx.dir, ctx.imu, ctx.imu_path, ctx.campaign);
+pub fn load_baro(ctx: &Ctx, imu: &Imu, inputs: &mut Vec<String>) -> anyhow::Result<BaroData> {
+    let (a, dir, imu_path, campaign) = (ctx.req, ctx.dir, ctx.imu_path, ctx.campaign);
     let ref_path = a
         .reference
         .clone()

@@ -25,6 +25,14 @@ use plan::Plan;
 /// The default of `--memory`, MB.
 pub const MEMORY_MB: usize = 64;
 
+/// The IMU and its processed signals (apart from [`Ctx`]: parts of them are freed once no
+/// step needs them).
+#[derive(Clone, Copy)]
+pub(crate) struct Data<'a> {
+    imu: &'a imu::Imu,
+    sig: &'a dr::Signals,
+}
+
 /// One run of `fuse`, as the command line gives it.
 pub struct Request {
     /// campaign folder
@@ -140,10 +148,8 @@ pub(crate) struct Ctx<'a> {
     cfg: &'a FuseConfig,
     dir: &'a Path,
     campaign: &'a nlos_io::config::Campaign,
-    imu: &'a imu::Imu,
     imu_path: &'a Path,
     bridged: usize,
-    sig: &'a dr::Signals,
     geo: &'a nlos_core::fusion::Geometry,
     /// where the start search is kept for the campaign's other runs (beside the track)
     search_dir: &'a Path,
@@ -162,8 +168,8 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         .unwrap_or_else(|| dir.join("synced/imu_mobile.parquet"));
     let run_name = plan::run_name(&req.method, &cfg, req.baro);
     let plan = plan::plan_outputs(req, &campaign_file, &imu_path, &run_name)?;
-    let (imu, bridged) = imu::read_imu(&imu_path, &cfg.dr)?;
-    let sig = dr::process(&imu.slices(), &cfg.dr);
+    let (mut imu, bridged) = imu::read_imu(&imu_path, &cfg.dr)?;
+    let mut sig = dr::process(&imu.slices(), &cfg.dr);
     let mut geo = crate::events::geometry(&campaign);
     let loaded = match req.method.is_filter() {
         true => filter::method_events(req, &cfg, &campaign, &imu, &mut geo)?,
@@ -175,22 +181,67 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         cfg: &cfg,
         dir,
         campaign: &campaign,
-        imu: &imu,
         imu_path: &imu_path,
         bridged,
-        sig: &sig,
         geo: &geo,
         search_dir: &search_dir,
     };
-    let (start, start_from) = start::start_pose(&ctx, &loaded.events)?;
+    let data = Data {
+        imu: &imu,
+        sig: &sig,
+    };
+    let (start, start_from) = start::start_pose(&ctx, data, &loaded.events)?;
     let log = match req.method.is_filter() {
         true => {
-            let mut done = filter::run_filter(&ctx, loaded, &start, &plan)?;
+            let prepared = filter::prepare(&ctx, &imu, loaded)?;
+            // the filter reads only the times and the prediction's signals: the rest is freed
+            imu.keep_times();
+            sig.keep_predictor_inputs();
+            let run = filter::FilterRun {
+                req,
+                cfg: &cfg,
+                geo: &geo,
+                sig: &sig,
+                t: &imu.t,
+                start: &start,
+                plan: &plan,
+            };
+            let mut done = filter::run_filter(&run, prepared)?;
             // the tables need neither the IMU nor its signals: freed before they are built
             drop((imu, sig));
             filter::write_filtered(req, &mut done, &start_from, bridged, &plan)?
         }
-        false => run_dr(&ctx, &start, &start_from, &plan)?,
+        false => {
+            let strapdown = req.method.kind == MethodKind::Strapdown;
+            let mut inputs = vec![imu_path.display().to_string()];
+            let baro = match req.baro && !strapdown {
+                true => Some(imu::load_baro(&ctx, &imu, &mut inputs)?),
+                false => None,
+            };
+            // strapdown reads the raw IMU only; the dead reckoning the times and the
+            // prediction's signals, unless its signals are written or plotted
+            if strapdown {
+                sig = Default::default();
+            } else if plan.signals.is_none() && plan.plots.is_none() {
+                imu.keep_times();
+                sig.keep_predictor_inputs();
+            }
+            let data = Data {
+                imu: &imu,
+                sig: &sig,
+            };
+            run_dr(
+                &ctx,
+                data,
+                baro,
+                inputs,
+                &DrStart {
+                    start: &start,
+                    from: &start_from,
+                },
+                &plan,
+            )?
+        }
     };
     Ok(Finished {
         outs: plan.outs,
@@ -198,27 +249,36 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
     })
 }
 
-/// Dead reckoning (with --baro the barometric height) or plain strapdown; returns the log line.
-fn run_dr(ctx: &Ctx, start: &Start, start_from: &str, plan: &Plan) -> anyhow::Result<String> {
-    let (req, imu) = (ctx.req, ctx.imu);
+/// The start pose and how it was found (for the log line).
+struct DrStart<'a> {
+    start: &'a Start,
+    from: &'a str,
+}
+
+/// Dead reckoning (with `baro` the barometric height) or plain strapdown; returns the log line.
+fn run_dr(
+    ctx: &Ctx,
+    data: Data,
+    baro: Option<imu::BaroData>,
+    inputs: Vec<String>,
+    start: &DrStart,
+    plan: &Plan,
+) -> anyhow::Result<String> {
+    let (req, imu) = (ctx.req, data.imu);
+    let (start_from, start) = (start.from, start.start);
     let run_name = plan.run_name.as_str();
-    let mut inputs = vec![ctx.imu_path.display().to_string()];
     let pb = progress(imu.t.len() as u64, run_name, req.quiet);
     let strapdown = req.method.kind == MethodKind::Strapdown;
     let track = if strapdown {
         dr::strapdown(&imu.slices(), start)
     } else {
-        let baro_data = match req.baro {
-            true => Some(imu::load_baro(ctx, &mut inputs)?),
-            false => None,
-        };
-        let baro = baro_data.as_ref().map(|d| BaroInput {
+        let baro = baro.as_ref().map(|d| BaroInput {
             p_mobile: &d.p_mobile,
             p_ref: &d.p_ref,
             temp_c: &d.temp_c,
             z_ref: d.z_ref,
         });
-        dr::run(ctx.sig, &imu.t, start, &ctx.cfg.dr, baro.as_ref(), |k| {
+        dr::run(data.sig, &imu.t, start, &ctx.cfg.dr, baro.as_ref(), |k| {
             pb.set_position(k as u64)
         })
     };
@@ -228,10 +288,10 @@ fn run_dr(ctx: &Ctx, start: &Start, start_from: &str, plan: &Plan) -> anyhow::Re
         Ok(tables::TrackPart::of_dr(&track, idx, !strapdown))
     })?;
     if let (false, Some(p)) = (strapdown, &plan.signals) {
-        tables::signals_table(imu, ctx.sig, &track).write(p, &prov)?;
+        tables::signals_table(imu, data.sig, &track).write(p, &prov)?;
     }
     if let (false, Some(p)) = (strapdown, &plan.plots) {
-        plots::plots(p, imu, ctx.sig, &track)?;
+        plots::plots(p, imu, data.sig, &track)?;
     }
     let count = |f: &dyn Fn(&dr::Flags) -> bool| track.flags.iter().filter(|x| f(x)).count();
     Ok(format!(

@@ -6,7 +6,7 @@ use nlos_core::dr::{self, Start};
 use nlos_core::fusion::{Event, FilterKind, FuseConfig, Geometry};
 
 use super::imu::Imu;
-use super::{Ctx, Request};
+use super::{Ctx, Data, Request};
 use crate::events::Loaded;
 
 /// The observations the dead reckoning's start heading is found from: the UWB slots where
@@ -91,7 +91,7 @@ fn start_place(ctx: &Ctx) -> anyhow::Result<Place> {
 /// The start pose: --start, else campaign.toml's [platform.start], else the route's first control
 /// point; a heading not given is searched in the data against `events`. Returns the pose and how
 /// it was found (for the log line).
-pub fn start_pose(ctx: &Ctx, events: &[Event]) -> anyhow::Result<(Start, String)> {
+pub fn start_pose(ctx: &Ctx, data: Data, events: &[Event]) -> anyhow::Result<(Start, String)> {
     if let Some(s) = ctx.req.start {
         return Ok((s, "--start".into()));
     }
@@ -101,7 +101,7 @@ pub fn start_pose(ctx: &Ctx, events: &[Event]) -> anyhow::Result<(Start, String)
         let from = format!("[platform.start]: at {}, yaw {y}°", place.at);
         return Ok((Start::at_rest(place.pos, y.to_radians()), from));
     }
-    match search(ctx, &place.pos, events) {
+    match search(ctx, data, &place.pos, events) {
         Some(h) => Ok((
             Start::at_rest(place.pos, h.yaw),
             format!(
@@ -127,12 +127,13 @@ pub fn start_pose(ctx: &Ctx, events: &[Event]) -> anyhow::Result<(Start, String)
 /// (shared with the campaign's other runs that search the same: [`super::start_cache`]).
 fn search(
     ctx: &Ctx,
+    data: Data,
     pos: &Vector3<f64>,
     events: &[Event],
 ) -> Option<nlos_core::start::HeadingSearch> {
     let mut search_cfg = ctx.cfg.clone();
     search_cfg.filter.kind = FilterKind::Ikf;
-    let imu = ctx.imu;
+    let imu = data.imu;
     let gyr = [&imu.gyr[0][..], &imu.gyr[1][..], &imu.gyr[2][..]];
     // the rest detector `sync` ties the clocks with (it sees gentle starts the peak extraction misses)
     let (starts, _) = nlos_core::sync::motion_events(&imu.t, &imu.acc[0], gyr, &Default::default());
@@ -143,7 +144,7 @@ fn search(
         .cloned()
         .collect();
     let problem = nlos_core::start::HeadingProblem {
-        sig: ctx.sig,
+        sig: data.sig,
         t: &imu.t,
         motion_start,
         pos,

@@ -33,6 +33,24 @@ pub struct Signals {
 }
 
 impl Signals {
+    /// Free the columns the prediction does not read ([`crate::dr::Predictor`]: the smoothed
+    /// roll and pitch rates and z-acceleration, the tilt roll, the raw dynamic accelerations),
+    /// once nothing else will: a 10-hour run holds 400 MB less while it filters. A
+    /// [`Signals::prefix`] or table of what is left is no longer whole.
+    pub fn keep_predictor_inputs(&mut self) {
+        let [gx, gy, _] = &mut self.gyr;
+        let g = &mut self.gravity;
+        let unread = [
+            &mut gx.smooth,
+            &mut gy.smooth,
+            &mut self.acc[2].smooth,
+            &mut g.roll,
+        ];
+        for v in unread.into_iter().chain(g.dynamic.iter_mut()) {
+            *v = Vec::new();
+        }
+    }
+
     /// Every per-sample number column (all but the level flags), in a fixed order.
     pub fn f64_columns(&self) -> Vec<&[f64]> {
         let Signals {

@@ -299,3 +299,31 @@ fn config_rejects_an_even_window() {
     assert_eq!(c.validate().unwrap_err().key, "dr.window");
     assert!(DrConfig::default().validate().is_ok());
 }
+
+#[test]
+fn the_prediction_reads_only_the_signals_it_keeps() {
+    // rest, accelerate, turn while driving, with noise: every rule of the prediction runs
+    let (t, ax) = pulse(3000, 2.0..2.6, 1.2);
+    let (_, gz) = pulse(3000, 6.0..8.0, 40f64.to_radians());
+    let (_, acc, gyr) = still(3000, 0.02);
+    let sum = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x + y).collect::<Vec<f64>>();
+    let (ax, gz) = (sum(&ax, &acc[0]), sum(&gz, &gyr[2]));
+    let imu = ImuSlices {
+        t: &t,
+        acc: [&ax, &acc[1], &acc[2]],
+        gyr: [&gyr[0], &gyr[1], &gz],
+    };
+    let cfg = DrConfig::default();
+    let full = process(&imu, &cfg);
+    let mut kept = full.clone();
+    kept.keep_predictor_inputs();
+    let freed =
+        full.f64_columns().len() - kept.f64_columns().iter().filter(|c| !c.is_empty()).count();
+    assert_eq!(freed, 7);
+    let start = Start::at_rest(Vector3::zeros(), 0.4);
+    let a = run(&full, &t, &start, &cfg, None, |_| {});
+    let b = run(&kept, &t, &start, &cfg, None, |_| {});
+    assert!(a.flags.iter().any(|f| f.zupt) && a.flags.iter().any(|f| !f.zupt));
+    assert_eq!(a.x, b.x);
+    assert_eq!(a.sd, b.sd);
+}
