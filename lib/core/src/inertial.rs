@@ -73,7 +73,8 @@ pub fn extract_peaks(x: &[f64], p: &PeakParams) -> Vec<f64> {
     let mut out = vec![0.0; m];
     let mut k = 0;
     while k < m {
-        if x[k].abs() <= p.eps {
+        // (a NaN is no peak: it must not stop the scan)
+        if x[k].is_nan() || x[k].abs() <= p.eps {
             k += 1;
             continue;
         }
@@ -367,6 +368,21 @@ mod tests {
         let neg: Vec<f64> = x.iter().map(|v| -v).collect();
         let yn = extract_peaks(&neg, &p);
         assert!((yn.iter().sum::<f64>() + y.iter().sum::<f64>()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_nan_is_no_peak_and_does_not_stop_the_scan() {
+        let mut x = vec![0.0; 60];
+        x[5] = f64::NAN;
+        x[30..50].fill(8.0);
+        let p = PeakParams {
+            eps: 5.0,
+            min_len: 10,
+            flank: 0.1,
+        };
+        let y = extract_peaks(&x, &p);
+        assert_eq!(y[5], 0.0);
+        assert!(y[30..50].iter().all(|&v| v == 8.0));
     }
 
     #[test]

@@ -13,6 +13,9 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
+/// Records moved to or from the file at a time (the buffer the bytes pass through).
+const BATCH: usize = 1024;
+
 /// Entries in memory up to a bound, the older ones in a temporary file.
 pub struct Spill<T: Record> {
     /// where the temporary file is made
@@ -79,16 +82,20 @@ impl<T: Record> Spill<T> {
             Some(f) => f,
             None => self.file.insert(tempfile::tempfile_in(&self.dir)?),
         };
-        let mut nums = vec![0.0; T::LEN];
-        let mut bytes = Vec::with_capacity(self.chunk * Self::record_bytes());
-        for x in &self.mem[..self.chunk] {
-            x.write(&mut nums);
-            bytes.extend(nums.iter().flat_map(|v| v.to_le_bytes()));
-        }
         file.seek(SeekFrom::Start(
             (self.on_disk * Self::record_bytes()) as u64,
         ))?;
-        file.write_all(&bytes)?;
+        // a batch of records at a time: the chunk is never copied whole
+        let mut nums = vec![0.0; T::LEN];
+        let mut bytes = Vec::with_capacity(BATCH * Self::record_bytes());
+        for batch in self.mem[..self.chunk].chunks(BATCH) {
+            bytes.clear();
+            for x in batch {
+                x.write(&mut nums);
+                bytes.extend(nums.iter().flat_map(|v| v.to_le_bytes()));
+            }
+            file.write_all(&bytes)?;
+        }
         self.mem.drain(..self.chunk);
         self.on_disk += self.chunk;
         self.most_spilled = self.most_spilled.max(self.on_disk);
@@ -124,14 +131,24 @@ impl<T: Record> Spill<T> {
     /// The file's records `r`.
     fn read_file(&mut self, r: std::ops::Range<usize>) -> std::io::Result<Vec<T>> {
         let file = self.file.as_mut().ok_or(std::io::ErrorKind::NotFound)?;
-        let mut bytes = vec![0u8; r.len() * Self::record_bytes()];
         file.seek(SeekFrom::Start((r.start * Self::record_bytes()) as u64))?;
-        file.read_exact(&mut bytes)?;
-        let nums: Vec<f64> = bytes
-            .chunks_exact(8)
-            .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
-            .collect();
-        Ok(nums.chunks_exact(T::LEN).map(T::read).collect())
+        let mut out = Vec::with_capacity(r.len());
+        let mut nums = vec![0.0; T::LEN];
+        let mut bytes = vec![0u8; BATCH.min(r.len()) * Self::record_bytes()];
+        let mut left = r.len();
+        while left > 0 {
+            let n = BATCH.min(left);
+            let buf = &mut bytes[..n * Self::record_bytes()];
+            file.read_exact(buf)?;
+            for rec in buf.chunks_exact(Self::record_bytes()) {
+                for (v, b) in nums.iter_mut().zip(rec.chunks_exact(8)) {
+                    *v = f64::from_le_bytes(b.try_into().expect("8 bytes"));
+                }
+                out.push(T::read(&nums));
+            }
+            left -= n;
+        }
+        Ok(out)
     }
 
     /// Read the file's last chunk back into memory (which is empty).
@@ -145,6 +162,15 @@ impl<T: Record> Spill<T> {
 
 impl<T: Record> Store<T> for Spill<T> {
     fn push(&mut self, x: T) {
+        if self.mem.len() == self.mem.capacity() {
+            // the bound at once (pages are taken as they are written), not a doubling past it
+            let bound = 2 * self.chunk;
+            let more = match self.mem.len() < bound {
+                true => bound - self.mem.len(),
+                false => self.mem.len(),
+            };
+            self.mem.reserve_exact(more);
+        }
         self.mem.push(x);
         if self.warning.is_none() && self.mem.len() >= 2 * self.chunk {
             if let Err(e) = self.spill() {
@@ -200,6 +226,25 @@ mod tests {
 
     fn r(i: usize) -> R {
         R([i as f64, (i as f64).sqrt(), -1.0 / (i as f64 + 0.5)])
+    }
+
+    #[test]
+    fn the_memory_never_holds_more_than_its_bound() {
+        let d = tempfile::tempdir().unwrap();
+        // chunks of 3 records: at most 6 in memory, a bound no doubling meets
+        let mut s: Spill<R> = Spill::new(d.path(), 6 * 24);
+        for i in 0..100 {
+            Store::push(&mut s, r(i));
+            assert!(
+                s.mem.capacity() <= 6,
+                "capacity {} at {i}",
+                s.mem.capacity()
+            );
+        }
+        assert_eq!(s.spilled() + s.mem.len(), 100);
+        let back: Vec<R> = std::iter::from_fn(|| Store::pop(&mut s)).collect();
+        assert_eq!(back.len(), 100);
+        assert!(back.iter().rev().enumerate().all(|(i, x)| *x == r(i)));
     }
 
     #[test]

@@ -312,6 +312,26 @@ impl Table {
         }
     }
 
+    /// As [`Table::f64s`], the column taken out of the table: a float column moves, no copy of a
+    /// 10-hour stream.
+    pub fn take_f64s(&mut self, name: &str) -> Result<Vec<f64>> {
+        // checked in place (every cell present and finite), converted only if not floats
+        let v = match self.f64s_cow(name)? {
+            std::borrow::Cow::Borrowed(_) => Vec::new(),
+            std::borrow::Cow::Owned(v) => v,
+        };
+        let i = self
+            .names
+            .iter()
+            .position(|n| n == name)
+            .expect("found above");
+        self.names.remove(i);
+        match self.columns.remove(i) {
+            Column::F64(taken) => Ok(taken),
+            _ => Ok(v),
+        }
+    }
+
     /// As [`Table::f64s`], borrowed where the column already holds floats (no copy of a 10-hour
     /// stream), else converted.
     pub fn f64s_cow(&self, name: &str) -> Result<std::borrow::Cow<'_, [f64]>> {
@@ -852,6 +872,25 @@ mod tests {
                 "ref",
                 Column::OptStr(vec![None, Some("u1".into()), Some("u2".into())]),
             )
+    }
+
+    #[test]
+    fn a_taken_column_leaves_the_table_and_an_empty_cell_is_named() {
+        let mut t = Table::new()
+            .with("t", Column::F64(vec![0.0, 0.5, 1.0]))
+            .with("p", Column::OptF64(vec![Some(1.0), None, Some(3.0)]))
+            .with("n", Column::I64(vec![4, 5, 6]));
+        assert_eq!(t.take_f64s("t").unwrap(), vec![0.0, 0.5, 1.0]);
+        assert!(!t.has("t") && t.has("p"));
+        let e = t.take_f64s("p").unwrap_err().to_string();
+        assert!(e.contains("row 2") && e.contains("`p`"), "{e}");
+        assert!(t.has("p"), "a column that fails stays");
+        assert_eq!(t.take_f64s("n").unwrap(), vec![4.0, 5.0, 6.0]);
+        assert!(t.take_f64s("n").is_err());
+        let mut t = Table::new().with("g", Column::F64(vec![0.1, f64::NAN]));
+        let e = t.take_f64s("g").unwrap_err().to_string();
+        assert!(e.contains("row 2"), "{e}");
+        assert!(e.contains("not a finite number"), "{e}");
     }
 
     #[test]

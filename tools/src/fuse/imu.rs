@@ -40,31 +40,27 @@ impl Imu {
     }
 }
 
-/// The mobile IMU's columns `fuse` reads.
-const IMU_COLUMNS: [&str; 9] = [
-    "t",
-    "acc_x",
-    "acc_y",
-    "acc_z",
-    "gyr_x",
-    "gyr_y",
-    "gyr_z",
-    "pressure",
-    "temperature",
-];
+/// The mobile IMU's columns dead reckoning reads (the magnetometer's stay on disk).
+const IMU_COLUMNS: [&str; 7] = ["t", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"];
+/// … and the barometer's, read with `baro` only.
+const BARO_COLUMNS: [&str; 2] = ["pressure", "temperature"];
 
-/// Read and check the mobile IMU: every cell finite, times strictly increasing, no gap longer
-/// than `max_gap`, no saturated sample.
-pub fn read_imu(path: &Path, cfg: &dr::DrConfig) -> anyhow::Result<(Imu, usize)> {
+/// Read and check the mobile IMU (with `baro` its pressure and temperature too): every cell
+/// finite, times strictly increasing, no gap longer than `max_gap`, no saturated sample.
+pub fn read_imu(path: &Path, cfg: &dr::DrConfig, baro: bool) -> anyhow::Result<(Imu, usize)> {
     if !path.exists() {
         bail!(
             "{}: no such file (run `sync` first, or give --imu)",
             path.display()
         );
     }
-    // only the columns dead reckoning reads (the magnetometer's stay on disk)
-    let tab = Table::read_columns(path, &IMU_COLUMNS)?;
-    let t = tab.f64s("t")?;
+    let wanted: Vec<&str> = match baro {
+        true => IMU_COLUMNS.iter().chain(&BARO_COLUMNS).copied().collect(),
+        false => IMU_COLUMNS.to_vec(),
+    };
+    // each column moved out of the table: memory holds the stream once
+    let mut tab = Table::read_columns(path, &wanted)?;
+    let t = tab.take_f64s("t")?;
     if t.len() < cfg.window.max(3) {
         bail!(
             "{}: {} rows, fewer than the window of {} samples",
@@ -74,8 +70,16 @@ pub fn read_imu(path: &Path, cfg: &dr::DrConfig) -> anyhow::Result<(Imu, usize)>
         );
     }
     crate::check_increasing(path, &t)?;
-    let acc = [tab.f64s("acc_x")?, tab.f64s("acc_y")?, tab.f64s("acc_z")?];
-    let gyr = [tab.f64s("gyr_x")?, tab.f64s("gyr_y")?, tab.f64s("gyr_z")?];
+    let acc = [
+        tab.take_f64s("acc_x")?,
+        tab.take_f64s("acc_y")?,
+        tab.take_f64s("acc_z")?,
+    ];
+    let gyr = [
+        tab.take_f64s("gyr_x")?,
+        tab.take_f64s("gyr_y")?,
+        tab.take_f64s("gyr_z")?,
+    ];
     let dt0 = dr::median_dt(&t);
     let mut bridged = 0;
     for i in 1..t.len() {
@@ -113,15 +117,13 @@ pub fn read_imu(path: &Path, cfg: &dr::DrConfig) -> anyhow::Result<(Imu, usize)>
     for (i, n) in ["gyr_x", "gyr_y", "gyr_z"].iter().enumerate() {
         sat(&gyr[i], cfg.gyr_range_dps.to_radians(), n)?;
     }
-    let pressure = if tab.has("pressure") {
-        Some(tab.f64s("pressure")?)
-    } else {
-        None
+    let pressure = match tab.has("pressure") {
+        true => Some(tab.take_f64s("pressure")?),
+        false => None,
     };
-    let temperature = if tab.has("temperature") {
-        Some(tab.f64s("temperature")?)
-    } else {
-        None
+    let temperature = match tab.has("temperature") {
+        true => Some(tab.take_f64s("temperature")?),
+        false => None,
     };
     Ok((
         Imu {

@@ -168,7 +168,7 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         .unwrap_or_else(|| dir.join("synced/imu_mobile.parquet"));
     let run_name = plan::run_name(&req.method, &cfg, req.baro);
     let plan = plan::plan_outputs(req, &campaign_file, &imu_path, &run_name)?;
-    let (mut imu, bridged) = imu::read_imu(&imu_path, &cfg.dr)?;
+    let (mut imu, bridged) = imu::read_imu(&imu_path, &cfg.dr, req.baro)?;
     let mut sig = dr::process(&imu.slices(), &cfg.dr);
     let mut geo = crate::events::geometry(&campaign);
     let loaded = match req.method.is_filter() {

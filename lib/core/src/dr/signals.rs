@@ -3,7 +3,8 @@
 use super::config::DrConfig;
 
 use crate::inertial::{
-    gravity_compensation, process_channel, Channel, Gravity, PeakParams, TiltParams,
+    gravity_compensation, moving_average, moving_variance, process_channel, Channel, Gravity,
+    PeakParams, TiltParams,
 };
 
 /// Raw IMU samples on one clock.
@@ -199,9 +200,12 @@ pub fn process(imu: &ImuSlices, cfg: &DrConfig) -> Signals {
         flank: cfg.flank,
     };
     let gyr = [0, 1, 2].map(|i| process_channel(imu.gyr[i], n, &pg));
-    let raw_acc = [0, 1, 2].map(|i| process_channel(imu.acc[i], n, &pa));
+    // of the raw accelerations only the windowed variance (5.4) is kept (the rest test)
+    let acc_raw_var = imu
+        .acc
+        .map(|a| moving_variance(a, &moving_average(a, n), n));
     let nl = (len(cfg.level_window_s) / 2) * 2 + 1;
-    let az_level = crate::inertial::moving_average(imu.acc[2], nl);
+    let az_level = moving_average(imu.acc[2], nl);
     // beyond the seed: the tilt from the smoothed roll and pitch rates, which keep a slow
     // rotation onto a ramp that the extraction's threshold cuts away
     let tilt_rates = if cfg.tilt_smoothed_rates {
@@ -226,7 +230,6 @@ pub fn process(imu: &ImuSlices, cfg: &DrConfig) -> Signals {
         },
     );
     let mut acc = [0, 1, 2].map(|i| process_channel(&gravity.dynamic[i], n, &pa));
-    let acc_raw_var = raw_acc.map(|c| c.var);
     if cfg.start_acc_eps_mps2 > 0.0 {
         let rest: Vec<bool> = (0..m)
             .map(|k| (0..3).all(|i| acc_raw_var[i][k] < cfg.zupt_eps))
