@@ -300,15 +300,20 @@ impl Table {
             Column::F64(_) => Vec::new(),
             _ => self.f64s_with_nan(name)?,
         };
+        Ok(self.take_converted(name, v))
+    }
+
+    /// Remove the column `name` (known to exist): its floats if it holds them, else `converted`.
+    fn take_converted(&mut self, name: &str, converted: Vec<f64>) -> Vec<f64> {
         let i = self
             .names
             .iter()
             .position(|n| n == name)
-            .expect("found above");
+            .expect("the caller found it");
         self.names.remove(i);
         match self.columns.remove(i) {
-            Column::F64(taken) => Ok(taken),
-            _ => Ok(v),
+            Column::F64(taken) => taken,
+            _ => converted,
         }
     }
 
@@ -320,16 +325,7 @@ impl Table {
             std::borrow::Cow::Borrowed(_) => Vec::new(),
             std::borrow::Cow::Owned(v) => v,
         };
-        let i = self
-            .names
-            .iter()
-            .position(|n| n == name)
-            .expect("found above");
-        self.names.remove(i);
-        match self.columns.remove(i) {
-            Column::F64(taken) => Ok(taken),
-            _ => Ok(v),
-        }
+        Ok(self.take_converted(name, v))
     }
 
     /// As [`Table::f64s`], borrowed where the column already holds floats (no copy of a 10-hour
