@@ -56,9 +56,11 @@ impl TrackPart {
         p
     }
 
-    fn table(&self) -> Table {
-        let col = |f: &dyn Fn(usize) -> f64| Column::F64((0..self.t.len()).map(f).collect());
-        let mut t = Table::new().with("t", Column::F64(self.t.clone()));
+    /// The rows as the track's table (the times and flags moved into it).
+    fn into_table(self) -> Table {
+        let n = self.t.len();
+        let col = |f: &dyn Fn(usize) -> f64| Column::F64((0..n).map(f).collect());
+        let mut t = Table::new().with("t", Column::F64(self.t));
         for (j, n) in ["x", "y", "z", "vx", "vy", "vz", "q0", "q1", "q2", "q3"]
             .iter()
             .enumerate()
@@ -72,8 +74,8 @@ impl TrackPart {
             "yaw",
             col(&|i| yaw_of(&nlos_core::motion::quat(&self.x[i]))),
         );
-        if let Some(z) = &self.zupt {
-            t.push("zupt", Column::Bool(z.clone()));
+        if let Some(z) = self.zupt {
+            t.push("zupt", Column::Bool(z));
         }
         t
     }
@@ -91,7 +93,7 @@ pub fn write_track(
     let every = every.max(1);
     write_in_parts(path, prov, samples.div_ceil(every), |r| {
         let idx: Vec<usize> = r.map(|i| i * every).collect();
-        Ok(part(&idx)?.table())
+        Ok(part(&idx)?.into_table())
     })
 }
 
