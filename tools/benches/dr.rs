@@ -30,6 +30,10 @@ fn bench(c: &mut Criterion) {
     g.throughput(Throughput::Elements(n));
     g.sample_size(10);
     g.bench_function("process (5.2)", |b| b.iter(|| dr::process(&slices, &cfg)));
+    // the same numbers a chunk of 65 536 samples at a time, as fuse's Kalman methods make them
+    g.bench_function("process (5.2), streamed", |b| {
+        b.iter(|| dr::process_chunked(&slices, &cfg, 1 << 16))
+    });
     let sig = dr::process(&slices, &cfg);
     g.bench_function("predict+covariance (5.22, 5.52)", |b| {
         b.iter_batched(

@@ -43,14 +43,18 @@ pub fn moving_variance(x: &[f64], mean: &[f64], n: usize) -> Vec<f64> {
         .map(|k| {
             let a = k.saturating_sub(j);
             let b = (k + j + 1).min(m);
-            if b - a < 2 {
-                return 0.0;
-            }
-            let mu = mean[k];
-            let ss: f64 = x[a..b].iter().map(|&v| (v - mu) * (v - mu)).sum();
-            ss / (b - a - 1) as f64
+            window_variance(&x[a..b], mean[k])
         })
         .collect()
+}
+
+/// The empirical variance of `w` about `mu`, divisor len − 1 (0 for fewer than two samples).
+pub(crate) fn window_variance(w: &[f64], mu: f64) -> f64 {
+    if w.len() < 2 {
+        return 0.0;
+    }
+    let ss: f64 = w.iter().map(|&v| (v - mu) * (v - mu)).sum();
+    ss / (w.len() - 1) as f64
 }
 
 /// Peak-extraction parameters (seed 5.2.1, Table 5.1).
@@ -174,13 +178,9 @@ pub fn gravity_compensation(
         .iter()
         .enumerate()
         .map(|(k, &a)| {
-            // a sensor that is being tilted (an extracted roll or pitch rate) is not level, even
-            // while the averaged a_z has not yet left g0
-            let turning = rates[0][k] != 0.0
-                || rates[1][k] != 0.0
-                || tilt_rates[0][k].abs() > p.calm_rad_s
-                || tilt_rates[1][k].abs() > p.calm_rad_s;
-            if (a - G0).abs() < p.level_eps && !turning {
+            let rates = [rates[0][k], rates[1][k]];
+            let tilt = [tilt_rates[0][k], tilt_rates[1][k]];
+            if p.near_level(a, rates, tilt) {
                 1.0
             } else {
                 0.0
@@ -216,10 +216,7 @@ pub fn gravity_compensation(
             pitch = 0.0;
         } else if k > 0 {
             let w = Vector3::new(tilt_rates[0][k], tilt_rates[1][k], rates[2][k]);
-            let r = rot_y(pitch) * rot_x(roll) * delta_r(&w, dt[k]);
-            // roll and pitch of R = Ry(β) Rx(α) Rz(γ)…: g_body depends on the third row only
-            pitch = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
-            roll = r[(2, 1)].atan2(r[(2, 2)]);
+            (roll, pitch) = tilt_step(roll, pitch, &w, dt[k]);
         }
         g.roll.push(roll);
         g.pitch.push(pitch);
@@ -229,6 +226,28 @@ pub fn gravity_compensation(
         }
     }
     g
+}
+
+impl TiltParams {
+    /// The "near g0" indicator of (5.19)–(5.20) at one sample: the smoothed a_z within
+    /// `level_eps` of g0 while no roll or pitch rate is extracted (`rates`) and the `tilt`
+    /// rates stay calm (a sensor being tilted is not level, even while the averaged a_z has not
+    /// yet left g0).
+    pub fn near_level(&self, az_smooth: f64, rates: [f64; 2], tilt: [f64; 2]) -> bool {
+        let turning = rates[0] != 0.0
+            || rates[1] != 0.0
+            || tilt[0].abs() > self.calm_rad_s
+            || tilt[1].abs() > self.calm_rad_s;
+        (az_smooth - G0).abs() < self.level_eps && !turning
+    }
+}
+
+/// One step of the tilt (5.17), (5.28): roll and pitch after rotating by `w` over `dt`.
+pub fn tilt_step(roll: f64, pitch: f64, w: &Vector3<f64>, dt: f64) -> (f64, f64) {
+    let r = rot_y(pitch) * rot_x(roll) * delta_r(w, dt);
+    // roll and pitch of R = Ry(β) Rx(α) Rz(γ)…: g_body depends on the third row only
+    let pitch = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
+    (r[(2, 1)].atan2(r[(2, 2)]), pitch)
 }
 
 /// Eq. (5.18): gravity in the body frame for a tilt of `roll` and `pitch`, `R_bodyᵀ · (0, 0, g0)`.

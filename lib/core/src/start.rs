@@ -97,7 +97,6 @@ impl Bank<'_> {
             .map(|&yaw| {
                 let start = Start::at_rest(self.pos, yaw);
                 let inputs = fusion::Inputs {
-                    sig: self.sig,
                     t: self.t,
                     start: &start,
                     cfg: self.cfg,
@@ -105,7 +104,7 @@ impl Bank<'_> {
                     events: self.events,
                     smooth: false,
                 };
-                let run = fusion::run(&inputs, |_| {});
+                let run = fusion::run(&inputs, self.sig, |_| {});
                 let (cost, readings) = misfit(&run.diag, self.cap);
                 Candidate {
                     yaw,
@@ -170,14 +169,23 @@ struct Window {
 
 impl Window {
     fn of(hp: &HeadingProblem, sc: &SearchConfig) -> Self {
-        let t = hp.t;
+        Self::at(hp.t, hp.motion_start, sc)
+    }
+
+    fn at(t: &[f64], motion_start: f64, sc: &SearchConfig) -> Self {
         let i0 = t
-            .partition_point(|&x| x < hp.motion_start)
+            .partition_point(|&x| x < motion_start)
             .min(t.len().saturating_sub(1));
         let t_end = t[i0] + sc.window_s;
         let k = t.partition_point(|&x| x <= t_end).max(i0 + 1);
         Self { i0, k, t_end }
     }
+}
+
+/// The samples a search from `motion_start` reads of the signals: the first this many (a
+/// caller that streams the signals keeps them whole).
+pub fn window_samples(t: &[f64], motion_start: f64, sc: &SearchConfig) -> usize {
+    Window::at(t, motion_start, sc).k
 }
 
 /// A fingerprint of everything [`search_heading`] reads (the window's signals, times and

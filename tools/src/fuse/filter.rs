@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use super::imu::Imu;
 use super::method::Obs;
 use super::plan::Plan;
+use super::signals::SpilledRows;
 use super::tables::{diag_table, write_track, TrackPart};
 use super::{Ctx, Request};
 use crate::events::Loaded;
@@ -144,8 +145,6 @@ pub struct FilterRun<'a> {
     pub cfg: &'a FuseConfig,
     /// sensors, levers, coils
     pub geo: &'a Geometry,
-    /// the processed IMU
-    pub sig: &'a dr::Signals,
     /// the IMU's times, s
     pub t: &'a [f64],
     /// the start pose
@@ -155,7 +154,11 @@ pub struct FilterRun<'a> {
 }
 
 /// The filter (and smoother) over the prepared events.
-pub fn run_filter(r: &FilterRun, prepared: Prepared) -> anyhow::Result<Filtered> {
+pub fn run_filter(
+    r: &FilterRun,
+    sig: &mut SpilledRows,
+    prepared: Prepared,
+) -> anyhow::Result<Filtered> {
     let (req, plan) = (r.req, r.plan);
     let Prepared {
         events,
@@ -165,7 +168,6 @@ pub fn run_filter(r: &FilterRun, prepared: Prepared) -> anyhow::Result<Filtered>
     let run_name = plan.run_name.as_str();
     let pb = progress(r.t.len() as u64, run_name, req.quiet);
     let run_inputs = fusion::Inputs {
-        sig: r.sig,
         t: r.t,
         start: r.start,
         cfg: r.cfg,
@@ -176,8 +178,16 @@ pub fn run_filter(r: &FilterRun, prepared: Prepared) -> anyhow::Result<Filtered>
     let spill_dir = plan.out_tmp.parent().unwrap_or(Path::new("."));
     let mut nodes = Spill::new(spill_dir, req.memory_bytes());
     let rows = Spill::new(spill_dir, req.memory_bytes());
-    let fused = fusion::run_with(&run_inputs, &mut nodes, rows, |k| pb.set_position(k as u64));
+    let fused = fusion::run_with(&run_inputs, sig, &mut nodes, rows, |k| {
+        pb.set_position(k as u64)
+    });
     pb.finish_and_clear();
+    if let Some(w) = sig
+        .check()
+        .map_err(|e| anyhow::anyhow!("{run_name}: {e}"))?
+    {
+        eprintln!("fuse: warning: {run_name}: the processed signals: {w}");
+    }
     if let Some(w) = fused.rows.warning() {
         eprintln!("fuse: warning: {run_name}: the track: {w}");
     }
@@ -191,7 +201,7 @@ pub fn run_filter(r: &FilterRun, prepared: Prepared) -> anyhow::Result<Filtered>
         inputs,
         sources,
         samples: r.t.len(),
-        spilled: nodes.most_spilled() + fused.rows.most_spilled(),
+        spilled: nodes.most_spilled() + fused.rows.most_spilled() + sig.most_spilled(),
         fused,
     })
 }
@@ -244,7 +254,7 @@ pub fn write_filtered(
     }
     if done.spilled > 0 {
         log.push_str(&format!(
-            "; {} track rows and smoother nodes waited in temporary files (--memory)",
+            "; {} rows of the track, the smoother's nodes and the signals waited in temporary files (--memory)",
             done.spilled
         ));
     }

@@ -6,6 +6,7 @@ mod imu;
 pub mod method;
 mod plan;
 mod plots;
+mod signals;
 mod start;
 mod start_cache;
 mod tables;
@@ -169,7 +170,6 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
     let run_name = plan::run_name(&req.method, &cfg, req.baro);
     let plan = plan::plan_outputs(req, &campaign_file, &imu_path, &run_name)?;
     let (mut imu, bridged) = imu::read_imu(&imu_path, &cfg.dr, req.baro)?;
-    let mut sig = dr::process(&imu.slices(), &cfg.dr);
     let mut geo = crate::events::geometry(&campaign);
     let loaded = match req.method.is_filter() {
         true => filter::method_events(req, &cfg, &campaign, &imu, &mut geo)?,
@@ -186,32 +186,45 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         geo: &geo,
         search_dir: &search_dir,
     };
-    let data = Data {
-        imu: &imu,
-        sig: &sig,
-    };
-    let (start, start_from) = start::start_pose(&ctx, data, &loaded.events)?;
+    let motion_start = start::motion_start(&ctx, &imu);
     let log = match req.method.is_filter() {
         true => {
+            // the signals a chunk at a time into a store; whole only for the start search
+            let head = motion_start.map_or(0, |s| {
+                nlos_core::start::window_samples(&imu.t, s, &Default::default())
+            });
+            let spill_dir = plan.out_tmp.parent().unwrap_or(Path::new("."));
+            let mut processed =
+                signals::process(&imu, &cfg.dr, head, spill_dir, req.memory_bytes());
+            let data = Data {
+                imu: &imu,
+                sig: &processed.head,
+            };
+            let (start, start_from) = start::start_pose(&ctx, data, &loaded.events, motion_start)?;
             let prepared = filter::prepare(&ctx, &imu, loaded)?;
-            // the filter reads only the times and the prediction's signals: the rest is freed
+            // the filter reads only the times and the stored signal rows: the rest is freed
             imu.keep_times();
-            sig.keep_predictor_inputs();
+            processed.head = Default::default();
             let run = filter::FilterRun {
                 req,
                 cfg: &cfg,
                 geo: &geo,
-                sig: &sig,
                 t: &imu.t,
                 start: &start,
                 plan: &plan,
             };
-            let mut done = filter::run_filter(&run, prepared)?;
+            let mut done = filter::run_filter(&run, &mut processed.rows, prepared)?;
             // the tables need neither the IMU nor its signals: freed before they are built
-            drop((imu, sig));
+            drop((imu, processed));
             filter::write_filtered(req, &mut done, &start_from, bridged, &plan)?
         }
         false => {
+            let mut sig = dr::process(&imu.slices(), &cfg.dr);
+            let data = Data {
+                imu: &imu,
+                sig: &sig,
+            };
+            let (start, start_from) = start::start_pose(&ctx, data, &loaded.events, motion_start)?;
             let strapdown = req.method.kind == MethodKind::Strapdown;
             let mut inputs = vec![imu_path.display().to_string()];
             let baro = match req.baro && !strapdown {

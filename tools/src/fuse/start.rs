@@ -34,6 +34,19 @@ pub fn search_events(
     Ok(loaded)
 }
 
+/// The first start of motion (reference clock, s) when the start heading is to be searched
+/// (neither --start nor [platform.start] yaw_deg gives it), else `None`.
+pub fn motion_start(ctx: &Ctx, imu: &Imu) -> Option<f64> {
+    let given = ctx.campaign.config.platform.start.as_ref();
+    if ctx.req.start.is_some() || given.is_some_and(|g| g.yaw_deg.is_some()) {
+        return None;
+    }
+    let gyr = [&imu.gyr[0][..], &imu.gyr[1][..], &imu.gyr[2][..]];
+    // the rest detector `sync` ties the clocks with (it sees gentle starts the peak extraction misses)
+    let (starts, _) = nlos_core::sync::motion_events(&imu.t, &imu.acc[0], gyr, &Default::default());
+    Some(starts.first().copied().unwrap_or(imu.t[0]))
+}
+
 /// `--start X,Y,Z,YAW_DEG` (a clap value parser).
 pub fn parse_start(s: &str) -> Result<Start, String> {
     let bad = || format!("--start {s}: expected X,Y,Z,YAW_DEG");
@@ -91,7 +104,12 @@ fn start_place(ctx: &Ctx) -> anyhow::Result<Place> {
 /// The start pose: --start, else campaign.toml's [platform.start], else the route's first control
 /// point; a heading not given is searched in the data against `events`. Returns the pose and how
 /// it was found (for the log line).
-pub fn start_pose(ctx: &Ctx, data: Data, events: &[Event]) -> anyhow::Result<(Start, String)> {
+pub fn start_pose(
+    ctx: &Ctx,
+    data: Data,
+    events: &[Event],
+    motion_start: Option<f64>,
+) -> anyhow::Result<(Start, String)> {
     if let Some(s) = ctx.req.start {
         return Ok((s, "--start".into()));
     }
@@ -101,7 +119,8 @@ pub fn start_pose(ctx: &Ctx, data: Data, events: &[Event]) -> anyhow::Result<(St
         let from = format!("[platform.start]: at {}, yaw {y}°", place.at);
         return Ok((Start::at_rest(place.pos, y.to_radians()), from));
     }
-    match search(ctx, data, &place.pos, events) {
+    let motion_start = motion_start.expect("a heading to search has its motion start");
+    match search(ctx, data, &place.pos, events, motion_start) {
         Some(h) => Ok((
             Start::at_rest(place.pos, h.yaw),
             format!(
@@ -130,14 +149,11 @@ fn search(
     data: Data,
     pos: &Vector3<f64>,
     events: &[Event],
+    motion_start: f64,
 ) -> Option<nlos_core::start::HeadingSearch> {
     let mut search_cfg = ctx.cfg.clone();
     search_cfg.filter.kind = FilterKind::Ikf;
     let imu = data.imu;
-    let gyr = [&imu.gyr[0][..], &imu.gyr[1][..], &imu.gyr[2][..]];
-    // the rest detector `sync` ties the clocks with (it sees gentle starts the peak extraction misses)
-    let (starts, _) = nlos_core::sync::motion_events(&imu.t, &imu.acc[0], gyr, &Default::default());
-    let motion_start = starts.first().copied().unwrap_or(imu.t[0]);
     let readings: Vec<Event> = events
         .iter()
         .filter(|e| !matches!(e, Event::Baro { .. }))

@@ -8,20 +8,24 @@
 //! signals that shows what the processing buys.
 //!
 //! One concern per file: `config` (the parameters), `signals` (the processing), `state` (the
-//! state and what the modifications do to it), `predictor` (one step, its phases), `run` (the
-//! whole recording, strapdown).
+//! state and what the modifications do to it), `predictor` (one step, its phases), `row` (one sample as the prediction reads it), `run` (the
+//! whole recording, strapdown), `stream` (the processing a chunk at a time).
 
 mod config;
 mod predictor;
+mod row;
 mod run;
 mod signals;
 mod state;
+mod stream;
 
 pub use config::{BaroConfig, ConfigError, CurveSelect, DrConfig};
 pub use predictor::{add_heading_variance, Predictor};
+pub use row::{SignalRow, SignalRows};
 pub use run::{nees_diag, run, strapdown};
 pub use signals::{median_dt, process, ImuSlices, Signals};
 pub use state::{initial_cov, BaroInput, DrTrack, Flags, Start};
+pub use stream::{process_chunked, SignalStream};
 
 #[cfg(test)]
 mod tests;

@@ -1,7 +1,7 @@
 //! One prediction step after another (5.22)/(5.52) with the modifications of 5.3.2, as a state machine over the speed's phases.
 
 use super::config::{CurveSelect, DrConfig};
-use super::signals::Signals;
+use super::row::SignalRow;
 use super::state::{apply_velocity_rows, level_state, level_state_cov, zero_velocity, Flags};
 
 use crate::motion::{self, Cov, State};
@@ -150,8 +150,8 @@ impl Predictor {
     }
 
     /// Propagate state `x` and covariance `q` from sample k−1 to sample k.
-    pub fn step(&mut self, sig: &Signals, k: usize, x: &mut State, q: &mut Cov) -> Flags {
-        self.step_with_transition(sig, k, x, q).0
+    pub fn step(&mut self, s: &SignalRow, x: &mut State, q: &mut Cov) -> Flags {
+        self.step_with_transition(s, x, q).0
     }
 
     /// Set the speed as the modifications do (along the body axis with `dr.speed_along_body`).
@@ -161,20 +161,16 @@ impl Predictor {
 
     /// The step's rates (the bias subtracted inside a z-rate peak) and accelerations (the
     /// x-acceleration held at 0 for the rest of an exit peak).
-    fn inputs(&mut self, sig: &Signals, k: usize) -> (Vector3<f64>, Vector3<f64>) {
-        let wz = sig.gyr[2].extracted[k];
+    fn inputs(&mut self, s: &SignalRow) -> (Vector3<f64>, Vector3<f64>) {
+        let wz = s.w[2];
         // the extraction zeroes the rate outside its peaks, and a bias with it
         let wz = if wz != 0.0 {
             wz - self.gyro_z_bias.unwrap_or(0.0)
         } else {
             0.0
         };
-        let w = Vector3::new(sig.gyr[0].extracted[k], sig.gyr[1].extracted[k], wz);
-        let mut u = Vector3::new(
-            sig.acc[0].extracted[k],
-            sig.acc[1].extracted[k],
-            sig.acc[2].extracted[k],
-        );
+        let w = Vector3::new(s.w[0], s.w[1], wz);
+        let mut u = Vector3::from(s.u);
         if self.exit_peak_z {
             if u[2] == 0.0 {
                 self.exit_peak_z = false;
@@ -196,14 +192,13 @@ impl Predictor {
     /// with (the smoother's F).
     pub fn step_with_transition(
         &mut self,
-        sig: &Signals,
-        k: usize,
+        s: &SignalRow,
         x: &mut State,
         q: &mut Cov,
     ) -> (Flags, Cov) {
-        let dt = sig.dt[k];
-        let in_peak = sig.gyr[2].extracted[k] != 0.0;
-        let (w, u) = self.inputs(sig, k);
+        let dt = s.dt;
+        let in_peak = s.w[2] != 0.0;
+        let (w, u) = self.inputs(s);
         let cfg = &self.cfg;
         let speed_before = motion::vel(x).norm();
         let f = if cfg.variance_of_mean {
@@ -211,8 +206,8 @@ impl Predictor {
         } else {
             1.0
         };
-        let var_u = Vector3::new(sig.acc[0].var[k], sig.acc[1].var[k], sig.acc[2].var[k]) * f;
-        let var_w = Vector3::new(sig.gyr[0].var[k], sig.gyr[1].var[k], sig.gyr[2].var[k]) * f;
+        let var_u = Vector3::from(s.var_u) * f;
+        let var_w = Vector3::from(s.var_w) * f;
         let mut f = motion::transition(x, &w, &u, dt, cfg.full_jacobian);
         // ∂x_k/∂b = −∂f/∂φ̇z (5.62) inside a z-rate peak; the modifications below map it on
         let mut gb = if in_peak && self.gyro_z_bias.is_some() {
@@ -228,7 +223,7 @@ impl Predictor {
         if motion::vel(x).dot(&crate::rotation::baseline_direction(&qn)) < 0.0 {
             x.fixed_rows_mut::<3>(3).fill(0.0);
         }
-        let (pitch, level) = (sig.gravity.pitch[k], sig.gravity.level[k]);
+        let (pitch, level) = (s.pitch, s.level);
         if level && cfg.level_attitude {
             if cfg.level_attitude_cov && motion::vel(x).norm() > 1e-6 {
                 // part of this step's transition: the smoother's F is J·F
@@ -240,9 +235,9 @@ impl Predictor {
         }
         let view = StepView {
             dt,
-            wz: sig.gyr[2].smooth[k],
-            ax: sig.acc[0].smooth[k],
-            ay: sig.acc[1].smooth[k],
+            wz: s.wz_smooth,
+            ax: s.axy_smooth[0],
+            ay: s.axy_smooth[1],
             u0: u[0],
             uz: u[2],
             pitch,
@@ -255,8 +250,8 @@ impl Predictor {
         self.modification_noise(x, q, w[2], dt, phase_changed);
         // at rest: all three windowed variances below ε_ZUPT (5.3.2.1) and no acceleration peak
         // (the variance window reaches into the start of a peak before the platform moves)
-        let at_rest = (0..3).all(|i| sig.acc_raw_var[i][k] < self.cfg.zupt_eps)
-            && (0..3).all(|i| sig.acc[i].extracted[k] == 0.0);
+        let at_rest =
+            s.acc_raw_var.iter().all(|v| *v < self.cfg.zupt_eps) && s.u.iter().all(|v| *v == 0.0);
         if self.cfg.zupt && at_rest {
             zero_velocity(x, q, self.cfg.sigma_zupt_mps);
             self.v_flat = 0.0;

@@ -57,7 +57,7 @@ pub fn run(
     let mut next_baro = t[0];
     for k in 0..m {
         let fl = if k > 0 {
-            pred.step(sig, k, &mut x, &mut qxx)
+            pred.step(&sig.row(k), &mut x, &mut qxx)
         } else {
             Flags::default()
         };

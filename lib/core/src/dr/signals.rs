@@ -52,6 +52,38 @@ impl Signals {
         }
     }
 
+    /// Append the rows of `o` (the signals of the samples after these).
+    pub fn append(&mut self, o: Signals) {
+        let Signals {
+            dt,
+            gyr,
+            gravity,
+            acc,
+            acc_raw_var,
+        } = o;
+        self.dt.extend(dt);
+        for (a, b) in self
+            .gyr
+            .iter_mut()
+            .chain(&mut self.acc)
+            .zip(gyr.into_iter().chain(acc))
+        {
+            a.smooth.extend(b.smooth);
+            a.var.extend(b.var);
+            a.extracted.extend(b.extracted);
+        }
+        let g = &mut self.gravity;
+        g.roll.extend(gravity.roll);
+        g.pitch.extend(gravity.pitch);
+        g.level.extend(gravity.level);
+        for (a, b) in g.dynamic.iter_mut().zip(gravity.dynamic) {
+            a.extend(b);
+        }
+        for (a, b) in self.acc_raw_var.iter_mut().zip(acc_raw_var) {
+            a.extend(b);
+        }
+    }
+
     /// Every per-sample number column (all but the level flags), in a fixed order.
     pub fn f64_columns(&self) -> Vec<&[f64]> {
         let Signals {
@@ -111,11 +143,22 @@ impl Signals {
 /// comes to one) and the seed's extraction keeps no forward peak of that sign within `window`
 /// samples after (before) it, the largest smoothed forward peak of that sign beyond `eps` in the
 /// window is kept down to `flank` of its maximum, as (5.2.1) keeps a peak.
-struct GentleStart {
-    eps: f64,
-    window: usize,
-    min_rest: usize,
-    flank: f64,
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct GentleStart {
+    pub eps: f64,
+    pub window: usize,
+    pub min_rest: usize,
+    pub flank: f64,
+}
+
+/// Seed 7.4.3's corruption of the extracted z-rate.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Corruption {
+    /// σ of the noise, rad/s
+    pub sigma: f64,
+    pub seed: u64,
+    /// the variance added is σ² times this
+    pub var_factor: f64,
 }
 
 impl GentleStart {
@@ -178,37 +221,100 @@ pub fn median_dt(t: &[f64]) -> f64 {
     d[d.len() / 2]
 }
 
+/// The processing's parameters in samples, from the configuration and the median Δt.
+#[derive(Debug, Clone)]
+pub(crate) struct ProcessParams {
+    /// the smoothing window (odd)
+    pub n: usize,
+    /// the window of the level test's a_z (odd)
+    pub nl: usize,
+    pub gyr: PeakParams,
+    pub acc: PeakParams,
+    pub tilt: TiltParams,
+    /// the tilt is propagated with the smoothed (else the extracted) roll and pitch rates
+    pub tilt_smoothed: bool,
+    /// the gentle starts and stops (None: off)
+    pub gentle: Option<GentleStart>,
+    /// ε_ZUPT of the rest test
+    pub zupt_eps: f64,
+    pub corruption: Option<Corruption>,
+}
+
+impl ProcessParams {
+    /// The parameters for samples `dt0` apart.
+    pub fn new(cfg: &DrConfig, dt0: f64) -> Self {
+        let rate = if dt0 > 0.0 { 1.0 / dt0 } else { 200.0 };
+        let len = |s: f64| (s * rate).round() as usize;
+        let peaks = |eps: f64, dt_eps: f64| PeakParams {
+            eps,
+            min_len: len(dt_eps),
+            flank: cfg.flank,
+        };
+        let smoothed = cfg.tilt_smoothed_rates;
+        let s = cfg.gyro_z_corruption_dps.to_radians();
+        // (5.63) enters Q_φφ divided by n where `variance_of_mean` holds
+        let var_factor = if cfg.variance_of_mean {
+            cfg.window as f64
+        } else {
+            1.0
+        };
+        Self {
+            n: cfg.window,
+            nl: (len(cfg.level_window_s) / 2) * 2 + 1,
+            gyr: peaks(cfg.gyro_eps_dps.to_radians(), cfg.gyro_dt_eps_s),
+            acc: peaks(cfg.acc_eps_mps2, cfg.acc_dt_eps_s),
+            tilt: TiltParams {
+                level_eps: cfg.level_eps_mps2,
+                level_min_len: len(cfg.level_dt_s),
+                calm_rad_s: match smoothed {
+                    true => cfg.tilt_calm_dps.to_radians(),
+                    false => f64::INFINITY,
+                },
+            },
+            tilt_smoothed: smoothed,
+            gentle: (cfg.start_acc_eps_mps2 > 0.0).then(|| GentleStart {
+                eps: cfg.start_acc_eps_mps2,
+                window: len(cfg.start_window_s),
+                min_rest: len(0.5),
+                flank: cfg.flank,
+            }),
+            zupt_eps: cfg.zupt_eps,
+            corruption: (cfg.gyro_z_corruption_dps > 0.0).then_some(Corruption {
+                sigma: s,
+                seed: cfg.gyro_z_corruption_seed,
+                var_factor,
+            }),
+        }
+    }
+}
+
+/// The per-sample Δt: Δt_0 = `dt0` (the median), then the differences of `t`.
+pub(crate) fn sample_dt(t: &[f64], dt0: f64) -> Vec<f64> {
+    let mut dt = Vec::with_capacity(t.len());
+    dt.push(dt0);
+    dt.extend(t.windows(2).map(|w| w[1] - w[0]));
+    dt.truncate(t.len());
+    dt
+}
+
 /// Seed 5.2: smooth and extract the rates (5.2.1), compensate gravity with the tilt they give
-/// (5.2.2), then smooth and extract the dynamic accelerations.
+/// (5.2.2), then smooth and extract the dynamic accelerations. [`crate::dr::SignalStream`]
+/// gives the same numbers a chunk at a time.
 pub fn process(imu: &ImuSlices, cfg: &DrConfig) -> Signals {
     let m = imu.t.len();
     let dt0 = median_dt(imu.t);
-    let rate = if dt0 > 0.0 { 1.0 / dt0 } else { 200.0 };
-    let mut dt = Vec::with_capacity(m);
-    dt.push(dt0);
-    dt.extend(imu.t.windows(2).map(|w| w[1] - w[0]));
-    let n = cfg.window;
-    let len = |s: f64| (s * rate).round() as usize;
-    let pg = PeakParams {
-        eps: cfg.gyro_eps_dps.to_radians(),
-        min_len: len(cfg.gyro_dt_eps_s),
-        flank: cfg.flank,
-    };
-    let pa = PeakParams {
-        eps: cfg.acc_eps_mps2,
-        min_len: len(cfg.acc_dt_eps_s),
-        flank: cfg.flank,
-    };
+    let dt = sample_dt(imu.t, dt0);
+    let pp = ProcessParams::new(cfg, dt0);
+    let (n, pg, pa) = (pp.n, pp.gyr, pp.acc);
     let gyr = [0, 1, 2].map(|i| process_channel(imu.gyr[i], n, &pg));
     // of the raw accelerations only the windowed variance (5.4) is kept (the rest test)
     let acc_raw_var = imu
         .acc
         .map(|a| moving_variance(a, &moving_average(a, n), n));
-    let nl = (len(cfg.level_window_s) / 2) * 2 + 1;
-    let az_level = moving_average(imu.acc[2], nl);
+    let az_level = moving_average(imu.acc[2], pp.nl);
     // beyond the seed: the tilt from the smoothed roll and pitch rates, which keep a slow
     // rotation onto a ramp that the extraction's threshold cuts away
-    let tilt_rates = if cfg.tilt_smoothed_rates {
+    let tilt_rates = if pp.tilt_smoothed {
         [&gyr[0].smooth[..], &gyr[1].smooth[..]]
     } else {
         [&gyr[0].extracted[..], &gyr[1].extracted[..]]
@@ -219,44 +325,22 @@ pub fn process(imu: &ImuSlices, cfg: &DrConfig) -> Signals {
         [&gyr[0].extracted, &gyr[1].extracted, &gyr[2].extracted],
         tilt_rates,
         &dt,
-        &TiltParams {
-            level_eps: cfg.level_eps_mps2,
-            level_min_len: len(cfg.level_dt_s),
-            calm_rad_s: if cfg.tilt_smoothed_rates {
-                cfg.tilt_calm_dps.to_radians()
-            } else {
-                f64::INFINITY
-            },
-        },
+        &pp.tilt,
     );
     let mut acc = [0, 1, 2].map(|i| process_channel(&gravity.dynamic[i], n, &pa));
-    if cfg.start_acc_eps_mps2 > 0.0 {
+    if let Some(gentle) = pp.gentle {
         let rest: Vec<bool> = (0..m)
-            .map(|k| (0..3).all(|i| acc_raw_var[i][k] < cfg.zupt_eps))
+            .map(|k| (0..3).all(|i| acc_raw_var[i][k] < pp.zupt_eps))
             .collect();
-        let gentle = GentleStart {
-            eps: cfg.start_acc_eps_mps2,
-            window: len(cfg.start_window_s),
-            min_rest: len(0.5),
-            flank: cfg.flank,
-        };
         gentle.extract(&rest, &mut acc[0]);
     }
     let mut gyr = gyr;
-    if cfg.gyro_z_corruption_dps > 0.0 {
+    if let Some(c) = pp.corruption {
         // seed 7.4.3: the extracted z-rate overlaid with noise, its variance adapted
-        let s = cfg.gyro_z_corruption_dps.to_radians();
-        let mut rng = crate::rng::Rng::new(cfg.gyro_z_corruption_seed);
+        let mut rng = crate::rng::Rng::new(c.seed);
         for k in 0..m {
-            gyr[2].extracted[k] += rng.gauss(s);
-            // (5.63) enters Q_φφ divided by n where `variance_of_mean` holds
-            gyr[2].var[k] += s
-                * s
-                * if cfg.variance_of_mean {
-                    cfg.window as f64
-                } else {
-                    1.0
-                };
+            gyr[2].extracted[k] += rng.gauss(c.sigma);
+            gyr[2].var[k] += c.sigma * c.sigma * c.var_factor;
         }
     }
     Signals {

@@ -13,16 +13,14 @@ use super::rows::rows_of;
 use super::track::{Diag, FusedTrack, TrackRow};
 use super::update::{fill_diag, hypotheses, innovation_tests, UpdateCtx};
 use super::variants::{dm, dv, student_scale, to_cov, to_state, AkfWindow, BiasState};
-use crate::dr::{add_heading_variance, Predictor, Signals, Start};
+use crate::dr::{add_heading_variance, Predictor, SignalRows, Start};
 use crate::kalman::{rts_pop, Model, RtsNode};
 use crate::motion::{self, Cov, State};
 use crate::rotation::quat_normalize;
 use crate::store::{Node10, Store};
 
-/// What the run is given.
+/// What the run is given (the processed signals come apart, as [`SignalRows`]).
 pub struct Inputs<'a> {
-    /// the processed IMU signals
-    pub sig: &'a Signals,
     /// the IMU's sample times, s
     pub t: &'a [f64],
     /// the start pose
@@ -40,6 +38,8 @@ pub struct Inputs<'a> {
 /// The filter's state between samples.
 struct Engine<'a, 's, S: Store<Node10>, R: Store<TrackRow>> {
     inp: &'a Inputs<'a>,
+    /// the processed signals, a sample at a time
+    sig: &'s mut dyn SignalRows,
     x: State,
     p: Cov,
     pred: Predictor,
@@ -81,7 +81,7 @@ fn with_nhc<'e>(events: &'e [Event], t: &[f64], cfg: &FuseConfig) -> Cow<'e, [Ev
 }
 
 impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
-    fn new(inp: &'a Inputs<'a>, nodes: &'s mut S, rows: R) -> Self {
+    fn new(inp: &'a Inputs<'a>, sig: &'s mut dyn SignalRows, nodes: &'s mut S, rows: R) -> Self {
         nodes.truncate(0);
         let (cfg, start) = (inp.cfg, inp.start);
         let mut x = State::zeros();
@@ -91,6 +91,7 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
             .copy_from(&quat_normalize(&start.q));
         Engine {
             inp,
+            sig,
             x,
             p: crate::dr::initial_cov(&cfg.dr),
             pred: Predictor::new(&cfg.dr, start.vel.norm()),
@@ -108,12 +109,11 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
     /// The prediction to sample k with its transition (a ZUPT zeroes the velocity rows).
     fn predict(&mut self, k: usize) {
         self.pred.gyro_z_bias = self.bias.as_ref().map(|b| b.bz);
-        let (fl, mut f) = self
-            .pred
-            .step_with_transition(self.inp.sig, k, &mut self.x, &mut self.p);
+        let s = self.sig.row(k);
+        let (fl, mut f) = self.pred.step_with_transition(&s, &mut self.x, &mut self.p);
         if let Some(b) = &mut self.bias {
             let g = self.pred.last_bias_jacobian;
-            b.propagate(&mut self.p, &f, fl.zupt, &g, self.inp.sig.dt[k]);
+            b.propagate(&mut self.p, &f, fl.zupt, &g, s.dt);
         }
         if self.inp.smooth {
             if motion::vel(&self.x).norm() == 0.0 {
@@ -347,11 +347,11 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
     }
 }
 
-/// Run the filter over the processed IMU signals and the time-sorted events; with `smooth`,
-/// also the RTS smoother over the nodes (the track and the nodes kept in memory). `progress` is
-/// called with the sample index.
-pub fn run(inp: &Inputs, progress: impl FnMut(usize)) -> FusedTrack {
-    run_with(inp, &mut Vec::new(), Vec::new(), progress)
+/// Run the filter over the processed IMU signals `sig` (a row per sample of `inp.t`) and the
+/// time-sorted events; with `smooth`, also the RTS smoother over the nodes (the track and the
+/// nodes kept in memory). `progress` is called with the sample index.
+pub fn run(inp: &Inputs, mut sig: impl SignalRows, progress: impl FnMut(usize)) -> FusedTrack {
+    run_with(inp, &mut sig, &mut Vec::new(), Vec::new(), progress)
 }
 
 /// [`run`] with the smoother's nodes kept in `nodes` (emptied first, and again by the smoother)
@@ -359,6 +359,7 @@ pub fn run(inp: &Inputs, progress: impl FnMut(usize)) -> FusedTrack {
 /// node leaves fewer smoothed states than node times: the caller asks it why.
 pub fn run_with<R: Store<TrackRow>>(
     inp: &Inputs,
+    sig: &mut dyn SignalRows,
     nodes: &mut impl Store<Node10>,
     rows: R,
     mut progress: impl FnMut(usize),
@@ -374,7 +375,8 @@ pub fn run_with<R: Store<TrackRow>>(
     let node_every = ((cfg.smoother.node_interval_s / crate::dr::median_dt(t).max(1e-9)).round()
         as usize)
         .max(1);
-    let mut engine = Engine::new(inp, nodes, rows);
+    assert_eq!(sig.len(), m, "a signal row per sample");
+    let mut engine = Engine::new(inp, sig, nodes, rows);
     let mut k = 0;
     while k < m {
         if k > 0 {
