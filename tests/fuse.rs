@@ -617,8 +617,8 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
     );
 }
 
-/// `fuse --memory 0` (every track row and node but the last two in temporary files) writes the
-/// same tracks as the run that held them in memory, and leaves no file behind.
+/// `fuse --memory 0` (every signal row, track row and node but the last two in temporary
+/// files) writes the same tracks as the run that held them in memory, and leaves no file behind.
 fn tracks_and_nodes_kept_on_disk_give_the_same_tracks(c: &str, d: &Path) {
     let out = d.join("spilled/uwb.parquet");
     let o = run_ok(
@@ -635,9 +635,17 @@ fn tracks_and_nodes_kept_on_disk_give_the_same_tracks(c: &str, d: &Path) {
         ],
     );
     let log = String::from_utf8_lossy(&o.stderr);
+    // every store spilled: the signal rows alone are all samples but the last two
+    let number_before = |what: &str| -> usize {
+        let head = &log[..log.find(what).unwrap_or_else(|| panic!("{what}: {log}"))];
+        let word = head.trim_end().rsplit([' ', ';']).next().unwrap();
+        word.parse().unwrap_or_else(|_| panic!("{word}: {log}"))
+    };
+    let spilled = number_before(" rows of the track, the smoother's nodes and the signals waited");
+    let samples = number_before(" samples (");
     assert!(
-        log.contains("track rows and smoother nodes waited in temporary files"),
-        "{log}"
+        spilled > samples,
+        "{spilled} spilled of {samples} samples: {log}"
     );
     for mine in ["uwb.parquet", "uwb+smooth.parquet"] {
         let a = Table::read(&Path::new(c).join("fuse").join(mine)).unwrap();

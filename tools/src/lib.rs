@@ -102,9 +102,14 @@ pub fn progress(len: u64, msg: &str, quiet: bool) -> ProgressBar {
 /// A `t` column must increase strictly: the first duplicated or unsorted row is named.
 pub fn check_increasing(path: &std::path::Path, t: &[f64]) -> anyhow::Result<()> {
     if let Some(i) = (1..t.len()).find(|&i| t[i] <= t[i - 1]) {
-        anyhow::bail!("{}: row {}, column `t`: {} is not after {} (times must increase strictly: a duplicated or unsorted row)", path.display(), i + 1, num(t[i]), num(t[i - 1]));
+        return Err(not_after(path, i, t[i], t[i - 1]));
     }
     Ok(())
+}
+
+/// The error of row `i` (0-based) whose time `t` is not after the row before's `before`.
+pub fn not_after(path: &std::path::Path, i: usize, t: f64, before: f64) -> anyhow::Error {
+    anyhow::anyhow!("{}: row {}, column `t`: {} is not after {} (times must increase strictly: a duplicated or unsorted row)", path.display(), i + 1, num(t), num(before))
 }
 
 /// Declare a campaign folder's inputs: the folder is protected (no output may be or contain it),

@@ -404,6 +404,25 @@ pub fn motion_events(
     gyr: [&[f64]; 3],
     rd: &RestDetector,
 ) -> (Vec<f64>, Vec<f64>) {
+    let g: Vec<f64> = (0..t.len())
+        .map(|i| gyro_norm(gyr[0][i], gyr[1][i], gyr[2][i]))
+        .collect();
+    motion_events_of_norm(t, acc_x, &g, rd)
+}
+
+/// The gyro magnitude [`motion_events`] reads.
+pub fn gyro_norm(x: f64, y: f64, z: f64) -> f64 {
+    (x.powi(2) + y.powi(2) + z.powi(2)).sqrt()
+}
+
+/// [`motion_events`] from the gyro magnitude `g` ([`gyro_norm`] of each sample) instead of its
+/// three axes (a caller reading the IMU a batch at a time keeps one column, not three).
+pub fn motion_events_of_norm(
+    t: &[f64],
+    acc_x: &[f64],
+    g: &[f64],
+    rd: &RestDetector,
+) -> (Vec<f64>, Vec<f64>) {
     let RestDetector {
         win,
         gyr_rest,
@@ -415,9 +434,6 @@ pub fn motion_events(
     if n < 2 * win + 2 {
         return (Vec::new(), Vec::new());
     }
-    let g: Vec<f64> = (0..n)
-        .map(|i| (gyr[0][i].powi(2) + gyr[1][i].powi(2) + gyr[2][i].powi(2)).sqrt())
-        .collect();
     let mut p1 = vec![0.0; n + 1];
     let mut p2 = vec![0.0; n + 1];
     let mut pa = vec![0.0; n + 1];

@@ -172,6 +172,69 @@ pub fn for_each_f64_column_batches(
     }
 }
 
+/// The number of rows of a Parquet file (from its metadata); `None` for CSV (known only once read).
+pub fn row_count(path: &Path) -> Result<Option<usize>> {
+    match Format::of(path)? {
+        Format::Parquet => Ok(Some(parquet_metadata(path)?.num_rows)),
+        _ => Ok(None),
+    }
+}
+
+/// Read numeric columns together, a batch of rows at a time: for Parquet each row group (its
+/// columns decoded in parallel), so memory holds one row group of them, never a column; for CSV
+/// all rows as one batch. `each` gets the batch's first row (0-based) and its columns in the
+/// order of `names`. Every cell is checked as in [`for_each_f64_column`], rows named from the
+/// file's start.
+pub fn for_each_row_batch(
+    path: &Path,
+    names: &[String],
+    mut each: impl FnMut(usize, &[Vec<f64>]) -> Result<()>,
+) -> Result<()> {
+    use rayon::prelude::*;
+    match Format::of(path)? {
+        Format::Parquet => {
+            let have = column_names(path)?;
+            check_names(path, &have, names)?;
+            let meta = parquet_metadata(path)?;
+            // whole row groups: polars decodes a whole group to slice it
+            for sl in slices(&meta, usize::MAX) {
+                let cols: Vec<Result<Vec<f64>>> = names
+                    .par_iter()
+                    .map(|n| {
+                        let ca = read_slice(path, &meta, n, sl)?;
+                        let mut out = Vec::with_capacity(sl.len);
+                        let mut row = sl.row0;
+                        for arr in ca.downcast_iter() {
+                            let values = arr.values().as_slice();
+                            if let Some(valid) = arr.validity() {
+                                if let Some(i) = (0..values.len()).find(|&i| !valid.get_bit(i)) {
+                                    let what = "empty cell".into();
+                                    return Err(bad(path, Format::Parquet, row + i, n, what));
+                                }
+                            }
+                            check_finite(path, n, row, values)?;
+                            out.extend_from_slice(values);
+                            row += values.len();
+                        }
+                        Ok(out)
+                    })
+                    .collect();
+                let cols = cols.into_iter().collect::<Result<Vec<_>>>()?;
+                each(sl.row0, &cols)?;
+            }
+            Ok(())
+        }
+        _ => {
+            let mut cols = Vec::with_capacity(names.len());
+            for_each_f64_column(path, names, |_, c| {
+                cols.push(c);
+                Ok(())
+            })?;
+            each(0, &cols)
+        }
+    }
+}
+
 /// A Parquet file's metadata (row groups and their sizes), read once.
 fn parquet_metadata(path: &Path) -> Result<pl::FileMetadataRef> {
     let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;

@@ -24,7 +24,7 @@ use method::{Method, MethodKind, Obs};
 use plan::Plan;
 
 /// The default of `--memory`, MB.
-pub const MEMORY_MB: usize = 64;
+pub const MEMORY_MB: usize = 32;
 
 /// The IMU and its processed signals (apart from [`Ctx`]: parts of them are freed once no
 /// step needs them).
@@ -169,7 +169,25 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         .unwrap_or_else(|| dir.join("synced/imu_mobile.parquet"));
     let run_name = plan::run_name(&req.method, &cfg, req.baro);
     let plan = plan::plan_outputs(req, &campaign_file, &imu_path, &run_name)?;
-    let (mut imu, bridged) = imu::read_imu(&imu_path, &cfg.dr, req.baro)?;
+    let searches = start::searches(req, &campaign);
+    let spill_dir = plan
+        .out_tmp
+        .parent()
+        .unwrap_or(Path::new("."))
+        .to_path_buf();
+    // the Kalman methods read the IMU a row group at a time into a store of signal rows
+    let (mut imu, bridged, streamed) = match req.method.is_filter() {
+        true => {
+            let mem = req.memory_bytes();
+            let s =
+                signals::read_and_process(&imu_path, &cfg.dr, req.baro, searches, &spill_dir, mem)?;
+            (s.imu, s.bridged, Some((s.processed, s.motion_start)))
+        }
+        false => {
+            let (imu, bridged) = imu::read_imu(&imu_path, &cfg.dr, req.baro)?;
+            (imu, bridged, None)
+        }
+    };
     let mut geo = crate::events::geometry(&campaign);
     let loaded = match req.method.is_filter() {
         true => filter::method_events(req, &cfg, &campaign, &imu, &mut geo)?,
@@ -186,16 +204,8 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         geo: &geo,
         search_dir: &search_dir,
     };
-    let motion_start = start::motion_start(&ctx, &imu);
-    let log = match req.method.is_filter() {
-        true => {
-            // the signals a chunk at a time into a store; whole only for the start search
-            let head = motion_start.map_or(0, |s| {
-                nlos_core::start::window_samples(&imu.t, s, &Default::default())
-            });
-            let spill_dir = plan.out_tmp.parent().unwrap_or(Path::new("."));
-            let mut processed =
-                signals::process(&imu, &cfg.dr, head, spill_dir, req.memory_bytes());
+    let log = match streamed {
+        Some((mut processed, motion_start)) => {
             let data = Data {
                 imu: &imu,
                 sig: &processed.head,
@@ -218,7 +228,8 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
             drop((imu, processed));
             filter::write_filtered(req, &mut done, &start_from, bridged, &plan)?
         }
-        false => {
+        None => {
+            let motion_start = searches.then(|| start::motion_start(&imu));
             let mut sig = dr::process(&imu.slices(), &cfg.dr);
             let data = Data {
                 imu: &imu,

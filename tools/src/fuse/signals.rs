@@ -1,4 +1,5 @@
-//! The Kalman methods' processed signals: made a chunk at a time ([`dr::SignalStream`]), kept
+//! The Kalman methods' processed signals: the IMU read a row group at a time, processed a chunk
+//! at a time ([`dr::SignalStream`]), kept
 //! as one row per sample in a store that holds `--memory` MB and the rest in a temporary file,
 //! and read back a stretch at a time by the filter. Only the first samples the start heading's
 //! search reads are kept whole.
@@ -9,7 +10,7 @@ use nlos_core::store::{Record, Store};
 use nlos_io::spill::Spill;
 use std::path::Path;
 
-use super::imu::Imu;
+use super::imu::{scan_imu, Imu};
 
 /// Samples pushed into the stream at a time.
 const CHUNK: usize = 1 << 16;
@@ -24,41 +25,95 @@ pub struct Processed {
     pub head: Signals,
 }
 
-/// Process the IMU with `cfg` a chunk at a time into a store in `dir` holding `mem_bytes` (the
-/// first `head` samples also whole).
-pub fn process(imu: &Imu, cfg: &DrConfig, head: usize, dir: &Path, mem_bytes: usize) -> Processed {
-    let m = imu.t.len();
-    let mut stream = SignalStream::new(cfg, dr::median_dt(&imu.t));
+/// The IMU read for a Kalman method: the times and barometer's columns whole, the signals in a
+/// store, the motion's start where the heading is searched.
+pub struct Streamed {
+    /// the times and the barometer's columns (no accelerations or rates)
+    pub imu: Imu,
+    /// intervals longer than 1.5 median intervals
+    pub bridged: usize,
+    /// the processed signals
+    pub processed: Processed,
+    /// the first start of motion, when `searches`
+    pub motion_start: Option<f64>,
+}
+
+/// Read the mobile IMU at `path` twice, a row group at a time: first its times (with
+/// `searches` the x-acceleration and gyro magnitude, for the motion's start), then every
+/// column into the processing with `cfg`, whose rows go to a store in `dir` holding
+/// `mem_bytes` (the start search's window also whole).
+pub fn read_and_process(
+    path: &Path,
+    cfg: &DrConfig,
+    baro: bool,
+    searches: bool,
+    dir: &Path,
+    mem_bytes: usize,
+) -> anyhow::Result<Streamed> {
+    let rows = match searches {
+        true => nlos_io::columns::row_count(path)?.unwrap_or(0),
+        false => 0,
+    };
+    let (mut acc_x, mut g) = (Vec::with_capacity(rows), Vec::with_capacity(rows));
+    let first = scan_imu(path, cfg, false, |b| {
+        if searches {
+            acc_x.extend_from_slice(b.acc[0]);
+            let [x, y, z] = b.gyr;
+            g.extend((0..x.len()).map(|i| nlos_core::sync::gyro_norm(x[i], y[i], z[i])));
+        }
+    })?;
+    let motion_start = searches.then(|| super::start::motion_start_of(&first.t, &acc_x, &g));
+    drop((acc_x, g));
+    let head = motion_start.map_or(0, |s| {
+        nlos_core::start::window_samples(&first.t, s, &Default::default())
+    });
+    let mut stream = SignalStream::new(cfg, dr::median_dt(&first.t));
+    drop(first);
     let mut store = Spill::new(dir, mem_bytes);
-    let mut first = Signals::default();
+    let mut whole = Signals::default();
     let mut keep = |s: Signals, store: &mut Spill<SignalRow>| {
         for k in 0..s.dt.len() {
             store.push(s.row(k));
         }
-        if first.dt.len() < head {
-            first.append(s);
+        if whole.dt.len() < head {
+            whole.append(s);
         }
     };
-    for a in (0..m).step_by(CHUNK) {
-        let b = (a + CHUNK).min(m);
-        stream.push(&ImuSlices {
-            t: &imu.t[a..b],
-            acc: [0, 1, 2].map(|i| &imu.acc[i][a..b]),
-            gyr: [0, 1, 2].map(|i| &imu.gyr[i][a..b]),
-        });
-        keep(stream.take(), &mut store);
-    }
+    let scanned = scan_imu(path, cfg, baro, |b| {
+        for a in (0..b.t.len()).step_by(CHUNK) {
+            let e = (a + CHUNK).min(b.t.len());
+            stream.push(&ImuSlices {
+                t: &b.t[a..e],
+                acc: b.acc.map(|c| &c[a..e]),
+                gyr: b.gyr.map(|c| &c[a..e]),
+            });
+            keep(stream.take(), &mut store);
+        }
+    })?;
     stream.finish();
     keep(stream.take(), &mut store);
-    Processed {
+    let imu = Imu {
+        t: scanned.t,
+        acc: Default::default(),
+        gyr: Default::default(),
+        pressure: scanned.pressure,
+        temperature: scanned.temperature,
+    };
+    let processed = Processed {
         rows: SpilledRows {
             store,
             buf: Vec::new(),
             from: 0,
             error: None,
         },
-        head: first,
-    }
+        head: whole,
+    };
+    Ok(Streamed {
+        imu,
+        bridged: scanned.bridged,
+        processed,
+        motion_start,
+    })
 }
 
 /// Signal rows in a [`Spill`], read forwards a stretch at a time (and again from a checkpoint).

@@ -34,17 +34,28 @@ pub fn search_events(
     Ok(loaded)
 }
 
-/// The first start of motion (reference clock, s) when the start heading is to be searched
-/// (neither --start nor [platform.start] yaw_deg gives it), else `None`.
-pub fn motion_start(ctx: &Ctx, imu: &Imu) -> Option<f64> {
-    let given = ctx.campaign.config.platform.start.as_ref();
-    if ctx.req.start.is_some() || given.is_some_and(|g| g.yaw_deg.is_some()) {
-        return None;
-    }
-    let gyr = [&imu.gyr[0][..], &imu.gyr[1][..], &imu.gyr[2][..]];
-    // the rest detector `sync` ties the clocks with (it sees gentle starts the peak extraction misses)
-    let (starts, _) = nlos_core::sync::motion_events(&imu.t, &imu.acc[0], gyr, &Default::default());
-    Some(starts.first().copied().unwrap_or(imu.t[0]))
+/// Whether the start heading is searched in the data (neither --start nor [platform.start]
+/// yaw_deg gives it).
+pub fn searches(req: &Request, campaign: &nlos_io::config::Campaign) -> bool {
+    let given = campaign.config.platform.start.as_ref();
+    !(req.start.is_some() || given.is_some_and(|g| g.yaw_deg.is_some()))
+}
+
+/// The first start of motion (reference clock, s) from the x-acceleration and the gyro
+/// magnitude, found by the rest detector `sync` ties the clocks with (it sees gentle starts
+/// the peak extraction misses); the first sample's time without one.
+pub fn motion_start_of(t: &[f64], acc_x: &[f64], g: &[f64]) -> f64 {
+    let (starts, _) = nlos_core::sync::motion_events_of_norm(t, acc_x, g, &Default::default());
+    starts.first().copied().unwrap_or(t[0])
+}
+
+/// [`motion_start_of`] the whole IMU.
+pub fn motion_start(imu: &Imu) -> f64 {
+    let [x, y, z] = &imu.gyr;
+    let g: Vec<f64> = (0..imu.t.len())
+        .map(|i| nlos_core::sync::gyro_norm(x[i], y[i], z[i]))
+        .collect();
+    motion_start_of(&imu.t, &imu.acc[0], &g)
 }
 
 /// `--start X,Y,Z,YAW_DEG` (a clap value parser).
