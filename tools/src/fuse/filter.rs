@@ -76,13 +76,7 @@ fn baro_events(
     let d = super::imu::load_baro(ctx, imu, inputs)?;
     let b = &cfg.dr.baro;
     let z = nlos_core::inertial::baro_height(
-        &d.p_mobile,
-        &d.p_ref,
-        &d.temp_c,
-        b.window,
-        b.nu,
-        b.p0_mbar,
-        d.z_ref,
+        d.p_mobile, &d.p_ref, &d.temp_c, b.window, b.nu, b.p0_mbar, d.z_ref,
     );
     let mut next = imu.t[0];
     let n0 = events.len();

@@ -3,6 +3,7 @@
 use anyhow::bail;
 use nlos_core::dr::{self, ImuSlices};
 use nlos_io::Table;
+use std::borrow::Cow;
 use std::path::Path;
 
 use super::Ctx;
@@ -21,13 +22,11 @@ pub struct Imu {
 }
 
 impl Imu {
-    /// Free everything but the times (the filter reads nothing else once the signals and the
-    /// barometric heights are made).
-    pub fn keep_times(&mut self) {
+    /// Free the accelerations and rates (the prediction reads nothing of them once the signals
+    /// are made; the barometer's columns stay for its heights).
+    pub fn drop_motion(&mut self) {
         self.acc = Default::default();
         self.gyr = Default::default();
-        self.pressure = None;
-        self.temperature = None;
     }
 
     /// The samples as the dead reckoning takes them.
@@ -234,20 +233,24 @@ fn interp(t: &[f64], v: &[f64], at: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// What the barometric height (5.47) needs.
-pub struct BaroData {
+/// What the barometric height (5.47) needs (the mobile IMU's columns borrowed, not copied).
+pub struct BaroData<'a> {
     /// the mobile IMU's pressure (mbar)
-    pub p_mobile: Vec<f64>,
+    pub p_mobile: &'a [f64],
     /// the reference pressure at the mobile times (mbar)
     pub p_ref: Vec<f64>,
-    /// temperature (°C)
-    pub temp_c: Vec<f64>,
+    /// temperature (°C): the IMU's, else the campaign's
+    pub temp_c: Cow<'a, [f64]>,
     /// the reference sensor's height (m)
     pub z_ref: f64,
 }
 
 /// The reference IMU's pressure (--ref, else synced/imu_ref.parquet) and the mobile one's.
-pub fn load_baro(ctx: &Ctx, imu: &Imu, inputs: &mut Vec<String>) -> anyhow::Result<BaroData> {
+pub fn load_baro<'a>(
+    ctx: &Ctx,
+    imu: &'a Imu,
+    inputs: &mut Vec<String>,
+) -> anyhow::Result<BaroData<'a>> {
     let (a, dir, imu_path, campaign) = (ctx.req, ctx.dir, ctx.imu_path, ctx.campaign);
     let ref_path = a
         .reference
@@ -259,20 +262,21 @@ pub fn load_baro(ctx: &Ctx, imu: &Imu, inputs: &mut Vec<String>) -> anyhow::Resu
             ref_path.display()
         );
     }
-    let rt = Table::read_columns(&ref_path, &["t", "pressure"])?;
-    let t_ref = rt.f64s("t")?;
+    let mut rt = Table::read_columns(&ref_path, &["t", "pressure"])?;
+    let t_ref = rt.take_f64s("t")?;
     crate::check_increasing(&ref_path, &t_ref)?;
-    let p_ref = rt.f64s("pressure")?;
-    let p_mobile = imu.pressure.clone().ok_or_else(|| {
+    let p_ref = rt.take_f64s("pressure")?;
+    drop(rt);
+    let p_mobile = imu.pressure.as_deref().ok_or_else(|| {
         anyhow::anyhow!(
             "{}: no column `pressure` (needed by --baro)",
             imu_path.display()
         )
     })?;
-    let temp = imu
-        .temperature
-        .clone()
-        .unwrap_or_else(|| vec![campaign.config.environment.temperature_c; imu.t.len()]);
+    let temp = match &imu.temperature {
+        Some(t) => Cow::Borrowed(&t[..]),
+        None => Cow::Owned(vec![campaign.config.environment.temperature_c; imu.t.len()]),
+    };
     let z_ref = campaign.testfield.reference_position()?[2];
     inputs.push(ref_path.display().to_string());
     let p_ref = interp(&t_ref, &p_ref, &imu.t);

@@ -213,7 +213,8 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
             let (start, start_from) = start::start_pose(&ctx, data, &loaded.events, motion_start)?;
             let prepared = filter::prepare(&ctx, &imu, loaded)?;
             // the filter reads only the times and the stored signal rows: the rest is freed
-            imu.keep_times();
+            imu.drop_motion();
+            (imu.pressure, imu.temperature) = (None, None);
             processed.head = Default::default();
             let run = filter::FilterRun {
                 req,
@@ -237,19 +238,19 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
             };
             let (start, start_from) = start::start_pose(&ctx, data, &loaded.events, motion_start)?;
             let strapdown = req.method.kind == MethodKind::Strapdown;
+            // strapdown reads the raw IMU only; the dead reckoning the times, the barometer
+            // and the prediction's signals, unless its signals are written or plotted
+            if strapdown {
+                sig = Default::default();
+            } else if plan.signals.is_none() && plan.plots.is_none() {
+                imu.drop_motion();
+                sig.keep_predictor_inputs();
+            }
             let mut inputs = vec![imu_path.display().to_string()];
             let baro = match req.baro && !strapdown {
                 true => Some(imu::load_baro(&ctx, &imu, &mut inputs)?),
                 false => None,
             };
-            // strapdown reads the raw IMU only; the dead reckoning the times and the
-            // prediction's signals, unless its signals are written or plotted
-            if strapdown {
-                sig = Default::default();
-            } else if plan.signals.is_none() && plan.plots.is_none() {
-                imu.keep_times();
-                sig.keep_predictor_inputs();
-            }
             let data = Data {
                 imu: &imu,
                 sig: &sig,
@@ -297,7 +298,7 @@ fn run_dr(
         dr::strapdown(&imu.slices(), start)
     } else {
         let baro = baro.as_ref().map(|d| BaroInput {
-            p_mobile: &d.p_mobile,
+            p_mobile: d.p_mobile,
             p_ref: &d.p_ref,
             temp_c: &d.temp_c,
             z_ref: d.z_ref,
