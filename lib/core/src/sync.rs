@@ -404,10 +404,11 @@ pub fn motion_events(
     gyr: [&[f64]; 3],
     rd: &RestDetector,
 ) -> (Vec<f64>, Vec<f64>) {
-    let g: Vec<f64> = (0..t.len())
-        .map(|i| gyro_norm(gyr[0][i], gyr[1][i], gyr[2][i]))
-        .collect();
-    motion_events_of_norm(t, acc_x, &g, rd)
+    let mut sums = RestSums::with_capacity(t.len());
+    for i in 0..t.len() {
+        sums.push(acc_x[i], gyro_norm(gyr[0][i], gyr[1][i], gyr[2][i]));
+    }
+    motion_events_of_sums(t, &sums, crate::dr::median_dt(t), rd)
 }
 
 /// The gyro magnitude [`motion_events`] reads.
@@ -415,12 +416,48 @@ pub fn gyro_norm(x: f64, y: f64, z: f64) -> f64 {
     (x.powi(2) + y.powi(2) + z.powi(2)).sqrt()
 }
 
-/// [`motion_events`] from the gyro magnitude `g` ([`gyro_norm`] of each sample) instead of its
-/// three axes (a caller reading the IMU a batch at a time keeps one column, not three).
-pub fn motion_events_of_norm(
+/// The running sums [`motion_events`] reads: of the gyro magnitude, the x-acceleration and
+/// their squares, built a sample at a time (a caller reading the IMU a batch at a time keeps
+/// these, not the columns).
+#[derive(Debug, Clone)]
+pub struct RestSums {
+    p1: Vec<f64>,
+    p2: Vec<f64>,
+    pa: Vec<f64>,
+    pa2: Vec<f64>,
+}
+
+impl RestSums {
+    /// Room for `n` samples.
+    pub fn with_capacity(n: usize) -> Self {
+        let v = || {
+            let mut v = Vec::with_capacity(n + 1);
+            v.push(0.0);
+            v
+        };
+        Self {
+            p1: v(),
+            p2: v(),
+            pa: v(),
+            pa2: v(),
+        }
+    }
+
+    /// The next sample's x-acceleration and gyro magnitude ([`gyro_norm`]).
+    pub fn push(&mut self, acc_x: f64, g: f64) {
+        let i = self.p1.len() - 1;
+        self.p1.push(self.p1[i] + g);
+        self.p2.push(self.p2[i] + g * g);
+        self.pa.push(self.pa[i] + acc_x);
+        self.pa2.push(self.pa2[i] + acc_x * acc_x);
+    }
+}
+
+/// [`motion_events`] from the running sums of the samples at `t`, `dt0` apart (the median).
+pub fn motion_events_of_sums(
     t: &[f64],
-    acc_x: &[f64],
-    g: &[f64],
+    sums: &RestSums,
+    dt0: f64,
     rd: &RestDetector,
 ) -> (Vec<f64>, Vec<f64>) {
     let RestDetector {
@@ -434,16 +471,7 @@ pub fn motion_events_of_norm(
     if n < 2 * win + 2 {
         return (Vec::new(), Vec::new());
     }
-    let mut p1 = vec![0.0; n + 1];
-    let mut p2 = vec![0.0; n + 1];
-    let mut pa = vec![0.0; n + 1];
-    let mut pa2 = vec![0.0; n + 1];
-    for i in 0..n {
-        p1[i + 1] = p1[i] + g[i];
-        p2[i + 1] = p2[i] + g[i] * g[i];
-        pa[i + 1] = pa[i] + acc_x[i];
-        pa2[i + 1] = pa2[i] + acc_x[i] * acc_x[i];
-    }
+    let RestSums { p1, p2, pa, pa2 } = sums;
     let window = |i: usize, h: usize| (i.saturating_sub(h), (i + h + 1).min(n));
     let msd = |s1: &Vec<f64>, s2: &Vec<f64>, i: usize| -> f64 {
         let (a, b) = window(i, win / 2);
@@ -456,7 +484,7 @@ pub fn motion_events_of_norm(
     // the seed's route 3, still has a quiet rest; a percentile over the whole recording lands in
     // the motion when the rests are short, and a strong vibration then lifts the threshold above
     // the start's own step)
-    let block = ((1.0 / crate::dr::median_dt(t).max(1e-9)).round() as usize).max(win);
+    let block = ((1.0 / dt0.max(1e-9)).round() as usize).max(win);
     let quiet = |f: &dyn Fn(usize) -> f64| -> f64 {
         let mut best = f64::INFINITY;
         for b0 in (0..n).step_by(block) {
@@ -466,9 +494,9 @@ pub fn motion_events_of_norm(
         }
         best
     };
-    let gyr_lim = gyr_rest.max(3.0 * quiet(&|i| msd(&p1, &p2, i)));
-    let acc_lim = acc_rest.max(3.0 * quiet(&|i| msd(&pa, &pa2, i)));
-    let still = |i: usize| msd(&p1, &p2, i) < gyr_lim && msd(&pa, &pa2, i) < acc_lim;
+    let gyr_lim = gyr_rest.max(3.0 * quiet(&|i| msd(p1, p2, i)));
+    let acc_lim = acc_rest.max(3.0 * quiet(&|i| msd(pa, pa2, i)));
+    let still = |i: usize| msd(p1, p2, i) < gyr_lim && msd(pa, pa2, i) < acc_lim;
     let ma = |i: usize| -> f64 {
         let (a, b) = window(i, 2);
         (pa[b] - pa[a]) / (b - a) as f64

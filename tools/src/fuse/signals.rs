@@ -7,6 +7,7 @@
 use anyhow::bail;
 use nlos_core::dr::{self, DrConfig, ImuSlices, SignalRow, SignalRows, SignalStream, Signals};
 use nlos_core::store::{Record, Store};
+use nlos_core::sync::RestSums;
 use nlos_io::spill::Spill;
 use std::path::Path;
 
@@ -39,7 +40,7 @@ pub struct Streamed {
 }
 
 /// Read the mobile IMU at `path` twice, a row group at a time: first its times (with
-/// `searches` the x-acceleration and gyro magnitude, for the motion's start), then every
+/// `searches` the rest detector's running sums, for the motion's start), then every
 /// column into the processing with `cfg`, whose rows go to a store in `dir` holding
 /// `mem_bytes` (the start search's window also whole).
 pub fn read_and_process(
@@ -50,24 +51,27 @@ pub fn read_and_process(
     dir: &Path,
     mem_bytes: usize,
 ) -> anyhow::Result<Streamed> {
+    // the rest detector's running sums, not the columns, for the motion's start
     let rows = match searches {
         true => nlos_io::columns::row_count(path)?.unwrap_or(0),
         false => 0,
     };
-    let (mut acc_x, mut g) = (Vec::with_capacity(rows), Vec::with_capacity(rows));
+    let mut sums = RestSums::with_capacity(rows);
     let first = scan_imu(path, cfg, false, |b| {
         if searches {
-            acc_x.extend_from_slice(b.acc[0]);
             let [x, y, z] = b.gyr;
-            g.extend((0..x.len()).map(|i| nlos_core::sync::gyro_norm(x[i], y[i], z[i])));
+            for i in 0..b.t.len() {
+                sums.push(b.acc[0][i], nlos_core::sync::gyro_norm(x[i], y[i], z[i]));
+            }
         }
     })?;
-    let motion_start = searches.then(|| super::start::motion_start_of(&first.t, &acc_x, &g));
-    drop((acc_x, g));
+    let dt0 = dr::median_dt(&first.t);
+    let motion_start = searches.then(|| super::start::motion_start_of(&first.t, &sums, dt0));
+    drop(sums);
     let head = motion_start.map_or(0, |s| {
         nlos_core::start::window_samples(&first.t, s, &Default::default())
     });
-    let mut stream = SignalStream::new(cfg, dr::median_dt(&first.t));
+    let mut stream = SignalStream::new(cfg, dt0);
     drop(first);
     let mut store = Spill::new(dir, mem_bytes);
     let mut whole = Signals::default();

@@ -4,6 +4,7 @@
 use nalgebra::Vector3;
 use nlos_core::dr::{self, Start};
 use nlos_core::fusion::{Event, FilterKind, FuseConfig, Geometry};
+use nlos_core::sync::RestSums;
 
 use super::imu::Imu;
 use super::{Ctx, Data, Request};
@@ -41,21 +42,22 @@ pub fn searches(req: &Request, campaign: &nlos_io::config::Campaign) -> bool {
     !(req.start.is_some() || given.is_some_and(|g| g.yaw_deg.is_some()))
 }
 
-/// The first start of motion (reference clock, s) from the x-acceleration and the gyro
-/// magnitude, found by the rest detector `sync` ties the clocks with (it sees gentle starts
-/// the peak extraction misses); the first sample's time without one.
-pub fn motion_start_of(t: &[f64], acc_x: &[f64], g: &[f64]) -> f64 {
-    let (starts, _) = nlos_core::sync::motion_events_of_norm(t, acc_x, g, &Default::default());
+/// The first start of motion (reference clock, s) from the rest detector's running sums of
+/// the samples at `t`, `dt0` apart: the detector `sync` ties the clocks with (it sees gentle
+/// starts the peak extraction misses); the first sample's time without one.
+pub fn motion_start_of(t: &[f64], sums: &RestSums, dt0: f64) -> f64 {
+    let (starts, _) = nlos_core::sync::motion_events_of_sums(t, sums, dt0, &Default::default());
     starts.first().copied().unwrap_or(t[0])
 }
 
 /// [`motion_start_of`] the whole IMU.
 pub fn motion_start(imu: &Imu) -> f64 {
     let [x, y, z] = &imu.gyr;
-    let g: Vec<f64> = (0..imu.t.len())
-        .map(|i| nlos_core::sync::gyro_norm(x[i], y[i], z[i]))
-        .collect();
-    motion_start_of(&imu.t, &imu.acc[0], &g)
+    let mut sums = RestSums::with_capacity(imu.t.len());
+    for i in 0..imu.t.len() {
+        sums.push(imu.acc[0][i], nlos_core::sync::gyro_norm(x[i], y[i], z[i]));
+    }
+    motion_start_of(&imu.t, &sums, dr::median_dt(&imu.t))
 }
 
 /// `--start X,Y,Z,YAW_DEG` (a clap value parser).
