@@ -312,20 +312,81 @@ pub fn baro_height(
     z_ref: f64,
 ) -> Vec<f64> {
     let m = p_mobile.len().min(p_ref.len());
-    if m < n {
-        return vec![f64::NAN; m];
+    let mut h = BaroHeights::new(n, nu, p0, z_ref);
+    let mut out = Vec::with_capacity(m);
+    for k in 0..m {
+        h.push(p_mobile[k], p_ref[k], temp_c[k], &mut out);
     }
-    let mut lms = Lms::new(n, nu);
-    let mut out = vec![0.0; m];
-    for k in (n - 1)..m {
-        let a = k + 1 - n;
-        lms.adapt(&p_ref[a..=k], p0);
-        let y = lms.output(&p_mobile[a..=k]);
-        out[k] = crate::baro::height_from_pressure(y, p0, crate::baro::kelvin(temp_c[k]), z_ref);
-    }
-    let first = out[n - 1];
-    out[..n - 1].iter_mut().for_each(|v| *v = first);
+    h.finish(&mut out);
     out
+}
+
+/// [`baro_height`] a sample at a time, the same heights: none for the first `n − 1` samples,
+/// then `n` at once (the first full window's height for each), then one per sample.
+#[derive(Debug, Clone)]
+pub struct BaroHeights {
+    lms: Lms,
+    n: usize,
+    p0: f64,
+    z_ref: f64,
+    /// the last `n` reference and mobile pressures
+    win_ref: std::collections::VecDeque<f64>,
+    win_mob: std::collections::VecDeque<f64>,
+    /// the windows made contiguous for the filter
+    buf_ref: Vec<f64>,
+    buf_mob: Vec<f64>,
+    seen: usize,
+}
+
+impl BaroHeights {
+    /// The filter of `n` taps and step `nu` towards `p0`, the reference at height `z_ref`.
+    pub fn new(n: usize, nu: f64, p0: f64, z_ref: f64) -> Self {
+        Self {
+            lms: Lms::new(n, nu),
+            n,
+            p0,
+            z_ref,
+            win_ref: Default::default(),
+            win_mob: Default::default(),
+            buf_ref: Vec::with_capacity(n),
+            buf_mob: Vec::with_capacity(n),
+            seen: 0,
+        }
+    }
+
+    /// The next sample's mobile and reference pressure (mbar) and temperature (°C); the
+    /// heights now known are appended to `out`.
+    pub fn push(&mut self, p_mobile: f64, p_ref: f64, temp_c: f64, out: &mut Vec<f64>) {
+        self.win_ref.push_back(p_ref);
+        self.win_mob.push_back(p_mobile);
+        if self.win_ref.len() > self.n {
+            self.win_ref.pop_front();
+            self.win_mob.pop_front();
+        }
+        self.seen += 1;
+        if self.seen < self.n || self.n == 0 {
+            return;
+        }
+        self.buf_ref.clear();
+        self.buf_ref.extend(self.win_ref.iter());
+        self.buf_mob.clear();
+        self.buf_mob.extend(self.win_mob.iter());
+        self.lms.adapt(&self.buf_ref, self.p0);
+        let y = self.lms.output(&self.buf_mob);
+        let z =
+            crate::baro::height_from_pressure(y, self.p0, crate::baro::kelvin(temp_c), self.z_ref);
+        // the first n − 1 samples take the first full window's height
+        let copies = if self.seen == self.n { self.n } else { 1 };
+        out.extend(std::iter::repeat_n(z, copies));
+    }
+
+    /// At the recording's end: one shorter than the window has no height (NaN for each sample).
+    pub fn finish(&mut self, out: &mut Vec<f64>) {
+        if self.seen < self.n || self.n == 0 {
+            out.extend(std::iter::repeat_n(f64::NAN, self.seen));
+            self.seen = 0;
+        }
+    }
 }
 
 #[cfg(test)]

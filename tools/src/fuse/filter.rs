@@ -6,6 +6,7 @@ use nlos_core::dr::{self, Start};
 use nlos_core::fusion::{self, Diag, Event, EventKind, FuseConfig, Geometry};
 use std::path::{Path, PathBuf};
 
+use super::baro::BaroRef;
 use super::imu::Imu;
 use super::method::Obs;
 use super::plan::Plan;
@@ -65,30 +66,6 @@ pub fn cycles_path(req: &Request) -> PathBuf {
     req.cycles.clone().unwrap_or(default)
 }
 
-/// The barometric heights as events, one every `obs.baro_interval_s`; returns how many.
-fn baro_events(
-    ctx: &Ctx,
-    imu: &Imu,
-    inputs: &mut Vec<String>,
-    events: &mut Vec<Event>,
-) -> anyhow::Result<usize> {
-    let cfg = ctx.cfg;
-    let d = super::imu::load_baro(ctx, imu, inputs)?;
-    let b = &cfg.dr.baro;
-    let z = nlos_core::inertial::baro_height(
-        d.p_mobile, &d.p_ref, &d.temp_c, b.window, b.nu, b.p0_mbar, d.z_ref,
-    );
-    let mut next = imu.t[0];
-    let n0 = events.len();
-    for (k, &tk) in imu.t.iter().enumerate() {
-        if tk >= next && z[k].is_finite() {
-            events.push(Event::Baro { t: tk, z: z[k] });
-            next = tk + cfg.obs.baro_interval_s;
-        }
-    }
-    Ok(events.len() - n0)
-}
-
 /// What the filter leaves for the tables and the log line.
 pub struct Filtered {
     /// the tracks and diagnostics (the filtered rows beyond --memory in a temporary file)
@@ -113,15 +90,20 @@ pub struct Prepared {
     sources: Vec<String>,
 }
 
-/// The loaded events with the barometric heights (which need the IMU's pressure), sorted.
-pub fn prepare(ctx: &Ctx, imu: &Imu, loaded: Loaded) -> anyhow::Result<Prepared> {
+/// The loaded events with the barometric heights (made from `baro`'s reference), sorted.
+pub fn prepare(
+    ctx: &Ctx,
+    loaded: Loaded,
+    baro: Option<(Vec<Event>, &BaroRef)>,
+) -> anyhow::Result<Prepared> {
     let mut inputs = vec![ctx.imu_path.display().to_string()];
     inputs.extend(loaded.inputs);
     let mut events = loaded.events;
     let mut sources = loaded.sources;
-    if ctx.req.baro {
-        let n = baro_events(ctx, imu, &mut inputs, &mut events)?;
-        sources.push(format!("{n} barometric heights"));
+    if let Some((heights, r)) = baro {
+        inputs.push(r.path.display().to_string());
+        sources.push(format!("{} barometric heights", heights.len()));
+        events.extend(heights);
     }
     events.sort_by(|x, y| x.t().total_cmp(&y.t()));
     Ok(Prepared {

@@ -2,11 +2,8 @@
 
 use anyhow::bail;
 use nlos_core::dr::{self, ImuSlices};
-use nlos_io::Table;
-use std::borrow::Cow;
 use std::path::Path;
 
-use super::Ctx;
 /// The mobile IMU's samples (reference clock, SI units).
 pub struct Imu {
     /// times (s)
@@ -98,27 +95,32 @@ impl Checks<'_> {
     }
 }
 
-/// What a scan of the mobile IMU keeps whole: the times, the barometer's columns (with `baro`),
-/// and how many gaps were bridged.
+/// What a scan of the mobile IMU keeps whole: the times, and how many gaps were bridged.
 pub struct Scanned {
     /// times (s)
     pub t: Vec<f64>,
-    /// pressure (mbar), where logged and asked for
-    pub pressure: Option<Vec<f64>>,
-    /// temperature (°C), where logged and asked for
-    pub temperature: Option<Vec<f64>>,
     /// intervals longer than 1.5 median intervals
     pub bridged: usize,
 }
 
+/// One row group of the mobile IMU.
+pub struct ImuBatch<'a> {
+    /// the samples
+    pub imu: ImuSlices<'a>,
+    /// pressure (mbar), where logged and asked for
+    pub pressure: Option<&'a [f64]>,
+    /// temperature (°C), where logged and asked for
+    pub temperature: Option<&'a [f64]>,
+}
+
 /// Read and check the mobile IMU a row group at a time (with `baro` its pressure and temperature
-/// too, kept whole): every cell finite, times strictly increasing, no gap longer than
-/// `max_gap`, no saturated sample, at least a window of rows. `each` gets every batch's samples.
+/// too, where logged): every cell finite, times strictly increasing, no gap longer than
+/// `max_gap`, no saturated sample, at least a window of rows. `each` gets every row group.
 pub fn scan_imu(
     path: &Path,
     cfg: &dr::DrConfig,
     baro: bool,
-    mut each: impl FnMut(&ImuSlices),
+    mut each: impl FnMut(&ImuBatch) -> anyhow::Result<()>,
 ) -> anyhow::Result<Scanned> {
     if !path.exists() {
         bail!(
@@ -128,25 +130,17 @@ pub fn scan_imu(
     }
     let have = nlos_io::columns::column_names(path)?;
     let mut names: Vec<String> = IMU_COLUMNS.iter().map(|s| s.to_string()).collect();
-    if baro {
-        names.extend(
-            BARO_COLUMNS
-                .iter()
-                .filter(|c| have.iter().any(|h| h == *c))
-                .map(|c| c.to_string()),
-        );
+    let mut extra = [None, None];
+    for (i, c) in BARO_COLUMNS.iter().enumerate() {
+        if baro && have.iter().any(|h| h == c) {
+            extra[i] = Some(names.len());
+            names.push(c.to_string());
+        }
     }
-    let (has_p, has_temp) = (
-        names.iter().any(|n| n == "pressure"),
-        names.iter().any(|n| n == "temperature"),
-    );
-    // the whole columns kept are reserved once (not doubled past their length)
+    // the times are reserved once (not doubled past their length)
     let rows = nlos_io::columns::row_count(path)?.unwrap_or(0);
-    let col = || Vec::with_capacity(rows);
     let mut out = Scanned {
-        t: col(),
-        pressure: has_p.then(col),
-        temperature: has_temp.then(col),
+        t: Vec::with_capacity(rows),
         bridged: 0,
     };
     let mut checks = Checks {
@@ -157,24 +151,21 @@ pub fn scan_imu(
     // a failed check stops the reading; its error is the one reported
     let mut failed = None;
     let read = nlos_io::columns::for_each_row_batch(path, &names, |row0, c| {
-        let imu = ImuSlices {
-            t: &c[0],
-            acc: [&c[1], &c[2], &c[3]],
-            gyr: [&c[4], &c[5], &c[6]],
+        let batch = ImuBatch {
+            imu: ImuSlices {
+                t: &c[0],
+                acc: [&c[1], &c[2], &c[3]],
+                gyr: [&c[4], &c[5], &c[6]],
+            },
+            pressure: extra[0].map(|i| &c[i][..]),
+            temperature: extra[1].map(|i| &c[i][..]),
         };
-        if let Err(e) = checks.batch(row0, &imu) {
+        let done = checks.batch(row0, &batch.imu).and_then(|_| each(&batch));
+        if let Err(e) = done {
             failed = Some(e);
             return Err(nlos_io::IoError::content(path, "stopped"));
         }
         out.t.extend_from_slice(&c[0]);
-        let mut extra = c[7..].iter();
-        for col in [&mut out.pressure, &mut out.temperature]
-            .into_iter()
-            .flatten()
-        {
-            col.extend_from_slice(extra.next().expect("asked for"));
-        }
-        each(&imu);
         Ok(())
     });
     if let Some(e) = failed {
@@ -197,93 +188,28 @@ pub fn scan_imu(
 /// Read and check the mobile IMU whole ([`scan_imu`]'s checks).
 pub fn read_imu(path: &Path, cfg: &dr::DrConfig, baro: bool) -> anyhow::Result<(Imu, usize)> {
     let (mut acc, mut gyr): ([Vec<f64>; 3], [Vec<f64>; 3]) = Default::default();
+    let (mut pressure, mut temperature) = (None::<Vec<f64>>, None::<Vec<f64>>);
     let s = scan_imu(path, cfg, baro, |b| {
         for i in 0..3 {
-            acc[i].extend_from_slice(b.acc[i]);
-            gyr[i].extend_from_slice(b.gyr[i]);
+            acc[i].extend_from_slice(b.imu.acc[i]);
+            gyr[i].extend_from_slice(b.imu.gyr[i]);
         }
+        for (whole, part) in [
+            (&mut pressure, b.pressure),
+            (&mut temperature, b.temperature),
+        ] {
+            if let Some(p) = part {
+                whole.get_or_insert_with(Vec::new).extend_from_slice(p);
+            }
+        }
+        Ok(())
     })?;
     let imu = Imu {
         t: s.t,
         acc,
         gyr,
-        pressure: s.pressure,
-        temperature: s.temperature,
+        pressure,
+        temperature,
     };
     Ok((imu, s.bridged))
-}
-
-/// Linear interpolation of (t, v) at `at` (held at the ends).
-fn interp(t: &[f64], v: &[f64], at: &[f64]) -> Vec<f64> {
-    let mut j = 0;
-    at.iter()
-        .map(|&x| {
-            if x <= t[0] {
-                return v[0];
-            }
-            if x >= t[t.len() - 1] {
-                return v[v.len() - 1];
-            }
-            while t[j + 1] < x {
-                j += 1;
-            }
-            let f = (x - t[j]) / (t[j + 1] - t[j]);
-            v[j] + f * (v[j + 1] - v[j])
-        })
-        .collect()
-}
-
-/// What the barometric height (5.47) needs (the mobile IMU's columns borrowed, not copied).
-pub struct BaroData<'a> {
-    /// the mobile IMU's pressure (mbar)
-    pub p_mobile: &'a [f64],
-    /// the reference pressure at the mobile times (mbar)
-    pub p_ref: Vec<f64>,
-    /// temperature (°C): the IMU's, else the campaign's
-    pub temp_c: Cow<'a, [f64]>,
-    /// the reference sensor's height (m)
-    pub z_ref: f64,
-}
-
-/// The reference IMU's pressure (--ref, else synced/imu_ref.parquet) and the mobile one's.
-pub fn load_baro<'a>(
-    ctx: &Ctx,
-    imu: &'a Imu,
-    inputs: &mut Vec<String>,
-) -> anyhow::Result<BaroData<'a>> {
-    let (a, dir, imu_path, campaign) = (ctx.req, ctx.dir, ctx.imu_path, ctx.campaign);
-    let ref_path = a
-        .reference
-        .clone()
-        .unwrap_or_else(|| dir.join("synced/imu_ref.parquet"));
-    if !ref_path.exists() {
-        bail!(
-            "--baro needs the reference IMU's pressure: {}: no such file",
-            ref_path.display()
-        );
-    }
-    let mut rt = Table::read_columns(&ref_path, &["t", "pressure"])?;
-    let t_ref = rt.take_f64s("t")?;
-    crate::check_increasing(&ref_path, &t_ref)?;
-    let p_ref = rt.take_f64s("pressure")?;
-    drop(rt);
-    let p_mobile = imu.pressure.as_deref().ok_or_else(|| {
-        anyhow::anyhow!(
-            "{}: no column `pressure` (needed by --baro)",
-            imu_path.display()
-        )
-    })?;
-    let temp = match &imu.temperature {
-        Some(t) => Cow::Borrowed(&t[..]),
-        None => Cow::Owned(vec![campaign.config.environment.temperature_c; imu.t.len()]),
-    };
-    let z_ref = campaign.testfield.reference_position()?[2];
-    inputs.push(ref_path.display().to_string());
-    let p_ref = interp(&t_ref, &p_ref, &imu.t);
-    Ok(BaroData {
-        p_mobile,
-        p_ref,
-        temp_c: temp,
-        z_ref,
-    })
 }

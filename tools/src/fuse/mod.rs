@@ -1,6 +1,7 @@
 //! `fuse`: tracks from the IMU (dead reckoning, seed ch. 5) and, on top of it, the Kalman
 //! fusion of UWB, MILPS, baselines and the barometric height.
 
+mod baro;
 mod filter;
 mod imu;
 pub mod method;
@@ -147,7 +148,6 @@ pub struct Finished {
 pub(crate) struct Ctx<'a> {
     req: &'a Request,
     cfg: &'a FuseConfig,
-    dir: &'a Path,
     campaign: &'a nlos_io::config::Campaign,
     imu_path: &'a Path,
     bridged: usize,
@@ -176,12 +176,24 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         .unwrap_or(Path::new("."))
         .to_path_buf();
     // the Kalman methods read the IMU a row group at a time into a store of signal rows
+    let baro_ref = match req.baro && req.method.kind != MethodKind::Strapdown {
+        true => Some(baro::BaroRef::load(req, &campaign)?),
+        false => None,
+    };
     let (mut imu, bridged, streamed) = match req.method.is_filter() {
         true => {
             let mem = req.memory_bytes();
-            let s =
-                signals::read_and_process(&imu_path, &cfg.dr, req.baro, searches, &spill_dir, mem)?;
-            (s.imu, s.bridged, Some((s.processed, s.motion_start)))
+            let (b, interval) = (&cfg.dr.baro, cfg.obs.baro_interval_s);
+            let feed = baro_ref
+                .as_ref()
+                .map(|r| baro::BaroFeed::new(r, b, interval));
+            let s = signals::read_and_process(&imu_path, &cfg.dr, feed, searches, &spill_dir, mem)?;
+            let heights = s.baro_events.zip(baro_ref.as_ref());
+            (
+                s.imu,
+                s.bridged,
+                Some((s.processed, s.motion_start, heights)),
+            )
         }
         false => {
             let (imu, bridged) = imu::read_imu(&imu_path, &cfg.dr, req.baro)?;
@@ -197,7 +209,6 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
     let ctx = Ctx {
         req,
         cfg: &cfg,
-        dir,
         campaign: &campaign,
         imu_path: &imu_path,
         bridged,
@@ -205,16 +216,13 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         search_dir: &search_dir,
     };
     let log = match streamed {
-        Some((mut processed, motion_start)) => {
+        Some((mut processed, motion_start, heights)) => {
             let data = Data {
                 imu: &imu,
                 sig: &processed.head,
             };
             let (start, start_from) = start::start_pose(&ctx, data, &loaded.events, motion_start)?;
-            let prepared = filter::prepare(&ctx, &imu, loaded)?;
-            // the filter reads only the times and the stored signal rows: the rest is freed
-            imu.drop_motion();
-            (imu.pressure, imu.temperature) = (None, None);
+            let prepared = filter::prepare(&ctx, loaded, heights)?;
             processed.head = Default::default();
             let run = filter::FilterRun {
                 req,
@@ -247,9 +255,12 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
                 sig.keep_predictor_inputs();
             }
             let mut inputs = vec![imu_path.display().to_string()];
-            let baro = match req.baro && !strapdown {
-                true => Some(imu::load_baro(&ctx, &imu, &mut inputs)?),
-                false => None,
+            let baro = match &baro_ref {
+                Some(r) => {
+                    inputs.push(r.path.display().to_string());
+                    Some(baro::load_baro(r, &imu, &imu_path)?)
+                }
+                None => None,
             };
             let data = Data {
                 imu: &imu,
@@ -284,7 +295,7 @@ struct DrStart<'a> {
 fn run_dr(
     ctx: &Ctx,
     data: Data,
-    baro: Option<imu::BaroData>,
+    baro: Option<baro::BaroData>,
     inputs: Vec<String>,
     start: &DrStart,
     plan: &Plan,

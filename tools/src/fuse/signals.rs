@@ -11,6 +11,7 @@ use nlos_core::sync::RestSums;
 use nlos_io::spill::Spill;
 use std::path::Path;
 
+use super::baro::BaroFeed;
 use super::imu::{scan_imu, Imu};
 
 /// Samples pushed into the stream at a time.
@@ -26,10 +27,10 @@ pub struct Processed {
     pub head: Signals,
 }
 
-/// The IMU read for a Kalman method: the times and barometer's columns whole, the signals in a
-/// store, the motion's start where the heading is searched.
+/// The IMU read for a Kalman method: the times whole, the signals in a store, the motion's
+/// start where the heading is searched, the barometric heights where asked for.
 pub struct Streamed {
-    /// the times and the barometer's columns (no accelerations or rates)
+    /// the times (no other column)
     pub imu: Imu,
     /// intervals longer than 1.5 median intervals
     pub bridged: usize,
@@ -37,16 +38,18 @@ pub struct Streamed {
     pub processed: Processed,
     /// the first start of motion, when `searches`
     pub motion_start: Option<f64>,
+    /// the barometric heights kept as events (with a feed)
+    pub baro_events: Option<Vec<nlos_core::fusion::Event>>,
 }
 
 /// Read the mobile IMU at `path` twice, a row group at a time: first its times (with
 /// `searches` the rest detector's running sums, for the motion's start), then every
 /// column into the processing with `cfg`, whose rows go to a store in `dir` holding
-/// `mem_bytes` (the start search's window also whole).
+/// `mem_bytes` (the start search's window also whole), and the pressures into `baro`.
 pub fn read_and_process(
     path: &Path,
     cfg: &DrConfig,
-    baro: bool,
+    mut baro: Option<BaroFeed>,
     searches: bool,
     dir: &Path,
     mem_bytes: usize,
@@ -59,11 +62,15 @@ pub fn read_and_process(
     let mut sums = RestSums::with_capacity(rows);
     let first = scan_imu(path, cfg, false, |b| {
         if searches {
-            let [x, y, z] = b.gyr;
-            for i in 0..b.t.len() {
-                sums.push(b.acc[0][i], nlos_core::sync::gyro_norm(x[i], y[i], z[i]));
+            let [x, y, z] = b.imu.gyr;
+            for i in 0..b.imu.t.len() {
+                sums.push(
+                    b.imu.acc[0][i],
+                    nlos_core::sync::gyro_norm(x[i], y[i], z[i]),
+                );
             }
         }
+        Ok(())
     })?;
     let dt0 = dr::median_dt(&first.t);
     let motion_start = searches.then(|| super::start::motion_start_of(&first.t, &sums, dt0));
@@ -83,7 +90,11 @@ pub fn read_and_process(
             whole.append(s);
         }
     };
-    let scanned = scan_imu(path, cfg, baro, |b| {
+    let scanned = scan_imu(path, cfg, baro.is_some(), |batch| {
+        if let Some(f) = &mut baro {
+            f.batch(batch.imu.t, batch.pressure, batch.temperature, path)?;
+        }
+        let b = &batch.imu;
         for a in (0..b.t.len()).step_by(CHUNK) {
             let e = (a + CHUNK).min(b.t.len());
             stream.push(&ImuSlices {
@@ -93,6 +104,7 @@ pub fn read_and_process(
             });
             keep(stream.take(), &mut store);
         }
+        Ok(())
     })?;
     stream.finish();
     keep(stream.take(), &mut store);
@@ -100,8 +112,8 @@ pub fn read_and_process(
         t: scanned.t,
         acc: Default::default(),
         gyr: Default::default(),
-        pressure: scanned.pressure,
-        temperature: scanned.temperature,
+        pressure: None,
+        temperature: None,
     };
     let processed = Processed {
         rows: SpilledRows {
@@ -117,6 +129,7 @@ pub fn read_and_process(
         bridged: scanned.bridged,
         processed,
         motion_start,
+        baro_events: baro.map(BaroFeed::finish),
     })
 }
 
