@@ -154,9 +154,7 @@ pub fn for_each_f64_column_batches(
 ) -> Result<()> {
     match Format::of(path)? {
         Format::Parquet => {
-            let have = column_names(path)?;
-            check_names(path, &have, names)?;
-            let meta = parquet_metadata(path)?;
+            let meta = checked_metadata(path, names)?;
             for (i, n) in names.iter().enumerate() {
                 sink.begin(i, meta.num_rows)?;
                 parquet_batches(path, &meta, n, BATCH_ROWS, sink)?;
@@ -193,9 +191,7 @@ pub fn for_each_row_batch(
     use rayon::prelude::*;
     match Format::of(path)? {
         Format::Parquet => {
-            let have = column_names(path)?;
-            check_names(path, &have, names)?;
-            let meta = parquet_metadata(path)?;
+            let meta = checked_metadata(path, names)?;
             // whole row groups: polars decodes a whole group to slice it
             for sl in slices(&meta, usize::MAX) {
                 let cols: Vec<Result<Vec<f64>>> = names
@@ -203,19 +199,10 @@ pub fn for_each_row_batch(
                     .map(|n| {
                         let ca = read_slice(path, &meta, n, sl)?;
                         let mut out = Vec::with_capacity(sl.len);
-                        let mut row = sl.row0;
-                        for arr in ca.downcast_iter() {
-                            let values = arr.values().as_slice();
-                            if let Some(valid) = arr.validity() {
-                                if let Some(i) = (0..values.len()).find(|&i| !valid.get_bit(i)) {
-                                    let what = "empty cell".into();
-                                    return Err(bad(path, Format::Parquet, row + i, n, what));
-                                }
-                            }
-                            check_finite(path, n, row, values)?;
-                            out.extend_from_slice(values);
-                            row += values.len();
-                        }
+                        checked_pieces(path, n, sl.row0, &ca, |_, v| {
+                            out.extend_from_slice(v);
+                            Ok(())
+                        })?;
                         Ok(out)
                     })
                     .collect();
@@ -233,6 +220,43 @@ pub fn for_each_row_batch(
             each(0, &cols)
         }
     }
+}
+
+/// A Parquet file's metadata, once the columns `names` are known to be in it.
+fn checked_metadata(path: &Path, names: &[String]) -> Result<pl::FileMetadataRef> {
+    let have = column_names(path)?;
+    check_names(path, &have, names)?;
+    parquet_metadata(path)
+}
+
+/// The pieces of column `name` decoded from row `row0` on, each handed to `each` with its first
+/// row once no cell of it is empty or non-finite.
+fn checked_pieces(
+    path: &Path,
+    name: &str,
+    row0: usize,
+    ca: &pl::Float64Chunked,
+    mut each: impl FnMut(usize, &[f64]) -> Result<()>,
+) -> Result<()> {
+    let mut row = row0;
+    for arr in ca.downcast_iter() {
+        let values = arr.values().as_slice();
+        if let Some(valid) = arr.validity() {
+            if let Some(i) = (0..values.len()).find(|&i| !valid.get_bit(i)) {
+                return Err(bad(
+                    path,
+                    Format::Parquet,
+                    row + i,
+                    name,
+                    "empty cell".into(),
+                ));
+            }
+        }
+        check_finite(path, name, row, values)?;
+        each(row, values)?;
+        row += values.len();
+    }
+    Ok(())
 }
 
 /// A Parquet file's metadata (row groups and their sizes), read once.
@@ -290,24 +314,7 @@ fn parquet_batches(
             .map(|sl| read_slice(path, meta, name, *sl))
             .collect();
         for (sl, ca) in group.iter().zip(decoded) {
-            let mut row = sl.row0;
-            for arr in ca?.downcast_iter() {
-                let values = arr.values().as_slice();
-                if let Some(valid) = arr.validity() {
-                    if let Some(i) = (0..values.len()).find(|&i| !valid.get_bit(i)) {
-                        return Err(bad(
-                            path,
-                            Format::Parquet,
-                            row + i,
-                            name,
-                            "empty cell".into(),
-                        ));
-                    }
-                }
-                check_finite(path, name, row, values)?;
-                sink.batch(row, values)?;
-                row += values.len();
-            }
+            checked_pieces(path, name, sl.row0, &ca?, |row, v| sink.batch(row, v))?;
         }
     }
     Ok(())
@@ -617,6 +624,51 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("row 300002, column `a`: empty cell"), "{e}");
+    }
+
+    #[test]
+    fn rows_of_several_columns_come_back_a_row_group_at_a_time_and_bad_cells_are_named() {
+        let d = tempfile::tempdir().unwrap();
+        let prov = Provenance::now("t", "0", vec![]);
+        let n = 600_000;
+        let a: Vec<f64> = (0..n).map(|i| i as f64 * 0.25).collect();
+        let b: Vec<f64> = (0..n).map(|i| (i % 11) as f64).collect();
+        let p = d.path().join("rows.parquet");
+        let write = |a: &[f64], b: &[f64]| {
+            Table::new()
+                .with("a", Column::F64(a.to_vec()))
+                .with("b", Column::F64(b.to_vec()))
+                .write(&p, &prov)
+                .unwrap()
+        };
+        write(&a, &b);
+        assert_eq!(row_count(&p).unwrap(), Some(n));
+        let (mut got_a, mut got_b, mut starts) = (Vec::new(), Vec::new(), Vec::new());
+        for_each_row_batch(&p, &["b".into(), "a".into()], |row0, c| {
+            assert_eq!(c[0].len(), c[1].len());
+            starts.push(row0);
+            got_b.extend_from_slice(&c[0]);
+            got_a.extend_from_slice(&c[1]);
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!((got_a, got_b), (a.clone(), b.clone()));
+        assert_eq!(starts, vec![0, 262_144, 524_288], "one batch per row group");
+        // a bad cell of the second column in the last row group: named by its row in the file
+        let mut bad_b = b;
+        bad_b[590_001] = f64::INFINITY;
+        write(&a, &bad_b);
+        let e = for_each_row_batch(&p, &["a".into(), "b".into()], |_, _| Ok(()))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("row 590002, column `b`") && e.contains("inf"),
+            "{e}"
+        );
+        let e = for_each_row_batch(&p, &["a".into(), "c".into()], |_, _| Ok(()))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("missing column `c`"), "{e}");
     }
 
     #[test]
