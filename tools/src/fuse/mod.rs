@@ -170,40 +170,19 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
     let run_name = plan::run_name(&req.method, &cfg, req.baro);
     let plan = plan::plan_outputs(req, &campaign_file, &imu_path, &run_name)?;
     let searches = start::searches(req, &campaign);
-    let spill_dir = plan
-        .out_tmp
-        .parent()
-        .unwrap_or(Path::new("."))
-        .to_path_buf();
-    // the Kalman methods read the IMU a row group at a time into a store of signal rows
     let baro_ref = match req.baro && req.method.kind != MethodKind::Strapdown {
         true => Some(baro::BaroRef::load(req, &campaign)?),
         false => None,
     };
-    let (mut imu, bridged, streamed) = match req.method.is_filter() {
-        true => {
-            let mem = req.memory_bytes();
-            let (b, interval) = (&cfg.dr.baro, cfg.obs.baro_interval_s);
-            let feed = baro_ref
-                .as_ref()
-                .map(|r| baro::BaroFeed::new(r, b, interval));
-            let s = signals::read_and_process(&imu_path, &cfg.dr, feed, searches, &spill_dir, mem)?;
-            let heights = s.baro_events.zip(baro_ref.as_ref());
-            (
-                s.imu,
-                s.bridged,
-                Some((s.processed, s.motion_start, heights)),
-            )
-        }
-        false => {
-            let (imu, bridged) = imu::read_imu(&imu_path, &cfg.dr, req.baro)?;
-            (imu, bridged, None)
-        }
+    let input = read_input(req, &cfg, &imu_path, &plan, searches, baro_ref.as_ref())?;
+    let (imu, bridged) = match &input {
+        Input::Streamed(s) => (&s.imu, s.bridged),
+        Input::Whole { imu, bridged } => (imu, *bridged),
     };
     let mut geo = crate::events::geometry(&campaign);
     let loaded = match req.method.is_filter() {
-        true => filter::method_events(req, &cfg, &campaign, &imu, &mut geo)?,
-        false => start::search_events(req, &cfg, &campaign, &imu, &mut geo)?,
+        true => filter::method_events(req, &cfg, &campaign, imu, &mut geo)?,
+        false => start::search_events(req, &cfg, &campaign, imu, &mut geo)?,
     };
     let search_dir = plan.out.parent().map(Path::to_path_buf).unwrap_or_default();
     let ctx = Ctx {
@@ -215,74 +194,125 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         geo: &geo,
         search_dir: &search_dir,
     };
-    let log = match streamed {
-        Some((mut processed, motion_start, heights)) => {
-            let data = Data {
-                imu: &imu,
-                sig: &processed.head,
-            };
-            let (start, start_from) = start::start_pose(&ctx, data, &loaded.events, motion_start)?;
-            let prepared = filter::prepare(&ctx, loaded, heights)?;
-            processed.head = Default::default();
-            let run = filter::FilterRun {
-                req,
-                cfg: &cfg,
-                geo: &geo,
-                t: &imu.t,
-                start: &start,
-                plan: &plan,
-            };
-            let mut done = filter::run_filter(&run, &mut processed.rows, prepared)?;
-            // the tables need neither the IMU nor its signals: freed before they are built
-            drop((imu, processed));
-            filter::write_filtered(req, &mut done, &start_from, bridged, &plan)?
-        }
-        None => {
+    let log = match input {
+        Input::Streamed(s) => run_kalman(&ctx, &plan, s, loaded, baro_ref.as_ref())?,
+        Input::Whole { imu, .. } => {
             let motion_start = searches.then(|| start::motion_start(&imu));
-            let mut sig = dr::process(&imu.slices(), &cfg.dr);
-            let data = Data {
-                imu: &imu,
-                sig: &sig,
-            };
-            let (start, start_from) = start::start_pose(&ctx, data, &loaded.events, motion_start)?;
-            let strapdown = req.method.kind == MethodKind::Strapdown;
-            // strapdown reads the raw IMU only; the dead reckoning the times, the barometer
-            // and the prediction's signals, unless its signals are written or plotted
-            if strapdown {
-                sig = Default::default();
-            } else if plan.signals.is_none() && plan.plots.is_none() {
-                imu.drop_motion();
-                sig.keep_predictor_inputs();
-            }
-            let mut inputs = vec![imu_path.display().to_string()];
-            let baro = match &baro_ref {
-                Some(r) => {
-                    inputs.push(r.path.display().to_string());
-                    Some(baro::load_baro(r, &imu, &imu_path)?)
-                }
-                None => None,
-            };
-            let data = Data {
-                imu: &imu,
-                sig: &sig,
-            };
-            run_dr(
-                &ctx,
-                data,
-                baro,
-                inputs,
-                &DrStart {
-                    start: &start,
-                    from: &start_from,
-                },
-                &plan,
-            )?
+            run_dead_reckoning(&ctx, &plan, imu, &loaded, baro_ref.as_ref(), motion_start)?
         }
     };
     Ok(Finished {
         outs: plan.outs,
         log,
     })
+}
+
+/// The mobile IMU as a method reads it (one per run: the size of the variants does not matter).
+#[allow(clippy::large_enum_variant)]
+enum Input {
+    /// the Kalman methods: a row group at a time into a store of signal rows
+    Streamed(signals::Streamed),
+    /// dead reckoning and strapdown: whole
+    Whole { imu: imu::Imu, bridged: usize },
+}
+
+/// Read the mobile IMU as the method reads it (with its barometric heights for a Kalman method).
+fn read_input(
+    req: &Request,
+    cfg: &FuseConfig,
+    imu_path: &Path,
+    plan: &Plan,
+    searches: bool,
+    baro_ref: Option<&baro::BaroRef>,
+) -> anyhow::Result<Input> {
+    if !req.method.is_filter() {
+        let (imu, bridged) = imu::read_imu(imu_path, &cfg.dr, req.baro)?;
+        return Ok(Input::Whole { imu, bridged });
+    }
+    let spill_dir = plan.out_tmp.parent().unwrap_or(Path::new("."));
+    let (b, interval) = (&cfg.dr.baro, cfg.obs.baro_interval_s);
+    let feed = baro_ref.map(|r| baro::BaroFeed::new(r, b, interval));
+    let mem = req.memory_bytes();
+    let s = signals::read_and_process(imu_path, &cfg.dr, feed, searches, spill_dir, mem)?;
+    Ok(Input::Streamed(s))
+}
+
+/// A Kalman method over the stored signal rows; returns the log line.
+fn run_kalman(
+    ctx: &Ctx,
+    plan: &Plan,
+    s: signals::Streamed,
+    loaded: crate::events::Loaded,
+    baro_ref: Option<&baro::BaroRef>,
+) -> anyhow::Result<String> {
+    let signals::Streamed {
+        imu,
+        mut processed,
+        motion_start,
+        baro_events,
+        ..
+    } = s;
+    let data = Data {
+        imu: &imu,
+        sig: &processed.head,
+    };
+    let (start, start_from) = start::start_pose(ctx, data, &loaded.events, motion_start)?;
+    let prepared = filter::prepare(ctx, loaded, baro_events.zip(baro_ref))?;
+    processed.head = Default::default();
+    let run = filter::FilterRun {
+        req: ctx.req,
+        cfg: ctx.cfg,
+        geo: ctx.geo,
+        t: &imu.t,
+        start: &start,
+        plan,
+    };
+    let mut done = filter::run_filter(&run, &mut processed.rows, prepared)?;
+    // the tables need neither the IMU nor its signals: freed before they are built
+    drop((imu, processed));
+    filter::write_filtered(ctx.req, &mut done, &start_from, ctx.bridged, plan)
+}
+
+/// Dead reckoning or strapdown over the whole IMU; returns the log line.
+fn run_dead_reckoning(
+    ctx: &Ctx,
+    plan: &Plan,
+    mut imu: imu::Imu,
+    loaded: &crate::events::Loaded,
+    baro_ref: Option<&baro::BaroRef>,
+    motion_start: Option<f64>,
+) -> anyhow::Result<String> {
+    let mut sig = dr::process(&imu.slices(), &ctx.cfg.dr);
+    let data = Data {
+        imu: &imu,
+        sig: &sig,
+    };
+    let (start, start_from) = start::start_pose(ctx, data, &loaded.events, motion_start)?;
+    // strapdown reads the raw IMU only; the dead reckoning the times, the barometer and the
+    // prediction's signals, unless its signals are written or plotted
+    if ctx.req.method.kind == MethodKind::Strapdown {
+        sig = Default::default();
+    } else if plan.signals.is_none() && plan.plots.is_none() {
+        imu.drop_motion();
+        sig.keep_predictor_inputs();
+    }
+    let mut inputs = vec![ctx.imu_path.display().to_string()];
+    let baro = match baro_ref {
+        Some(r) => {
+            inputs.push(r.path.display().to_string());
+            Some(baro::load_baro(r, &imu, ctx.imu_path)?)
+        }
+        None => None,
+    };
+    let data = Data {
+        imu: &imu,
+        sig: &sig,
+    };
+    let dr_start = DrStart {
+        start: &start,
+        from: &start_from,
+    };
+    run_dr(ctx, data, baro, inputs, &dr_start, plan)
 }
 
 /// The start pose and how it was found (for the log line).
