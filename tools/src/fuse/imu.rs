@@ -226,34 +226,29 @@ mod tests {
         }
     }
 
+    fn fresh(cfg: &dr::DrConfig) -> Checks<'_> {
+        Checks {
+            path: Path::new("imu.parquet"),
+            cfg,
+            last_t: None,
+        }
+    }
+
     #[test]
     fn the_checks_carry_from_one_row_group_to_the_next() {
         let cfg = dr::DrConfig::default();
-        let path = Path::new("imu.parquet");
         let z = [0.0; 3];
-        let mut c = Checks {
-            path,
-            cfg: &cfg,
-            last_t: None,
-        };
+        let mut c = fresh(&cfg);
         c.batch(0, &batch(&[0.0, 0.005, 0.010], &z)).unwrap();
         // the next group starts at or before the last time: its first row is named
         let e = c.batch(3, &batch(&[0.010, 0.015, 0.020], &z)).unwrap_err();
         assert!(e.to_string().contains("row 4, column `t`"), "{e}");
-        let mut c = Checks {
-            path,
-            cfg: &cfg,
-            last_t: None,
-        };
+        let mut c = fresh(&cfg);
         c.batch(0, &batch(&[0.0, 0.005, 0.010], &z)).unwrap();
         let e = c.batch(3, &batch(&[9.0, 9.005, 9.010], &z)).unwrap_err();
         assert!(e.to_string().contains("row 4: a gap of 8.990 s"), "{e}");
         // a saturated sample in the second group is named by its row in the file
-        let mut c = Checks {
-            path,
-            cfg: &cfg,
-            last_t: None,
-        };
+        let mut c = fresh(&cfg);
         c.batch(0, &batch(&[0.0, 0.005, 0.010], &z)).unwrap();
         let big = [0.0, 1e6, 0.0];
         let e = c
