@@ -49,9 +49,9 @@ struct Args {
     /// also run the fixed-interval RTS smoother and write <out stem>+smooth.<ext> beside --out
     #[arg(long)]
     smooth: bool,
-    /// Kalman methods: MB of the filtered track (25 minutes at 200 Hz) and as many of smoother
-    /// nodes (21 minutes) held in memory; a longer run keeps the older ones in temporary files
-    /// beside the track, which the system removes when fuse ends
+    /// Kalman methods: MB each of the processed signals, the filtered track and the smoother's
+    /// nodes held in memory (default 32: 17, 13 and 10 minutes at 200 Hz); a longer run keeps
+    /// the older ones in temporary files beside the track, which the system removes when fuse ends
     #[arg(long, value_name = "MB")]
     memory: Option<usize>,
     /// MILPS as distance and elevation (3.7)–(3.9), without the heading
