@@ -122,6 +122,46 @@ pub fn scan_imu(
     baro: bool,
     mut each: impl FnMut(&ImuBatch) -> anyhow::Result<()>,
 ) -> anyhow::Result<Scanned> {
+    // the times are reserved once (not doubled past their length)
+    let rows = match path.exists() {
+        true => nlos_io::columns::row_count(path)?.unwrap_or(0),
+        false => 0,
+    };
+    let mut out = Scanned {
+        t: Vec::with_capacity(rows),
+        bridged: 0,
+    };
+    let mut checks = Checks {
+        path,
+        cfg,
+        last_t: None,
+    };
+    read_batches(path, baro, |batch| {
+        checks.batch(out.t.len(), &batch.imu)?;
+        each(batch)?;
+        out.t.extend_from_slice(batch.imu.t);
+        Ok(())
+    })?;
+    if out.t.len() < cfg.window.max(3) {
+        bail!(
+            "{}: {} rows, fewer than the window of {} samples",
+            path.display(),
+            out.t.len(),
+            cfg.window
+        );
+    }
+    let dt0 = dr::median_dt(&out.t);
+    out.bridged = out.t.windows(2).filter(|w| w[1] - w[0] > 1.5 * dt0).count();
+    Ok(out)
+}
+
+/// The mobile IMU's row groups as they are (every cell finite, nothing else checked: a file
+/// [`scan_imu`] passed is read again with this).
+pub fn read_batches(
+    path: &Path,
+    baro: bool,
+    mut each: impl FnMut(&ImuBatch) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
     if !path.exists() {
         bail!(
             "{}: no such file (run `sync` first, or give --imu)",
@@ -137,20 +177,9 @@ pub fn scan_imu(
             names.push(c.to_string());
         }
     }
-    // the times are reserved once (not doubled past their length)
-    let rows = nlos_io::columns::row_count(path)?.unwrap_or(0);
-    let mut out = Scanned {
-        t: Vec::with_capacity(rows),
-        bridged: 0,
-    };
-    let mut checks = Checks {
-        path,
-        cfg,
-        last_t: None,
-    };
-    // a failed check stops the reading; its error is the one reported
+    // a failed step stops the reading; its error is the one reported
     let mut failed = None;
-    let read = nlos_io::columns::for_each_row_batch(path, &names, |row0, c| {
+    let read = nlos_io::columns::for_each_row_batch(path, &names, |_, c| {
         let batch = ImuBatch {
             imu: ImuSlices {
                 t: &c[0],
@@ -160,29 +189,16 @@ pub fn scan_imu(
             pressure: extra[0].map(|i| &c[i][..]),
             temperature: extra[1].map(|i| &c[i][..]),
         };
-        let done = checks.batch(row0, &batch.imu).and_then(|_| each(&batch));
-        if let Err(e) = done {
+        if let Err(e) = each(&batch) {
             failed = Some(e);
             return Err(nlos_io::IoError::content(path, "stopped"));
         }
-        out.t.extend_from_slice(&c[0]);
         Ok(())
     });
     if let Some(e) = failed {
         return Err(e);
     }
-    read?;
-    if out.t.len() < cfg.window.max(3) {
-        bail!(
-            "{}: {} rows, fewer than the window of {} samples",
-            path.display(),
-            out.t.len(),
-            cfg.window
-        );
-    }
-    let dt0 = dr::median_dt(&out.t);
-    out.bridged = out.t.windows(2).filter(|w| w[1] - w[0] > 1.5 * dt0).count();
-    Ok(out)
+    Ok(read?)
 }
 
 /// Read and check the mobile IMU whole ([`scan_imu`]'s checks).

@@ -12,7 +12,7 @@ use nlos_io::spill::Spill;
 use std::path::Path;
 
 use super::baro::BaroFeed;
-use super::imu::{scan_imu, Imu};
+use super::imu::{read_batches, scan_imu, Imu};
 
 /// Samples pushed into the stream at a time.
 const CHUNK: usize = 1 << 16;
@@ -79,7 +79,6 @@ pub fn read_and_process(
         nlos_core::start::window_samples(&first.t, s, &Default::default())
     });
     let mut stream = SignalStream::new(cfg, dt0);
-    drop(first);
     let mut store = Spill::new(dir, mem_bytes);
     let mut whole = Signals::default();
     let mut keep = |s: Signals, store: &mut Spill<SignalRow>| {
@@ -90,7 +89,8 @@ pub fn read_and_process(
             whole.append(s);
         }
     };
-    let scanned = scan_imu(path, cfg, baro.is_some(), |batch| {
+    // read again, already checked
+    read_batches(path, baro.is_some(), |batch| {
         if let Some(f) = &mut baro {
             f.batch(batch.imu.t, batch.pressure, batch.temperature, path)?;
         }
@@ -109,7 +109,7 @@ pub fn read_and_process(
     stream.finish();
     keep(stream.take(), &mut store);
     let imu = Imu {
-        t: scanned.t,
+        t: first.t,
         acc: Default::default(),
         gyr: Default::default(),
         pressure: None,
@@ -126,7 +126,7 @@ pub fn read_and_process(
     };
     Ok(Streamed {
         imu,
-        bridged: scanned.bridged,
+        bridged: first.bridged,
         processed,
         motion_start,
         baro_events: baro.map(BaroFeed::finish),
