@@ -101,10 +101,46 @@ pub fn progress(len: u64, msg: &str, quiet: bool) -> ProgressBar {
 
 /// A `t` column must increase strictly: the first duplicated or unsorted row is named.
 pub fn check_increasing(path: &std::path::Path, t: &[f64]) -> anyhow::Result<()> {
-    if let Some(i) = (1..t.len()).find(|&i| t[i] <= t[i - 1]) {
-        return Err(not_after(path, i, t[i], t[i - 1]));
+    Increasing::default().batch(path, 0, t)
+}
+
+/// [`check_increasing`] a batch of rows at a time: the last time is carried to the next batch.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Increasing {
+    last: Option<f64>,
+}
+
+impl Increasing {
+    /// The times of rows `row0..` (0-based), the batch after the last one checked.
+    pub fn batch(&mut self, path: &std::path::Path, row0: usize, t: &[f64]) -> anyhow::Result<()> {
+        for (i, &ti) in t.iter().enumerate() {
+            match self.last {
+                Some(before) if ti <= before => return Err(not_after(path, row0 + i, ti, before)),
+                _ => self.last = Some(ti),
+            }
+        }
+        Ok(())
     }
-    Ok(())
+}
+
+/// [`nlos_io::columns::for_each_row_batch`] with a step that may fail: its error stops the
+/// reading and is the one returned.
+pub fn for_each_row_batch(
+    path: &std::path::Path,
+    names: &[String],
+    mut each: impl FnMut(usize, &[Vec<f64>]) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let mut failed = None;
+    let read = nlos_io::columns::for_each_row_batch(path, names, |row0, c| {
+        each(row0, c).map_err(|e| {
+            failed = Some(e);
+            nlos_io::IoError::content(path, "stopped")
+        })
+    });
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(read?),
+    }
 }
 
 /// The error of row `i` (0-based) whose time `t` is not after the row before's `before`.

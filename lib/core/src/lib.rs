@@ -39,6 +39,7 @@ pub mod obs;
 pub mod readings;
 pub mod rng;
 pub mod rotation;
+pub mod select;
 pub mod start;
 pub mod stats;
 pub mod store;

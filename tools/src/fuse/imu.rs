@@ -177,10 +177,8 @@ pub fn read_batches(
             names.push(c.to_string());
         }
     }
-    // a failed step stops the reading; its error is the one reported
-    let mut failed = None;
-    let read = nlos_io::columns::for_each_row_batch(path, &names, |_, c| {
-        let batch = ImuBatch {
+    crate::for_each_row_batch(path, &names, |_, c| {
+        each(&ImuBatch {
             imu: ImuSlices {
                 t: &c[0],
                 acc: [&c[1], &c[2], &c[3]],
@@ -188,17 +186,8 @@ pub fn read_batches(
             },
             pressure: extra[0].map(|i| &c[i][..]),
             temperature: extra[1].map(|i| &c[i][..]),
-        };
-        if let Err(e) = each(&batch) {
-            failed = Some(e);
-            return Err(nlos_io::IoError::content(path, "stopped"));
-        }
-        Ok(())
-    });
-    if let Some(e) = failed {
-        return Err(e);
-    }
-    Ok(read?)
+        })
+    })
 }
 
 /// Read and check the mobile IMU whole ([`scan_imu`]'s checks).

@@ -4,14 +4,12 @@
 
 use anyhow::bail;
 use nlos_core::clock_window::quantized_window;
-use nlos_core::milps::{detect_edges, edge_threshold};
 use nlos_core::sync::{
-    fit_clock, flip_ties, motion_events, pair_motion, tracked_flip_ties, ClockFit, Tie, TieKind,
+    fit_clock, flip_ties, pair_motion, tracked_flip_ties, ClockFit, Tie, TieKind,
 };
-use nlos_io::Table;
 use std::path::Path;
 
-use super::Camera;
+use super::{stream, Camera};
 
 /// A sensor clock of the campaign.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -54,22 +52,6 @@ pub struct Clock {
 pub struct FitRule {
     /// K
     pub k: f64,
-}
-
-/// The switching edges of a magnetometer stream (sensor clock).
-fn edges(tab: &Table, t: &[f64]) -> anyhow::Result<Vec<f64>> {
-    let m = [
-        tab.f64s_cow("mag_x")?,
-        tab.f64s_cow("mag_y")?,
-        tab.f64s_cow("mag_z")?,
-    ];
-    Ok(detect_edges(
-        t,
-        [&m[0], &m[1], &m[2]],
-        20,
-        edge_threshold(&m[2], 20),
-        0.2,
-    ))
 }
 
 /// UWB ↔ camera: the slot shown on the filmed screen was running at the frame's time. `span`:
@@ -138,23 +120,16 @@ pub struct Switching {
     pub half_period: f64,
 }
 
-/// Mobile IMU ↔ camera: start and stop of motion, then the coil flips seen at rest.
+/// Mobile IMU ↔ camera: start and stop of motion, then the coil flips seen at rest (the stream
+/// at `path` read a row group at a time, [`stream`]).
 pub fn mobile_clock(
-    imu: &Table,
     path: &Path,
     cam: &Camera,
     sw: Switching,
     rule: FitRule,
 ) -> anyhow::Result<Clock> {
-    let it = imu.f64s_cow("t")?;
     let mut warnings = Vec::new();
-    let (ax, gx, gy, gz) = (
-        imu.f64s_cow("acc_x")?,
-        imu.f64s_cow("gyr_x")?,
-        imu.f64s_cow("gyr_y")?,
-        imu.f64s_cow("gyr_z")?,
-    );
-    let (starts, stops) = motion_events(&it, &ax, [&gx, &gy, &gz], &Default::default());
+    let (starts, stops) = stream::motion_events(path)?;
     use crate::camera::EventKind;
     let at = |k: EventKind| -> Vec<f64> {
         cam.of_kind(k)
@@ -181,7 +156,8 @@ pub fn mobile_clock(
     let coarse = fit_clock(&mut ties, 60.0, rule.k, 0.05)?;
     // flips at rest only: before the first start, after the last stop, in long halts
     let rest = paired.rest;
-    let e: Vec<f64> = edges(imu, &it)?
+    let e: Vec<f64> = stream::mag_edges(path)?
+        .edges
         .into_iter()
         .filter(|&e| rest.iter().any(|r| e > r.0 && e < r.1))
         .collect();
@@ -203,15 +179,9 @@ pub fn mobile_clock(
 }
 
 /// Reference IMU: every coil flip; the first one is the schedule's first switch-on.
-pub fn reference_clock(
-    rimu: &Table,
-    path: &Path,
-    sw: Switching,
-    rule: FitRule,
-) -> anyhow::Result<Clock> {
-    let rt = rimu.f64s("t")?;
+pub fn reference_clock(path: &Path, sw: Switching, rule: FitRule) -> anyhow::Result<Clock> {
     let mut warnings = Vec::new();
-    let e = edges(rimu, &rt)?;
+    let stream::MagEdges { edges: e, first_t } = stream::mag_edges(path)?;
     if e.len() < 3 {
         bail!(
             "{}: no coil flips found: the reference IMU cannot be tied",
@@ -219,7 +189,7 @@ pub fn reference_clock(
         );
     }
     let (first, h) = (sw.first, sw.half_period);
-    if e[0] - rt[0] < 0.5 * h {
+    if e[0] - first_t.unwrap_or(e[0]) < 0.5 * h {
         warnings.push("the coils were already switching when the reference IMU started: its first edge is taken as the first switch-on all the same".into());
     }
     let mut ties = tracked_flip_ties(&e, first, h, 0.25 * h, 0.002, 600.0);

@@ -2,6 +2,7 @@
 
 mod clocks;
 mod report;
+mod stream;
 mod tables;
 
 use anyhow::{bail, Context};
@@ -122,22 +123,6 @@ fn copy_synced(
     })?)
 }
 
-/// The IMU columns the clock fits read: the motion (t, acc_x, the rates) and the coil flips
-/// (the magnetometer).
-const FIT_COLUMNS: [&str; 8] = [
-    "t", "acc_x", "gyr_x", "gyr_y", "gyr_z", "mag_x", "mag_y", "mag_z",
-];
-
-/// A stream's fit columns with strictly increasing t, if the file exists.
-fn read_stream(path: &std::path::Path) -> anyhow::Result<Option<Table>> {
-    if !path.exists() {
-        return Ok(None);
-    }
-    let t = Table::read_columns(path, &FIT_COLUMNS)?;
-    crate::check_increasing(path, &t.f64s_cow("t")?)?;
-    Ok(Some(t))
-}
-
 /// Run one request: read, fit every clock, write the staged folder (the caller commits it).
 pub fn run(req: &Request) -> anyhow::Result<Finished> {
     let dir = &req.campaign;
@@ -178,18 +163,14 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         clocks.push(clocks::uwb_clock(&cam, cfg.uwb.slot_s, span, rule)?);
     }
     let imu_path = dir.join("raw/imu_mobile.parquet");
-    let imu = Table::read_columns(&imu_path, &FIT_COLUMNS)?;
-    crate::check_increasing(&imu_path, &imu.f64s_cow("t")?)?;
     let prov = provenance("sync", vec![dir.join("raw").display().to_string()]);
-    // each IMU stream tied from the columns the fit reads, then copied with its clock mapped a
-    // row group at a time: no whole IMU table in memory (the outputs are staged either way)
-    let mobile = clocks::mobile_clock(&imu, &imu_path, &cam, sw, rule)?;
-    drop(imu);
+    // each IMU stream tied from the columns the fit reads, then copied with its clock mapped,
+    // both a row group at a time: no whole IMU column in memory (the outputs are staged either way)
+    let mobile = clocks::mobile_clock(&imu_path, &cam, sw, rule)?;
     copy_synced(&imu_path, &out.path("imu_mobile.parquet")?, &prov, &mobile)?;
     clocks.push(mobile);
-    if let Some(rimu) = read_stream(&ref_path)? {
-        let reference = clocks::reference_clock(&rimu, &ref_path, sw, rule)?;
-        drop(rimu);
+    if ref_path.exists() {
+        let reference = clocks::reference_clock(&ref_path, sw, rule)?;
         copy_synced(&ref_path, &out.path("imu_ref.parquet")?, &prov, &reference)?;
         clocks.push(reference);
     }

@@ -211,14 +211,10 @@ impl GentleStart {
     }
 }
 
-/// Median sample interval.
+/// Median sample interval (selected, no sorted copy of the intervals: [`crate::select::select_rank`]).
 pub fn median_dt(t: &[f64]) -> f64 {
-    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
-    if d.is_empty() {
-        return 0.0;
-    }
-    d.sort_by(|a, b| a.total_cmp(b));
-    d[d.len() / 2]
+    let n = t.len().saturating_sub(1);
+    crate::select::select_rank(n, |i| t[i + 1] - t[i], n / 2).unwrap_or(0.0)
 }
 
 /// The processing's parameters in samples, from the configuration and the median Δt.

@@ -1,5 +1,6 @@
 //! Switching edges and the switching grid they lie on.
 
+use super::edge_stream::{EdgeStream, ThresholdStream};
 use super::extract::line_fit;
 
 /// Detected switching grid: switching instants (every Δt_u) at `phase + k·half_period`.
@@ -20,24 +21,16 @@ pub struct Grid {
 /// estimated from the median |Δ| of consecutive samples of one axis (0.954σ for white noise; NaN
 /// differences are ignored).
 pub fn edge_threshold(axis: &[f64], w: usize) -> f64 {
-    let mut d: Vec<f64> = axis
-        .windows(2)
-        .map(|p| (p[1] - p[0]).abs())
-        .filter(|v| v.is_finite())
-        .collect();
-    if d.is_empty() {
-        return f64::INFINITY;
-    }
-    d.sort_by(|x, y| x.partial_cmp(y).unwrap());
-    let sigma = d[d.len() / 2] / 0.954;
-    8.0 * sigma * (2.0 / w as f64).sqrt()
+    let mut s = ThresholdStream::default();
+    s.push(axis);
+    s.finish(w)
 }
 
 /// The switching edges of a magnetometer: instants where the field steps. Means of `w` samples
 /// before and after each sample are compared (`threshold` in signal units on the norm of the three
 /// differences); each step above it gives one edge, midway between the two samples around the
 /// largest difference (refined to a fraction of a sample by a parabola through the neighbouring
-/// scores), and edges are at least `min_sep` apart.
+/// scores), and edges are at least `min_sep` apart. A batch at a time: [`EdgeStream`].
 pub fn detect_edges(
     t: &[f64],
     mag: [&[f64]; 3],
@@ -45,64 +38,9 @@ pub fn detect_edges(
     threshold: f64,
     min_sep: f64,
 ) -> Vec<f64> {
-    let n = t.len();
-    let mut edges: Vec<f64> = Vec::new();
-    if n < 2 * w + 2 || w == 0 {
-        return edges;
-    }
-    let mut pre = [vec![0.0; n + 1], vec![0.0; n + 1], vec![0.0; n + 1]];
-    for ax in 0..3 {
-        for i in 0..n {
-            pre[ax][i + 1] = pre[ax][i] + mag[ax][i];
-        }
-    }
-    let step = |i: usize| -> f64 {
-        (0..3)
-            .map(|ax| ((pre[ax][i + w] - pre[ax][i]) - (pre[ax][i] - pre[ax][i - w])).powi(2))
-            .sum::<f64>()
-            .sqrt()
-            / w as f64
-    };
-    let mut i = w;
-    while i + w < n {
-        let s = step(i);
-        if s > threshold && s.is_finite() {
-            let mut best = (i, s);
-            let mut j = i + 1;
-            while j + w < n && t[j] - t[i] < min_sep {
-                let sj = step(j);
-                if sj > best.1 {
-                    best = (j, sj);
-                }
-                j += 1;
-            }
-            // sub-sample position: the vertex of the parabola through the scores around the
-            // maximum (a sample caught mid-switch shifts it continuously)
-            let k = best.0;
-            let (sm, s0, sp) = (
-                if k > w { step(k - 1) } else { best.1 },
-                best.1,
-                if k + 1 + w < n { step(k + 1) } else { best.1 },
-            );
-            let den = sm - 2.0 * s0 + sp;
-            let delta = if den < 0.0 {
-                (0.5 * (sm - sp) / den).clamp(-0.5, 0.5)
-            } else {
-                0.0
-            };
-            let mid = 0.5 * (t[k - 1] + t[k]);
-            let dt = if delta >= 0.0 {
-                t[(k + 1).min(n - 1)] - t[k]
-            } else {
-                t[k] - t[k - 1]
-            };
-            edges.push(mid + delta * dt);
-            i = j;
-        } else {
-            i += 1;
-        }
-    }
-    edges
+    let mut s = EdgeStream::new(w, threshold, min_sep);
+    s.push(t, mag);
+    s.finish()
 }
 
 /// Detect the switching grid of a static magnetometer (e.g. the reference IMU): its edges

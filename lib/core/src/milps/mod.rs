@@ -27,9 +27,10 @@
 //! One concern per file: `extract` (the cycles), `weights` (the extraction as a functional of
 //! the field along the slot), `noise` (the derotation's variance, a rate stream's white noise),
 //! `derotate` (rotation compensation), `hard_iron` (the offset's sphere fit), `grid` (switching
-//! edges and their grid).
+//! edges and their grid), `edge_stream` (the edges and their threshold a batch at a time).
 
 mod derotate;
+mod edge_stream;
 mod extract;
 mod grid;
 mod hard_iron;
@@ -37,6 +38,7 @@ mod noise;
 mod weights;
 
 pub use derotate::derotate;
+pub use edge_stream::{EdgeStream, ThresholdStream};
 pub use extract::{extract, Cycle, Method, Schedule, SkipReason, Skipped};
 pub use grid::{detect_edges, detect_grid, edge_threshold, Grid};
 pub use hard_iron::{hard_iron_fit, HardIron};
