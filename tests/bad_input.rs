@@ -403,7 +403,8 @@ fn flag_cases() -> Vec<Case> {
         case("baseline-lsq --sigma-tdoa-m nan", "baseline-lsq", "{c} --sigma-tdoa-m nan -q", &["--sigma-tdoa-m"]),
         case("simulate missing config", "simulate", "--config {d}/none.toml --out {d}/x -q", &["none.toml"]),
         case("unknown flag", "fuse", "{c} --methd dr", &["--methd"]),
-        case("--memory without a Kalman method", "fuse", "{c} --method dr --memory 8", &["--memory belong to the Kalman methods"]),
+        case("--memory with strapdown", "fuse", "{c} --method strapdown --memory 8", &["--memory bounds the stores"]),
+        case("--memory with --signals", "fuse", "{c} --method dr --signals {d}/s.csv --memory 8", &["--memory bounds the stores"]),
         case("no campaign", "fuse", "--method dr", &["not provided: <CAMPAIGN>"]),
     ]
 }

@@ -288,6 +288,7 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
     tracks_and_nodes_kept_on_disk_give_the_same_tracks(c, d.path());
     run_ok("fuse", &[c, "--method", "milps", "-q"]);
     run_ok("fuse", &[c, "--method", "dr", "-q"]);
+    dead_reckoning_from_disk_is_the_dead_reckoning_in_memory(c, d.path());
     run_ok("evaluate", &[c, "-q", "--plots", "png"]);
     let s = summary(&dir);
     let get = |m: &str| s.iter().find(|r| r.0 == m).unwrap().clone();
@@ -615,6 +616,55 @@ fn kalman_fusion_halves_the_dr_error_on_t1_imu_uwb_beats_the_seed_and_survives_b
         e.contains("uwb.csv") && e.contains("run `sync` first"),
         "{e}"
     );
+}
+
+/// `fuse --method dr --baro --memory 0` (signal and track rows in temporary files, read a row
+/// group at a time) writes the same track as the run that holds the whole recording in memory
+/// (which --signals asks for), and leaves no file behind.
+fn dead_reckoning_from_disk_is_the_dead_reckoning_in_memory(c: &str, d: &Path) {
+    let (whole, disk) = (d.join("dr-whole"), d.join("dr-disk"));
+    let sig = whole.join("signals.parquet");
+    let args = |out: &Path| {
+        [
+            c,
+            "--method",
+            "dr",
+            "--baro",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .map(String::from)
+    };
+    let mut a = args(&whole.join("dr.parquet")).to_vec();
+    a.extend([
+        "--signals".into(),
+        sig.to_str().unwrap().into(),
+        "-q".into(),
+    ]);
+    run_ok("fuse", &a.iter().map(|s| s.as_str()).collect::<Vec<_>>());
+    let mut b = args(&disk.join("dr.parquet")).to_vec();
+    b.extend(["--memory".into(), "0".into()]);
+    let o = run_ok("fuse", &b.iter().map(|s| s.as_str()).collect::<Vec<_>>());
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        log.contains("rows of the track and the signals waited in temporary files"),
+        "{log}"
+    );
+    let (x, y) = (
+        Table::read(&whole.join("dr.parquet")).unwrap(),
+        Table::read(&disk.join("dr.parquet")).unwrap(),
+    );
+    assert_eq!(x.names, y.names);
+    assert!(
+        x.nrows() > 1000 && x.columns == y.columns,
+        "the tracks differ"
+    );
+    let left: Vec<String> = std::fs::read_dir(&disk)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.starts_with('.'))
+        .collect();
+    assert_eq!(left, ["dr.parquet"]);
 }
 
 /// `fuse --memory 0` (every signal row, track row and node but the last two in temporary

@@ -49,7 +49,7 @@ struct Args {
     /// also run the fixed-interval RTS smoother and write <out stem>+smooth.<ext> beside --out
     #[arg(long)]
     smooth: bool,
-    /// Kalman methods: MB each of the processed signals, the filtered track and the smoother's
+    /// Kalman methods and dr: MB each of the processed signals, the track and the smoother's
     /// nodes held in memory (default 32: 17, 13 and 10 minutes at 200 Hz); a longer run keeps
     /// the older ones in temporary files beside the track, which the system removes when fuse ends
     #[arg(long, value_name = "MB")]

@@ -182,21 +182,6 @@ pub fn run_filter(
     })
 }
 
-/// The filtered rows at samples `idx` (ascending), read a stretch of at most 65 536 samples at
-/// a time (so that `--every` does not read the whole track at once).
-fn filtered_part(rows: &mut Spill<TrackRow>, idx: &[usize]) -> Result<TrackPart, String> {
-    let mut got = Vec::with_capacity(idx.len());
-    let mut rest = idx;
-    while let Some(&a) = rest.first() {
-        let n = rest.partition_point(|&i| i < a + 65_536);
-        let b = rest[n - 1] + 1;
-        let stretch = rows.read_range(a..b)?;
-        got.extend(rest[..n].iter().map(|&i| stretch[i - a]));
-        rest = &rest[n..];
-    }
-    Ok(TrackPart::of_rows(got.into_iter()))
-}
-
 /// Write the track, the smoothed track and the diagnostics; returns the log line.
 pub fn write_filtered(
     req: &Request,
@@ -209,7 +194,9 @@ pub fn write_filtered(
     let prov = provenance("fuse", done.inputs.clone()).with("nlos.method", run_name);
     let rows = &mut done.fused.rows;
     write_track(rows.len(), req.every, &plan.out_tmp, &prov, |idx| {
-        filtered_part(rows, idx).map_err(|e| nlos_io::IoError::content(&plan.out, e))
+        let got = super::tables::stored_rows(rows, idx)
+            .map_err(|e| nlos_io::IoError::content(&plan.out, e))?;
+        Ok(TrackPart::of_rows(got.into_iter()))
     })?;
     let (fused, inputs) = (&done.fused, &done.inputs);
     let mut wrote = vec![plan.out.display().to_string()];

@@ -155,6 +155,17 @@ pub fn scan_imu(
     Ok(out)
 }
 
+/// The mobile IMU's file must exist: where it does not, `sync` has not run.
+pub fn require(path: &Path) -> anyhow::Result<()> {
+    if !path.exists() {
+        bail!(
+            "{}: no such file (run `sync` first, or give --imu)",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
 /// The mobile IMU's row groups as they are (every cell finite, nothing else checked: a file
 /// [`scan_imu`] passed is read again with this).
 pub fn read_batches(
@@ -162,12 +173,7 @@ pub fn read_batches(
     baro: bool,
     mut each: impl FnMut(&ImuBatch) -> anyhow::Result<()>,
 ) -> anyhow::Result<()> {
-    if !path.exists() {
-        bail!(
-            "{}: no such file (run `sync` first, or give --imu)",
-            path.display()
-        );
-    }
+    require(path)?;
     let have = nlos_io::columns::column_names(path)?;
     let mut names: Vec<String> = IMU_COLUMNS.iter().map(|s| s.to_string()).collect();
     let mut extra = [None, None];

@@ -2,6 +2,7 @@
 //! fusion of UWB, MILPS, baselines and the barometric height.
 
 mod baro;
+mod dead_reckoning;
 mod filter;
 mod imu;
 pub mod method;
@@ -15,12 +16,11 @@ mod tables;
 pub use start::parse_start;
 
 use anyhow::{bail, Context};
-use nlos_core::dr::{self, BaroInput, Start};
+use nlos_core::dr::{self, Start};
 use nlos_core::fusion::{FilterKind, FuseConfig};
 use nlos_io::config::{load_campaign, load_toml};
 use std::path::{Path, PathBuf};
 
-use crate::{progress, provenance};
 use method::{Method, MethodKind, Obs};
 use plan::Plan;
 
@@ -94,13 +94,16 @@ impl Request {
         for p in [&self.out, &self.signals, &self.diag].into_iter().flatten() {
             nlos_io::table::Format::of(p)?;
         }
-        let kalman_only = self.smooth
-            || self.filter.is_some()
-            || self.milps_free
-            || self.diag.is_some()
-            || self.memory.is_some();
+        let kalman_only =
+            self.smooth || self.filter.is_some() || self.milps_free || self.diag.is_some();
         if !filter && kalman_only {
-            bail!("--smooth, --filter, --milps-free, --diag and --memory belong to the Kalman methods (uwb, milps, …), not to --method {m}");
+            bail!("--smooth, --filter, --milps-free and --diag belong to the Kalman methods (uwb, milps, …), not to --method {m}");
+        }
+        let whole = self.method.kind == MethodKind::Strapdown
+            || self.signals.is_some()
+            || self.plot.is_some();
+        if self.memory.is_some() && whole {
+            bail!("--memory bounds the stores of the Kalman methods and of dr; strapdown, --signals and --plot hold the whole recording");
         }
         if self.baro && self.method.kind == MethodKind::Strapdown {
             bail!("--baro: the barometer is fused by the dr method, not by strapdown");
@@ -195,10 +198,16 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         search_dir: &search_dir,
     };
     let log = match input {
-        Input::Streamed(s) => run_kalman(&ctx, &plan, s, loaded, baro_ref.as_ref())?,
+        Input::Streamed(s) if req.method.is_filter() => {
+            run_kalman(&ctx, &plan, s, loaded, baro_ref.as_ref())?
+        }
+        Input::Streamed(s) => {
+            dead_reckoning::streamed(&ctx, &plan, s, &loaded.events, baro_ref.as_ref())?
+        }
         Input::Whole { imu, .. } => {
             let motion_start = searches.then(|| start::motion_start(&imu));
-            run_dead_reckoning(&ctx, &plan, imu, &loaded, baro_ref.as_ref(), motion_start)?
+            let baro = baro_ref.as_ref();
+            dead_reckoning::whole(&ctx, &plan, imu, &loaded, baro, motion_start)?
         }
     };
     Ok(Finished {
@@ -210,9 +219,9 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
 /// The mobile IMU as a method reads it (one per run: the size of the variants does not matter).
 #[allow(clippy::large_enum_variant)]
 enum Input {
-    /// the Kalman methods: a row group at a time into a store of signal rows
+    /// the Kalman methods and dead reckoning: a row group at a time into a store of signal rows
     Streamed(signals::Streamed),
-    /// dead reckoning and strapdown: whole
+    /// strapdown, and dead reckoning whose signals are written or plotted: whole
     Whole { imu: imu::Imu, bridged: usize },
 }
 
@@ -225,12 +234,21 @@ fn read_input(
     searches: bool,
     baro_ref: Option<&baro::BaroRef>,
 ) -> anyhow::Result<Input> {
-    if !req.method.is_filter() {
+    // strapdown reads the raw columns, and the signals written or plotted are whole
+    let strapdown = req.method.kind == MethodKind::Strapdown;
+    let filter = req.method.is_filter();
+    if strapdown || (!filter && (plan.signals.is_some() || plan.plots.is_some())) {
         let (imu, bridged) = imu::read_imu(imu_path, &cfg.dr, req.baro)?;
         return Ok(Input::Whole { imu, bridged });
     }
     let spill_dir = plan.out_tmp.parent().unwrap_or(Path::new("."));
-    let (b, interval) = (&cfg.dr.baro, cfg.obs.baro_interval_s);
+    // the filter fuses a height every obs.baro_interval_s, the dead reckoning every dr.baro.interval_s
+    let b = &cfg.dr.baro;
+    let interval = if filter {
+        cfg.obs.baro_interval_s
+    } else {
+        b.interval_s
+    };
     let feed = baro_ref.map(|r| baro::BaroFeed::new(r, b, interval));
     let mem = req.memory_bytes();
     let s = signals::read_and_process(imu_path, &cfg.dr, feed, searches, spill_dir, mem)?;
@@ -271,102 +289,4 @@ fn run_kalman(
     // the tables need neither the IMU nor its signals: freed before they are built
     drop((imu, processed));
     filter::write_filtered(ctx.req, &mut done, &start_from, ctx.bridged, plan)
-}
-
-/// Dead reckoning or strapdown over the whole IMU; returns the log line.
-fn run_dead_reckoning(
-    ctx: &Ctx,
-    plan: &Plan,
-    mut imu: imu::Imu,
-    loaded: &crate::events::Loaded,
-    baro_ref: Option<&baro::BaroRef>,
-    motion_start: Option<f64>,
-) -> anyhow::Result<String> {
-    let mut sig = dr::process(&imu.slices(), &ctx.cfg.dr);
-    let data = Data {
-        imu: &imu,
-        sig: &sig,
-    };
-    let (start, start_from) = start::start_pose(ctx, data, &loaded.events, motion_start)?;
-    // strapdown reads the raw IMU only; the dead reckoning the times, the barometer and the
-    // prediction's signals, unless its signals are written or plotted
-    if ctx.req.method.kind == MethodKind::Strapdown {
-        sig = Default::default();
-    } else if plan.signals.is_none() && plan.plots.is_none() {
-        imu.drop_motion();
-        sig.keep_predictor_inputs();
-    }
-    let mut inputs = vec![ctx.imu_path.display().to_string()];
-    let baro = match baro_ref {
-        Some(r) => {
-            inputs.push(r.path.display().to_string());
-            Some(baro::load_baro(r, &imu, ctx.imu_path)?)
-        }
-        None => None,
-    };
-    let data = Data {
-        imu: &imu,
-        sig: &sig,
-    };
-    let dr_start = DrStart {
-        start: &start,
-        from: &start_from,
-    };
-    run_dr(ctx, data, baro, inputs, &dr_start, plan)
-}
-
-/// The start pose and how it was found (for the log line).
-struct DrStart<'a> {
-    start: &'a Start,
-    from: &'a str,
-}
-
-/// Dead reckoning (with `baro` the barometric height) or plain strapdown; returns the log line.
-fn run_dr(
-    ctx: &Ctx,
-    data: Data,
-    baro: Option<baro::BaroData>,
-    inputs: Vec<String>,
-    start: &DrStart,
-    plan: &Plan,
-) -> anyhow::Result<String> {
-    let (req, imu) = (ctx.req, data.imu);
-    let (start_from, start) = (start.from, start.start);
-    let run_name = plan.run_name.as_str();
-    let pb = progress(imu.t.len() as u64, run_name, req.quiet);
-    let strapdown = req.method.kind == MethodKind::Strapdown;
-    let track = if strapdown {
-        dr::strapdown(&imu.slices(), start)
-    } else {
-        let baro = baro.as_ref().map(|d| BaroInput {
-            p_mobile: d.p_mobile,
-            p_ref: &d.p_ref,
-            temp_c: &d.temp_c,
-            z_ref: d.z_ref,
-        });
-        dr::run(data.sig, &imu.t, start, &ctx.cfg.dr, baro.as_ref(), |k| {
-            pb.set_position(k as u64)
-        })
-    };
-    pb.finish_and_clear();
-    let prov = provenance("fuse", inputs).with("nlos.method", run_name);
-    tables::write_track(track.t.len(), req.every, &plan.out_tmp, &prov, |idx| {
-        Ok(tables::TrackPart::of_dr(&track, idx, !strapdown))
-    })?;
-    if let (false, Some(p)) = (strapdown, &plan.signals) {
-        tables::signals_table(imu, data.sig, &track).write(p, &prov)?;
-    }
-    if let (false, Some(p)) = (strapdown, &plan.plots) {
-        plots::plots(p, imu, data.sig, &track)?;
-    }
-    let count = |f: &dyn Fn(&dr::Flags) -> bool| track.flags.iter().filter(|x| f(x)).count();
-    Ok(format!(
-        "fuse: {run_name}: {} samples ({} gaps bridged), start from {start_from}; ZUPT {}, curve speed {}, slope speed {} samples; wrote {}",
-        imu.t.len(),
-        ctx.bridged,
-        count(&|f| f.zupt),
-        count(&|f| f.curve),
-        count(&|f| f.slope),
-        plan.out.display()
-    ))
 }

@@ -54,6 +54,7 @@ pub fn read_and_process(
     dir: &Path,
     mem_bytes: usize,
 ) -> anyhow::Result<Streamed> {
+    super::imu::require(path)?;
     // the rest detector's running sums, not the columns, for the motion's start
     let rows = match searches {
         true => nlos_io::columns::row_count(path)?.unwrap_or(0),

@@ -1,15 +1,18 @@
 //! The tables fuse writes: the track, the extracted signals, the diagnostics per update.
 
-use nlos_core::dr::{DrTrack, Signals};
+use nlos_core::dr::{DrRow, DrTrack, Signals};
 use nlos_core::fusion::{Diag, TrackRow};
 use nlos_core::motion::State;
 use nlos_core::rotation::yaw_of;
+use nlos_core::store::Record;
 use nlos_io::provenance::Provenance;
+use nlos_io::spill::Spill;
 use nlos_io::table::write_in_parts;
 use nlos_io::{Column, Table};
 use std::path::Path;
 
 use super::imu::Imu;
+
 /// The track table's rows at some samples: times, states, σ and, where the track has the
 /// column, the ZUPT flags.
 #[derive(Default)]
@@ -30,6 +33,16 @@ impl TrackPart {
         TrackPart {
             zupt: zupt.then(|| idx.iter().map(|&i| tr.flags[i].zupt).collect()),
             ..Self::of_slices(&tr.t, &tr.x, &tr.sd, idx)
+        }
+    }
+
+    /// Rows of the dead reckoning read back from its store (with their ZUPT flags).
+    pub fn of_dr_rows(rows: &[DrRow]) -> Self {
+        TrackPart {
+            t: rows.iter().map(|r| r.t).collect(),
+            x: rows.iter().map(|r| r.x).collect(),
+            sd: rows.iter().map(|r| r.sd).collect(),
+            zupt: Some(rows.iter().map(|r| r.flags.zupt).collect()),
         }
     }
 
@@ -95,6 +108,21 @@ pub fn write_track(
         let idx: Vec<usize> = r.map(|i| i * every).collect();
         Ok(part(&idx)?.into_table())
     })
+}
+
+/// The rows at samples `idx` (ascending) of a store, read a stretch of at most 65 536 samples at
+/// a time (so that `--every` does not read the whole track at once).
+pub fn stored_rows<T: Record + Copy>(rows: &mut Spill<T>, idx: &[usize]) -> Result<Vec<T>, String> {
+    let mut got = Vec::with_capacity(idx.len());
+    let mut rest = idx;
+    while let Some(&a) = rest.first() {
+        let n = rest.partition_point(|&i| i < a + 65_536);
+        let b = rest[n - 1] + 1;
+        let stretch = rows.read_range(a..b)?;
+        got.extend(rest[..n].iter().map(|&i| stretch[i - a]));
+        rest = &rest[n..];
+    }
+    Ok(got)
 }
 
 /// The extracted signals (--signals).

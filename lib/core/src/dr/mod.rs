@@ -9,7 +9,8 @@
 //!
 //! One concern per file: `config` (the parameters), `signals` (the processing), `state` (the
 //! state and what the modifications do to it), `predictor` (one step, its phases), `row` (one sample as the prediction reads it), `run` (the
-//! whole recording, strapdown), `stream` (the processing a chunk at a time).
+//! whole recording, strapdown), `stream` (the processing a chunk at a time), `track_rows` (the dead reckoning a sample at a time,
+//! its rows handed out as they are made).
 
 mod config;
 mod predictor;
@@ -18,6 +19,7 @@ mod run;
 mod signals;
 mod state;
 mod stream;
+mod track_rows;
 
 pub use config::{BaroConfig, ConfigError, CurveSelect, DrConfig};
 pub use predictor::{add_heading_variance, Predictor};
@@ -26,6 +28,7 @@ pub use run::{nees_diag, run, strapdown};
 pub use signals::{median_dt, process, ImuSlices, Signals};
 pub use state::{initial_cov, BaroInput, DrTrack, Flags, Start};
 pub use stream::{process_chunked, SignalStream};
+pub use track_rows::{run_rows, BaroFix, BaroPicker, DrRow, DrRun};
 
 #[cfg(test)]
 mod tests;

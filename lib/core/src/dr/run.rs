@@ -1,9 +1,9 @@
 //! The dead reckoning over a whole recording, the plain strapdown integration, and the position NEES.
 
 use super::config::DrConfig;
-use super::predictor::Predictor;
 use super::signals::{ImuSlices, Signals};
-use super::state::{fuse_height, initial_cov, BaroInput, DrTrack, Flags, Start};
+use super::state::{BaroInput, DrTrack, Flags, Start};
+use super::track_rows::{run_rows, BaroFix, BaroPicker, DrRow, DrRun};
 
 use crate::inertial::baro_height;
 use crate::motion::{Cov, State};
@@ -12,7 +12,9 @@ use crate::G0;
 use nalgebra::Vector3;
 
 /// Run the dead reckoning (5.22) with the covariance (5.52) over the processed signals, with the
-/// modifications of 5.3.2 as configured. `progress` is called with the sample index now and then.
+/// modifications of 5.3.2 as configured ([`run_rows`] over the whole recording, the heights made
+/// from `baro` and fused as [`BaroPicker`] chooses them). `progress` is called with the sample
+/// index now and then.
 pub fn run(
     sig: &Signals,
     t: &[f64],
@@ -33,49 +35,38 @@ pub fn run(
     if m == 0 {
         return out;
     }
-    let z_baro = baro.map(|b| {
-        baro_height(
-            b.p_mobile,
-            b.p_ref,
-            b.temp_c,
-            cfg.baro.window,
-            cfg.baro.nu,
-            cfg.baro.p0_mbar,
-            b.z_ref,
-        )
-    });
-    if let Some(z) = &z_baro {
-        out.z_baro.clone_from(z);
+    let mut fixes = Vec::new();
+    if let Some(b) = baro {
+        let p = &cfg.baro;
+        out.z_baro = baro_height(
+            b.p_mobile, b.p_ref, b.temp_c, p.window, p.nu, p.p0_mbar, b.z_ref,
+        );
+        let mut pick = BaroPicker::new(p.interval_s);
+        fixes = t
+            .iter()
+            .zip(&out.z_baro)
+            .filter(|&(&t, &z)| pick.take(t, z))
+            .map(|(&t, &z)| BaroFix { t, z })
+            .collect();
     }
-    let mut x = State::zeros();
-    x.fixed_rows_mut::<3>(0).copy_from(&start.pos);
-    x.fixed_rows_mut::<3>(3).copy_from(&start.vel);
-    x.fixed_rows_mut::<4>(6)
-        .copy_from(&quat_normalize(&start.q));
-    let mut qxx = initial_cov(cfg);
-    let mut pred = Predictor::new(cfg, start.vel.norm());
-    let mut next_baro = t[0];
-    for k in 0..m {
-        let fl = if k > 0 {
-            pred.step(&sig.row(k), &mut x, &mut qxx)
-        } else {
-            Flags::default()
-        };
-        if let Some(z) = &z_baro {
-            if t[k] >= next_baro && z[k].is_finite() {
-                fuse_height(&mut x, &mut qxx, z[k], cfg.baro.sigma_m);
-                next_baro = t[k] + cfg.baro.interval_s;
-            }
-        }
-        out.x.push(x);
-        out.sd
-            .push([qxx[(0, 0)].sqrt(), qxx[(1, 1)].sqrt(), qxx[(2, 2)].sqrt()]);
-        out.flags.push(fl);
-        if k % 8192 == 0 {
-            progress(k);
-        }
-    }
-    out.cov_end = qxx;
+    let r = DrRun {
+        t,
+        start,
+        cfg,
+        fixes: &fixes,
+    };
+    let (mut x, mut sd, mut flags) = (
+        Vec::with_capacity(m),
+        Vec::with_capacity(m),
+        Vec::with_capacity(m),
+    );
+    let mut keep = |row: &DrRow| {
+        x.push(row.x);
+        sd.push(row.sd);
+        flags.push(row.flags);
+    };
+    out.cov_end = run_rows(&r, &mut { sig }, &mut keep, &mut progress);
+    (out.x, out.sd, out.flags) = (x, sd, flags);
     out
 }
 

@@ -327,3 +327,52 @@ fn the_prediction_reads_only_the_signals_it_keeps() {
     assert_eq!(a.x, b.x);
     assert_eq!(a.sd, b.sd);
 }
+
+#[test]
+fn a_dead_reckoning_row_reads_back_equal_from_its_numbers() {
+    use crate::store::Record;
+    let mut x = crate::motion::State::zeros();
+    for i in 0..10 {
+        x[i] = 0.1 * i as f64 - 0.3;
+    }
+    for flags in [
+        Flags::default(),
+        Flags {
+            zupt: true,
+            curve: false,
+            slope: true,
+            speed_set: true,
+        },
+    ] {
+        let row = crate::dr::DrRow {
+            t: 12.5,
+            x,
+            sd: [0.1, f64::NAN, 3.0],
+            flags,
+        };
+        let mut v = [0.0; crate::dr::DrRow::LEN];
+        row.write(&mut v);
+        let back = crate::dr::DrRow::read(&v);
+        assert_eq!(back.flags, row.flags);
+        assert_eq!((back.t, back.x), (row.t, row.x));
+        assert_eq!(back.sd.map(f64::to_bits), row.sd.map(f64::to_bits));
+    }
+}
+
+#[test]
+fn the_barometer_is_fused_once_per_interval_from_the_first_finite_height() {
+    let mut pick = crate::dr::BaroPicker::new(1.0);
+    let taken: Vec<f64> = [
+        (0.0, f64::NAN),
+        (0.5, 2.0),
+        (1.0, 2.0),
+        (1.6, 2.0),
+        (2.0, f64::NAN),
+        (2.6, 1.0),
+    ]
+    .iter()
+    .filter(|&&(t, z)| pick.take(t, z))
+    .map(|&(t, _)| t)
+    .collect();
+    assert_eq!(taken, vec![0.5, 1.6, 2.6]);
+}
