@@ -1,9 +1,11 @@
 //! The barometric height's inputs (seed 5.3.2.4): the reference IMU's pressure, read once; for
-//! `dr` the mobile IMU's columns whole ([`load_baro`]), for the Kalman methods the heights made
-//! as the mobile IMU is read, a row group at a time, and kept only once per
-//! `obs.baro_interval_s` as events ([`BaroFeed`]).
+//! the whole-recording dead reckoning (--signals, --plot) the mobile IMU's columns whole
+//! ([`load_baro`]), otherwise the heights made as the mobile IMU is read, a row group at a time,
+//! and kept only once per interval (`obs.baro_interval_s`, for dr `dr.baro.interval_s`) as
+//! events ([`BaroFeed`]).
 
 use anyhow::bail;
+use nlos_core::dr::BaroPicker;
 use nlos_core::fusion::Event;
 use nlos_core::inertial::BaroHeights;
 use nlos_io::Table;
@@ -117,13 +119,12 @@ fn no_pressure(imu_path: &std::path::Path) -> anyhow::Error {
 pub struct BaroFeed<'a> {
     r: &'a BaroRef,
     heights: BaroHeights,
-    interval: f64,
+    /// which heights are kept
+    pick: BaroPicker,
     /// the reference's interpolation cursor
     j: usize,
     /// the times of the samples whose height is still to come
     waiting: std::collections::VecDeque<f64>,
-    /// a height is kept from this time on
-    next: Option<f64>,
     z: Vec<f64>,
     /// the kept heights
     pub events: Vec<Event>,
@@ -135,10 +136,9 @@ impl<'a> BaroFeed<'a> {
         Self {
             r,
             heights: BaroHeights::new(cfg.window, cfg.nu, cfg.p0_mbar, r.z_ref),
-            interval,
+            pick: BaroPicker::new(interval),
             j: 0,
             waiting: Default::default(),
-            next: None,
             z: Vec::new(),
             events: Vec::new(),
         }
@@ -170,14 +170,12 @@ impl<'a> BaroFeed<'a> {
         self.events
     }
 
-    /// Heights given out: kept where one is due (as the whole-recording version keeps them).
+    /// Heights given out: kept where one is due ([`BaroPicker`], as the dead reckoning keeps them).
     fn keep(&mut self) {
         for z in self.z.drain(..) {
             let tk = self.waiting.pop_front().expect("a time per height");
-            let next = *self.next.get_or_insert(tk);
-            if tk >= next && z.is_finite() {
+            if self.pick.take(tk, z) {
                 self.events.push(Event::Baro { t: tk, z });
-                self.next = Some(tk + self.interval);
             }
         }
     }
