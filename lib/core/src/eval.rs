@@ -39,6 +39,9 @@ pub enum AtError {
     },
 }
 
+/// A track's position and (where it has one) orientation at a time, or why it has none there.
+pub type Pose = Result<(Vector3<f64>, Option<Quat>), AtError>;
+
 /// Normalised linear interpolation of quaternions (sign-aligned); exact at the samples.
 pub fn nlerp(a: &Quat, b: &Quat, f: f64) -> Quat {
     let b = if a.dot(b) < 0.0 { -b } else { *b };
@@ -64,7 +67,13 @@ impl Track {
     }
 
     /// Position (and orientation) at time `t`, linear (and nlerp) between the two nearest samples.
-    pub fn at(&self, t: f64) -> Result<(Vector3<f64>, Option<Quat>), AtError> {
+    pub fn at(&self, t: f64) -> Pose {
+        let (i0, i1) = self.neighbours(t)?;
+        self.between(i0, i1, t)
+    }
+
+    /// The two samples [`Track::at`] interpolates between at `t` (the last two at the last time).
+    pub(crate) fn neighbours(&self, t: f64) -> Result<(usize, usize), AtError> {
         let n = self.t.len();
         if n == 0 || !(t >= self.t[0] && t <= self.t[n - 1]) {
             return Err(AtError::Outside {
@@ -78,7 +87,11 @@ impl Track {
             .partition_point(|&x| x <= t)
             .clamp(1, n.max(2) - 1)
             .min(n - 1);
-        let (i0, i1) = if n == 1 { (0, 0) } else { (i - 1, i) };
+        Ok(if n == 1 { (0, 0) } else { (i - 1, i) })
+    }
+
+    /// The interpolation between samples i0 and i1 at `t` (an error naming the row of a NaN).
+    pub(crate) fn between(&self, i0: usize, i1: usize, t: f64) -> Pose {
         let f = if i1 == i0 {
             0.0
         } else {
@@ -125,8 +138,27 @@ pub fn deviation_at(
     yaw_ref: Option<f64>,
 ) -> Result<Deviation, AtError> {
     let (p, q) = track.at(t)?;
+    Ok(deviation_from(
+        &p,
+        q.as_ref(),
+        cp,
+        lever,
+        imu_height,
+        yaw_ref,
+    ))
+}
+
+/// [`deviation_at`] from the track's position `p` and orientation `q` at the crossing.
+pub fn deviation_from(
+    p: &Vector3<f64>,
+    q: Option<&Quat>,
+    cp: &Vector3<f64>,
+    lever: &[f64; 3],
+    imu_height: f64,
+    yaw_ref: Option<f64>,
+) -> Deviation {
     let lever = Vector3::from(*lever);
-    let arm = match (&q, lever.norm() > 0.0) {
+    let arm = match (q, lever.norm() > 0.0) {
         (Some(q), true) => rot_matrix(q) * lever,
         _ => Vector3::zeros(),
     };
@@ -136,14 +168,14 @@ pub fn deviation_at(
         p[2] - (cp[2] + imu_height),
     );
     let dyaw = match (q, yaw_ref) {
-        (Some(q), Some(r)) => Some(wrap_pi(yaw_of(&q) - r)),
+        (Some(q), Some(r)) => Some(wrap_pi(yaw_of(q) - r)),
         _ => None,
     };
-    Ok(Deviation {
+    Deviation {
         d,
         dxy: d[0].hypot(d[1]),
         dyaw,
-    })
+    }
 }
 
 /// Eq. (7.2): MQA σ = sqrt((1/n) Σ |p_ref − p_est|²) over the crossings, separately for xy, z
@@ -181,28 +213,49 @@ pub struct Ape {
 
 /// APE (translation, no alignment), as evo_ape computes it for associated poses.
 pub fn ape(track: &Track, truth: &Track) -> Ape {
-    let (mut ss, mut mx, mut n, mut skipped) = (0.0, 0.0f64, 0usize, 0usize);
+    let mut sum = ApeSum::default();
     for (i, &t) in track.t.iter().enumerate() {
-        let p = track.pos[i];
-        match truth.at(t) {
-            Ok((pt, _)) if p.iter().all(|v| v.is_finite()) => {
+        sum.add(&track.pos[i], truth.at(t).map(|(p, _)| p));
+    }
+    sum.finish()
+}
+
+/// [`ape`] a sample at a time.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ApeSum {
+    ss: f64,
+    max: f64,
+    n: usize,
+    skipped: usize,
+}
+
+impl ApeSum {
+    /// A track sample at `p` and the truth at its time (an error: outside the truth, or NaN).
+    pub fn add<E>(&mut self, p: &Vector3<f64>, truth: Result<Vector3<f64>, E>) {
+        match truth {
+            Ok(pt) if p.iter().all(|v| v.is_finite()) => {
                 let e = (p - pt).norm();
-                ss += e * e;
-                mx = mx.max(e);
-                n += 1;
+                self.ss += e * e;
+                self.max = self.max.max(e);
+                self.n += 1;
             }
-            _ => skipped += 1,
+            _ => self.skipped += 1,
         }
     }
-    Ape {
-        rms: if n > 0 {
-            (ss / n as f64).sqrt()
-        } else {
-            f64::NAN
-        },
-        max: if n > 0 { mx } else { f64::NAN },
-        n,
-        skipped,
+
+    /// The figures of the samples added.
+    pub fn finish(&self) -> Ape {
+        let n = self.n;
+        Ape {
+            rms: if n > 0 {
+                (self.ss / n as f64).sqrt()
+            } else {
+                f64::NAN
+            },
+            max: if n > 0 { self.max } else { f64::NAN },
+            n,
+            skipped: self.skipped,
+        }
     }
 }
 
@@ -211,22 +264,42 @@ pub fn ape(track: &Track, truth: &Track) -> Ape {
 /// own σ (the diagonal it carries). A consistent covariance gives ≈ 1; ≫ 1 means optimistic.
 /// Samples outside the truth or with a non-finite σ are skipped. `None` if nothing was compared.
 pub fn nees(track: &Track, sd: &[[f64; 3]], truth: &Track) -> Option<(f64, f64, usize)> {
-    let (mut sxy, mut sz, mut n) = (0.0, 0.0, 0usize);
+    let mut sum = NeesSum::default();
     for (i, &t) in track.t.iter().enumerate() {
-        let s = sd[i];
+        sum.add(&track.pos[i], &sd[i], truth.at(t).map(|(p, _)| p));
+    }
+    sum.finish()
+}
+
+/// [`nees`] a sample at a time.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NeesSum {
+    sxy: f64,
+    sz: f64,
+    n: usize,
+}
+
+impl NeesSum {
+    /// A track sample at `p` with σ `s`, and the truth at its time.
+    pub fn add<E>(&mut self, p: &Vector3<f64>, s: &[f64; 3], truth: Result<Vector3<f64>, E>) {
         if !s.iter().all(|v| v.is_finite() && *v > 0.0) {
-            continue;
+            return;
         }
-        if let Ok((pt, _)) = truth.at(t) {
-            let e = track.pos[i] - pt;
+        if let Ok(pt) = truth {
+            let e = p - pt;
             if e.iter().all(|v| v.is_finite()) {
-                sxy += ((e[0] / s[0]).powi(2) + (e[1] / s[1]).powi(2)) / 2.0;
-                sz += (e[2] / s[2]).powi(2);
-                n += 1;
+                self.sxy += ((e[0] / s[0]).powi(2) + (e[1] / s[1]).powi(2)) / 2.0;
+                self.sz += (e[2] / s[2]).powi(2);
+                self.n += 1;
             }
         }
     }
-    (n > 0).then(|| (sxy / n as f64, sz / n as f64, n))
+
+    /// (NEES_xy, NEES_z, samples compared), or `None` if nothing was compared.
+    pub fn finish(&self) -> Option<(f64, f64, usize)> {
+        let n = self.n;
+        (n > 0).then(|| (self.sxy / n as f64, self.sz / n as f64, n))
+    }
 }
 
 /// TUM trajectory format line: `t x y z qx qy qz qw` (scalar last).

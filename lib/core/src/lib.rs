@@ -45,6 +45,7 @@ pub mod stats;
 pub mod store;
 pub mod sync;
 pub mod testfield;
+pub mod track_cursor;
 
 /// Standard gravity used throughout the seed (5.16), m/s².
 pub const G0: f64 = 9.81;

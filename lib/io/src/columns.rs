@@ -223,7 +223,7 @@ pub fn for_each_row_batch(
 }
 
 /// A Parquet file's metadata, once the columns `names` are known to be in it.
-fn checked_metadata(path: &Path, names: &[String]) -> Result<pl::FileMetadataRef> {
+pub(crate) fn checked_metadata(path: &Path, names: &[String]) -> Result<pl::FileMetadataRef> {
     let have = column_names(path)?;
     check_names(path, &have, names)?;
     parquet_metadata(path)
@@ -231,7 +231,7 @@ fn checked_metadata(path: &Path, names: &[String]) -> Result<pl::FileMetadataRef
 
 /// The pieces of column `name` decoded from row `row0` on, each handed to `each` with its first
 /// row once no cell of it is empty or non-finite.
-fn checked_pieces(
+pub(crate) fn checked_pieces(
     path: &Path,
     name: &str,
     row0: usize,
@@ -260,7 +260,7 @@ fn checked_pieces(
 }
 
 /// A Parquet file's metadata (row groups and their sizes), read once.
-fn parquet_metadata(path: &Path) -> Result<pl::FileMetadataRef> {
+pub(crate) fn parquet_metadata(path: &Path) -> Result<pl::FileMetadataRef> {
     let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
     crate::guard::no_panic(path, || {
         pl::ParquetReader::new(file)
@@ -272,13 +272,13 @@ fn parquet_metadata(path: &Path) -> Result<pl::FileMetadataRef> {
 
 /// Rows [row0, row0 + len) of a Parquet file: one row group, or a slice of a large one.
 #[derive(Debug, Clone, Copy)]
-struct Slice {
-    row0: usize,
-    len: usize,
+pub(crate) struct Slice {
+    pub(crate) row0: usize,
+    pub(crate) len: usize,
 }
 
 /// The row groups of a file, those above `max_rows` cut into slices of at most that many rows.
-fn slices(meta: &pl::FileMetadataRef, max_rows: usize) -> Vec<Slice> {
+pub(crate) fn slices(meta: &pl::FileMetadataRef, max_rows: usize) -> Vec<Slice> {
     let mut out = Vec::new();
     let mut row0 = 0usize;
     for rg in &meta.row_groups {
@@ -321,7 +321,7 @@ fn parquet_batches(
 }
 
 /// One slice of column `name`, decoded alone, as f64.
-fn read_slice(
+pub(crate) fn read_slice(
     path: &Path,
     meta: &pl::FileMetadataRef,
     name: &str,

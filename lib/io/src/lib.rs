@@ -28,6 +28,7 @@ pub mod config;
 pub mod guard;
 pub mod outputs;
 pub mod provenance;
+pub mod row_groups;
 pub mod spill;
 pub mod table;
 

@@ -1,7 +1,7 @@
 //! The camera's control-point crossings, and each track's deviation at each of them.
 
 use anyhow::bail;
-use nlos_core::eval::{deviation_at, AtError, Deviation, Track};
+use nlos_core::eval::{deviation_from, AtError, Deviation, Pose};
 use nlos_core::rotation::yaw_of;
 use nlos_io::{Column, Table};
 use std::path::{Path, PathBuf};
@@ -105,7 +105,7 @@ pub struct PointRow {
 }
 
 /// What a deviation at a control point needs besides the track: the point's position, the
-/// platform's crossing lever and IMU height, and the reference yaw.
+/// platform's crossing lever and IMU height, and the reference yaw at the crossing.
 pub struct PointCheck<'a> {
     /// the control point's position, `None` when the test field does not know it
     pub point: Option<nalgebra::Vector3<f64>>,
@@ -113,28 +113,38 @@ pub struct PointCheck<'a> {
     pub lever: &'a [f64; 3],
     /// platform.imu_height_m
     pub imu_height: f64,
-    /// the reference track for the yaw (truth or --yaw-ref)
-    pub yaw_ref: Option<&'a Track>,
+    /// the reference yaw there (truth or --yaw-ref), rad, where it has one
+    pub yaw_ref: Option<f64>,
 }
 
-/// The deviation of `track` at crossing `c`, or why it cannot be counted.
-pub fn deviation(
-    track: &Track,
-    c: &Crossing,
-    chk: &PointCheck,
-) -> (PointStatus, Option<Deviation>) {
-    let Some(cp) = chk.point else {
+/// The deviation of a track whose pose at the crossing is `pose` (`None` for an unknown
+/// point, which is not looked up), or why it cannot be counted.
+pub fn deviation(pose: Option<&Pose>, chk: &PointCheck) -> (PointStatus, Option<Deviation>) {
+    let (Some(cp), Some(pose)) = (chk.point, pose) else {
         return (PointStatus::UnknownPoint, None);
     };
-    let yr = chk
-        .yaw_ref
-        .and_then(|y| y.at(c.t).ok())
-        .and_then(|(_, q)| q.map(|q| yaw_of(&q)));
-    match deviation_at(track, c.t, &cp, chk.lever, chk.imu_height, yr) {
-        Ok(d) => (PointStatus::Ok, Some(d)),
+    match pose {
+        Ok((p, q)) => {
+            let d = deviation_from(p, q.as_ref(), &cp, chk.lever, chk.imu_height, chk.yaw_ref);
+            (PointStatus::Ok, Some(d))
+        }
         Err(AtError::Outside { .. }) => (PointStatus::OutsideTrack, None),
-        Err(AtError::NaN { row, .. }) => (PointStatus::NanTrack { row }, None),
+        Err(AtError::NaN { row, .. }) => (PointStatus::NanTrack { row: *row }, None),
     }
+}
+
+/// The reference yaw at each crossing (rad), from the track or truth at `path` (`None` where
+/// it has no orientation there).
+pub fn reference_yaws(path: &Path, crossings: &[Crossing]) -> anyhow::Result<Vec<Option<f64>>> {
+    let times: Vec<Option<f64>> = crossings.iter().map(|c| Some(c.t)).collect();
+    let poses = super::pass::crossing_poses(path, &times)?;
+    Ok(poses
+        .into_iter()
+        .map(|p| {
+            p.and_then(Result::ok)
+                .and_then(|(_, q)| q.map(|q| yaw_of(&q)))
+        })
+        .collect())
 }
 
 /// deviations.csv: one row per track and crossing.

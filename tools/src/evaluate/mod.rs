@@ -3,6 +3,8 @@
 
 mod clocks;
 mod crossings;
+mod pass;
+mod plot_series;
 mod plots;
 mod readings;
 mod report;
@@ -14,7 +16,6 @@ pub use summary::{log_line, summary_table, Summary};
 
 use anyhow::{bail, Context};
 use nlos_core::campaign::CampaignConfig;
-use nlos_core::eval::Track;
 use nlos_core::fusion::FuseConfig;
 use nlos_core::testfield::TestField;
 use nlos_io::outputs::{OutputDir, Outputs};
@@ -24,7 +25,7 @@ use crate::provenance;
 use crossings::{Crossings, PointCheck, PointRow};
 use readings::{readings_check, readings_table, Against, Readings};
 use summary::Scoring;
-use track::read_track;
+use track::TrackReader;
 use tum::TumFiles;
 
 /// A plot format of `--plots`.
@@ -72,7 +73,44 @@ pub struct LoadedTrack {
     /// method name
     pub method: String,
     /// the track's share of the plots
-    pub plot: plots::TrackPlot,
+    pub plot: plot_series::TrackPlot,
+}
+
+/// What the report and plots keep of the truth (which is read a row group at a time, by each
+/// step that needs it).
+pub struct TruthInfo {
+    /// truth/trajectory.parquet
+    pub path: PathBuf,
+    /// the floor plan's share: every 20th position (more apart on a long truth)
+    pub floor_xy: Vec<(f64, f64)>,
+    /// its last time, s
+    pub t_last: f64,
+}
+
+impl TruthInfo {
+    /// One pass over the truth at `path`.
+    fn read(path: &Path) -> anyhow::Result<Self> {
+        let mut r = TrackReader::open(path)?;
+        let step = plot_series::floor_step(r.rows(), 20);
+        let (mut floor_xy, mut t_last) = (Vec::new(), f64::NAN);
+        while let Some(p) = r.next_piece()? {
+            let first = p.row0.next_multiple_of(step) - p.row0;
+            floor_xy.extend(
+                p.track
+                    .pos
+                    .iter()
+                    .skip(first)
+                    .step_by(step)
+                    .map(|v| (v[0], v[1])),
+            );
+            t_last = p.track.t.last().copied().unwrap_or(t_last);
+        }
+        Ok(TruthInfo {
+            path: path.to_path_buf(),
+            floor_xy,
+            t_last,
+        })
+    }
 }
 
 /// Everything evaluated for one campaign, before it is written.
@@ -92,7 +130,7 @@ pub struct Evaluated<'a> {
     /// the tracks
     pub tracks: Vec<LoadedTrack>,
     /// the truth, when the campaign has one
-    pub truth: Option<Track>,
+    pub truth: Option<TruthInfo>,
     /// the readings check (with a truth, and only when it has rows)
     pub readings: Option<Readings>,
     /// the clocks sync recovered against the truth's (with truth/clocks.csv)
@@ -170,34 +208,49 @@ fn score_tracks(
     ev: &mut Evaluated,
     paths: &[PathBuf],
     req: &Request,
-    yaw_ref: Option<&Track>,
     tum_files: &[TumFiles],
 ) -> anyhow::Result<()> {
-    let yaw_ref = yaw_ref.or(ev.truth.as_ref());
+    let yaw_path = req
+        .yaw_ref
+        .clone()
+        .or(ev.truth.as_ref().map(|t| t.path.clone()));
+    let yaws = match &yaw_path {
+        Some(p) => crossings::reference_yaws(p, &ev.crossings.list)?,
+        None => vec![None; ev.crossings.list.len()],
+    };
     let checks: Vec<PointCheck> = ev
         .crossings
         .list
         .iter()
-        .map(|c| PointCheck {
+        .zip(yaws)
+        .map(|(c, yaw_ref)| PointCheck {
             point: ev.tf.point(&c.point, ev.two_d).map(|p| p.pos()),
             lever: &ev.cfg.platform.crossing_lever_m,
             imu_height: ev.cfg.platform.imu_height_m,
             yaw_ref,
         })
         .collect();
+    let times: Vec<Option<f64>> = ev
+        .crossings
+        .list
+        .iter()
+        .zip(&checks)
+        .map(|(c, chk)| chk.point.map(|_| c.t))
+        .collect();
     let scoring = Scoring {
         campaign: &ev.cfg.name,
         crossings: &ev.crossings.list,
         checks: &checks,
-        truth: ev.truth.as_ref(),
     };
+    let truth = ev.truth.as_ref().map(|t| t.path.as_path());
     for (k, path) in paths.iter().enumerate() {
-        let tf = read_track(path)?;
+        let scored = pass::score(path, truth, tum_files.get(k))?;
+        let poses = pass::crossing_poses(path, &times)?;
         let run = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let from_meta = tf
+        let from_meta = scored
             .metadata
             .iter()
             .find(|(k, _)| k == "nlos.method")
@@ -208,16 +261,13 @@ fn score_tracks(
             .cloned()
             .or(from_meta)
             .unwrap_or_else(|| run.clone());
-        let (summary, points) = summary::score_track(&scoring, &tf, &run, &method);
+        let (summary, points) = summary::score_track(&scoring, &scored, &poses, &run, &method);
         ev.summaries.push(summary);
         ev.points.extend(points);
-        if let Some(files) = tum_files.get(k) {
-            tum::write_tum(&tf.track, ev.truth.as_ref(), files)?;
-        }
         ev.tracks.push(LoadedTrack {
             run,
             method,
-            plot: plots::track_plot(&tf.track, ev.truth.as_ref()),
+            plot: scored.plot,
         });
     }
     Ok(())
@@ -238,12 +288,8 @@ pub fn evaluate_campaign(
     let (outs, out, tum_files) = declare_outputs(dir, &cfg.name, req, &paths)?;
     let truth_path = dir.join("truth/trajectory.parquet");
     let truth = match truth_path.exists() {
-        true => Some(read_track(&truth_path)?.track),
+        true => Some(TruthInfo::read(&truth_path)?),
         false => None,
-    };
-    let yaw_ref = match &req.yaw_ref {
-        Some(p) => Some(read_track(p)?.track),
-        None => None,
     };
     let mut ev = Evaluated {
         cfg,
@@ -257,18 +303,16 @@ pub fn evaluate_campaign(
         readings: None,
         clocks: None,
     };
-    score_tracks(&mut ev, &paths, req, yaw_ref.as_ref(), &tum_files)?;
+    score_tracks(&mut ev, &paths, req, &tum_files)?;
     if let Some(tr) = &ev.truth {
         let at = Against {
             cfg,
             tf,
-            truth: tr,
+            truth: &tr.path,
             fuse,
         };
         ev.readings = Some(readings_check(dir, &at)?).filter(|r| !r.rows.is_empty());
-    }
-    if let Some(tr) = &ev.truth {
-        ev.clocks = clocks::clock_errors(dir, tr.t[tr.t.len() - 1])?;
+        ev.clocks = clocks::clock_errors(dir, tr.t_last)?;
     }
     write_campaign(&ev, &out, &paths, &truth_path, req)?;
     Ok((ev.summaries, outs))

@@ -1,7 +1,7 @@
 //! evaluate's figures: deviations per crossing, the tracks on the floor plan, the error over
 //! time against the truth, and the readings' mean z².
 
-use nlos_core::eval::{Deviation, Track};
+use nlos_core::eval::Deviation;
 use nlos_plot::{Bars, FloorPlan, TimeSeries};
 use std::collections::HashSet;
 use std::path::Path;
@@ -124,8 +124,8 @@ fn floor_plan(ev: &Evaluated, off: &OffScale) -> Figure {
         tracks: Vec::new(),
     };
     if let Some(tr) = &ev.truth {
-        let xy = tr.pos.iter().step_by(20).map(|p| (p[0], p[1])).collect();
-        fp.tracks.push(("truth".into(), usize::MAX, xy));
+        fp.tracks
+            .push(("truth".into(), usize::MAX, tr.floor_xy.clone()));
     }
     for (i, lt) in ev.tracks.iter().enumerate() {
         if off.runs.contains(&lt.run) {
@@ -138,51 +138,6 @@ fn floor_plan(ev: &Evaluated, off: &OffScale) -> Figure {
         name: "floorplan",
         save: Box::new(move |p: &Path| nlos_plot::save(p, (1500, 620), &fp)),
     }
-}
-
-/// What the plots draw of one track: every tenth finite position for the floor plan and, with a
-/// truth, the horizontal error at every sample.
-pub struct TrackPlot {
-    /// (x, y) of every tenth sample where both are finite
-    pub floor_xy: Vec<(f64, f64)>,
-    /// with a truth, the horizontal error at every sample
-    pub error: Option<ErrorSeries>,
-}
-
-/// A track's horizontal error against the truth over time.
-pub struct ErrorSeries {
-    /// the track's times, s
-    pub t: Vec<f64>,
-    /// |error xy| there, m (NaN outside the truth)
-    pub e: Vec<f64>,
-}
-
-/// The plots' share of a track.
-pub fn track_plot(track: &Track, truth: Option<&Track>) -> TrackPlot {
-    let floor_xy = track
-        .pos
-        .iter()
-        .step_by(10)
-        .filter(|p| p[0].is_finite() && p[1].is_finite())
-        .map(|p| (p[0], p[1]))
-        .collect();
-    let error = truth.map(|tr| {
-        let e: Vec<f64> = track
-            .t
-            .iter()
-            .zip(&track.pos)
-            .map(|(t, p)| {
-                tr.at(*t)
-                    .map(|(pt, _)| (p - pt).xy().norm())
-                    .unwrap_or(f64::NAN)
-            })
-            .collect();
-        ErrorSeries {
-            t: track.t.clone(),
-            e,
-        }
-    });
-    TrackPlot { floor_xy, error }
 }
 
 fn error_over_time(ev: &Evaluated, off: &OffScale) -> Option<Figure> {

@@ -4,7 +4,9 @@
 use anyhow::bail;
 use nalgebra::{Matrix3, Vector3};
 use nlos_core::campaign::CampaignConfig;
-use nlos_core::eval::Track;
+use nlos_core::track_cursor::{PoseAt, Sampled};
+
+use super::track::FileSource;
 use nlos_core::fusion::{milps_field_var, slot_field_jac, CoilGeom, FuseConfig};
 use nlos_core::obs::Sensor;
 use nlos_core::readings::{uwb_z, z_stats, ZStats};
@@ -41,10 +43,18 @@ pub struct Against<'a> {
     pub cfg: &'a CampaignConfig,
     /// its test field
     pub tf: &'a TestField,
-    /// the true trajectory
-    pub truth: &'a Track,
+    /// the true trajectory's file (read at the readings' times, [`truth_at`])
+    pub truth: &'a Path,
     /// the σ of the readings
     pub fuse: &'a FuseConfig,
+}
+
+/// The truth at `times`, in one pass of a cursor over its file.
+fn truth_at(path: &Path, times: Vec<f64>) -> anyhow::Result<Sampled> {
+    let mut c = FileSource::cursor(path)?;
+    let s = Sampled::read(times, &mut c);
+    c.into_source().finish()?;
+    Ok(s)
 }
 
 fn rows_of(stream: &'static str, parts: Vec<(&'static str, Vec<f64>)>) -> Vec<ReadingRow> {
@@ -89,9 +99,10 @@ fn uwb_readings(path: &Path, at: &Against) -> anyhow::Result<Vec<ReadingRow>> {
     let levers = crate::uwb::tag_levers(at.cfg);
     let rs = crate::uwb::read_campaign_uwb(path, at.cfg, at.tf)?;
     let sa = at.fuse.obs.sigma_aoa_deg.to_radians();
+    let truth = truth_at(at.truth, rs.iter().map(|r| r.t).collect())?;
     let (mut za, mut ze, mut zt) = (Vec::new(), Vec::new(), Vec::new());
     for r in &rs {
-        let Ok((p, q)) = at.truth.at(r.t) else {
+        let Ok((p, q)) = truth.pose_at(r.t) else {
             continue;
         };
         let p = p + q.map_or(Matrix3::identity(), |q| rot_matrix(&q)) * levers[r.tag];
@@ -147,7 +158,7 @@ fn same_flip(list: &[(f64, usize)], t: f64) -> Option<usize> {
 /// coil's field along the true path, in the body frame at the flip (`None` where the truth does
 /// not cover the slot).
 fn slot_model_at_truth(
-    truth: &Track,
+    truth: &dyn PoseAt,
     t: f64,
     dt: f64,
     geom: &CoilGeom,
@@ -155,7 +166,7 @@ fn slot_model_at_truth(
 ) -> Option<Vector3<f64>> {
     let h = 0.5 * dt;
     let (Ok((p0, Some(q))), Ok((pa, _)), Ok((pb, _))) =
-        (truth.at(t), truth.at(t - h), truth.at(t + h))
+        (truth.pose_at(t), truth.pose_at(t - h), truth.pose_at(t + h))
     else {
         return None;
     };
@@ -186,6 +197,10 @@ fn milps_readings(
     let dt = 1.0 / at.cfg.imu.rate_hz;
     let weights = crate::cycles::slot_weights_per_row(&ct, dt, &at.cfg.milps);
     let obs = &at.fuse.obs;
+    // the truth where the cycles read it: at the flip and half a sample either side
+    let h = 0.5 * dt;
+    let times = t.iter().flat_map(|&x| [x, x - h, x + h]).collect();
+    let truth = truth_at(at.truth, times)?;
     let mut far: [Vec<f64>; 3] = Default::default();
     let mut near = Vec::new();
     for i in 0..t.len() {
@@ -206,7 +221,7 @@ fn milps_readings(
         let btj = Vector3::new(bt[0][j], bt[1][j], bt[2][j]);
         let vi = Vector3::new(vb[0][i], vb[1][i], vb[2][i]);
         let tc = at.tf.coils.iter().find(|c| c.id == coil[i]);
-        let at_flip = at.truth.at(t[i]).ok();
+        let at_flip = truth.pose_at(t[i]).ok();
         let d = tc
             .zip(at_flip)
             .map_or(f64::NAN, |(c, (p, _))| (p - c.pos()).norm());
@@ -226,7 +241,7 @@ fn milps_readings(
                 pos: c.pos(),
                 kappa: c.kappa(),
             };
-            if let Some(model) = slot_model_at_truth(at.truth, t[i], dt, &geom, w) {
+            if let Some(model) = slot_model_at_truth(&truth, t[i], dt, &geom, w) {
                 near.extend(z(&model));
             }
         }

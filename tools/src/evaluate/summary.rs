@@ -1,10 +1,10 @@
 //! One row of summary.csv per track: the MQA (7.2) at the crossings, the APE and the NEES.
 
-use nlos_core::eval::{ape, mqa, nees, Track};
+use nlos_core::eval::{mqa, Pose};
 use nlos_io::{Column, Table};
 
 use super::crossings::{deviation, Crossing, PointCheck, PointRow};
-use super::track::TrackFile;
+use super::pass::Scored;
 
 /// One track's accuracy figures (a row of summary.csv).
 pub struct Summary {
@@ -36,7 +36,7 @@ pub struct Summary {
     pub nan_rows: usize,
 }
 
-/// A track, named, with what the campaign needs to score it.
+/// What the campaign needs to score a track.
 pub struct Scoring<'a> {
     /// the campaign's name
     pub campaign: &'a str,
@@ -44,20 +44,20 @@ pub struct Scoring<'a> {
     pub crossings: &'a [Crossing],
     /// the point check of each crossing, in the same order
     pub checks: &'a [PointCheck<'a>],
-    /// the truth, when the campaign has one
-    pub truth: Option<&'a Track>,
 }
 
-/// Score one track: its row of summary.csv and its rows of deviations.csv.
+/// Score one track from its pass and its poses at the crossings: its row of summary.csv and
+/// its rows of deviations.csv.
 pub fn score_track(
     s: &Scoring,
-    tf: &TrackFile,
+    scored: &Scored,
+    poses: &[Option<Pose>],
     run: &str,
     method: &str,
 ) -> (Summary, Vec<PointRow>) {
     let mut points = Vec::new();
-    for (c, chk) in s.crossings.iter().zip(s.checks) {
-        let (status, dev) = deviation(&tf.track, c, chk);
+    for ((c, chk), pose) in s.crossings.iter().zip(s.checks).zip(poses) {
+        let (status, dev) = deviation(pose.as_ref(), chk);
         points.push(PointRow {
             run: run.to_string(),
             method: method.to_string(),
@@ -70,11 +70,7 @@ pub fn score_track(
     }
     let devs: Vec<_> = points.iter().filter_map(|p| p.dev).collect();
     let (xy, z, yaw) = mqa(&devs);
-    let ap = s.truth.map(|tr| ape(&tf.track, tr));
-    let nz = match (s.truth, &tf.sd) {
-        (Some(tr), Some(sd)) => nees(&tf.track, sd, tr),
-        _ => None,
-    };
+    let (ap, nz) = (scored.ape, scored.nees);
     let summary = Summary {
         campaign: s.campaign.to_string(),
         run: run.to_string(),
@@ -88,7 +84,7 @@ pub fn score_track(
         ape_max: ap.and_then(|a| a.n.gt(&0).then_some(a.max)),
         nees_xy: nz.map(|v| v.0),
         nees_z: nz.map(|v| v.1),
-        nan_rows: tf.track.nan_rows().len(),
+        nan_rows: scored.nan_rows,
     };
     (summary, points)
 }
