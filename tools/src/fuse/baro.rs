@@ -1,4 +1,5 @@
-//! The barometric height's inputs (seed 5.3.2.4): the reference IMU's pressure, read once; for
+//! The barometric height's inputs (seed 5.3.2.4): the reference IMU's pressure, read a row group
+//! at a time as the mobile IMU's times reach it; for
 //! the whole-recording dead reckoning (--signals, --plot) the mobile IMU's columns whole
 //! ([`load_baro`]), otherwise the heights made as the mobile IMU is read, a row group at a time,
 //! and kept only once per interval (`obs.baro_interval_s`, for dr `dr.baro.interval_s`) as
@@ -8,28 +9,28 @@ use anyhow::bail;
 use nlos_core::dr::BaroPicker;
 use nlos_core::fusion::Event;
 use nlos_core::inertial::BaroHeights;
-use nlos_io::Table;
+use nlos_io::row_groups::{Cells, RowGroups};
 use std::borrow::Cow;
 use std::path::PathBuf;
 
 use super::imu::Imu;
 use super::Request;
 
-/// The reference sensor's pressure and where it stands.
+/// The reference sensor's pressure file and where it stands.
 pub struct BaroRef {
     /// the reference IMU's file
     pub path: PathBuf,
-    /// its times (s, reference clock) and pressure (mbar)
-    t: Vec<f64>,
-    p: Vec<f64>,
     /// the reference sensor's height (m)
     pub z_ref: f64,
     /// the campaign's temperature (°C), where the mobile IMU logs none
     temp_c: f64,
 }
 
+/// The reference file's columns.
+const REF_COLUMNS: [&str; 2] = ["t", "pressure"];
+
 impl BaroRef {
-    /// --ref, else the campaign's synced/imu_ref.parquet.
+    /// --ref, else the campaign's synced/imu_ref.parquet (its columns there, and rows).
     pub fn load(req: &Request, campaign: &nlos_io::config::Campaign) -> anyhow::Result<Self> {
         let path = req
             .reference
@@ -41,34 +42,98 @@ impl BaroRef {
                 path.display()
             );
         }
-        let mut rt = Table::read_columns(&path, &["t", "pressure"])?;
-        let t = rt.take_f64s("t")?;
-        crate::check_increasing(&path, &t)?;
-        let p = rt.take_f64s("pressure")?;
-        Ok(Self {
+        let r = Self {
             path,
-            t,
-            p,
             z_ref: campaign.testfield.reference_position()?[2],
             temp_c: campaign.config.environment.temperature_c,
-        })
+        };
+        r.pressure()?;
+        Ok(r)
     }
 
-    /// The reference pressure at `x`, interpolated linearly (held at the ends); `j` is a
-    /// cursor that only moves forwards (the times asked for increase).
-    fn at(&self, x: f64, j: &mut usize) -> f64 {
-        let (t, v) = (&self.t, &self.p);
-        if x <= t[0] {
-            return v[0];
+    /// A cursor over the reference pressure, read a row group at a time.
+    fn pressure(&self) -> anyhow::Result<RefPressure> {
+        let groups = RowGroups::open(&self.path, &REF_COLUMNS, &[Cells::Finite; 2])?;
+        if groups.rows() == 0 {
+            bail!("{}: no rows (the reference pressure)", self.path.display());
         }
-        if x >= t[t.len() - 1] {
-            return v[v.len() - 1];
+        Ok(RefPressure {
+            path: self.path.clone(),
+            groups,
+            order: crate::Increasing::default(),
+            t: Vec::new(),
+            p: Vec::new(),
+            base: 0,
+            j: 0,
+            ended: false,
+            first: None,
+        })
+    }
+}
+
+/// How many samples before the cursor may stay before they are dropped.
+const SLACK: usize = 1 << 16;
+
+/// The reference pressure at increasing times: what linear interpolation over the whole file
+/// gives (held at its ends), with the samples from the cursor on in memory.
+struct RefPressure {
+    path: PathBuf,
+    groups: RowGroups,
+    order: crate::Increasing,
+    /// samples base.. of the file
+    t: Vec<f64>,
+    p: Vec<f64>,
+    base: usize,
+    /// the interpolation's lower sample (from the file's start); it only moves forwards
+    j: usize,
+    ended: bool,
+    /// the first sample
+    first: Option<(f64, f64)>,
+}
+
+impl RefPressure {
+    /// The reference pressure at `x` (the times asked for do not decrease).
+    fn at(&mut self, x: f64) -> anyhow::Result<f64> {
+        // a sample after x, or the end
+        while !self.ended && self.t.last().is_none_or(|&l| l <= x) {
+            self.read_batch()?;
         }
-        while t[*j + 1] < x {
-            *j += 1;
+        let (t0, v0) = self.first.expect("the file has rows");
+        if x <= t0 {
+            return Ok(v0);
         }
-        let f = (x - t[*j]) / (t[*j + 1] - t[*j]);
-        v[*j] + f * (v[*j + 1] - v[*j])
+        let last = self.t.len() - 1;
+        if self.ended && x >= self.t[last] {
+            return Ok(self.p[last]);
+        }
+        let b = self.base;
+        while self.t[self.j + 1 - b] < x {
+            self.j += 1;
+        }
+        let (k, t, v) = (self.j - b, &self.t, &self.p);
+        let f = (x - t[k]) / (t[k + 1] - t[k]);
+        let out = v[k] + f * (v[k + 1] - v[k]);
+        if k > SLACK {
+            self.t.drain(..k);
+            self.p.drain(..k);
+            self.base += k;
+        }
+        Ok(out)
+    }
+
+    fn read_batch(&mut self) -> anyhow::Result<()> {
+        match self.groups.next() {
+            None => self.ended = true,
+            Some(b) => {
+                let b = b?;
+                let [t, p]: [Vec<f64>; 2] = b.columns.try_into().expect("two columns");
+                self.order.batch(&self.path, b.row0, &t)?;
+                self.first = self.first.or(t.first().zip(p.first()).map(|(a, b)| (*a, *b)));
+                self.t.extend(t);
+                self.p.extend(p);
+            }
+        }
+        Ok(())
     }
 }
 
@@ -98,8 +163,12 @@ pub fn load_baro<'a>(
         Some(t) => Cow::Borrowed(&t[..]),
         None => Cow::Owned(vec![r.temp_c; imu.t.len()]),
     };
-    let mut j = 0;
-    let p_ref = imu.t.iter().map(|&x| r.at(x, &mut j)).collect();
+    let mut cursor = r.pressure()?;
+    let p_ref = imu
+        .t
+        .iter()
+        .map(|&x| cursor.at(x))
+        .collect::<anyhow::Result<_>>()?;
     Ok(BaroData {
         p_mobile,
         p_ref,
@@ -116,13 +185,13 @@ fn no_pressure(imu_path: &std::path::Path) -> anyhow::Error {
 }
 
 /// The barometric heights as events, made a row group at a time: one every `interval` s.
-pub struct BaroFeed<'a> {
-    r: &'a BaroRef,
+pub struct BaroFeed {
+    /// the campaign's temperature (where the mobile IMU logs none)
+    temp_c: f64,
+    pressure: RefPressure,
     heights: BaroHeights,
     /// which heights are kept
     pick: BaroPicker,
-    /// the reference's interpolation cursor
-    j: usize,
     /// the times of the samples whose height is still to come
     waiting: std::collections::VecDeque<f64>,
     z: Vec<f64>,
@@ -130,18 +199,18 @@ pub struct BaroFeed<'a> {
     pub events: Vec<Event>,
 }
 
-impl<'a> BaroFeed<'a> {
+impl BaroFeed {
     /// The heights with `cfg`'s LMS filter, one kept every `interval` s.
-    pub fn new(r: &'a BaroRef, cfg: &nlos_core::dr::BaroConfig, interval: f64) -> Self {
-        Self {
-            r,
+    pub fn new(r: &BaroRef, cfg: &nlos_core::dr::BaroConfig, interval: f64) -> anyhow::Result<Self> {
+        Ok(Self {
+            temp_c: r.temp_c,
+            pressure: r.pressure()?,
             heights: BaroHeights::new(cfg.window, cfg.nu, cfg.p0_mbar, r.z_ref),
             pick: BaroPicker::new(interval),
-            j: 0,
             waiting: Default::default(),
             z: Vec::new(),
             events: Vec::new(),
-        }
+        })
     }
 
     /// The next samples: times, pressures, temperatures (None: the campaign's).
@@ -154,8 +223,8 @@ impl<'a> BaroFeed<'a> {
     ) -> anyhow::Result<()> {
         let p = pressure.ok_or_else(|| no_pressure(imu_path))?;
         for (k, &tk) in t.iter().enumerate() {
-            let temp = temperature.map_or(self.r.temp_c, |c| c[k]);
-            let p_ref = self.r.at(tk, &mut self.j);
+            let temp = temperature.map_or(self.temp_c, |c| c[k]);
+            let p_ref = self.pressure.at(tk)?;
             self.heights.push(p[k], p_ref, temp, &mut self.z);
             self.waiting.push_back(tk);
             self.keep();

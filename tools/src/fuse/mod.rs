@@ -249,7 +249,9 @@ fn read_input(
     } else {
         b.interval_s
     };
-    let feed = baro_ref.map(|r| baro::BaroFeed::new(r, b, interval));
+    let feed = baro_ref
+        .map(|r| baro::BaroFeed::new(r, b, interval))
+        .transpose()?;
     let mem = req.memory_bytes();
     let s = signals::read_and_process(imu_path, &cfg.dr, feed, searches, spill_dir, mem)?;
     Ok(Input::Streamed(s))
