@@ -128,7 +128,9 @@ impl RefPressure {
                 let b = b?;
                 let [t, p]: [Vec<f64>; 2] = b.columns.try_into().expect("two columns");
                 self.order.batch(&self.path, b.row0, &t)?;
-                self.first = self.first.or(t.first().zip(p.first()).map(|(a, b)| (*a, *b)));
+                self.first = self
+                    .first
+                    .or(t.first().zip(p.first()).map(|(a, b)| (*a, *b)));
                 self.t.extend(t);
                 self.p.extend(p);
             }
@@ -201,7 +203,11 @@ pub struct BaroFeed {
 
 impl BaroFeed {
     /// The heights with `cfg`'s LMS filter, one kept every `interval` s.
-    pub fn new(r: &BaroRef, cfg: &nlos_core::dr::BaroConfig, interval: f64) -> anyhow::Result<Self> {
+    pub fn new(
+        r: &BaroRef,
+        cfg: &nlos_core::dr::BaroConfig,
+        interval: f64,
+    ) -> anyhow::Result<Self> {
         Ok(Self {
             temp_c: r.temp_c,
             pressure: r.pressure()?,

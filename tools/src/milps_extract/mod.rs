@@ -127,20 +127,11 @@ fn declare(req: &Request) -> anyhow::Result<Staged> {
 /// Extract the cycles of the (derotated) stream; with a gyro noise, the derotation's share of
 /// each cycle's variance is added.
 fn extract_cycles(
-    s: &mut MagStream,
+    s: &MagStream,
     sched: &Schedule,
     req: &Request,
     sigma: Option<[f64; 3]>,
 ) -> (Vec<Cycle>, Vec<Skipped>) {
-    if let Some(g) = &s.gyr {
-        // the rates are on the magnetometer's rows (one IMU); a NaN rate skips its slot
-        s.mag = nlos_core::milps::derotate(
-            &s.t,
-            [&g[0], &g[1], &g[2]],
-            [&s.mag[0], &s.mag[1], &s.mag[2]],
-            sched,
-        );
-    }
     let (m, set) = ([&s.mag[0][..], &s.mag[1][..], &s.mag[2][..]], &req.settings);
     let method = req.method.method();
     let (mut cycles, skipped) = extract(
@@ -189,7 +180,7 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
     }
     let (sched, kappa_rows) = match &req.reference {
         Some(rp) => {
-            let stream = stream::read_mag(rp, req.ref_clock, false)?;
+            let stream = stream::read_mag(rp, req.ref_clock)?;
             let r = RefInputs {
                 stream: &stream,
                 path: rp,
@@ -204,11 +195,16 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         }
         None => (sched, Vec::new()),
     };
-    let mut s = stream::read_mag(&req.imu, req.clock, req.method.derotates())?;
+    let prep = stream::Prepare {
+        derotate: req.method.derotates().then_some(&sched),
+        hard_iron: req.hard_iron,
+        gyro_noise: req.gyro_noise,
+    };
+    // the derotation is read with the stream; the time below is the extraction's
+    let stream::Prepared { stream: s, sigma } =
+        stream::read_prepared(&req.imu, req.clock, &prep, &mut log)?;
     let t_extract = std::time::Instant::now();
-    stream::remove_hard_iron(&mut s, req.hard_iron, &req.imu, &mut log)?;
-    let sigma = stream::gyro_sigma(&s, req.gyro_noise, &mut log);
-    let (cycles, skipped) = extract_cycles(&mut s, &sched, req, sigma);
+    let (cycles, skipped) = extract_cycles(&s, &sched, req, sigma);
     let extract_ms = t_extract.elapsed().as_secs_f64() * 1e3;
     if cycles.is_empty() {
         let eg = skipped

@@ -38,8 +38,12 @@ pub fn detect_edges(
     threshold: f64,
     min_sep: f64,
 ) -> Vec<f64> {
+    // pushed in chunks: the stream then holds a few windows, not a copy of the recording
     let mut s = EdgeStream::new(w, threshold, min_sep);
-    s.push(t, mag);
+    for a in (0..t.len()).step_by(1 << 16) {
+        let b = (a + (1 << 16)).min(t.len());
+        s.push(&t[a..b], mag.map(|m| &m[a..b]));
+    }
     s.finish()
 }
 

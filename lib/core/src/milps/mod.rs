@@ -37,13 +37,14 @@ mod hard_iron;
 mod noise;
 mod weights;
 
-pub use derotate::derotate;
+pub use derotate::{derotate, Derotation};
 pub use edge_stream::{EdgeStream, ThresholdStream};
 pub use extract::{extract, Cycle, Method, Schedule, SkipReason, Skipped};
 pub use grid::{detect_edges, detect_grid, edge_threshold, Grid};
 pub use hard_iron::{hard_iron_fit, HardIron};
 pub use noise::{
     add_derotation_noise, derotation_noise_factor, derotation_noise_var, white_noise_sigma,
+    WhiteNoise,
 };
 pub use weights::slot_weights;
 

@@ -92,21 +92,62 @@ pub fn add_derotation_noise(
 /// spread and the result up to 1/(1 − 1.645/√(2(w − 1))) high, 9 % at w = 200). `None` with fewer
 /// than one full window.
 pub fn white_noise_sigma(x: &[f64], w: usize) -> Option<f64> {
-    let w = w.max(8);
-    let d: Vec<f64> = x.windows(2).map(|p| p[1] - p[0]).collect();
-    let mut per: Vec<f64> = d
-        .chunks_exact(w)
-        .filter(|c| c.iter().all(|v| v.is_finite()))
-        .map(|c| {
-            let m = c.iter().sum::<f64>() / w as f64;
-            let var = c.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (w - 1) as f64;
-            (var / 2.0).sqrt()
-        })
-        .collect();
-    if per.is_empty() {
-        return None;
+    let mut s = WhiteNoise::new(w);
+    s.push(x);
+    s.finish()
+}
+
+/// [`white_noise_sigma`] a batch of samples at a time (the windows' estimates are kept, not
+/// the samples).
+#[derive(Debug, Clone)]
+pub struct WhiteNoise {
+    w: usize,
+    last: Option<f64>,
+    /// the current window's differences
+    window: Vec<f64>,
+    /// each full window's estimate, where it holds no NaN
+    per: Vec<f64>,
+}
+
+impl WhiteNoise {
+    /// Windows of `w` differences (at least 8).
+    pub fn new(w: usize) -> Self {
+        let w = w.max(8);
+        WhiteNoise {
+            w,
+            last: None,
+            window: Vec::with_capacity(w),
+            per: Vec::new(),
+        }
     }
-    per.sort_by(f64::total_cmp);
-    let low = 1.0 - 1.645 / (2.0 * (w - 1) as f64).sqrt();
-    Some(per[per.len() / 20] / low)
+
+    /// The next samples of the stream.
+    pub fn push(&mut self, x: &[f64]) {
+        let w = self.w;
+        for &v in x {
+            if let Some(p) = self.last {
+                self.window.push(v - p);
+            }
+            self.last = Some(v);
+            if self.window.len() == w {
+                let c = &self.window;
+                if c.iter().all(|v| v.is_finite()) {
+                    let m = c.iter().sum::<f64>() / w as f64;
+                    let var = c.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (w - 1) as f64;
+                    self.per.push((var / 2.0).sqrt());
+                }
+                self.window.clear();
+            }
+        }
+    }
+
+    /// The estimate, `None` with fewer than one full window.
+    pub fn finish(mut self) -> Option<f64> {
+        if self.per.is_empty() {
+            return None;
+        }
+        self.per.sort_by(f64::total_cmp);
+        let low = 1.0 - 1.645 / (2.0 * (self.w - 1) as f64).sqrt();
+        Some(self.per[self.per.len() / 20] / low)
+    }
 }
