@@ -2,8 +2,10 @@
 
 use nlos_io::outputs::OutputDir;
 use nlos_io::provenance::Provenance;
+use nlos_io::table::write_in_parts;
 use nlos_io::{Column, Table};
-use nlos_sim::sensors::{Campaign, ImuStream};
+use nlos_sim::imu::{MobileImu, ReferenceImu};
+use nlos_sim::sensors::{Campaign, ImuStream, Truth};
 
 /// Columns of `raw/imu_mobile` (CONTRACT.md).
 pub const IMU_MOBILE_COLUMNS: [&str; 12] = [
@@ -51,23 +53,60 @@ fn imu_table(s: ImuStream, with_inertial: bool) -> Table {
     t
 }
 
-/// Write every table of a simulated campaign into an output folder being assembled, one at a
-/// time: the IMU streams and the truth are taken out of `c` as their tables are made, and each
-/// table is dropped once written, so memory never holds a stream twice.
+/// The streams a simulated campaign's large tables are made from, a part (a row group) at a
+/// time as they are written.
+pub struct SimStreams<'a> {
+    /// the mobile IMU
+    pub mobile: MobileImu<'a>,
+    /// the reference IMU
+    pub reference: ReferenceImu<'a>,
+    /// the truth trajectory
+    pub truth: Truth<'a>,
+}
+
+/// Write every table of a simulated campaign into an output folder being assembled: the IMU
+/// streams and the truth a row group at a time as they are generated (memory holds one part of
+/// one stream), then the campaign's small tables. `progress` gets the fraction written.
 pub fn write_campaign_tables(
     out: &OutputDir,
-    c: &mut Campaign,
+    c: &Campaign,
+    s: &mut SimStreams,
     prov: &Provenance,
+    progress: &mut dyn FnMut(f64),
 ) -> nlos_io::Result<()> {
-    let mobile = imu_table(std::mem::take(&mut c.imu_mobile), true);
-    mobile.write(&out.path("raw/imu_mobile.parquet")?, prov)?;
-    drop(mobile);
-    let reference = imu_table(std::mem::take(&mut c.imu_ref), false);
-    reference.write(&out.path("raw/imu_ref.parquet")?, prov)?;
-    drop(reference);
-    let traj = trajectory_table(&std::mem::take(&mut c.truth));
-    traj.write(&out.path("truth/trajectory.parquet")?, prov)?;
-    drop(traj);
+    let total = (s.mobile.len() + s.reference.len() + s.truth.len()).max(1) as f64;
+    let mut done = 0usize;
+    let mut step = |n: usize| {
+        done += n;
+        progress(done as f64 / total);
+    };
+    write_in_parts(
+        &out.path("raw/imu_mobile.parquet")?,
+        prov,
+        s.mobile.len(),
+        |r| {
+            step(r.len());
+            Ok(imu_table(s.mobile.next_part(r.len()), true))
+        },
+    )?;
+    write_in_parts(
+        &out.path("raw/imu_ref.parquet")?,
+        prov,
+        s.reference.len(),
+        |r| {
+            step(r.len());
+            Ok(imu_table(s.reference.next_part(r.len()), false))
+        },
+    )?;
+    write_in_parts(
+        &out.path("truth/trajectory.parquet")?,
+        prov,
+        s.truth.len(),
+        |r| {
+            step(r.len());
+            Ok(trajectory_table(&s.truth.part(r)))
+        },
+    )?;
     for (rel, t) in small_tables(c) {
         t.write(&out.path(rel)?, prov)?;
     }

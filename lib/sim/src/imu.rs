@@ -142,15 +142,34 @@ fn quantise(x: f64, res: f64) -> f64 {
 }
 
 /// Sample times of a sensor clock covering the reference interval [0, t_end]: (clock, reference).
-fn clock_samples(clock: &ClockModel, rate: f64, t_end: f64) -> Vec<(f64, f64)> {
-    let k0 = (clock.from_ref(0.0) * rate).ceil() as i64;
-    let k1 = (clock.from_ref(t_end) * rate).floor() as i64;
-    (k0..=k1)
-        .map(|k| {
-            let tc = k as f64 / rate;
-            (tc, clock.to_ref(tc))
-        })
-        .collect()
+/// The samples of a sensor clock over the recording, computed on demand: sample i at
+/// (t on the sensor clock, t on the reference clock).
+#[derive(Debug, Clone, Copy)]
+struct ClockSamples {
+    clock: ClockModel,
+    rate: f64,
+    k0: i64,
+    k1: i64,
+}
+
+impl ClockSamples {
+    fn new(clock: &ClockModel, rate: f64, t_end: f64) -> Self {
+        ClockSamples {
+            clock: *clock,
+            rate,
+            k0: (clock.from_ref(0.0) * rate).ceil() as i64,
+            k1: (clock.from_ref(t_end) * rate).floor() as i64,
+        }
+    }
+
+    fn len(&self) -> usize {
+        (self.k1 - self.k0 + 1).max(0) as usize
+    }
+
+    fn at(&self, i: usize) -> (f64, f64) {
+        let tc = (self.k0 + i as i64) as f64 / self.rate;
+        (tc, self.clock.to_ref(tc))
+    }
 }
 
 /// A shock (a floor joint or a ramp edge) and its strength.
@@ -284,7 +303,8 @@ impl<'a> Vibration<'a> {
 }
 
 /// The mobile IMU on its own clock: specific force with gravity, rates, magnetometer, pressure
-/// and temperature along the motion, with vibration and every sensor error.
+/// and temperature along the motion, with vibration and every sensor error (the whole stream:
+/// [`MobileImu`] a part at a time).
 pub fn mobile_imu(
     cfg: &CampaignConfig,
     motion: &Motion,
@@ -292,45 +312,96 @@ pub fn mobile_imu(
     seed: u64,
     progress: &mut dyn FnMut(&str, f64),
 ) -> ImuStream {
-    let imu = &cfg.imu;
-    let mut noise = ImuNoise::new(imu, seed, "imu_mobile");
-    let mut vibration = Vibration::new(cfg, motion, seed);
-    let samples = clock_samples(&cfg.clocks.imu_mobile, imu.rate_hz, motion.t_end);
-    let mut mobile = ImuStream::default();
-    let n = samples.len();
-    for (k, &(tc, tr)) in samples.iter().enumerate() {
-        let kin: Kinematics = motion.at(tr);
-        let rt: Matrix3<f64> = rot_matrix(&kin.q).transpose();
-        let sh = vibration.at(tr, kin.speed);
-        // the body frame turned by the small vibration angle: v_body ← v − θ × v
-        let shake = |v: Vector3<f64>| v - sh.angle.cross(&v);
-        let f = shake(rt * (kin.acc + Vector3::new(0.0, 0.0, G0)));
-        let b = shake(rt * env.field(&kin.pos, tr));
-        mobile.t.push(tc);
-        for i in 0..3 {
-            mobile_axis(
-                imu,
-                &mut noise,
-                &mut mobile,
-                i,
-                [f[i] + sh.acc[i], kin.omega_body[i], b[i]],
-                sh.gyr[i],
-            );
-        }
-        let temp = env.ambient(tr) + imu.temp_offset_c;
-        mobile.pressure.push(
-            env.pressure(kin.pos[2], tr)
-                + imu.baro_offset_mbar
-                + noise.rng.gauss(imu.baro_noise_mbar),
-        );
-        mobile
-            .temperature
-            .push(temp + noise.rng.gauss(imu.temp_noise_c));
-        if k % 20_000 == 0 {
-            progress("imu_mobile", 0.1 + 0.5 * k as f64 / n as f64);
+    let mut g = MobileImu::new(cfg, motion, env, seed);
+    let n = g.len();
+    let mut out = ImuStream::default();
+    while g.done() < n {
+        out.append(g.next_part(20_000));
+        progress("imu_mobile", 0.1 + 0.5 * g.done() as f64 / n as f64);
+    }
+    out
+}
+
+/// The mobile IMU's stream generated a part at a time, in sample order: the same samples as
+/// one pass (each sensor error and the vibration carry their state from part to part).
+pub struct MobileImu<'a> {
+    cfg: &'a CampaignConfig,
+    motion: &'a Motion,
+    env: &'a Environment<'a>,
+    noise: ImuNoise,
+    vibration: Vibration<'a>,
+    samples: ClockSamples,
+    next: usize,
+}
+
+impl<'a> MobileImu<'a> {
+    /// The stream of campaign `cfg` along `motion` in `env`.
+    pub fn new(
+        cfg: &'a CampaignConfig,
+        motion: &'a Motion,
+        env: &'a Environment<'a>,
+        seed: u64,
+    ) -> Self {
+        let imu = &cfg.imu;
+        MobileImu {
+            cfg,
+            motion,
+            env,
+            noise: ImuNoise::new(imu, seed, "imu_mobile"),
+            vibration: Vibration::new(cfg, motion, seed),
+            samples: ClockSamples::new(&cfg.clocks.imu_mobile, imu.rate_hz, motion.t_end),
+            next: 0,
         }
     }
-    mobile
+
+    /// The stream's samples.
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// Whether the stream has no sample.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The samples generated so far.
+    pub fn done(&self) -> usize {
+        self.next
+    }
+
+    /// The next `n` samples (fewer at the end).
+    pub fn next_part(&mut self, n: usize) -> ImuStream {
+        let (imu, env) = (&self.cfg.imu, self.env);
+        let mut mobile = ImuStream::default();
+        let end = (self.next + n).min(self.len());
+        for k in self.next..end {
+            let (tc, tr) = self.samples.at(k);
+            let kin: Kinematics = self.motion.at(tr);
+            let rt: Matrix3<f64> = rot_matrix(&kin.q).transpose();
+            let sh = self.vibration.at(tr, kin.speed);
+            // the body frame turned by the small vibration angle: v_body ← v − θ × v
+            let shake = |v: Vector3<f64>| v - sh.angle.cross(&v);
+            let f = shake(rt * (kin.acc + Vector3::new(0.0, 0.0, G0)));
+            let b = shake(rt * env.field(&kin.pos, tr));
+            mobile.t.push(tc);
+            for i in 0..3 {
+                let truth = [f[i] + sh.acc[i], kin.omega_body[i], b[i]];
+                mobile_axis(imu, &mut self.noise, &mut mobile, i, truth, sh.gyr[i]);
+            }
+            let noise = &mut self.noise;
+            let temp = env.ambient(tr) + imu.temp_offset_c;
+            mobile.pressure.push(
+                env.pressure(kin.pos[2], tr)
+                    + imu.baro_offset_mbar
+                    + noise.rng.gauss(imu.baro_noise_mbar),
+            );
+            mobile
+                .temperature
+                .push(temp + noise.rng.gauss(imu.temp_noise_c));
+        }
+        self.next = end;
+        mobile
+    }
 }
 
 /// One axis of one mobile sample: `truth` is (specific force with vibration, rate, field), the
@@ -365,7 +436,7 @@ fn mobile_axis(
 }
 
 /// The reference IMU: static at its control point, level, heading yaw_deg; magnetometer,
-/// pressure and temperature.
+/// pressure and temperature (the whole stream: [`ReferenceImu`] a part at a time).
 pub fn reference_imu(
     cfg: &CampaignConfig,
     tf: &TestField,
@@ -373,33 +444,83 @@ pub fn reference_imu(
     seed: u64,
     t_end: f64,
 ) -> Result<ImuStream, SimError> {
-    let imu_r = &cfg.imu_ref;
-    let ref_pos = tf
-        .reference_position()
-        .map_err(|e| nlos_core::campaign::ConfigError {
-            key: "testfield.reference_imu".into(),
-            message: e.to_string(),
-        })?;
-    let ref_q = quat_from_euler(0.0, 0.0, tf.reference_imu.yaw_deg.to_radians());
-    let ref_rt = rot_matrix(&ref_q).transpose();
-    let mut rnoise = ImuNoise::new(imu_r, seed, "imu_ref");
-    let mut reference = ImuStream::default();
-    for (tc, tr) in clock_samples(&cfg.clocks.imu_ref, imu_r.rate_hz, t_end) {
-        let b = ref_rt * env.field(&ref_pos, tr);
-        reference.t.push(tc);
-        for i in 0..3 {
-            let mn = rnoise.rng.gauss(imu_r.mag_noise_mgs);
-            reference.mag[i].push(quantise(
-                b[i] + imu_r.mag_offset_mgs[i] + mn,
-                imu_r.mag_resolution_mgs,
-            ));
-        }
-        let p = env.pressure(ref_pos[2], tr)
-            + imu_r.baro_offset_mbar
-            + rnoise.rng.gauss(imu_r.baro_noise_mbar);
-        reference.pressure.push(p);
-        let temp = env.ambient(tr) + imu_r.temp_offset_c + rnoise.rng.gauss(imu_r.temp_noise_c);
-        reference.temperature.push(temp);
+    let mut g = ReferenceImu::new(cfg, tf, env, seed, t_end)?;
+    Ok(g.next_part(g.len()))
+}
+
+/// The reference IMU's stream generated a part at a time, in sample order.
+pub struct ReferenceImu<'a> {
+    cfg: &'a CampaignConfig,
+    env: &'a Environment<'a>,
+    ref_pos: Vector3<f64>,
+    ref_rt: Matrix3<f64>,
+    noise: ImuNoise,
+    samples: ClockSamples,
+    next: usize,
+}
+
+impl<'a> ReferenceImu<'a> {
+    /// The stream of campaign `cfg` at the test field's reference point, over `t_end` s.
+    pub fn new(
+        cfg: &'a CampaignConfig,
+        tf: &TestField,
+        env: &'a Environment<'a>,
+        seed: u64,
+        t_end: f64,
+    ) -> Result<Self, SimError> {
+        let imu_r = &cfg.imu_ref;
+        let ref_pos = tf
+            .reference_position()
+            .map_err(|e| nlos_core::campaign::ConfigError {
+                key: "testfield.reference_imu".into(),
+                message: e.to_string(),
+            })?;
+        let ref_q = quat_from_euler(0.0, 0.0, tf.reference_imu.yaw_deg.to_radians());
+        Ok(ReferenceImu {
+            cfg,
+            env,
+            ref_pos,
+            ref_rt: rot_matrix(&ref_q).transpose(),
+            noise: ImuNoise::new(imu_r, seed, "imu_ref"),
+            samples: ClockSamples::new(&cfg.clocks.imu_ref, imu_r.rate_hz, t_end),
+            next: 0,
+        })
     }
-    Ok(reference)
+
+    /// The stream's samples.
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// Whether the stream has no sample.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The next `n` samples (fewer at the end).
+    pub fn next_part(&mut self, n: usize) -> ImuStream {
+        let end = (self.next + n).min(self.len());
+        let (imu_r, env, rnoise) = (&self.cfg.imu_ref, self.env, &mut self.noise);
+        let mut reference = ImuStream::default();
+        for k in self.next..end {
+            let (tc, tr) = self.samples.at(k);
+            let b = self.ref_rt * env.field(&self.ref_pos, tr);
+            reference.t.push(tc);
+            for i in 0..3 {
+                let mn = rnoise.rng.gauss(imu_r.mag_noise_mgs);
+                reference.mag[i].push(quantise(
+                    b[i] + imu_r.mag_offset_mgs[i] + mn,
+                    imu_r.mag_resolution_mgs,
+                ));
+            }
+            let p = env.pressure(self.ref_pos[2], tr)
+                + imu_r.baro_offset_mbar
+                + rnoise.rng.gauss(imu_r.baro_noise_mbar);
+            reference.pressure.push(p);
+            let temp = env.ambient(tr) + imu_r.temp_offset_c + rnoise.rng.gauss(imu_r.temp_noise_c);
+            reference.temperature.push(temp);
+        }
+        self.next = end;
+        reference
+    }
 }

@@ -29,6 +29,30 @@ pub struct ImuStream {
     pub temperature: Vec<f64>,
 }
 
+impl ImuStream {
+    /// The samples of `part` appended (the part after these).
+    pub fn append(&mut self, part: ImuStream) {
+        self.t.extend(part.t);
+        for i in 0..3 {
+            self.acc[i].extend(&part.acc[i]);
+            self.gyr[i].extend(&part.gyr[i]);
+            self.mag[i].extend(&part.mag[i]);
+        }
+        self.pressure.extend(part.pressure);
+        self.temperature.extend(part.temperature);
+    }
+
+    /// The number of samples.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// Whether it holds no sample.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+}
+
 /// One UWB reading: one tag seen by one sensor in one slot (CONTRACT.md `raw/uwb.csv`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct UwbRow {
@@ -293,12 +317,43 @@ fn crossings(cfg: &CampaignConfig, tf: &TestField, plan: &Plan) -> Vec<Crossing>
 
 /// The truth at the IMU rate on the reference clock.
 fn truth(cfg: &CampaignConfig, motion: &Motion) -> Vec<TruthSample> {
-    let rate = cfg.imu.rate_hz;
-    let n_truth = (motion.t_end * rate).floor() as usize + 1;
-    (0..n_truth)
-        .map(|k| {
-            let t = k as f64 / rate;
-            let kin = motion.at(t);
+    let g = Truth::new(cfg, motion);
+    g.part(0..g.len())
+}
+
+/// The truth trajectory at the IMU rate on the reference clock, a part at a time.
+pub struct Truth<'a> {
+    motion: &'a Motion,
+    rate: f64,
+    n: usize,
+}
+
+impl<'a> Truth<'a> {
+    /// The truth of campaign `cfg` along `motion`.
+    pub fn new(cfg: &CampaignConfig, motion: &'a Motion) -> Self {
+        let rate = cfg.imu.rate_hz;
+        Truth {
+            motion,
+            rate,
+            n: (motion.t_end * rate).floor() as usize + 1,
+        }
+    }
+
+    /// The number of samples.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Whether it has no sample.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Samples `r`.
+    pub fn part(&self, r: std::ops::Range<usize>) -> Vec<TruthSample> {
+        r.map(|k| {
+            let t = k as f64 / self.rate;
+            let kin = self.motion.at(t);
             TruthSample {
                 t,
                 pos: kin.pos,
@@ -307,6 +362,7 @@ fn truth(cfg: &CampaignConfig, motion: &Motion) -> Vec<TruthSample> {
             }
         })
         .collect()
+    }
 }
 
 /// The truth's coil fields per cycle (positive polarity, body frame, at the cycle centre).
@@ -346,21 +402,40 @@ pub fn simulate(
     progress: &mut dyn FnMut(&str, f64),
 ) -> Result<Campaign, SimError> {
     let plan = plan(cfg, tf)?;
-    let crossings = crossings(cfg, tf, &plan);
     let motion = &plan.motion;
-    let (path_length_m, t_end) = (motion.path.len(), motion.t_end);
     progress("motion", 0.0);
     let truth = truth(cfg, motion);
     progress("truth", 0.1);
-    let env = crate::imu::Environment::new(cfg, tf, seed, t_end);
+    let env = crate::imu::Environment::new(cfg, tf, seed, motion.t_end);
     let imu_mobile = crate::imu::mobile_imu(cfg, motion, &env, seed, progress);
-    let imu_ref = crate::imu::reference_imu(cfg, tf, &env, seed, t_end)?;
+    let imu_ref = crate::imu::reference_imu(cfg, tf, &env, seed, motion.t_end)?;
     progress("imu_ref", 0.8);
+    let c = readings(cfg, tf, &plan, &env, seed);
+    progress("done", 1.0);
+    Ok(Campaign {
+        imu_mobile,
+        imu_ref,
+        truth,
+        ..c
+    })
+}
+
+/// The campaign but its two IMU streams and its truth trajectory (those are made a part at a
+/// time by [`crate::imu::MobileImu`], [`crate::imu::ReferenceImu`] and [`Truth`]): UWB, camera,
+/// coil fields, crossings, clocks.
+pub fn readings(
+    cfg: &CampaignConfig,
+    tf: &TestField,
+    plan: &Plan,
+    env: &crate::imu::Environment,
+    seed: u64,
+) -> Campaign {
+    let motion = &plan.motion;
+    let (path_length_m, t_end) = (motion.path.len(), motion.t_end);
+    let crossings = crossings(cfg, tf, plan);
     let uwb = simulate_uwb(cfg, tf, motion, seed, t_end);
-    progress("uwb", 0.9);
     let camera = simulate_camera(cfg, motion, &crossings, t_end);
     let milps = milps_truth(cfg, motion, &env.coils);
-    progress("done", 1.0);
     let still = ClockModel {
         offset_s: 0.0,
         drift_ppm: 0.0,
@@ -371,18 +446,18 @@ pub fn simulate(
         ("uwb".to_string(), cfg.clocks.uwb),
         ("camera".to_string(), still),
     ];
-    Ok(Campaign {
-        imu_mobile,
-        imu_ref,
+    Campaign {
+        imu_mobile: ImuStream::default(),
+        imu_ref: ImuStream::default(),
         uwb,
         camera,
-        truth,
+        truth: Vec::new(),
         milps,
         crossings,
         clocks,
         duration_s: t_end,
         path_length_m,
-    })
+    }
 }
 
 fn two_d_route(cfg: &CampaignConfig, tf: &TestField) -> bool {

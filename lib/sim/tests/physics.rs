@@ -186,3 +186,47 @@ fn the_default_routes_have_continuous_position_and_heading() {
         }
     }
 }
+
+#[test]
+fn streams_made_a_part_at_a_time_are_the_whole_streams_bit_for_bit() {
+    let tf = testfield();
+    let cfg = campaign("");
+    let whole = nlos_sim::simulate(&cfg, &tf, 5, &mut |_, _| {}).unwrap();
+    let plan = nlos_sim::sensors::plan(&cfg, &tf).unwrap();
+    let env = nlos_sim::imu::Environment::new(&cfg, &tf, 5, plan.motion.t_end);
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let same = |a: &nlos_sim::sensors::ImuStream, b: &nlos_sim::sensors::ImuStream| {
+        assert_eq!(bits(&a.t), bits(&b.t));
+        for i in 0..3 {
+            assert_eq!(bits(&a.acc[i]), bits(&b.acc[i]), "acc {i}");
+            assert_eq!(bits(&a.gyr[i]), bits(&b.gyr[i]), "gyr {i}");
+            assert_eq!(bits(&a.mag[i]), bits(&b.mag[i]), "mag {i}");
+        }
+        assert_eq!(bits(&a.pressure), bits(&b.pressure));
+        assert_eq!(bits(&a.temperature), bits(&b.temperature));
+    };
+    for size in [1, 777, 262_144] {
+        let mut m = nlos_sim::imu::MobileImu::new(&cfg, &plan.motion, &env, 5);
+        let mut r =
+            nlos_sim::imu::ReferenceImu::new(&cfg, &tf, &env, 5, plan.motion.t_end).unwrap();
+        let (mut mp, mut rp) = (
+            nlos_sim::sensors::ImuStream::default(),
+            nlos_sim::sensors::ImuStream::default(),
+        );
+        while m.done() < m.len() {
+            mp.append(m.next_part(size));
+        }
+        for _ in 0..r.len().div_ceil(size) {
+            rp.append(r.next_part(size));
+        }
+        assert!(mp.len() > 10_000 && rp.len() > 10_000);
+        same(&mp, &whole.imu_mobile);
+        same(&rp, &whole.imu_ref);
+        let tr = nlos_sim::sensors::Truth::new(&cfg, &plan.motion);
+        let parts: Vec<_> = (0..tr.len())
+            .step_by(size)
+            .flat_map(|a| tr.part(a..(a + size).min(tr.len())))
+            .collect();
+        assert_eq!(parts, whole.truth);
+    }
+}

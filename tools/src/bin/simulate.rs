@@ -4,7 +4,7 @@ use anyhow::Context;
 use clap::Parser;
 use nlos_io::config::{load_campaign, to_toml};
 use nlos_io::outputs::Outputs;
-use nlos_tools::campaign_files::write_campaign_tables;
+use nlos_tools::campaign_files::{write_campaign_tables, SimStreams};
 use nlos_tools::{main_with, progress, provenance};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -90,26 +90,29 @@ fn run() -> anyhow::Result<()> {
     let out = outs.dir(&args.out)?;
     let pb = progress(1000, "simulate", args.quiet);
     let t0 = Instant::now();
-    let mut sim = nlos_sim::simulate(
-        &campaign.config,
-        &campaign.testfield,
-        seed,
-        &mut |stage, f| {
-            pb.set_message(stage.to_string());
-            pb.set_position((f * 800.0) as u64);
-        },
-    )
-    .with_context(|| format!("{}", args.config.display()))?;
-    let t_sim = t0.elapsed();
-    pb.set_message("writing");
+    let (cfg, tf) = (&campaign.config, &campaign.testfield);
+    let plan =
+        nlos_sim::sensors::plan(cfg, tf).with_context(|| format!("{}", args.config.display()))?;
+    let env = nlos_sim::imu::Environment::new(cfg, tf, seed, plan.motion.t_end);
+    pb.set_message("readings");
+    let sim = nlos_sim::sensors::readings(cfg, tf, &plan, &env, seed);
+    let mut streams = SimStreams {
+        mobile: nlos_sim::imu::MobileImu::new(cfg, &plan.motion, &env, seed),
+        reference: nlos_sim::imu::ReferenceImu::new(cfg, tf, &env, seed, plan.motion.t_end)
+            .with_context(|| format!("{}", args.config.display()))?,
+        truth: nlos_sim::sensors::Truth::new(cfg, &plan.motion),
+    };
     let inputs = vec![
         args.config.display().to_string(),
         campaign.testfield_source.display().to_string(),
         format!("seed={seed}"),
     ];
     let prov = provenance("simulate", inputs);
-    let imu_samples = sim.imu_mobile.t.len();
-    write_campaign_tables(&out, &mut sim, &prov)?;
+    let imu_samples = streams.mobile.len();
+    pb.set_message("simulating and writing");
+    write_campaign_tables(&out, &sim, &mut streams, &prov, &mut |f| {
+        pb.set_position((f * 1000.0) as u64)
+    })?;
     let resolved = campaign.resolved(seed);
     let header = format!(
         "# Written by simulate {} from {} (seed {seed}); the test field is inline so the folder stands alone.\n",
@@ -122,15 +125,14 @@ fn run() -> anyhow::Result<()> {
     outs.commit()?;
     pb.finish_and_clear();
     eprintln!(
-        "simulate: {} — {:.1} s on the reference clock, {:.1} m driven, {} IMU samples, {} UWB readings, {} crossings; simulated in {:.2} s, written in {:.2} s",
+        "simulate: {} — {:.1} s on the reference clock, {:.1} m driven, {} IMU samples, {} UWB readings, {} crossings; simulated and written in {:.2} s",
         dir.display(),
         sim.duration_s,
         sim.path_length_m,
         imu_samples,
         sim.uwb.len(),
         sim.crossings.len(),
-        t_sim.as_secs_f64(),
-        (t0.elapsed() - t_sim).as_secs_f64()
+        t0.elapsed().as_secs_f64()
     );
     Ok(())
 }
