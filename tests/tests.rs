@@ -14,6 +14,7 @@ mod import;
 mod milps;
 mod pipeline;
 mod regression;
+mod row_groups;
 mod simulate;
 mod start;
 mod sync;
