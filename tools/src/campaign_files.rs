@@ -76,37 +76,24 @@ pub fn write_campaign_tables(
 ) -> nlos_io::Result<()> {
     let total = (s.mobile.len() + s.reference.len() + s.truth.len()).max(1) as f64;
     let mut done = 0usize;
-    let mut step = |n: usize| {
-        done += n;
-        progress(done as f64 / total);
+    // one stream's table, its parts made as they are written
+    let mut write = |rel: &str, n: usize, part: &mut dyn FnMut(std::ops::Range<usize>) -> Table| {
+        write_in_parts(&out.path(rel)?, prov, n, |r| {
+            done += r.len();
+            progress(done as f64 / total);
+            Ok(part(r))
+        })
     };
-    write_in_parts(
-        &out.path("raw/imu_mobile.parquet")?,
-        prov,
-        s.mobile.len(),
-        |r| {
-            step(r.len());
-            Ok(imu_table(s.mobile.next_part(r.len()), true))
-        },
-    )?;
-    write_in_parts(
-        &out.path("raw/imu_ref.parquet")?,
-        prov,
-        s.reference.len(),
-        |r| {
-            step(r.len());
-            Ok(imu_table(s.reference.next_part(r.len()), false))
-        },
-    )?;
-    write_in_parts(
-        &out.path("truth/trajectory.parquet")?,
-        prov,
-        s.truth.len(),
-        |r| {
-            step(r.len());
-            Ok(trajectory_table(&s.truth.part(r)))
-        },
-    )?;
+    let (mobile, reference, truth) = (&mut s.mobile, &mut s.reference, &s.truth);
+    write("raw/imu_mobile.parquet", mobile.len(), &mut |r| {
+        imu_table(mobile.next_part(r.len()), true)
+    })?;
+    write("raw/imu_ref.parquet", reference.len(), &mut |r| {
+        imu_table(reference.next_part(r.len()), false)
+    })?;
+    write("truth/trajectory.parquet", truth.len(), &mut |r| {
+        trajectory_table(&truth.part(r))
+    })?;
     for (rel, t) in small_tables(c) {
         t.write(&out.path(rel)?, prov)?;
     }

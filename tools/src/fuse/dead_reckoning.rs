@@ -52,19 +52,13 @@ pub(super) fn streamed(
     events: &[Event],
     baro_ref: Option<&baro::BaroRef>,
 ) -> anyhow::Result<String> {
-    let signals::Streamed {
+    let start::Started {
         imu,
-        mut processed,
-        motion_start,
+        mut rows,
+        start,
+        from: start_from,
         baro_events,
-        ..
-    } = s;
-    let data = Data {
-        imu: &imu,
-        sig: &processed.head,
-    };
-    let (start, start_from) = start::start_pose(ctx, data, events, motion_start)?;
-    processed.head = Default::default();
+    } = start::start_streamed(ctx, s, events)?;
     let fixes: Vec<BaroFix> = baro_events
         .iter()
         .flatten()
@@ -80,40 +74,39 @@ pub(super) fn streamed(
         fixes: &fixes,
     };
     let spill_dir = plan.out_tmp.parent().unwrap_or(Path::new("."));
-    let mut rows: Spill<DrRow> = Spill::new(spill_dir, ctx.req.memory_bytes());
+    let mut track: Spill<DrRow> = Spill::new(spill_dir, ctx.req.memory_bytes());
     let mut counts = FlagCounts::default();
     let pb = progress(imu.t.len() as u64, &plan.run_name, ctx.req.quiet);
     let mut keep = |row: &DrRow| {
         counts.add(&row.flags);
-        rows.push(*row);
+        track.push(*row);
     };
-    dr::run_rows(&run, &mut processed.rows, &mut keep, &mut |k| {
+    dr::run_rows(&run, &mut rows, &mut keep, &mut |k| {
         pb.set_position(k as u64)
     });
     pb.finish_and_clear();
     let run_name = plan.run_name.as_str();
-    if let Some(w) = processed
-        .rows
+    if let Some(w) = rows
         .check()
         .map_err(|e| anyhow::anyhow!("{run_name}: {e}"))?
     {
         eprintln!("fuse: warning: {run_name}: the processed signals: {w}");
     }
-    let signals_spilled = processed.rows.most_spilled();
-    drop(processed);
+    let signals_spilled = rows.most_spilled();
+    drop(rows);
     let mut inputs = vec![ctx.imu_path.display().to_string()];
     inputs.extend(baro_ref.map(|r| r.path.display().to_string()));
     let prov = provenance("fuse", inputs).with("nlos.method", run_name);
-    tables::write_track(rows.len(), ctx.req.every, &plan.out_tmp, &prov, |idx| {
-        let got = tables::stored_rows(&mut rows, idx)
+    tables::write_track(track.len(), ctx.req.every, &plan.out_tmp, &prov, |idx| {
+        let got = tables::stored_rows(&mut track, idx)
             .map_err(|e| nlos_io::IoError::content(&plan.out, e))?;
         Ok(tables::TrackPart::of_dr_rows(&got))
     })?;
-    if let Some(w) = rows.warning() {
+    if let Some(w) = track.warning() {
         eprintln!("fuse: warning: {run_name}: the track: {w}");
     }
     let mut log = log_line(ctx, plan, &start_from, imu.t.len(), counts);
-    let spilled = rows.most_spilled() + signals_spilled;
+    let spilled = track.most_spilled() + signals_spilled;
     if spilled > 0 {
         log.push_str(&format!(
             "; {spilled} rows of the track and the signals waited in temporary files (--memory)"

@@ -265,20 +265,14 @@ fn run_kalman(
     loaded: crate::events::Loaded,
     baro_ref: Option<&baro::BaroRef>,
 ) -> anyhow::Result<String> {
-    let signals::Streamed {
+    let start::Started {
         imu,
-        mut processed,
-        motion_start,
+        mut rows,
+        start,
+        from: start_from,
         baro_events,
-        ..
-    } = s;
-    let data = Data {
-        imu: &imu,
-        sig: &processed.head,
-    };
-    let (start, start_from) = start::start_pose(ctx, data, &loaded.events, motion_start)?;
+    } = start::start_streamed(ctx, s, &loaded.events)?;
     let prepared = filter::prepare(ctx, loaded, baro_events.zip(baro_ref))?;
-    processed.head = Default::default();
     let run = filter::FilterRun {
         req: ctx.req,
         cfg: ctx.cfg,
@@ -287,8 +281,8 @@ fn run_kalman(
         start: &start,
         plan,
     };
-    let mut done = filter::run_filter(&run, &mut processed.rows, prepared)?;
+    let mut done = filter::run_filter(&run, &mut rows, prepared)?;
     // the tables need neither the IMU nor its signals: freed before they are built
-    drop((imu, processed));
+    drop((imu, rows));
     filter::write_filtered(ctx.req, &mut done, &start_from, ctx.bridged, plan)
 }

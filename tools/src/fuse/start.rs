@@ -155,6 +155,48 @@ pub fn start_pose(
     }
 }
 
+/// A streamed run at its start pose: the times, the stored signal rows, the pose and how it
+/// was found, the barometer's heights (the start search's whole signals freed).
+pub struct Started {
+    /// the IMU's times
+    pub imu: Imu,
+    /// every sample's signal row
+    pub rows: super::signals::SpilledRows,
+    /// the start pose
+    pub start: Start,
+    /// how it was found (for the log line)
+    pub from: String,
+    /// the barometric heights kept as events (with --baro)
+    pub baro_events: Option<Vec<Event>>,
+}
+
+/// The start pose of a run over the streamed IMU ([`start_pose`] from its first samples).
+pub fn start_streamed(
+    ctx: &Ctx,
+    s: super::signals::Streamed,
+    events: &[Event],
+) -> anyhow::Result<Started> {
+    let super::signals::Streamed {
+        imu,
+        processed,
+        motion_start,
+        baro_events,
+        ..
+    } = s;
+    let data = Data {
+        imu: &imu,
+        sig: &processed.head,
+    };
+    let (start, from) = start_pose(ctx, data, events, motion_start)?;
+    Ok(Started {
+        imu,
+        rows: processed.rows,
+        start,
+        from,
+        baro_events,
+    })
+}
+
 /// The heading search from the first motion, by IKF, against every reading but the barometer
 /// (shared with the campaign's other runs that search the same: [`super::start_cache`]).
 fn search(
