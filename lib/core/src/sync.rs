@@ -405,9 +405,7 @@ pub fn motion_events(
     rd: &RestDetector,
 ) -> (Vec<f64>, Vec<f64>) {
     let mut sums = RestSums::with_capacity(t.len());
-    for i in 0..t.len() {
-        sums.push(acc_x[i], gyro_norm(gyr[0][i], gyr[1][i], gyr[2][i]));
-    }
+    sums.push_batch(acc_x, gyr);
     motion_events_of_sums(t, &sums, crate::dr::median_dt(t), rd)
 }
 
@@ -440,6 +438,13 @@ impl RestSums {
             p2: v(),
             pa: v(),
             pa2: v(),
+        }
+    }
+
+    /// The next samples' x-accelerations and rates (the gyro magnitude taken here).
+    pub fn push_batch(&mut self, acc_x: &[f64], gyr: [&[f64]; 3]) {
+        for (i, &a) in acc_x.iter().enumerate() {
+            self.push(a, gyro_norm(gyr[0][i], gyr[1][i], gyr[2][i]));
         }
     }
 

@@ -63,13 +63,7 @@ pub fn read_and_process(
     let mut sums = RestSums::with_capacity(rows);
     let first = scan_imu(path, cfg, false, |b| {
         if searches {
-            let [x, y, z] = b.imu.gyr;
-            for i in 0..b.imu.t.len() {
-                sums.push(
-                    b.imu.acc[0][i],
-                    nlos_core::sync::gyro_norm(x[i], y[i], z[i]),
-                );
-            }
+            sums.push_batch(b.imu.acc[0], b.imu.gyr);
         }
         Ok(())
     })?;

@@ -52,11 +52,8 @@ pub fn motion_start_of(t: &[f64], sums: &RestSums, dt0: f64) -> f64 {
 
 /// [`motion_start_of`] the whole IMU.
 pub fn motion_start(imu: &Imu) -> f64 {
-    let [x, y, z] = &imu.gyr;
     let mut sums = RestSums::with_capacity(imu.t.len());
-    for i in 0..imu.t.len() {
-        sums.push(imu.acc[0][i], nlos_core::sync::gyro_norm(x[i], y[i], z[i]));
-    }
+    sums.push_batch(&imu.acc[0], imu.slices().gyr);
     motion_start_of(&imu.t, &sums, dr::median_dt(&imu.t))
 }
 

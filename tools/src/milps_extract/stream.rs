@@ -90,9 +90,9 @@ pub fn read_prepared(
         if p.hard_iron != HardIron::None {
             bail!("--hard-iron {}: needs --method derotate (without rotation compensation a constant offset cancels in the cycles)", p.hard_iron);
         }
-        let s = read_mag(path, clk)?;
+        let mag = read_axes(path, t.len())?;
         return Ok(Prepared {
-            stream: s,
+            stream: MagStream { t, mag },
             sigma: None,
         });
     };

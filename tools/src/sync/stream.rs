@@ -3,7 +3,7 @@
 //! holds the times and the sums, or one row group and a few windows, never the stream's columns.
 
 use nlos_core::milps::{EdgeStream, ThresholdStream};
-use nlos_core::sync::{gyro_norm, motion_events_of_sums, RestSums};
+use nlos_core::sync::{motion_events_of_sums, RestSums};
 use nlos_io::columns::row_count;
 use std::path::Path;
 
@@ -30,9 +30,7 @@ pub fn motion_events(path: &Path) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
     for_each_row_batch(path, &cols, |row0, c| {
         order.batch(path, row0, &c[0])?;
         t.extend_from_slice(&c[0]);
-        for i in 0..c[0].len() {
-            sums.push(c[1][i], gyro_norm(c[2][i], c[3][i], c[4][i]));
-        }
+        sums.push_batch(&c[1], [&c[2], &c[3], &c[4]]);
         Ok(())
     })?;
     let dt0 = nlos_core::dr::median_dt(&t);
