@@ -1,11 +1,11 @@
 //! The simulated campaign as the files of CONTRACT.md.
 
 use nlos_io::outputs::OutputDir;
+use nlos_io::parts::{write_in_parts, write_two_in_parts, TwoRanges};
 use nlos_io::provenance::Provenance;
-use nlos_io::table::write_in_parts;
 use nlos_io::{Column, Table};
 use nlos_sim::imu::{MobileImu, ReferenceImu};
-use nlos_sim::sensors::{Campaign, ImuStream, Truth};
+use nlos_sim::sensors::{Campaign, ImuStream, Truth, TruthSample};
 
 /// Columns of `raw/imu_mobile` (CONTRACT.md).
 pub const IMU_MOBILE_COLUMNS: [&str; 12] = [
@@ -66,7 +66,7 @@ pub struct SimStreams<'a> {
 
 /// Write every table of a simulated campaign into an output folder being assembled: the IMU
 /// streams and the truth a row group at a time as they are generated (memory holds one part of
-/// one stream), then the campaign's small tables. `progress` gets the fraction written.
+/// each), then the campaign's small tables. `progress` gets the fraction written.
 pub fn write_campaign_tables(
     out: &OutputDir,
     c: &Campaign,
@@ -76,28 +76,66 @@ pub fn write_campaign_tables(
 ) -> nlos_io::Result<()> {
     let total = (s.mobile.len() + s.reference.len() + s.truth.len()).max(1) as f64;
     let mut done = 0usize;
-    // one stream's table, its parts made as they are written
-    let mut write = |rel: &str, n: usize, part: &mut dyn FnMut(std::ops::Range<usize>) -> Table| {
-        write_in_parts(&out.path(rel)?, prov, n, |r| {
-            done += r.len();
-            progress(done as f64 / total);
-            Ok(part(r))
-        })
+    let mut count = |n: usize| {
+        done += n;
+        progress(done as f64 / total);
     };
     let (mobile, reference, truth) = (&mut s.mobile, &mut s.reference, &s.truth);
-    write("raw/imu_mobile.parquet", mobile.len(), &mut |r| {
-        imu_table(mobile.next_part(r.len()), true)
-    })?;
-    write("raw/imu_ref.parquet", reference.len(), &mut |r| {
-        imu_table(reference.next_part(r.len()), false)
-    })?;
-    write("truth/trajectory.parquet", truth.len(), &mut |r| {
-        trajectory_table(&truth.part(r))
-    })?;
+    // the mobile IMU and the truth read the same motion: made together, they share its steps
+    let paths = [
+        out.path("raw/imu_mobile.parquet")?,
+        out.path("truth/trajectory.parquet")?,
+    ];
+    write_two_in_parts(
+        [&paths[0], &paths[1]],
+        [mobile.len(), truth.len()],
+        prov,
+        |r| {
+            let (m, tr) = mobile_and_truth(mobile, truth, r.clone());
+            count(r.iter().flatten().map(|r| r.len()).sum());
+            Ok([
+                r[0].as_ref().map(|_| imu_table(m, true)),
+                r[1].as_ref().map(|_| trajectory_table(&tr)),
+            ])
+        },
+    )?;
+    write_in_parts(
+        &out.path("raw/imu_ref.parquet")?,
+        prov,
+        reference.len(),
+        |r| {
+            count(r.len());
+            Ok(imu_table(reference.next_part(r.len()), false))
+        },
+    )?;
     for (rel, t) in small_tables(c) {
         t.write(&out.path(rel)?, prov)?;
     }
     Ok(())
+}
+
+/// Samples of the mobile IMU over `r[0]` and of the truth over `r[1]`, made in turns of a few
+/// thousand each, so that both read the same stretch of the motion while it is kept.
+fn mobile_and_truth(
+    mobile: &mut MobileImu,
+    truth: &Truth,
+    r: TwoRanges,
+) -> (ImuStream, Vec<TruthSample>) {
+    const TURN: usize = 4096;
+    let (ra, rb) = (r[0].clone().unwrap_or(0..0), r[1].clone().unwrap_or(0..0));
+    let (mut m, mut tr) = (ImuStream::default(), Vec::with_capacity(rb.len()));
+    let (mut ia, mut ib) = (ra.start, rb.start);
+    while ia < ra.end || ib < rb.end {
+        let na = TURN.min(ra.end - ia);
+        if na > 0 {
+            m.append(mobile.next_part(na));
+            ia += na;
+        }
+        let nb = TURN.min(rb.end - ib);
+        tr.extend(truth.part(ib..ib + nb));
+        ib += nb;
+    }
+    (m, tr)
 }
 
 /// truth/trajectory.parquet: t, position, velocity, orientation.

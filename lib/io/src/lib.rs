@@ -27,6 +27,7 @@ pub mod columns;
 pub mod config;
 pub mod guard;
 pub mod outputs;
+pub mod parts;
 pub mod provenance;
 pub mod row_groups;
 pub mod spill;

@@ -461,37 +461,11 @@ impl Table {
     }
 }
 
-fn no_csv_gz(path: &Path) -> IoError {
+pub(crate) fn no_csv_gz(path: &Path) -> IoError {
     IoError::content(
         path,
         "writing .csv.gz is not supported (use .csv or .parquet)",
     )
-}
-
-/// Write a table of `nrows` rows given in parts, as [`Table::write`] writes the whole: `part(r)`
-/// builds rows `r` (at most one Parquet row group), so a long table is never held whole (a
-/// 10-hour track is 7.2 M rows). The parts must have the same columns.
-pub fn write_in_parts(
-    path: &Path,
-    prov: &Provenance,
-    nrows: usize,
-    mut part: impl FnMut(std::ops::Range<usize>) -> Result<Table>,
-) -> Result<()> {
-    let fmt = Format::of(path)?;
-    write_atomic(path, |tmp| match fmt {
-        Format::Csv => {
-            let mut w = csv_writer(tmp)?;
-            for (i, r) in row_groups(nrows).enumerate() {
-                write_csv_rows(&mut w, &part(r)?, i == 0, tmp)?;
-            }
-            w.flush().map_err(|e| IoError::os(tmp, e))
-        }
-        Format::CsvGz => Err(no_csv_gz(path)),
-        Format::Parquet => write_parquet_groups(tmp, prov, nrows, |r| {
-            let t = part(r)?;
-            frame(&t, 0..t.nrows(), tmp)
-        }),
-    })
 }
 
 /// The error of a malformed CSV record at data row `row` (0-based), naming row and line.
@@ -567,14 +541,14 @@ fn write_csv(t: &Table, path: &Path) -> Result<()> {
     Ok(())
 }
 
-fn csv_writer(path: &Path) -> Result<csv::Writer<std::fs::File>> {
+pub(crate) fn csv_writer(path: &Path) -> Result<csv::Writer<std::fs::File>> {
     csv::WriterBuilder::new()
         .from_path(path)
         .map_err(|e| IoError::content(path, e.to_string()))
 }
 
 /// The rows of `t` (after its header when `header`).
-fn write_csv_rows(
+pub(crate) fn write_csv_rows(
     w: &mut csv::Writer<std::fs::File>,
     t: &Table,
     header: bool,
@@ -615,7 +589,7 @@ fn to_polars(name: &str, c: &Column, r: std::ops::Range<usize>) -> pl::Column {
 }
 
 /// Rows `r` of the table as a polars frame.
-fn frame(t: &Table, r: std::ops::Range<usize>, path: &Path) -> Result<pl::DataFrame> {
+pub(crate) fn frame(t: &Table, r: std::ops::Range<usize>, path: &Path) -> Result<pl::DataFrame> {
     let cols: Vec<pl::Column> = t
         .names
         .iter()
@@ -626,7 +600,7 @@ fn frame(t: &Table, r: std::ops::Range<usize>, path: &Path) -> Result<pl::DataFr
 }
 
 /// A Parquet writer at `path` with the provenance, its schema and first row group from `first`.
-fn batched_writer(
+pub(crate) fn batched_writer(
     path: &Path,
     prov: &Provenance,
     first: &pl::DataFrame,
@@ -646,7 +620,7 @@ fn write_parquet(t: &Table, path: &Path, prov: &Provenance) -> Result<()> {
 }
 
 /// The row ranges of a table's row groups (one empty range for an empty table).
-fn row_groups(nrows: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
+pub(crate) fn row_groups(nrows: usize) -> impl Iterator<Item = std::ops::Range<usize>> {
     (0..nrows.max(1))
         .step_by(ROW_GROUP)
         .map(move |a| a..(a + ROW_GROUP).min(nrows))

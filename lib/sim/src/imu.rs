@@ -180,7 +180,7 @@ struct Shock {
 
 /// The shocks of the drive: a floor joint every `motion.joint_spacing_m`, and each ramp edge.
 fn shocks(cfg: &CampaignConfig, motion: &Motion) -> Vec<Shock> {
-    let path_length_m = motion.path.len();
+    let path_length_m = motion.path().len();
     let mut shock_s: Vec<f64> = Vec::new();
     if cfg.motion.joint_spacing_m > 0.0 {
         let mut s = cfg.motion.joint_spacing_m;
@@ -190,11 +190,11 @@ fn shocks(cfg: &CampaignConfig, motion: &Motion) -> Vec<Shock> {
         }
     }
     let n = (path_length_m / 0.02) as usize;
-    for hump in &motion.terrain.humps {
+    for hump in &motion.terrain().humps {
         let mut prev: Option<f64> = None;
         for i in 0..=n {
             let s = i as f64 * 0.02;
-            let (p, _, _) = motion.path.at(s);
+            let (p, _, _) = motion.path().at(s);
             let u = hump.along(p);
             if let (Some(a), Some(b)) = (prev, u) {
                 for e in hump.edges() {

@@ -23,6 +23,7 @@
 pub mod imu;
 pub mod noise;
 pub mod path;
+pub mod profile;
 pub mod sensors;
 pub mod terrain;
 pub mod vary;

@@ -11,6 +11,7 @@ use nlos_core::geometry::P2;
 use nlos_core::rotation::wrap_pi;
 use nlos_core::testfield::FloorPlan;
 use std::f64::consts::PI;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// A path primitive in the horizontal plane.
 #[derive(Debug, Clone, PartialEq)]
@@ -74,6 +75,17 @@ impl Segment {
     }
 }
 
+/// The segment a reader of [`Path::at_hinted`] found last (only where a search starts: any
+/// value gives the same positions).
+#[derive(Debug, Default)]
+pub struct SegmentHint(AtomicUsize);
+
+impl Clone for SegmentHint {
+    fn clone(&self) -> Self {
+        SegmentHint(AtomicUsize::new(self.0.load(Ordering::Relaxed)))
+    }
+}
+
 /// A planar path: segments joined end to end, with marked vertices.
 #[derive(Debug, Clone, Default)]
 pub struct Path {
@@ -104,10 +116,28 @@ impl Path {
     /// Position, heading, curvature at arc length `s` (clamped to the path).
     pub fn at(&self, s: f64) -> (P2, f64, f64) {
         let s = s.clamp(0.0, self.len());
-        let i = match self.starts.binary_search_by(|x| x.partial_cmp(&s).unwrap()) {
-            Ok(i) => i,
-            Err(i) => i.saturating_sub(1),
+        let i = self.starts.partition_point(|&x| x <= s).saturating_sub(1);
+        self.segments[i].at(s - self.starts[i])
+    }
+
+    /// [`Path::at`], starting the segment search at `hint`'s segment and its successor (a
+    /// reader going forward along the path finds its segment there); the same result.
+    pub fn at_hinted(&self, s: f64, hint: &SegmentHint) -> (P2, f64, f64) {
+        let s = s.clamp(0.0, self.len());
+        let holds = |i: usize| {
+            i < self.starts.len()
+                && self.starts[i] <= s
+                && self.starts.get(i + 1).is_none_or(|&next| next > s)
         };
+        let h = hint.0.load(Ordering::Relaxed);
+        let i = if holds(h) {
+            h
+        } else if holds(h + 1) {
+            h + 1
+        } else {
+            self.starts.partition_point(|&x| x <= s).saturating_sub(1)
+        };
+        hint.0.store(i, Ordering::Relaxed);
         self.segments[i].at(s - self.starts[i])
     }
     /// End point and heading.
@@ -486,6 +516,35 @@ mod tests {
         }
         let (end, _, _) = p.at(p.len());
         assert!(dist(end, [0.0, 4.5]) < 1e-9);
+    }
+
+    #[test]
+    fn a_hinted_reading_is_the_plain_reading_forwards_backwards_and_at_segment_starts() {
+        let v = vec![
+            ("a".to_string(), [0.0, 0.0]),
+            ("b".into(), [5.0, 0.0]),
+            ("c".into(), [5.0, 4.0]),
+            ("a2".into(), [0.0, 0.0]),
+        ];
+        let params = CurveParams {
+            corner_radius: 0.6,
+            uturn_radius: 0.45,
+            start_offset: [0.0, 0.0],
+            start_yaw: 0.0,
+        };
+        let p = build_path(&v, params);
+        assert!(p.segments.len() > 4);
+        let hint = SegmentHint::default();
+        let forward = (0..=4000).map(|k| -0.5 + (p.len() + 1.0) * k as f64 / 4000.0);
+        let starts = p.starts.clone().into_iter();
+        let jumps = (0..500).map(|k| ((k * 37) % 101) as f64 / 100.0 * p.len());
+        for s in forward
+            .chain(starts)
+            .chain(jumps)
+            .chain([p.len(), f64::MAX])
+        {
+            assert_eq!(p.at_hinted(s, &hint), p.at(s), "s = {s}");
+        }
     }
 
     #[test]

@@ -431,7 +431,7 @@ pub fn readings(
     seed: u64,
 ) -> Campaign {
     let motion = &plan.motion;
-    let (path_length_m, t_end) = (motion.path.len(), motion.t_end);
+    let (path_length_m, t_end) = (motion.path().len(), motion.t_end);
     let crossings = crossings(cfg, tf, plan);
     let uwb = simulate_uwb(cfg, tf, motion, seed, t_end);
     let camera = simulate_camera(cfg, motion, &crossings, t_end);

@@ -173,7 +173,7 @@ fn the_default_routes_have_continuous_position_and_heading() {
         ))
         .unwrap();
         let m = motion(&cfg, &tf);
-        let segs = &m.path.segments;
+        let segs = &m.path().segments;
         for w in 0..segs.len() - 1 {
             let (pa, ha, _) = segs[w].at(segs[w].len());
             let (pb, hb, _) = segs[w + 1].at(0.0);

@@ -5,9 +5,9 @@ use nlos_core::fusion::{Diag, TrackRow};
 use nlos_core::motion::State;
 use nlos_core::rotation::yaw_of;
 use nlos_core::store::Record;
+use nlos_io::parts::write_in_parts;
 use nlos_io::provenance::Provenance;
 use nlos_io::spill::Spill;
-use nlos_io::table::write_in_parts;
 use nlos_io::{Column, Table};
 use std::path::Path;
 

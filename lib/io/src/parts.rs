@@ -1,0 +1,226 @@
+//! Tables written a row group at a time, as they are made: one table ([`write_in_parts`]), or
+//! two side by side ([`write_two_in_parts`]: a simulator makes two streams of one drive
+//! together). Each file is complete or absent ([`crate::atomic`]); the bytes are those
+//! [`Table::write`] writes for the whole table.
+
+use crate::atomic::write_atomic;
+use crate::provenance::Provenance;
+use crate::table::{
+    batched_writer, csv_writer, frame, no_csv_gz, row_groups, write_csv_rows, Format, Table,
+};
+use crate::{IoError, Result};
+use polars::prelude as pl;
+use std::fs::File;
+use std::ops::Range;
+use std::path::Path;
+
+/// Write a table given in parts, as [`Table::write`] writes the whole: a long table is never
+/// held whole (a 10-hour track is 7.2 M rows).
+pub fn write_in_parts(
+    path: &Path,
+    prov: &Provenance,
+    nrows: usize,
+    mut part: impl FnMut(Range<usize>) -> Result<Table>,
+) -> Result<()> {
+    write_atomic(path, |tmp| {
+        let mut sink = Sink::open(path, tmp, prov)?;
+        for r in row_groups(nrows) {
+            sink.push(&part(r)?)?;
+        }
+        sink.finish()
+    })
+}
+
+/// Rows of each of two tables, or none where that table has no more row groups.
+pub type TwoRanges = [Option<Range<usize>>; 2];
+
+/// Write two tables of `nrows` rows at `paths`, their row groups made together: `part(r)` makes
+/// rows `r[0]` of the first and `r[1]` of the second (the g-th row group of each, `None` past
+/// a table's end), so that the makers of two streams of one drive move along it side by side.
+pub fn write_two_in_parts(
+    paths: [&Path; 2],
+    nrows: [usize; 2],
+    prov: &Provenance,
+    mut part: impl FnMut(TwoRanges) -> Result<[Option<Table>; 2]>,
+) -> Result<()> {
+    write_atomic(paths[0], |tmp_a| {
+        write_atomic(paths[1], |tmp_b| {
+            let mut sinks = [
+                Sink::open(paths[0], tmp_a, prov)?,
+                Sink::open(paths[1], tmp_b, prov)?,
+            ];
+            let (mut ga, mut gb) = (row_groups(nrows[0]), row_groups(nrows[1]));
+            loop {
+                let r = [ga.next(), gb.next()];
+                if r.iter().all(Option::is_none) {
+                    break;
+                }
+                let tables = part(r.clone())?;
+                for ((sink, t), r) in sinks.iter_mut().zip(&tables).zip(&r) {
+                    match (t, r) {
+                        (Some(t), Some(_)) => sink.push(t)?,
+                        (None, None) => {}
+                        _ => {
+                            return Err(IoError::content(
+                                sink.tmp,
+                                "a part made for no rows or none made for its rows",
+                            ))
+                        }
+                    }
+                }
+            }
+            let [sa, sb] = sinks;
+            sa.finish()?;
+            sb.finish()
+        })
+    })
+}
+
+/// A table's temporary file being filled a row group at a time.
+struct Sink<'p> {
+    tmp: &'p Path,
+    prov: &'p Provenance,
+    kind: SinkKind,
+}
+
+enum SinkKind {
+    Csv {
+        w: Box<csv::Writer<File>>,
+        header: bool,
+    },
+    /// the writer, made with the first group's schema (both boxed: a sink is moved about)
+    Parquet(Option<Box<pl::BatchedWriter<File>>>),
+}
+
+impl<'p> Sink<'p> {
+    /// A sink writing `tmp` in the format of `target`'s extension.
+    fn open(target: &Path, tmp: &'p Path, prov: &'p Provenance) -> Result<Self> {
+        let kind = match Format::of(target)? {
+            Format::Csv => SinkKind::Csv {
+                w: Box::new(csv_writer(tmp)?),
+                header: true,
+            },
+            Format::CsvGz => return Err(no_csv_gz(target)),
+            Format::Parquet => SinkKind::Parquet(None),
+        };
+        Ok(Sink { tmp, prov, kind })
+    }
+
+    /// The next rows.
+    fn push(&mut self, t: &Table) -> Result<()> {
+        let tmp = self.tmp;
+        match &mut self.kind {
+            SinkKind::Csv { w, header } => {
+                write_csv_rows(w, t, *header, tmp)?;
+                *header = false;
+                Ok(())
+            }
+            SinkKind::Parquet(w) => {
+                let df = frame(t, 0..t.nrows(), tmp)?;
+                match w {
+                    None => *w = Some(Box::new(batched_writer(tmp, self.prov, &df)?)),
+                    Some(w) => w.write_batch(&df).map_err(|e| parquet_error(tmp, e))?,
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// Close the file.
+    fn finish(self) -> Result<()> {
+        match self.kind {
+            SinkKind::Csv { mut w, .. } => w.flush().map_err(|e| IoError::os(self.tmp, e)),
+            SinkKind::Parquet(Some(w)) => {
+                w.finish().map_err(|e| parquet_error(self.tmp, e))?;
+                Ok(())
+            }
+            SinkKind::Parquet(None) => Err(IoError::content(self.tmp, "no row group to write")),
+        }
+    }
+}
+
+fn parquet_error(path: &Path, e: pl::PolarsError) -> IoError {
+    IoError::content(path, e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::table::Column;
+
+    fn table(n: usize, offset: f64) -> Table {
+        Table::new()
+            .with(
+                "t",
+                Column::F64((0..n).map(|i| offset + i as f64 / 7.0).collect()),
+            )
+            .with("k", Column::I64((0..n).map(|i| i as i64 * 3 - 5).collect()))
+    }
+
+    fn rows(t: &Table, r: Range<usize>) -> Table {
+        let mut p = Table::new();
+        for (name, c) in t.names.iter().zip(&t.columns) {
+            let c = match c {
+                Column::F64(v) => Column::F64(v[r.clone()].to_vec()),
+                Column::I64(v) => Column::I64(v[r.clone()].to_vec()),
+                _ => unreachable!("the test tables hold f64 and i64"),
+            };
+            p.push(name, c);
+        }
+        p
+    }
+
+    #[test]
+    fn two_tables_written_together_are_the_bytes_of_each_written_whole() {
+        let d = tempfile::tempdir().unwrap();
+        let prov = Provenance::now("test", "0", vec!["x".into()]);
+        // the first spans two row groups, the second one
+        let (a, b) = (table(270_000, 0.5), table(11, -2.0));
+        for ext in ["csv", "parquet"] {
+            let whole = [
+                d.path().join(format!("a.{ext}")),
+                d.path().join(format!("b.{ext}")),
+            ];
+            a.write(&whole[0], &prov).unwrap();
+            b.write(&whole[1], &prov).unwrap();
+            let parts = [
+                d.path().join(format!("pa.{ext}")),
+                d.path().join(format!("pb.{ext}")),
+            ];
+            let mut calls = 0;
+            write_two_in_parts([&parts[0], &parts[1]], [a.nrows(), b.nrows()], &prov, |r| {
+                calls += 1;
+                Ok([
+                    r[0].clone().map(|r| rows(&a, r)),
+                    r[1].clone().map(|r| rows(&b, r)),
+                ])
+            })
+            .unwrap();
+            assert_eq!(
+                calls, 2,
+                "{ext}: one call per row group of the longer table"
+            );
+            for (w, p) in whole.iter().zip(&parts) {
+                assert_eq!(
+                    std::fs::read(w).unwrap(),
+                    std::fs::read(p).unwrap(),
+                    "{ext}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_missing_part_fails_and_leaves_neither_file() {
+        let d = tempfile::tempdir().unwrap();
+        let prov = Provenance::now("test", "0", vec!["x".into()]);
+        let (pa, pb) = (d.path().join("a.parquet"), d.path().join("b.csv"));
+        let a = table(5, 0.0);
+        let e = write_two_in_parts([&pa, &pb], [5, 3], &prov, |r| {
+            Ok([r[0].clone().map(|r| rows(&a, r)), None])
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("none made for its rows"), "{e}");
+        assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 0);
+    }
+}
