@@ -168,9 +168,97 @@ pub fn propagate_cov_with(
     let a = a_matrix(x, dt);
     let gu = br * Matrix3::from_diagonal(&var_u.map(|v| v.sqrt()));
     let gw = a * Matrix3::from_diagonal(&var_w.map(|v| v.sqrt()));
-    let q = f * qxx * f.transpose() + gu * gu.transpose() + gw * gw.transpose();
-    // keep it exactly symmetric
-    (q + q.transpose()) * 0.5
+    let mut q = f_q_ft(f, qxx);
+    // G Gᵀ of both inputs, once per pair (i, j): the products are symmetric, so is q
+    for i in 0..10 {
+        for j in i..10 {
+            let mut g = 0.0;
+            for k in 0..3 {
+                g += gu[(i, k)] * gu[(j, k)] + gw[(i, k)] * gw[(j, k)];
+            }
+            q[(i, j)] += g;
+            if j != i {
+                q[(j, i)] = q[(i, j)];
+            }
+        }
+    }
+    q
+}
+
+/// Whether `f` has the block pattern of every transition of (5.22) ([`phi`], [`jacobian_state`]):
+/// velocity and quaternion do not depend on the position, the quaternion not on the velocity.
+fn motion_pattern(f: &Cov) -> bool {
+    let no_pos = (3..10).all(|i| (0..3).all(|j| f[(i, j)] == 0.0));
+    no_pos && (6..10).all(|i| (3..6).all(|j| f[(i, j)] == 0.0))
+}
+
+/// `F Q Fᵀ`, exactly symmetric, for a symmetric `q`. With the block pattern of
+/// [`motion_pattern`] (rows p, v, q of F nonzero over columns 0..10, 3..10 and 6..10) it takes
+/// about 1 050 products instead of 2 000; any other F the full product.
+pub fn f_q_ft(f: &Cov, q: &Cov) -> Cov {
+    if !motion_pattern(f) {
+        let r = f * q * f.transpose();
+        return (r + r.transpose()) * 0.5;
+    }
+    let fp = f.fixed_rows::<3>(0);
+    let fv = f.fixed_view::<3, 7>(3, 3);
+    let fq = f.fixed_view::<4, 4>(6, 6);
+    // T = F Q by row blocks, then R_ab = T_a F_bᵀ over the columns where F_b is not zero
+    let tp = fp * q;
+    let tv = fv * q.fixed_rows::<7>(3);
+    let tq = fq * q.fixed_rows::<4>(6);
+    let mut r = Cov::zeros();
+    r.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(tp * fp.transpose()));
+    r.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(tp.fixed_columns::<7>(3) * fv.transpose()));
+    r.fixed_view_mut::<3, 4>(0, 6)
+        .copy_from(&(tp.fixed_columns::<4>(6) * fq.transpose()));
+    r.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(tv.fixed_columns::<7>(3) * fv.transpose()));
+    r.fixed_view_mut::<3, 4>(3, 6)
+        .copy_from(&(tv.fixed_columns::<4>(6) * fq.transpose()));
+    r.fixed_view_mut::<4, 4>(6, 6)
+        .copy_from(&(tq.fixed_columns::<4>(6) * fq.transpose()));
+    // the lower blocks mirror the upper ones; the diagonal blocks made symmetric
+    for i in 0..10 {
+        for j in 0..i {
+            let same_block = block_of(i) == block_of(j);
+            r[(i, j)] = if same_block {
+                let m = 0.5 * (r[(i, j)] + r[(j, i)]);
+                r[(j, i)] = m;
+                m
+            } else {
+                r[(j, i)]
+            };
+        }
+    }
+    r
+}
+
+/// `F A` for any `a`: with the block pattern of [`motion_pattern`] about 670 products instead of
+/// 1 000 (the smoother's transition over a span is the product of its samples' F).
+pub fn f_times(f: &Cov, a: &Cov) -> Cov {
+    if !motion_pattern(f) {
+        return f * a;
+    }
+    let mut r = Cov::zeros();
+    r.fixed_rows_mut::<3>(0)
+        .copy_from(&(f.fixed_rows::<3>(0) * a));
+    r.fixed_rows_mut::<3>(3)
+        .copy_from(&(f.fixed_view::<3, 7>(3, 3) * a.fixed_rows::<7>(3)));
+    r.fixed_rows_mut::<4>(6)
+        .copy_from(&(f.fixed_view::<4, 4>(6, 6) * a.fixed_rows::<4>(6)));
+    r
+}
+
+/// The state block of index i: position 0, velocity 1, quaternion 2.
+fn block_of(i: usize) -> usize {
+    match i {
+        0..3 => 0,
+        3..6 => 1,
+        _ => 2,
+    }
 }
 
 #[cfg(test)]
@@ -286,6 +374,37 @@ mod tests {
             x[0],
             x[1]
         );
+    }
+
+    #[test]
+    fn the_block_product_is_the_full_product_for_both_transitions_and_any_other_f() {
+        let x = state(quat_normalize(&Vector4::new(0.9, 0.1, -0.2, 0.3)));
+        let (w, u) = (
+            Vector3::new(0.05, -0.02, 0.4),
+            Vector3::new(0.3, 0.1, -0.05),
+        );
+        // a full symmetric positive definite Q with every correlation
+        let m = Cov::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 * 0.01 - 0.04);
+        let q = m * m.transpose() + Cov::identity() * 1e-3;
+        let mut dense = transition(&x, &w, &u, 0.005, true);
+        dense[(4, 1)] = 0.25; // velocity on position: not the pattern
+        for f in [
+            transition(&x, &w, &u, 0.005, true),
+            transition(&x, &w, &u, 0.005, false),
+            dense,
+        ] {
+            let want = f * q * f.transpose();
+            let got = f_q_ft(&f, &q);
+            assert_eq!(got, got.transpose());
+            let err = (got - want).abs().max() / want.abs().max();
+            assert!(err < 1e-14, "{err}");
+        }
+        for f in [transition(&x, &w, &u, 0.005, true), dense] {
+            let err = (f_times(&f, &m) - f * m).abs().max() / (f * m).abs().max();
+            assert!(err < 1e-14, "{err}");
+        }
+        assert!(motion_pattern(&transition(&x, &w, &u, 0.005, true)));
+        assert!(!motion_pattern(&dense));
     }
 
     #[test]

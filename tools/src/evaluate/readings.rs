@@ -7,7 +7,7 @@ use nlos_core::campaign::CampaignConfig;
 use nlos_core::track_cursor::{PoseAt, Sampled};
 
 use super::track::FileSource;
-use nlos_core::fusion::{milps_field_var, slot_field_jac, CoilGeom, FuseConfig};
+use nlos_core::fusion::{milps_field_var, slot_field, CoilGeom, FuseConfig};
 use nlos_core::obs::Sensor;
 use nlos_core::readings::{uwb_z, z_stats, ZStats};
 use nlos_core::rotation::rot_matrix;
@@ -171,7 +171,7 @@ fn slot_model_at_truth(
         return None;
     };
     let v = (pb - pa) / (2.0 * h);
-    let (room, _, _) = slot_field_jac(&p0, &v, geom, w);
+    let room = slot_field(&p0, &v, geom, w);
     Some(rot_matrix(&q).transpose() * room)
 }
 

@@ -121,7 +121,7 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
             }
             // a speed set by a model (Flags::speed_set) is left in F: projecting the
             // along-track rows out made the smoothed IMU/MILPS tracks worse on t2 and t1r
-            self.f_acc = f * self.f_acc;
+            self.f_acc = motion::f_times(&f, &self.f_acc);
         }
     }
 

@@ -26,7 +26,7 @@ pub use config::{
 pub use engine::{run, run_with, Inputs};
 pub use events::{CoilGeom, Event, EventKind, Geometry, UwbReading};
 pub use integrity::{LockState, LostLock};
-pub use model::{coil_field_jac, slot_field_jac, Obs, Row};
+pub use model::{coil_field_jac, slot_field, slot_field_jac, Obs, Row};
 pub use rows::milps_field_var;
 pub use track::{Diag, FusedTrack, TrackRow};
 pub use variants::student_scale;

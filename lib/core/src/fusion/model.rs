@@ -80,16 +80,36 @@ fn d_rot_t_times(q: &Vector4<f64>, b: &Vector3<f64>) -> nalgebra::Matrix3x4<f64>
     dq
 }
 
+/// The dipole field (3.3)–(3.5) of a coil at `p` and the terms its Jacobian reuses.
+struct Dipole {
+    /// offset from the coil
+    d: Vector3<f64>,
+    /// |d|², |d|⁵
+    r2: f64,
+    r5: f64,
+    /// 3 d_z d − r² e_z
+    num: Vector3<f64>,
+    /// the field
+    b: Vector3<f64>,
+}
+
+impl Dipole {
+    fn at(p: &Vector3<f64>, c: &CoilGeom) -> Self {
+        let d = p - c.pos;
+        let r2 = d.norm_squared();
+        let r = r2.sqrt();
+        let r5 = r2 * r2 * r;
+        let num = d * (3.0 * d[2]) - Vector3::z() * r2;
+        let b = num * (c.kappa / r5);
+        Dipole { d, r2, r5, num, b }
+    }
+}
+
 /// The dipole field (3.3)–(3.5) of a coil at `p` and its Jacobian ∂b/∂p:
 /// `b = κ (3 d_z d − r² e_z) / r⁵`.
 pub fn coil_field_jac(p: &Vector3<f64>, c: &CoilGeom) -> (Vector3<f64>, Matrix3<f64>) {
-    let d = p - c.pos;
-    let r2 = d.norm_squared();
-    let r = r2.sqrt();
-    let r5 = r2 * r2 * r;
+    let Dipole { d, r2, r5, num, b } = Dipole::at(p, c);
     let ez = Vector3::z();
-    let num = d * (3.0 * d[2]) - ez * r2;
-    let b = num * (c.kappa / r5);
     // ∂num/∂d = 3 d_z I + 3 d e_zᵀ − 2 e_z dᵀ; ∂(1/r⁵)/∂d = −5 dᵀ / r⁷
     let dnum =
         Matrix3::identity() * (3.0 * d[2]) + d * ez.transpose() * 3.0 - ez * d.transpose() * 2.0;
@@ -116,7 +136,31 @@ pub fn slot_field_jac(
     (b, jp, jv)
 }
 
+/// The field of [`slot_field_jac`] alone (the same sum, without the Jacobians).
+pub fn slot_field(
+    p: &Vector3<f64>,
+    v: &Vector3<f64>,
+    c: &CoilGeom,
+    slot: &[(f64, f64)],
+) -> Vector3<f64> {
+    let mut b = Vector3::zeros();
+    for &(tau, w) in slot {
+        b += Dipole::at(&(p + v * tau), c).b * w;
+    }
+    b
+}
+
 impl Obs<'_> {
+    /// A `Field` row's coil field at the IMU in the room frame (the first of [`Obs::field`]).
+    fn field_value(&self, x: &DVector<f64>, c: usize) -> Vector3<f64> {
+        let p = pos_at(x, self.lag);
+        let coil = &self.geo.coils[c];
+        match self.slot {
+            Some(slot) => slot_field(&p, &Vector3::new(x[3], x[4], x[5]), coil, slot),
+            None => Dipole::at(&p, coil).b,
+        }
+    }
+
     /// A `Field` row's coil field at the IMU in the room frame and its derivatives by the
     /// state's position and velocity (the lag included), with the slot model or at the flip.
     fn field(&self, x: &DVector<f64>, c: usize) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>) {
@@ -158,7 +202,7 @@ impl Model for Obs<'_> {
                     let b = match field {
                         Some((fc, b)) if fc == c => b,
                         _ => {
-                            let b = self.field(x, c).0;
+                            let b = self.field_value(x, c);
                             field = Some((c, b));
                             b
                         }

@@ -388,3 +388,23 @@ fn coil_field_matches_the_seed_equations() {
     let r = crate::coil::coil_field(&p, &c.pos, c.kappa);
     assert!((b - r).norm() < 1e-12 * r.norm());
 }
+
+#[test]
+fn a_slots_field_alone_is_the_field_beside_its_jacobians_to_the_bit() {
+    let c = CoilGeom {
+        pos: Vector3::new(1.0, 2.0, 0.5),
+        kappa: 700.0,
+    };
+    let slot: Vec<(f64, f64)> = (0..40)
+        .map(|j| (j as f64 * 0.005 - 0.1, 0.025 + 1e-4 * j as f64))
+        .collect();
+    for k in 0..25 {
+        let p = Vector3::new(2.3 - 0.1 * k as f64, 1.1 + 0.07 * k as f64, 0.2);
+        let v = Vector3::new(0.4, -0.1 * (k % 3) as f64, 0.0);
+        assert_eq!(
+            slot_field(&p, &v, &c, &slot),
+            slot_field_jac(&p, &v, &c, &slot).0
+        );
+        assert_eq!(slot_field(&p, &v, &c, &[]), Vector3::zeros());
+    }
+}
