@@ -376,3 +376,25 @@ fn the_barometer_is_fused_once_per_interval_from_the_first_finite_height() {
     .collect();
     assert_eq!(taken, vec![0.5, 1.6, 2.6]);
 }
+
+#[test]
+fn the_levelled_covariance_is_j_q_jt_with_every_correlation() {
+    let mut x = State::zeros();
+    x.fixed_rows_mut::<4>(6)
+        .copy_from(&quat_from_euler(0.05, -0.1, 1.2));
+    x[3] = 0.3;
+    x[4] = 0.6;
+    x[5] = -0.02;
+    let m = Cov::from_fn(|i, j| ((i * 5 + j * 7) % 13) as f64 * 0.02 - 0.1);
+    let mut q = m * m.transpose() + Cov::identity() * 1e-3;
+    let want = {
+        let j = level_state_jacobian(&x);
+        j * q * j.transpose()
+    };
+    level_state_cov(&x, &mut q);
+    assert!(
+        (q - want).amax() < 1e-14 * want.amax(),
+        "{}",
+        (q - want).amax()
+    );
+}
