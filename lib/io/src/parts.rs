@@ -37,6 +37,8 @@ pub type TwoRanges = [Option<Range<usize>>; 2];
 /// Write two tables of `nrows` rows at `paths`, their row groups made together: `part(r)` makes
 /// rows `r[0]` of the first and `r[1]` of the second (the g-th row group of each, `None` past
 /// a table's end), so that the makers of two streams of one drive move along it side by side.
+/// Each file is complete or absent; the two are not one transaction (the second is renamed into
+/// place just before the first): a run's outputs together are [`crate::outputs`]' work.
 pub fn write_two_in_parts(
     paths: [&Path; 2],
     nrows: [usize; 2],
