@@ -23,9 +23,11 @@ use std::path::{Path, PathBuf};
 
 use crate::provenance;
 use crossings::{Crossings, PointCheck, PointRow};
+use nlos_core::eval::Track;
+use nlos_core::track_cursor::{Batches, TrackCursor};
 use readings::{readings_check, readings_table, Against, Readings};
 use summary::Scoring;
-use track::TrackReader;
+use track::{FileSource, TrackReader, TruthRows};
 use tum::TumFiles;
 
 /// A plot format of `--plots`.
@@ -77,7 +79,7 @@ pub struct LoadedTrack {
 }
 
 /// What the report and plots keep of the truth (which is read a row group at a time, by each
-/// step that needs it).
+/// step that needs it, unless it is short enough to keep).
 pub struct TruthInfo {
     /// truth/trajectory.parquet
     pub path: PathBuf,
@@ -85,13 +87,21 @@ pub struct TruthInfo {
     pub floor_xy: Vec<(f64, f64)>,
     /// its last time, s
     pub t_last: f64,
+    /// the whole truth, when it has at most [`KEPT_TRUTH_ROWS`] rows (each track's pass reads
+    /// it here instead of from the file)
+    kept: Option<Track>,
 }
+
+/// The longest truth kept in memory: 87 minutes at 200 Hz, 64 MiB (a 10-hour truth is read
+/// from its file by each pass).
+const KEPT_TRUTH_ROWS: usize = 1 << 20;
 
 impl TruthInfo {
     /// One pass over the truth at `path`.
     fn read(path: &Path) -> anyhow::Result<Self> {
         let mut r = TrackReader::open(path)?;
         let step = plot_series::floor_step(r.rows(), 20);
+        let mut kept = (r.rows() <= KEPT_TRUTH_ROWS).then(Track::default);
         let (mut floor_xy, mut t_last) = (Vec::new(), f64::NAN);
         while let Some(p) = r.next_piece()? {
             let first = p.row0.next_multiple_of(step) - p.row0;
@@ -104,13 +114,40 @@ impl TruthInfo {
                     .map(|v| (v[0], v[1])),
             );
             t_last = p.track.t.last().copied().unwrap_or(t_last);
+            if let Some(k) = &mut kept {
+                append(k, p.track);
+            }
         }
         Ok(TruthInfo {
             path: path.to_path_buf(),
             floor_xy,
             t_last,
+            kept,
         })
     }
+
+    /// A cursor over the truth, at its start.
+    pub fn cursor(&self) -> anyhow::Result<TrackCursor<TruthRows<'_>>> {
+        Ok(match &self.kept {
+            Some(k) => TrackCursor::new(TruthRows::Kept(Batches::new(k, 1 << 18))),
+            None => TrackCursor::new(TruthRows::File(FileSource::open(&self.path)?)),
+        })
+    }
+}
+
+/// `piece` after `track`'s samples (the pieces of one file: all with orientations or none).
+fn append(track: &mut Track, piece: Track) {
+    let first = track.t.is_empty();
+    track.t.extend(piece.t);
+    track.pos.extend(piece.pos);
+    track.q = match (track.q.take(), piece.q) {
+        (Some(mut q), Some(pq)) => {
+            q.extend(pq);
+            Some(q)
+        }
+        (None, Some(pq)) if first => Some(pq),
+        _ => None,
+    };
 }
 
 /// Everything evaluated for one campaign, before it is written.
@@ -242,9 +279,8 @@ fn score_tracks(
         crossings: &ev.crossings.list,
         checks: &checks,
     };
-    let truth = ev.truth.as_ref().map(|t| t.path.as_path());
     for (k, path) in paths.iter().enumerate() {
-        let scored = pass::score(path, truth, tum_files.get(k))?;
+        let scored = pass::score(path, ev.truth.as_ref(), tum_files.get(k))?;
         let poses = pass::crossing_poses(path, &times)?;
         let run = path
             .file_stem()
@@ -362,4 +398,64 @@ fn write_campaign(
     };
     std::fs::write(out.path("report.md")?, report::report(ev, &ctx)).context("report.md")?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nlos_io::{Column, Table};
+
+    #[test]
+    fn a_kept_truth_answers_every_time_as_the_truth_read_from_its_file() {
+        let d = tempfile::tempdir().unwrap();
+        let path = d.path().join("trajectory.parquet");
+        let n = 600_000; // three row groups
+        let col = |f: &dyn Fn(f64) -> f64| Column::F64((0..n).map(|i| f(i as f64)).collect());
+        let mut t = Table::new().with("t", col(&|i| i * 0.005));
+        t.push("x", col(&|i| (i * 1e-4).sin()));
+        t.push("y", col(&|i| (i * 3e-5).cos()));
+        t.push("z", col(&|i| 0.1 + i * 1e-7));
+        let h = |i: f64| 0.5 * i * 1e-5;
+        t.push("q0", col(&|i| h(i).cos()));
+        t.push("q1", col(&|_| 0.0));
+        t.push("q2", col(&|_| 0.0));
+        t.push("q3", col(&|i| h(i).sin()));
+        t.write(
+            &path,
+            &nlos_io::provenance::Provenance::now("test", "0", vec![]),
+        )
+        .unwrap();
+        let kept = TruthInfo::read(&path).unwrap();
+        assert_eq!(
+            kept.kept.as_ref().map(|k| (k.t.len(), k.q.is_some())),
+            Some((n, true))
+        );
+        let from_file = TruthInfo {
+            kept: None,
+            ..TruthInfo::read(&path).unwrap()
+        };
+        let (mut a, mut b) = (kept.cursor().unwrap(), from_file.cursor().unwrap());
+        let mut k = 0;
+        // every 37th sample's time, between samples, and past both ends
+        for i in (0..n + 40).step_by(37) {
+            for tq in [
+                i as f64 * 0.005 - 0.1,
+                i as f64 * 0.005,
+                i as f64 * 0.005 + 0.0013,
+            ] {
+                if tq < 0.0 {
+                    continue;
+                }
+                assert_eq!(
+                    format!("{:?}", a.at(tq)),
+                    format!("{:?}", b.at(tq)),
+                    "t = {tq}"
+                );
+                k += 1;
+            }
+        }
+        assert!(k > 40_000);
+        a.into_source().finish().unwrap();
+        b.into_source().finish().unwrap();
+    }
 }

@@ -11,6 +11,7 @@ use std::path::Path;
 use super::plot_series::{PlotBuilder, TrackPlot};
 use super::track::{FileSource, TrackReader};
 use super::tum::TumFiles;
+use super::TruthInfo;
 
 /// What one pass over a track gives.
 pub struct Scored {
@@ -26,11 +27,15 @@ pub struct Scored {
     pub metadata: Vec<(String, String)>,
 }
 
-/// Score the track at `path` against the truth at `truth` (where there is one), writing its
-/// TUM files where asked.
-pub fn score(path: &Path, truth: Option<&Path>, tum: Option<&TumFiles>) -> anyhow::Result<Scored> {
+/// Score the track at `path` against `truth` (where there is one), writing its TUM files where
+/// asked.
+pub fn score(
+    path: &Path,
+    truth: Option<&TruthInfo>,
+    tum: Option<&TumFiles>,
+) -> anyhow::Result<Scored> {
     let mut reader = TrackReader::open(path)?;
-    let mut truth = truth.map(FileSource::cursor).transpose()?;
+    let mut truth = truth.map(TruthInfo::cursor).transpose()?;
     let (mut ape, mut nees, mut nan_rows) = (ApeSum::default(), NeesSum::default(), 0);
     let mut plot = PlotBuilder::new(reader.rows(), truth.is_some());
     let mut tum = tum.map(TumWriter::create).transpose()?;

@@ -5,7 +5,7 @@
 use anyhow::bail;
 use nalgebra::{Vector3, Vector4};
 use nlos_core::eval::Track;
-use nlos_core::track_cursor::{TrackCursor, TrackSource};
+use nlos_core::track_cursor::{Batches, TrackCursor, TrackSource};
 use nlos_io::row_groups::{Cells, RowBatch, RowGroups};
 use std::path::{Path, PathBuf};
 
@@ -114,12 +114,17 @@ pub struct FileSource {
 }
 
 impl FileSource {
-    /// A cursor at the start of the track file `path`.
-    pub fn cursor(path: &Path) -> anyhow::Result<TrackCursor<FileSource>> {
-        Ok(TrackCursor::new(FileSource {
+    /// The track file `path`, at its start.
+    pub fn open(path: &Path) -> anyhow::Result<FileSource> {
+        Ok(FileSource {
             reader: TrackReader::open(path)?,
             error: None,
-        }))
+        })
+    }
+
+    /// A cursor at the start of the track file `path`.
+    pub fn cursor(path: &Path) -> anyhow::Result<TrackCursor<FileSource>> {
+        Ok(TrackCursor::new(FileSource::open(path)?))
     }
 
     /// The read error that ended the track early, if one did.
@@ -142,6 +147,34 @@ impl TrackSource for FileSource {
                 self.error = Some(e);
                 None
             }
+        }
+    }
+}
+
+/// The truth's rows for a cursor: from its file a row group at a time, or from the copy kept
+/// in memory (the same rows: a cursor answers the same over any batches).
+pub enum TruthRows<'a> {
+    /// read from the file
+    File(FileSource),
+    /// the kept copy
+    Kept(Batches<'a>),
+}
+
+impl TruthRows<'_> {
+    /// The read error that ended the file early, if one did.
+    pub fn finish(self) -> anyhow::Result<()> {
+        match self {
+            TruthRows::File(f) => f.finish(),
+            TruthRows::Kept(_) => Ok(()),
+        }
+    }
+}
+
+impl TrackSource for TruthRows<'_> {
+    fn next_batch(&mut self) -> Option<Track> {
+        match self {
+            TruthRows::File(f) => f.next_batch(),
+            TruthRows::Kept(b) => b.next_batch(),
         }
     }
 }
