@@ -50,6 +50,16 @@ pub fn nlerp(a: &Quat, b: &Quat, f: f64) -> Quat {
 }
 
 impl Track {
+    /// `piece`'s samples after this track's (pieces of one track: all with orientations or
+    /// none).
+    pub fn append(&mut self, piece: Track) {
+        self.t.extend(piece.t);
+        self.pos.extend(piece.pos);
+        if let Some(q) = piece.q {
+            self.q.get_or_insert_with(Vec::new).extend(q);
+        }
+    }
+
     /// Rows (1-based) whose position or orientation holds a NaN.
     pub fn nan_rows(&self) -> Vec<usize> {
         (0..self.t.len())

@@ -81,11 +81,7 @@ impl<S: TrackSource> TrackCursor<S> {
 
     fn append(&mut self, b: Track) {
         self.first = self.first.or(b.t.first().copied());
-        self.buf.t.extend(b.t);
-        self.buf.pos.extend(b.pos);
-        if let Some(q) = b.q {
-            self.buf.q.get_or_insert_with(Vec::new).extend(q);
-        }
+        self.buf.append(b);
     }
 
     /// Forget the samples before buffer index `i` (once enough have gathered).

@@ -5,9 +5,7 @@
 
 use crate::atomic::write_atomic;
 use crate::provenance::Provenance;
-use crate::table::{
-    batched_writer, csv_writer, frame, no_csv_gz, row_groups, write_csv_rows, Format, Table,
-};
+use crate::table::{csv_writer, frame, no_csv_gz, row_groups, write_csv_rows, Format, Table};
 use crate::{IoError, Result};
 use polars::prelude as pl;
 use std::fs::File;
@@ -78,8 +76,10 @@ pub fn write_two_in_parts(
     })
 }
 
-/// A table's temporary file being filled a row group at a time.
-struct Sink<'p> {
+/// A table's temporary file being filled a row group at a time (every Parquet file of the
+/// crate is written through one: [`Table::write`], [`crate::table::rewrite_parquet`] and the
+/// writers above).
+pub(crate) struct Sink<'p> {
     tmp: &'p Path,
     prov: &'p Provenance,
     kind: SinkKind,
@@ -108,17 +108,31 @@ impl<'p> Sink<'p> {
         Ok(Sink { tmp, prov, kind })
     }
 
-    /// The next rows.
-    fn push(&mut self, t: &Table) -> Result<()> {
+    /// A sink writing Parquet into `tmp`.
+    pub(crate) fn parquet(tmp: &'p Path, prov: &'p Provenance) -> Self {
+        Sink {
+            tmp,
+            prov,
+            kind: SinkKind::Parquet(None),
+        }
+    }
+
+    /// The next rows: all of `t`.
+    pub(crate) fn push(&mut self, t: &Table) -> Result<()> {
+        self.push_rows(t, 0..t.nrows())
+    }
+
+    /// The next rows: rows `r` of `t`.
+    pub(crate) fn push_rows(&mut self, t: &Table, r: Range<usize>) -> Result<()> {
         let tmp = self.tmp;
         match &mut self.kind {
             SinkKind::Csv { w, header } => {
-                write_csv_rows(w, t, *header, tmp)?;
+                write_csv_rows(w, t, r, *header, tmp)?;
                 *header = false;
                 Ok(())
             }
             SinkKind::Parquet(w) => {
-                let df = frame(t, 0..t.nrows(), tmp)?;
+                let df = frame(t, r, tmp)?;
                 match w {
                     None => *w = Some(Box::new(batched_writer(tmp, self.prov, &df)?)),
                     Some(w) => w.write_batch(&df).map_err(|e| parquet_error(tmp, e))?,
@@ -129,7 +143,7 @@ impl<'p> Sink<'p> {
     }
 
     /// Close the file.
-    fn finish(self) -> Result<()> {
+    pub(crate) fn finish(self) -> Result<()> {
         match self.kind {
             SinkKind::Csv { mut w, .. } => w.flush().map_err(|e| IoError::os(self.tmp, e)),
             SinkKind::Parquet(Some(w)) => {
@@ -139,6 +153,22 @@ impl<'p> Sink<'p> {
             SinkKind::Parquet(None) => Err(IoError::content(self.tmp, "no row group to write")),
         }
     }
+}
+
+/// A Parquet writer at `path` with the provenance, its schema and first row group from `first`.
+fn batched_writer(
+    path: &Path,
+    prov: &Provenance,
+    first: &pl::DataFrame,
+) -> Result<pl::BatchedWriter<File>> {
+    let bad = |e: pl::PolarsError| parquet_error(path, e);
+    let file = File::create(path).map_err(|e| IoError::os(path, e))?;
+    let mut w = pl::ParquetWriter::new(file)
+        .with_key_value_metadata(Some(pl::KeyValueMetadata::from_static(prov.pairs())))
+        .batched(first.schema())
+        .map_err(bad)?;
+    w.write_batch(first).map_err(bad)?;
+    Ok(w)
 }
 
 fn parquet_error(path: &Path, e: pl::PolarsError) -> IoError {

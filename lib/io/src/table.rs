@@ -1,6 +1,7 @@
 //! Tables: typed columns, read from and written to Parquet or CSV (the extension decides).
 
 use crate::atomic::write_atomic;
+use crate::parts::Sink;
 use crate::provenance::Provenance;
 use crate::{IoError, Result};
 use polars::prelude as pl;
@@ -536,7 +537,7 @@ fn read_csv(path: &Path, fmt: Format) -> Result<Table> {
 
 fn write_csv(t: &Table, path: &Path) -> Result<()> {
     let mut w = csv_writer(path)?;
-    write_csv_rows(&mut w, t, true, path)?;
+    write_csv_rows(&mut w, t, 0..t.nrows(), true, path)?;
     w.flush().map_err(|e| IoError::os(path, e))?;
     Ok(())
 }
@@ -547,10 +548,11 @@ pub(crate) fn csv_writer(path: &Path) -> Result<csv::Writer<std::fs::File>> {
         .map_err(|e| IoError::content(path, e.to_string()))
 }
 
-/// The rows of `t` (after its header when `header`).
+/// Rows `rows` of `t` (after its header when `header`).
 pub(crate) fn write_csv_rows(
     w: &mut csv::Writer<std::fs::File>,
     t: &Table,
+    rows: std::ops::Range<usize>,
     header: bool,
     path: &Path,
 ) -> Result<()> {
@@ -559,7 +561,7 @@ pub(crate) fn write_csv_rows(
         w.write_record(&t.names).map_err(bad)?;
     }
     let mut row: Vec<String> = vec![String::new(); t.columns.len()];
-    for i in 0..t.nrows() {
+    for i in rows {
         for (c, col) in t.columns.iter().enumerate() {
             row[c] = col.cell(i);
         }
@@ -599,24 +601,12 @@ pub(crate) fn frame(t: &Table, r: std::ops::Range<usize>, path: &Path) -> Result
     pl::DataFrame::new(r.len(), cols).map_err(|e| IoError::content(path, e.to_string()))
 }
 
-/// A Parquet writer at `path` with the provenance, its schema and first row group from `first`.
-pub(crate) fn batched_writer(
-    path: &Path,
-    prov: &Provenance,
-    first: &pl::DataFrame,
-) -> Result<pl::BatchedWriter<std::fs::File>> {
-    let bad = |e: pl::PolarsError| IoError::content(path, e.to_string());
-    let file = std::fs::File::create(path).map_err(|e| IoError::os(path, e))?;
-    let mut w = pl::ParquetWriter::new(file)
-        .with_key_value_metadata(Some(pl::KeyValueMetadata::from_static(prov.pairs())))
-        .batched(first.schema())
-        .map_err(bad)?;
-    w.write_batch(first).map_err(bad)?;
-    Ok(w)
-}
-
 fn write_parquet(t: &Table, path: &Path, prov: &Provenance) -> Result<()> {
-    write_parquet_groups(path, prov, t.nrows(), |r| frame(t, r, path))
+    let mut sink = Sink::parquet(path, prov);
+    for r in row_groups(t.nrows()) {
+        sink.push_rows(t, r)?;
+    }
+    sink.finish()
 }
 
 /// The row ranges of a table's row groups (one empty range for an empty table).
@@ -624,24 +614,6 @@ pub(crate) fn row_groups(nrows: usize) -> impl Iterator<Item = std::ops::Range<u
     (0..nrows.max(1))
         .step_by(ROW_GROUP)
         .map(move |a| a..(a + ROW_GROUP).min(nrows))
-}
-
-/// A Parquet file of `nrows` rows, a row group at a time from `group(rows)`.
-fn write_parquet_groups(
-    path: &Path,
-    prov: &Provenance,
-    nrows: usize,
-    mut group: impl FnMut(std::ops::Range<usize>) -> Result<pl::DataFrame>,
-) -> Result<()> {
-    let bad = |e: pl::PolarsError| IoError::content(path, e.to_string());
-    let mut groups = row_groups(nrows);
-    let first = groups.next().expect("at least one row group");
-    let mut w = batched_writer(path, prov, &group(first)?)?;
-    for r in groups {
-        w.write_batch(&group(r)?).map_err(bad)?;
-    }
-    w.finish().map_err(bad)?;
-    Ok(())
 }
 
 /// A Parquet file as a table (with `wanted`, only those of its columns). Each polars column is
@@ -719,20 +691,19 @@ pub fn rewrite_parquet(
         return slice(0)?.write(dst, prov);
     }
     write_atomic(dst, |tmp| {
-        let bad = |e: pl::PolarsError| IoError::content(tmp, e.to_string());
         let first = slice(0)?;
         let kinds = first.kinds();
-        let mut w = batched_writer(tmp, prov, &frame(&first, 0..first.nrows(), tmp)?)?;
+        let mut sink = Sink::parquet(tmp, prov);
+        sink.push(&first)?;
         drop(first);
         for start in (ROW_GROUP..n).step_by(ROW_GROUP) {
             let t = slice(start)?;
             if let Some(c) = (0..kinds.len()).find(|&c| t.kinds()[c] != kinds[c]) {
                 return Err(IoError::content(src, format!("column `{}` holds another kind of value from row {} on than before (a null in an integer column?); it cannot be copied a row group at a time", t.names[c], start + 1)));
             }
-            w.write_batch(&frame(&t, 0..t.nrows(), tmp)?).map_err(bad)?;
+            sink.push(&t)?;
         }
-        w.finish().map_err(bad)?;
-        Ok(())
+        sink.finish()
     })
 }
 

@@ -115,7 +115,7 @@ impl TruthInfo {
             );
             t_last = p.track.t.last().copied().unwrap_or(t_last);
             if let Some(k) = &mut kept {
-                append(k, p.track);
+                k.append(p.track);
             }
         }
         Ok(TruthInfo {
@@ -133,21 +133,6 @@ impl TruthInfo {
             None => TrackCursor::new(TruthRows::File(FileSource::open(&self.path)?)),
         })
     }
-}
-
-/// `piece` after `track`'s samples (the pieces of one file: all with orientations or none).
-fn append(track: &mut Track, piece: Track) {
-    let first = track.t.is_empty();
-    track.t.extend(piece.t);
-    track.pos.extend(piece.pos);
-    track.q = match (track.q.take(), piece.q) {
-        (Some(mut q), Some(pq)) => {
-            q.extend(pq);
-            Some(q)
-        }
-        (None, Some(pq)) if first => Some(pq),
-        _ => None,
-    };
 }
 
 /// Everything evaluated for one campaign, before it is written.
