@@ -39,13 +39,53 @@ pub fn moving_average(x: &[f64], n: usize) -> Vec<f64> {
 pub fn moving_variance(x: &[f64], mean: &[f64], n: usize) -> Vec<f64> {
     let j = n / 2;
     let m = x.len();
-    (0..m)
-        .map(|k| {
-            let a = k.saturating_sub(j);
-            let b = (k + j + 1).min(m);
-            window_variance(&x[a..b], mean[k])
-        })
-        .collect()
+    window_variances(x, mean, 0, |k| (k.saturating_sub(j), (k + j + 1).min(m)))
+}
+
+/// [`window_variance`] of the samples `first`, `first` + 1, … (one per entry of `mean`, their
+/// window means), sample k's window being `x[win(k).0..win(k).1]`; both ends of `win` advance by
+/// 0 or 1 from one sample to the next (the centred windows, truncated at the ends). Each sum runs
+/// in the same order as [`window_variance`]'s, so the numbers are the same to the bit; runs of
+/// `LANES` windows of one length are summed side by side, which keeps the adder busy (one window
+/// alone waits on each addition).
+pub(crate) fn window_variances(
+    x: &[f64],
+    mean: &[f64],
+    first: usize,
+    win: impl Fn(usize) -> (usize, usize),
+) -> Vec<f64> {
+    const LANES: usize = 8;
+    let mut out = Vec::with_capacity(mean.len());
+    let mut i = 0;
+    while i < mean.len() {
+        let (a, b) = win(first + i);
+        let lanes = i + LANES <= mean.len() && b - a >= 2 && {
+            let (a_last, b_last) = win(first + i + LANES - 1);
+            a_last == a + LANES - 1 && b_last == b + LANES - 1
+        };
+        if lanes {
+            let mu: &[f64; LANES] = mean[i..i + LANES].try_into().expect("LANES means");
+            out.extend(side_by_side(&x[a..b + LANES - 1], mu, b - a));
+            i += LANES;
+        } else {
+            out.push(window_variance(&x[a..b], mean[i]));
+            i += 1;
+        }
+    }
+    out
+}
+
+/// The variances of the `L` windows of length `n` starting at x[0], x[1], …, about `mu`.
+fn side_by_side<const L: usize>(x: &[f64], mu: &[f64; L], n: usize) -> [f64; L] {
+    let mut ss = [0.0f64; L];
+    for t in 0..n {
+        let w: &[f64; L] = x[t..t + L].try_into().expect("L samples");
+        for l in 0..L {
+            let d = w[l] - mu[l];
+            ss[l] += d * d;
+        }
+    }
+    ss.map(|s| s / (n - 1) as f64)
 }
 
 /// The empirical variance of `w` about `mu`, divisor len − 1 (0 for fewer than two samples).
@@ -407,6 +447,41 @@ mod tests {
         assert!((m[0] - (x[0] + x[1] + x[2]) / 3.0).abs() < 1e-13);
         let c = moving_average(&[9.81; 10], 51);
         assert!(c.iter().all(|v| (v - 9.81).abs() < 1e-15));
+    }
+
+    #[test]
+    fn windows_summed_side_by_side_equal_one_at_a_time_to_the_bit() {
+        // noisy samples about a large mean, every length around the lane count and both ends
+        let x: Vec<f64> = (0..300)
+            .map(|i| 9.81 + 1e-3 * (((i * 7919) % 101) as f64 - 50.0) / 7.0)
+            .collect();
+        for n in [1, 3, 5, 7, 15, 17, 51] {
+            for len in [0, 1, 2, 7, 8, 9, 16, 40, 300] {
+                let x = &x[..len];
+                let mean = moving_average(x, n);
+                let j = n / 2;
+                let one: Vec<u64> = (0..len)
+                    .map(|k| {
+                        let (a, b) = (k.saturating_sub(j), (k + j + 1).min(len));
+                        window_variance(&x[a..b], mean[k]).to_bits()
+                    })
+                    .collect();
+                let all: Vec<u64> = moving_variance(x, &mean, n)
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect();
+                assert_eq!(all, one, "n {n}, {len} samples");
+            }
+        }
+        // a window function whose ends do not move in step is summed one window at a time
+        let mean = vec![9.81; 20];
+        let v = window_variances(&x, &mean, 0, |k| (k / 2, k + 3));
+        for (k, got) in v.iter().enumerate() {
+            assert_eq!(
+                got.to_bits(),
+                window_variance(&x[k / 2..k + 3], 9.81).to_bits()
+            );
+        }
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! The centred moving average (5.3) and windowed variance (5.4) of a stream, sample for sample
 //! the numbers of [`crate::inertial::moving_average`] and [`crate::inertial::moving_variance`].
 
-use crate::inertial::window_variance;
+use crate::inertial::window_variances;
 
 /// What one call of [`MovingWindow::advance`] gives: the new means (and variances).
 #[derive(Debug, Default)]
@@ -75,12 +75,10 @@ impl MovingWindow {
             .collect();
         // a second pass, as the batch version: the windows' sums overlap in the pipeline
         let var = match self.with_var {
-            true => (first..last)
-                .map(|k| {
-                    let (a, b) = win(k);
-                    window_variance(&self.x[a - o..b - o], mean[k - first])
-                })
-                .collect(),
+            true => window_variances(&self.x, &mean, first, |k| {
+                let (a, b) = win(k);
+                (a - o, b - o)
+            }),
             false => Vec::new(),
         };
         self.next = last;
