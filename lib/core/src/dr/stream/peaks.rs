@@ -93,7 +93,14 @@ impl PeakStream {
     /// Extract buf[lo..read] and give out its samples before `upto` but an already given first.
     fn give_out(&self, read: usize, upto: usize, out: &mut Vec<f64>) {
         let skip = (self.lo + usize::from(!self.first)).min(upto);
-        let ext = extract_peaks(&self.buf[self.lo..read], &self.p);
+        let stretch = &self.buf[self.lo..read];
+        // nothing beyond ε (a NaN is not): no peak, every value 0, as extract_peaks would give
+        // without its buffer (at rest a cut falls on nearly every sample)
+        if !stretch.iter().any(|x| x.abs() > self.p.eps) {
+            out.resize(out.len() + (upto - skip), 0.0);
+            return;
+        }
+        let ext = extract_peaks(stretch, &self.p);
         out.extend_from_slice(&ext[skip - self.lo..upto - self.lo]);
     }
 }
