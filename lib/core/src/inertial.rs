@@ -39,7 +39,9 @@ pub fn moving_average(x: &[f64], n: usize) -> Vec<f64> {
 pub fn moving_variance(x: &[f64], mean: &[f64], n: usize) -> Vec<f64> {
     let j = n / 2;
     let m = x.len();
-    window_variances(x, mean, 0, |k| (k.saturating_sub(j), (k + j + 1).min(m)))
+    window_variances(x, &mean[..m], 0, |k| {
+        (k.saturating_sub(j), (k + j + 1).min(m))
+    })
 }
 
 /// [`window_variance`] of the samples `first`, `first` + 1, … (one per entry of `mean`, their
