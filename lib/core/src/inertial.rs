@@ -26,11 +26,15 @@ pub fn moving_average(x: &[f64], n: usize) -> Vec<f64> {
     }
     (0..m)
         .map(|k| {
-            let a = k.saturating_sub(j);
-            let b = (k + j + 1).min(m);
+            let (a, b) = centred_window(k, j, m);
             x0 + (pre[b] - pre[a]) / (b - a) as f64
         })
         .collect()
+}
+
+/// Sample k's window `a..b` of half-width `j` among `m` samples, truncated at the ends.
+pub(crate) fn centred_window(k: usize, j: usize, m: usize) -> (usize, usize) {
+    (k.saturating_sub(j), (k + j + 1).min(m))
 }
 
 /// Eq. (5.4): windowed empirical variance about the window mean, divisor `n − 1`, for the same
@@ -39,9 +43,7 @@ pub fn moving_average(x: &[f64], n: usize) -> Vec<f64> {
 pub fn moving_variance(x: &[f64], mean: &[f64], n: usize) -> Vec<f64> {
     let j = n / 2;
     let m = x.len();
-    window_variances(x, &mean[..m], 0, |k| {
-        (k.saturating_sub(j), (k + j + 1).min(m))
-    })
+    window_variances(x, &mean[..m], 0, |k| centred_window(k, j, m))
 }
 
 /// [`window_variance`] of the samples `first`, `first` + 1, … (one per entry of `mean`, their

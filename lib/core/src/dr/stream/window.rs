@@ -1,7 +1,7 @@
 //! The centred moving average (5.3) and windowed variance (5.4) of a stream, sample for sample
 //! the numbers of [`crate::inertial::moving_average`] and [`crate::inertial::moving_variance`].
 
-use crate::inertial::window_variances;
+use crate::inertial::{centred_window, window_variances};
 
 /// What one call of [`MovingWindow::advance`] gives: the new means (and variances).
 #[derive(Debug, Default)]
@@ -66,7 +66,7 @@ impl MovingWindow {
             true => m,
             false => m.saturating_sub(self.j).max(first),
         };
-        let win = |k: usize| (k.saturating_sub(self.j), (k + self.j + 1).min(m));
+        let win = |k: usize| centred_window(k, self.j, m);
         let mean: Vec<f64> = (first..last)
             .map(|k| {
                 let (a, b) = win(k);
