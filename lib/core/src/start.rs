@@ -155,7 +155,7 @@ pub struct HeadingProblem<'a> {
     pub cfg: &'a FuseConfig,
     /// sensors, levers, coils
     pub geo: &'a Geometry,
-    /// the readings (UWB or MILPS)
+    /// the readings (UWB, MILPS, baselines), in any order
     pub events: &'a [Event],
 }
 
@@ -232,7 +232,9 @@ pub fn search_heading(hp: &HeadingProblem, sc: &SearchConfig) -> Option<HeadingS
     let w = Window::of(hp, sc);
     let (i0, k, t_end) = (w.i0, w.k, w.t_end);
     let sig_k = sig.prefix(k);
-    let ev: Vec<Event> = events.iter().filter(|e| e.t() <= t_end).cloned().collect();
+    let mut ev: Vec<Event> = events.iter().filter(|e| e.t() <= t_end).cloned().collect();
+    // the filter takes its events in time order; a caller's may come a kind at a time
+    ev.sort_by(|a, b| a.t().total_cmp(&b.t()));
     if ev
         .iter()
         .all(|e| matches!(e, Event::Baro { .. } | Event::Nhc { .. }))
@@ -311,6 +313,125 @@ mod tests {
         // at the edge of the grid, no neighbour: the grid point
         let edge = refine(&all[..8], all[7], step);
         assert_eq!(edge.yaw, all[7].yaw);
+    }
+
+    /// Signals of a platform at rest and level, `n` samples 5 ms apart.
+    fn at_rest(n: usize) -> Signals {
+        let zeros = || vec![0.0; n];
+        let chan = || crate::inertial::Channel {
+            smooth: zeros(),
+            var: zeros(),
+            extracted: zeros(),
+        };
+        Signals {
+            dt: vec![0.005; n],
+            gyr: [chan(), chan(), chan()],
+            gravity: crate::inertial::Gravity {
+                roll: zeros(),
+                pitch: zeros(),
+                level: vec![true; n],
+                dynamic: [zeros(), zeros(), zeros()],
+            },
+            acc: [chan(), chan(), chan()],
+            acc_raw_var: [zeros(), zeros(), zeros()],
+        }
+    }
+
+    /// A tag's UWB slot at `t` seen by every sensor of `geo`, the platform at `pos` facing `yaw`.
+    fn slot_at(t: f64, geo: &Geometry, pos: &Vector3<f64>, yaw: f64) -> Event {
+        let tag =
+            pos + nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), yaw) * geo.levers[0];
+        let readings = (geo.sensors.iter().enumerate())
+            .map(|(i, s)| crate::fusion::UwbReading {
+                sensor: i,
+                azimuth: crate::obs::aoa_azimuth(&tag, &s.pos, s.yaw),
+                elevation: crate::obs::aoa_elevation(&tag, &s.pos, s.pitch),
+                tdoa: None,
+            })
+            .collect();
+        Event::Uwb {
+            t,
+            tag: 0,
+            readings,
+        }
+    }
+
+    #[test]
+    fn the_readings_are_taken_in_time_order_whatever_order_they_come_in() {
+        // UWB slots and baselines of a platform at rest facing 40°, given a kind at a time (as
+        // fuse loads them): the same search as given in time order
+        let n = 2000;
+        let t: Vec<f64> = (0..n).map(|i| i as f64 * 0.005).collect();
+        let sig = at_rest(n);
+        let sensor = |x: f64, yaw: f64| crate::obs::Sensor {
+            pos: Vector3::new(x, 3.0, 3.0),
+            yaw,
+            pitch: -0.785,
+        };
+        let geo = Geometry {
+            sensors: vec![sensor(12.0, 2.6), sensor(7.0, 0.4)],
+            levers: vec![Vector3::new(0.4, 0.1, 0.2)],
+            coils: Vec::new(),
+        };
+        let (pos, yaw) = (Vector3::new(10.0, 2.0, 0.3), 40f64.to_radians());
+        let mut by_kind: Vec<Event> = (1..18)
+            .map(|i| slot_at(0.5 * i as f64, &geo, &pos, yaw))
+            .collect();
+        by_kind.extend((1..9).map(|i| Event::Baseline {
+            t: 0.25 + i as f64,
+            r: Vector3::new(yaw.cos(), yaw.sin(), 0.0),
+            cov: nalgebra::Matrix3::identity() * 1e-3,
+        }));
+        let mut in_order = by_kind.clone();
+        in_order.sort_by(|a, b| a.t().total_cmp(&b.t()));
+        assert_ne!(in_order, by_kind);
+        let cfg = FuseConfig::default();
+        let sc = SearchConfig {
+            window_s: 8.0,
+            ..Default::default()
+        };
+        let search = |events: &[Event]| {
+            let hp = HeadingProblem {
+                sig: &sig,
+                t: &t,
+                motion_start: 0.5,
+                pos: &pos,
+                cfg: &cfg,
+                geo: &geo,
+                events,
+            };
+            search_heading(&hp, &sc).expect("readings in the window")
+        };
+        let (a, b) = (search(&in_order), search(&by_kind));
+        assert_eq!(a.candidates, b.candidates);
+        assert_eq!(a.yaw.to_bits(), b.yaw.to_bits());
+        assert!(wrap_pi_deg(a.yaw - yaw) < 2.5, "{}", a.yaw.to_degrees());
+    }
+
+    #[test]
+    #[should_panic(expected = "not in time order")]
+    fn the_filter_refuses_events_out_of_time_order() {
+        let n = 400;
+        let t: Vec<f64> = (0..n).map(|i| i as f64 * 0.005).collect();
+        let sig = at_rest(n);
+        let start = Start::at_rest(Vector3::new(1.0, 2.0, 0.3), 0.0);
+        let events = [
+            Event::Baro { t: 1.0, z: 0.3 },
+            Event::Baro { t: 0.5, z: 0.3 },
+        ];
+        let inputs = fusion::Inputs {
+            t: &t,
+            start: &start,
+            cfg: &FuseConfig::default(),
+            geo: &Geometry::default(),
+            events: &events,
+            smooth: false,
+        };
+        fusion::run(&inputs, &sig, |_| {});
+    }
+
+    fn wrap_pi_deg(a: f64) -> f64 {
+        crate::rotation::wrap_pi(a).to_degrees().abs()
     }
 
     #[test]

@@ -370,6 +370,11 @@ pub fn run_with<R: Store<TrackRow>>(
         return FusedTrack::with_rows(rows);
     }
     let cfg = inp.cfg;
+    let in_order = inp.events.windows(2).all(|w| w[0].t() <= w[1].t());
+    assert!(
+        in_order,
+        "fusion::run_with: the events are not in time order"
+    );
     let events = with_nhc(inp.events, t, cfg);
     let mut ev = events.iter().take_while(|e| e.t() < t[0]).count();
     let node_every = ((cfg.smoother.node_interval_s / crate::dr::median_dt(t).max(1e-9)).round()
