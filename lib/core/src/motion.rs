@@ -164,25 +164,63 @@ pub fn propagate_cov_with(
     var_u: &Vector3<f64>,
     var_w: &Vector3<f64>,
 ) -> Cov {
-    let br = b_matrix(dt) * rot_matrix(&quat(x));
-    let a = a_matrix(x, dt);
-    let gu = br * Matrix3::from_diagonal(&var_u.map(|v| v.sqrt()));
-    let gw = a * Matrix3::from_diagonal(&var_w.map(|v| v.sqrt()));
     let mut q = f_q_ft(f, qxx);
-    // G Gᵀ of both inputs, once per pair (i, j): the products are symmetric, so is q
+    add_input_noise(&mut q, &InputNoise::new(x, dt, var_u, var_w));
+    q
+}
+
+/// The input noise factors of (5.52): `G_u = B R(q) σ_u` without its zero quaternion rows (rows
+/// 0..6) and `G_φ = A σ_φ` without its zero position rows (rows 3..10).
+struct InputNoise {
+    gu: SMatrix<f64, 6, 3>,
+    gw: SMatrix<f64, 7, 3>,
+}
+
+impl InputNoise {
+    fn new(x: &State, dt: f64, var_u: &Vector3<f64>, var_w: &Vector3<f64>) -> Self {
+        let r = rot_matrix(&quat(x));
+        let a = a_matrix(x, dt);
+        let (su, sw) = (var_u.map(f64::sqrt), var_w.map(f64::sqrt));
+        // B's rows are ½Δt²·I and Δt·I (5.34): B R is R scaled, in the products' order
+        let h = 0.5 * dt * dt;
+        let gu = SMatrix::<f64, 6, 3>::from_fn(|i, k| {
+            let b = if i < 3 { h } else { dt };
+            (b * r[(i % 3, k)]) * su[k]
+        });
+        let gw = SMatrix::<f64, 7, 3>::from_fn(|i, k| a[(3 + i, k)] * sw[k]);
+        Self { gu, gw }
+    }
+
+    /// Row i (of ten) of G_u·G_uᵀ + G_φ·G_φᵀ times row j's, summed over the three inputs in
+    /// order: only the factors' rows that are not zero (the same sum to the bit).
+    fn product(&self, i: usize, j: usize) -> f64 {
+        let u = i < 6 && j < 6;
+        let w = i >= 3 && j >= 3;
+        let mut g = 0.0;
+        for k in 0..3 {
+            g += match (u, w) {
+                (true, true) => {
+                    self.gu[(i, k)] * self.gu[(j, k)] + self.gw[(i - 3, k)] * self.gw[(j - 3, k)]
+                }
+                (true, false) => self.gu[(i, k)] * self.gu[(j, k)],
+                (false, true) => self.gw[(i - 3, k)] * self.gw[(j - 3, k)],
+                (false, false) => 0.0,
+            };
+        }
+        g
+    }
+}
+
+/// `q += G Gᵀ` of both inputs, once per pair (i, j): the products are symmetric, so is q.
+fn add_input_noise(q: &mut Cov, g: &InputNoise) {
     for i in 0..10 {
         for j in i..10 {
-            let mut g = 0.0;
-            for k in 0..3 {
-                g += gu[(i, k)] * gu[(j, k)] + gw[(i, k)] * gw[(j, k)];
-            }
-            q[(i, j)] += g;
+            q[(i, j)] += g.product(i, j);
             if j != i {
                 q[(j, i)] = q[(i, j)];
             }
         }
     }
-    q
 }
 
 /// Whether `f` has the block pattern of every transition of (5.22) ([`phi`], [`jacobian_state`]):

@@ -126,19 +126,21 @@ pub(super) fn level_state(x: &mut State) {
 /// J·M of any M replaces M's rows 3..6 by A·M ([`apply_velocity_rows`]).
 pub(super) fn level_state_cov(x: &State, q: &mut Cov) -> SMatrix<f64, 3, 10> {
     let a = level_state_jacobian(x).fixed_rows::<3>(3).into_owned();
-    // J Q Jᵀ: rows 3..6 become A Q, then columns 3..6 become (J Q) Aᵀ (600 products, not 2000)
+    // J Q Jᵀ: rows 3..6 become A Q, then columns 3..6 become (J Q) Aᵀ, over A's columns 3..10
+    // (its position columns are zero: 420 products, not 2000)
     apply_velocity_rows(&a, q);
-    let qat = *q * a.transpose();
+    let qat = q.fixed_columns::<7>(3) * a.fixed_columns::<7>(3).transpose();
     q.fixed_columns_mut::<3>(3).copy_from(&qat);
     a
 }
 
-/// M ← J·M for the J of [`level_state_cov`], given its velocity rows `a`.
+/// M ← J·M for the J of [`level_state_cov`], given its velocity rows `a` (zero in columns 0..3).
 pub(super) fn apply_velocity_rows<const C: usize>(
     a: &SMatrix<f64, 3, 10>,
     m: &mut SMatrix<f64, 10, C>,
 ) {
-    let am = a * *m;
+    debug_assert!(a.fixed_columns::<3>(0).iter().all(|v| *v == 0.0));
+    let am = a.fixed_columns::<7>(3) * m.fixed_rows::<7>(3);
     m.fixed_rows_mut::<3>(3).copy_from(&am);
 }
 
