@@ -191,34 +191,42 @@ impl InputNoise {
         Self { gu, gw }
     }
 
-    /// Row i (of ten) of G_u·G_uᵀ + G_φ·G_φᵀ times row j's, summed over the three inputs in
-    /// order: only the factors' rows that are not zero (the same sum to the bit).
-    fn product(&self, i: usize, j: usize) -> f64 {
-        let u = i < 6 && j < 6;
-        let w = i >= 3 && j >= 3;
-        let mut g = 0.0;
-        for k in 0..3 {
-            g += match (u, w) {
-                (true, true) => {
-                    self.gu[(i, k)] * self.gu[(j, k)] + self.gw[(i - 3, k)] * self.gw[(j - 3, k)]
-                }
-                (true, false) => self.gu[(i, k)] * self.gu[(j, k)],
-                (false, true) => self.gw[(i - 3, k)] * self.gw[(j - 3, k)],
-                (false, false) => 0.0,
-            };
-        }
-        g
+    /// Input k's term of rows i and j (of ten) in G_u G_uᵀ (i, j < 6).
+    fn u(&self, i: usize, j: usize, k: usize) -> f64 {
+        self.gu[(i, k)] * self.gu[(j, k)]
+    }
+
+    /// Input k's term of rows i and j (of ten) in G_φ G_φᵀ (i, j ≥ 3).
+    fn w(&self, i: usize, j: usize, k: usize) -> f64 {
+        self.gw[(i - 3, k)] * self.gw[(j - 3, k)]
     }
 }
 
-/// `q += G Gᵀ` of both inputs, once per pair (i, j): the products are symmetric, so is q.
+/// `q += G_u G_uᵀ + G_φ G_φᵀ`, once per pair (i ≤ j) and mirrored: the products are symmetric, so
+/// is q. Each pair sums its inputs in order; a factor's zero rows are left out, and the position
+/// rows with the quaternion rows get no noise (+0).
 fn add_input_noise(q: &mut Cov, g: &InputNoise) {
-    for i in 0..10 {
-        for j in i..10 {
-            q[(i, j)] += g.product(i, j);
-            if j != i {
-                q[(j, i)] = q[(i, j)];
-            }
+    let mut add = |i: usize, j: usize, v: f64| {
+        q[(i, j)] += v;
+        q[(j, i)] = q[(i, j)];
+    };
+    for i in 0..3 {
+        for j in i..6 {
+            add(i, j, (g.u(i, j, 0) + g.u(i, j, 1)) + g.u(i, j, 2));
+        }
+        for j in 6..10 {
+            add(i, j, 0.0);
+        }
+    }
+    for i in 3..6 {
+        for j in i..6 {
+            let t = |k| g.u(i, j, k) + g.w(i, j, k);
+            add(i, j, (t(0) + t(1)) + t(2));
+        }
+    }
+    for i in 3..10 {
+        for j in i.max(6)..10 {
+            add(i, j, (g.w(i, j, 0) + g.w(i, j, 1)) + g.w(i, j, 2));
         }
     }
 }
