@@ -133,9 +133,9 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
         }
     }
 
-    /// One event's update at sample k; `pp` is the node's prior covariance, widened for the
-    /// smoother by the failure hypothesis' weight. Returns whether the state changed.
-    fn update(&mut self, e: &Event, k: usize, pp: &mut Cov) -> bool {
+    /// One event's update at sample k; `pp` is the node's prior covariance (with the smoother),
+    /// widened by the failure hypothesis' weight. Returns whether the state changed.
+    fn update(&mut self, e: &Event, k: usize, pp: Option<&mut Cov>) -> bool {
         let (cfg, geo) = (self.inp.cfg, self.inp.geo);
         let er = rows_of(e, &self.x, cfg, geo);
         let mut d = Diag::empty(e.t(), e.kind(), er.rows.len());
@@ -177,7 +177,7 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
         d.n_innov_rejected = n_innov;
         let merged = hypotheses(&ctx, &xd, &pd, &keep);
         d.p_failure = merged.w_failure;
-        if self.inp.smooth && merged.w_failure > 0.0 {
+        if let (Some(pp), true) = (pp, merged.w_failure > 0.0) {
             // for the smoother the failure hypothesis is process noise w·J at this sample:
             // without it the backward pass reads the jump as a consistent drift and spreads
             // it over the span before
@@ -225,9 +225,10 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
         }
     }
 
-    /// The filtered state at sample k, and (with the smoother) a node where one is due.
-    fn record(&mut self, k: usize, xp: State, pp: Cov, node: bool) {
-        if self.inp.smooth && node {
+    /// The filtered state at sample k, and (with the smoother) a node where one is due, with
+    /// the sample's prior `(xp, pp)` (kept where a node may be due).
+    fn record(&mut self, k: usize, prior: Option<(State, Cov)>, node: bool) {
+        if let (Some((xp, pp)), true) = (prior, node) {
             let f = std::mem::replace(&mut self.f_acc, Cov::identity());
             self.nodes.push(RtsNode {
                 xf: self.x,
@@ -387,11 +388,14 @@ pub fn run_with<R: Store<TrackRow>>(
         if k > 0 {
             engine.predict(k);
         }
-        let (xp, mut pp) = (engine.x, engine.p);
+        let due = |ev: usize| ev < events.len() && events[ev].t() <= t[k];
+        let node_due = k % node_every == 0 || k + 1 == m;
+        // the prior of a node (one is due, or an update may make one): only the smoother's
+        let mut prior = (inp.smooth && (node_due || due(ev))).then_some((engine.x, engine.p));
         let (mut updated, mut anchored) = (false, false);
         let mut rerun = None;
-        while ev < events.len() && events[ev].t() <= t[k] {
-            let changed = engine.update(&events[ev], k, &mut pp);
+        while due(ev) {
+            let changed = engine.update(&events[ev], k, prior.as_mut().map(|p| &mut p.1));
             updated |= changed;
             anchored |= changed && matches!(events[ev].kind(), EventKind::Uwb | EventKind::Milps);
             ev += 1;
@@ -405,7 +409,7 @@ pub fn run_with<R: Store<TrackRow>>(
             k += 1;
             continue;
         }
-        engine.record(k, xp, pp, k % node_every == 0 || updated || k + 1 == m);
+        engine.record(k, prior, node_due || updated);
         if anchored {
             engine.checkpoint(k, ev);
         }
