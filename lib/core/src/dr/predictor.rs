@@ -2,7 +2,7 @@
 
 use super::config::{CurveSelect, DrConfig};
 use super::row::SignalRow;
-use super::state::{apply_velocity_rows, level_state, level_state_cov, zero_velocity, Flags};
+use super::state::{apply_velocity_rows, relay, zero_velocity, Flags};
 
 use crate::motion::{self, Cov, State};
 use crate::rotation::quat_normalize;
@@ -225,13 +225,12 @@ impl Predictor {
         }
         let (pitch, level) = (s.pitch, s.level);
         if level && cfg.level_attitude {
-            if cfg.level_attitude_cov && motion::vel(x).norm() > 1e-6 {
+            let with_cov = cfg.level_attitude_cov && motion::vel(x).norm() > 1e-6;
+            if let Some(a) = relay(x, q, with_cov) {
                 // part of this step's transition: the smoother's F is J·F
-                let a = level_state_cov(x, q);
                 apply_velocity_rows(&a, &mut f);
                 apply_velocity_rows(&a, &mut gb);
             }
-            level_state(x);
         }
         let view = StepView {
             dt,

@@ -100,19 +100,52 @@ pub(super) fn set_speed(x: &mut State, along_body: bool, speed: f64) {
     x.fixed_rows_mut::<3>(3).copy_from(&nv);
 }
 
+/// The heading on the floor of the body x-axis r = R(q)·e_x (what [`level_state`] and its
+/// Jacobian both read, found once a step).
+struct FloorHeading {
+    r: Vector3<f64>,
+    yaw: f64,
+    cos: f64,
+    sin: f64,
+}
+
+impl FloorHeading {
+    fn of(x: &State) -> Self {
+        let r = crate::rotation::baseline_direction(&motion::quat(x));
+        let yaw = r[1].atan2(r[0]);
+        Self {
+            r,
+            yaw,
+            cos: yaw.cos(),
+            sin: yaw.sin(),
+        }
+    }
+}
+
 /// Keep yaw, zero roll and pitch of the state's quaternion; the velocity is laid horizontal
 /// along the new heading with its speed.
+#[cfg(test)]
 pub(super) fn level_state(x: &mut State) {
-    let q = motion::quat(x);
-    let r = crate::rotation::baseline_direction(&q);
-    let yaw = r[1].atan2(r[0]);
-    let qn = quat_from_euler(0.0, 0.0, yaw);
+    level_state_at(x, &FloorHeading::of(x));
+}
+
+fn level_state_at(x: &mut State, h: &FloorHeading) {
+    let qn = quat_from_euler(0.0, 0.0, h.yaw);
     x.fixed_rows_mut::<4>(6).copy_from(&qn);
     let v = motion::vel(x);
     let speed = v.norm();
-    let fwd = v.dot(&r).signum();
-    let nv = Vector3::new(yaw.cos(), yaw.sin(), 0.0) * speed * if fwd < 0.0 { -1.0 } else { 1.0 };
+    let fwd = v.dot(&h.r).signum();
+    let nv = Vector3::new(h.cos, h.sin, 0.0) * speed * if fwd < 0.0 { -1.0 } else { 1.0 };
     x.fixed_rows_mut::<3>(3).copy_from(&nv);
+}
+
+/// [`level_state`], with its covariance ([`level_state_cov`]) first where `with_cov`; returns
+/// the Jacobian's velocity rows then.
+pub(super) fn relay(x: &mut State, q: &mut Cov, with_cov: bool) -> Option<SMatrix<f64, 3, 10>> {
+    let h = FloorHeading::of(x);
+    let a = with_cov.then(|| level_state_cov_at(x, q, &h));
+    level_state_at(x, &h);
+    a
 }
 
 /// The covariance of [`level_state`]'s velocity: the new velocity ±|v|·(cos ψ, sin ψ, 0) is a
@@ -124,8 +157,13 @@ pub(super) fn level_state(x: &mut State) {
 /// update learns about where the platform went reaches the heading. Roll and pitch are left as
 /// they are in Q. J differs from I only in its velocity rows A = J[3..6, :], which are returned:
 /// J·M of any M replaces M's rows 3..6 by A·M ([`apply_velocity_rows`]).
+#[cfg(test)]
 pub(super) fn level_state_cov(x: &State, q: &mut Cov) -> SMatrix<f64, 3, 10> {
-    let a = level_state_jacobian(x).fixed_rows::<3>(3).into_owned();
+    level_state_cov_at(x, q, &FloorHeading::of(x))
+}
+
+fn level_state_cov_at(x: &State, q: &mut Cov, h: &FloorHeading) -> SMatrix<f64, 3, 10> {
+    let a = velocity_rows(x, h);
     // J Q Jᵀ: rows 3..6 become A Q, then columns 3..6 become (J Q) Aᵀ, over A's columns 3..10
     // (its position columns are zero: 420 products, not 2000)
     apply_velocity_rows(&a, q);
@@ -144,27 +182,37 @@ pub(super) fn apply_velocity_rows<const C: usize>(
     m.fixed_rows_mut::<3>(3).copy_from(&am);
 }
 
+/// The Jacobian J of [`level_state`] (10 × 10; [`level_state_cov`] uses its velocity rows).
+#[cfg(test)]
 pub(super) fn level_state_jacobian(x: &State) -> Cov {
-    let qq = motion::quat(x);
-    let r = crate::rotation::baseline_direction(&qq);
+    let mut j = Cov::identity();
+    j.fixed_rows_mut::<3>(3)
+        .copy_from(&velocity_rows(x, &FloorHeading::of(x)));
+    j
+}
+
+/// Rows 3..6 of [`level_state_jacobian`]: the identity's where the speed or the heading's
+/// horizontal part is zero.
+fn velocity_rows(x: &State, h: &FloorHeading) -> SMatrix<f64, 3, 10> {
+    let r = h.r;
     let v = motion::vel(x);
     let speed = v.norm();
     let sign = if v.dot(&r) < 0.0 { -1.0 } else { 1.0 };
     let h2 = r[0] * r[0] + r[1] * r[1];
-    let mut j = Cov::identity();
+    let mut a = SMatrix::<f64, 3, 10>::zeros();
     if speed <= 0.0 || h2 <= 0.0 {
-        return j;
+        a.fixed_columns_mut::<3>(3).fill_with_identity();
+        return a;
     }
-    let yaw = r[1].atan2(r[0]);
-    let d = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
-    let dp = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
-    let dr = motion::d_rot_times(&qq, &Vector3::x());
+    let d = Vector3::new(h.cos, h.sin, 0.0);
+    let dp = Vector3::new(-h.sin, h.cos, 0.0);
+    let dr = motion::d_rot_times(&motion::quat(x), &Vector3::x());
     let dyaw = (dr.row(1) * r[0] - dr.row(0) * r[1]) / h2;
     let jv = d * v.transpose() * (sign / speed);
     let jq = dp * dyaw * (sign * speed);
-    j.fixed_view_mut::<3, 3>(3, 3).copy_from(&jv);
-    j.fixed_view_mut::<3, 4>(3, 6).copy_from(&jq);
-    j
+    a.fixed_columns_mut::<3>(3).copy_from(&jv);
+    a.fixed_columns_mut::<4>(6).copy_from(&jq);
+    a
 }
 
 /// Zero the velocity, with a small σ and no correlations.
