@@ -243,6 +243,9 @@ pub fn search_heading(hp: &HeadingProblem, sc: &SearchConfig) -> Option<HeadingS
     }
     let mut cfg = cfg.clone();
     cfg.filter.failure_prob = 0.0;
+    // a wrong heading's misfit is what tells it apart: no re-run with a widened prior after a
+    // lost lock (it let a wrong heading recover and cost each candidate a third more steps)
+    cfg.integrity.max_rejected = 0;
     let n_coarse = (std::f64::consts::TAU / sc.coarse_step).round().max(1.0) as usize;
     let coarse_yaws: Vec<f64> = (0..n_coarse)
         .map(|i| crate::rotation::wrap_pi(i as f64 * sc.coarse_step))
