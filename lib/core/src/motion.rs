@@ -453,6 +453,65 @@ mod tests {
         assert!(!motion_pattern(&dense));
     }
 
+    /// (5.52)'s noise as (5.34) and (5.62) write its factors, every pair summed over all ten rows.
+    fn dense_noise(x: &State, dt: f64, var_u: &Vector3<f64>, var_w: &Vector3<f64>) -> [Mat10x3; 2] {
+        let su = Matrix3::from_diagonal(&var_u.map(f64::sqrt));
+        let sw = Matrix3::from_diagonal(&var_w.map(f64::sqrt));
+        [
+            b_matrix(dt) * rot_matrix(&quat(x)) * su,
+            a_matrix(x, dt) * sw,
+        ]
+    }
+
+    #[test]
+    fn the_input_noise_is_the_dense_sum_of_5_52_to_the_bit() {
+        // the block sums must give the old per-pair sums' bits, and the dense product within
+        // rounding; states and variances varied so that both inputs weigh in the velocity block
+        let c = |i: usize, k: f64| (i as f64 * k).sin();
+        for i in 0..64 {
+            let mut x = state(quat_normalize(&Vector4::new(
+                1.0,
+                c(i, 0.7),
+                c(i, 1.3),
+                c(i, 2.1),
+            )));
+            x.fixed_rows_mut::<3>(3).copy_from(&Vector3::new(
+                c(i, 0.9),
+                c(i, 1.7),
+                0.1 * c(i, 0.3),
+            ));
+            let dt = 0.005;
+            let var_u = Vector3::new(0.02, 0.03, 0.05) * (1.0 + c(i, 0.5).abs());
+            let var_w = Vector3::new(0.3, 0.5, 0.8) * (1.0 + c(i, 1.1).abs());
+            let q0 = Cov::from_fn(|a, b| 1e-3 * (1.0 + (a * b) as f64) / (1.0 + (a + b) as f64));
+            let (w, u) = (
+                Vector3::new(0.01, -0.02, c(i, 0.2)),
+                Vector3::new(0.2, 0.05, -0.1),
+            );
+            let f = transition(&x, &w, &u, dt, true);
+            let [gu, gw] = dense_noise(&x, dt, &var_u, &var_w);
+            let mut want = f_q_ft(&f, &q0);
+            for a in 0..10 {
+                for b in a..10 {
+                    let mut g = 0.0;
+                    for k in 0..3 {
+                        g += gu[(a, k)] * gu[(b, k)] + gw[(a, k)] * gw[(b, k)];
+                    }
+                    want[(a, b)] += g;
+                    want[(b, a)] = want[(a, b)];
+                }
+            }
+            let got = propagate_cov_with(&q0, &f, &x, dt, &var_u, &var_w);
+            let bits = |m: &Cov| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&want), "case {i}");
+            let dense = f * q0 * f.transpose() + gu * gu.transpose() + gw * gw.transpose();
+            assert!(
+                (got - dense).abs().max() < 1e-15 * dense.abs().max(),
+                "case {i}"
+            );
+        }
+    }
+
     #[test]
     fn covariance_stays_symmetric_and_grows_with_input_noise() {
         let q = quat_from_euler(0.0, 0.0, 0.3);
