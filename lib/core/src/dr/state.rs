@@ -100,7 +100,7 @@ pub(super) fn set_speed(x: &mut State, along_body: bool, speed: f64) {
     x.fixed_rows_mut::<3>(3).copy_from(&nv);
 }
 
-/// The heading on the floor of the body x-axis r = R(q)·e_x (what [`level_state`] and its
+/// The heading on the floor of the body x-axis r = R(q)·e_x (what the level re-lay and its
 /// Jacobian both read, found once a step).
 struct FloorHeading {
     r: Vector3<f64>,
@@ -122,13 +122,14 @@ impl FloorHeading {
     }
 }
 
-/// Keep yaw, zero roll and pitch of the state's quaternion; the velocity is laid horizontal
-/// along the new heading with its speed.
+/// [`level_state_at`] at the state's own floor heading (for the tests).
 #[cfg(test)]
 pub(super) fn level_state(x: &mut State) {
     level_state_at(x, &FloorHeading::of(x));
 }
 
+/// Keep yaw, zero roll and pitch of the state's quaternion; the velocity is laid horizontal
+/// along the new heading with its speed.
 fn level_state_at(x: &mut State, h: &FloorHeading) {
     let qn = quat_from_euler(0.0, 0.0, h.yaw);
     x.fixed_rows_mut::<4>(6).copy_from(&qn);
@@ -139,8 +140,8 @@ fn level_state_at(x: &mut State, h: &FloorHeading) {
     x.fixed_rows_mut::<3>(3).copy_from(&nv);
 }
 
-/// [`level_state`], with its covariance ([`level_state_cov`]) first where `with_cov`; returns
-/// the Jacobian's velocity rows then.
+/// The level re-lay ([`level_state_at`]), its covariance first ([`level_state_cov_at`]) where
+/// `with_cov`; returns the Jacobian's velocity rows then.
 pub(super) fn relay(x: &mut State, q: &mut Cov, with_cov: bool) -> Option<SMatrix<f64, 3, 10>> {
     let h = FloorHeading::of(x);
     let a = with_cov.then(|| level_state_cov_at(x, q, &h));
@@ -148,20 +149,21 @@ pub(super) fn relay(x: &mut State, q: &mut Cov, with_cov: bool) -> Option<SMatri
     a
 }
 
-/// The covariance of [`level_state`]'s velocity: the new velocity ±|v|·(cos ψ, sin ψ, 0) is a
-/// function of the speed and of the heading ψ = atan2(r₂, r₁) of r = R(q)·e_x, so Q ← J Q Jᵀ with J
-/// the identity but for the velocity rows: ∂v_new/∂v = ±d·vᵀ/|v| (d = (cos ψ, sin ψ, 0)) and
-/// ∂v_new/∂q = ±|v|·d⊥·∂ψ/∂q, d⊥ = (−sin ψ, cos ψ, 0), ∂ψ/∂q = (r₁·∂r₂/∂q − r₂·∂r₁/∂q)/(r₁² + r₂²)
-/// with ∂r/∂q of [`motion::d_rot_times`] (checked against central differences of `level_state`).
-/// The velocity's direction then carries the heading's variance and its correlations: what an
-/// update learns about where the platform went reaches the heading. Roll and pitch are left as
-/// they are in Q. J differs from I only in its velocity rows A = J[3..6, :], which are returned:
-/// J·M of any M replaces M's rows 3..6 by A·M ([`apply_velocity_rows`]).
+/// [`level_state_cov_at`] at the state's own floor heading (for the tests).
 #[cfg(test)]
 pub(super) fn level_state_cov(x: &State, q: &mut Cov) -> SMatrix<f64, 3, 10> {
     level_state_cov_at(x, q, &FloorHeading::of(x))
 }
 
+/// The covariance of [`level_state_at`]'s velocity: the new velocity ±|v|·(cos ψ, sin ψ, 0) is a
+/// function of the speed and of the heading ψ = atan2(r₂, r₁) of r = R(q)·e_x, so Q ← J Q Jᵀ with J
+/// the identity but for the velocity rows: ∂v_new/∂v = ±d·vᵀ/|v| (d = (cos ψ, sin ψ, 0)) and
+/// ∂v_new/∂q = ±|v|·d⊥·∂ψ/∂q, d⊥ = (−sin ψ, cos ψ, 0), ∂ψ/∂q = (r₁·∂r₂/∂q − r₂·∂r₁/∂q)/(r₁² + r₂²)
+/// with ∂r/∂q of [`motion::d_rot_times`] (checked against central differences of the re-lay).
+/// The velocity's direction then carries the heading's variance and its correlations: what an
+/// update learns about where the platform went reaches the heading. Roll and pitch are left as
+/// they are in Q. J differs from I only in its velocity rows A = J[3..6, :], which are returned:
+/// J·M of any M replaces M's rows 3..6 by A·M ([`apply_velocity_rows`]).
 fn level_state_cov_at(x: &State, q: &mut Cov, h: &FloorHeading) -> SMatrix<f64, 3, 10> {
     let a = velocity_rows(x, h);
     // J Q Jᵀ: rows 3..6 become A Q, then columns 3..6 become (J Q) Aᵀ, over A's columns 3..10
@@ -172,7 +174,7 @@ fn level_state_cov_at(x: &State, q: &mut Cov, h: &FloorHeading) -> SMatrix<f64, 
     a
 }
 
-/// M ← J·M for the J of [`level_state_cov`], given its velocity rows `a` (zero in columns 0..3).
+/// M ← J·M for the J of [`level_state_cov_at`], given its velocity rows `a` (zero in columns 0..3).
 pub(super) fn apply_velocity_rows<const C: usize>(
     a: &SMatrix<f64, 3, 10>,
     m: &mut SMatrix<f64, 10, C>,
@@ -182,7 +184,8 @@ pub(super) fn apply_velocity_rows<const C: usize>(
     m.fixed_rows_mut::<3>(3).copy_from(&am);
 }
 
-/// The Jacobian J of [`level_state`] (10 × 10; [`level_state_cov`] uses its velocity rows).
+/// The Jacobian J of [`level_state_at`] (10 × 10, for the tests; the filter uses its velocity
+/// rows, [`velocity_rows`]).
 #[cfg(test)]
 pub(super) fn level_state_jacobian(x: &State) -> Cov {
     let mut j = Cov::identity();
@@ -191,7 +194,7 @@ pub(super) fn level_state_jacobian(x: &State) -> Cov {
     j
 }
 
-/// Rows 3..6 of [`level_state_jacobian`]: the identity's where the speed or the heading's
+/// Rows 3..6 of the re-lay's Jacobian: the identity's where the speed or the heading's
 /// horizontal part is zero.
 fn velocity_rows(x: &State, h: &FloorHeading) -> SMatrix<f64, 3, 10> {
     let r = h.r;
