@@ -408,7 +408,8 @@ mod tests {
         let (a, b) = (search(&in_order), search(&by_kind));
         assert_eq!(a.candidates, b.candidates);
         assert_eq!(a.yaw.to_bits(), b.yaw.to_bits());
-        assert!(wrap_pi_deg(a.yaw - yaw) < 2.5, "{}", a.yaw.to_degrees());
+        let off = crate::rotation::wrap_pi(a.yaw - yaw).to_degrees();
+        assert!(off.abs() < 2.5, "{}", a.yaw.to_degrees());
     }
 
     #[test]
@@ -431,10 +432,6 @@ mod tests {
             smooth: false,
         };
         fusion::run(&inputs, &sig, |_| {});
-    }
-
-    fn wrap_pi_deg(a: f64) -> f64 {
-        crate::rotation::wrap_pi(a).to_degrees().abs()
     }
 
     #[test]

@@ -371,9 +371,8 @@ pub fn run_with<R: Store<TrackRow>>(
         return FusedTrack::with_rows(rows);
     }
     let cfg = inp.cfg;
-    let in_order = inp.events.windows(2).all(|w| w[0].t() <= w[1].t());
     assert!(
-        in_order,
+        inp.events.is_sorted_by_key(|e| e.t()),
         "fusion::run_with: the events are not in time order"
     );
     let events = with_nhc(inp.events, t, cfg);
