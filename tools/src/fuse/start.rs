@@ -134,11 +134,12 @@ pub fn start_pose(
         Some(h) => Ok((
             Start::at_rest(place.pos, h.yaw),
             format!(
-                "at {}, heading {:.1}° found from the first {:.0} s of motion (misfit {:.0}, the best other heading's {:.0})",
+                "at {}, heading {:.1}° found from the first {:.0} s of motion (misfit {:.0}, the best other heading's {}{:.0})",
                 place.at,
                 h.yaw.to_degrees(),
                 h.window.1 - h.window.0,
                 h.cost,
+                if h.runner_up_bound { "over " } else { "" },
                 h.runner_up
             ),
         )),

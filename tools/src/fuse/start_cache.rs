@@ -100,40 +100,53 @@ fn forget_other_builds(k: &KeyPath) {
     }
 }
 
-/// The kept search: `yaw cost runner_up t0 t1` and one `yaw cost readings` line per candidate,
-/// each f64 as its 16 hex digits.
+/// The kept search: `yaw cost runner_up t0 t1 runner_up_bound` and one `yaw cost readings
+/// complete` line per candidate, each f64 as its 16 hex digits, each flag 0 or 1.
 fn text(h: &HeadingSearch) -> String {
     let b = |x: f64| format!("{:016x}", x.to_bits());
     let mut s = format!(
-        "{} {} {} {} {}\n",
+        "{} {} {} {} {} {}\n",
         b(h.yaw),
         b(h.cost),
         b(h.runner_up),
         b(h.window.0),
-        b(h.window.1)
+        b(h.window.1),
+        u8::from(h.runner_up_bound)
     );
     for c in &h.candidates {
-        s += &format!("{} {} {}\n", b(c.yaw), b(c.cost), c.readings);
+        let whole = u8::from(c.complete);
+        s += &format!("{} {} {} {whole}\n", b(c.yaw), b(c.cost), c.readings);
     }
     s
+}
+
+/// A flag written as 0 or 1.
+fn flag(w: &str) -> Option<bool> {
+    match w {
+        "0" => Some(false),
+        "1" => Some(true),
+        _ => None,
+    }
 }
 
 fn read(path: &Path) -> Option<HeadingSearch> {
     let text = std::fs::read_to_string(path).ok()?;
     let mut lines = text.lines();
     let f = |w: &str| u64::from_str_radix(w, 16).ok().map(f64::from_bits);
-    let head: Vec<f64> = lines.next()?.split(' ').map(f).collect::<Option<_>>()?;
-    let [yaw, cost, runner_up, t0, t1] = head[..] else {
+    let head: Vec<&str> = lines.next()?.split(' ').collect();
+    let [y, c, r, t0, t1, bound] = head[..] else {
         return None;
     };
+    let [yaw, cost, runner_up, t0, t1] = [f(y)?, f(c)?, f(r)?, f(t0)?, f(t1)?];
     let candidates = lines
         .map(|l| {
             let w: Vec<&str> = l.split(' ').collect();
             match w[..] {
-                [y, c, n] => Some(Candidate {
+                [y, c, n, whole] => Some(Candidate {
                     yaw: f(y)?,
                     cost: f(c)?,
                     readings: n.parse().ok()?,
+                    complete: flag(whole)?,
                 }),
                 _ => None,
             }
@@ -143,6 +156,7 @@ fn read(path: &Path) -> Option<HeadingSearch> {
         yaw,
         cost,
         runner_up,
+        runner_up_bound: flag(bound)?,
         window: (t0, t1),
         candidates,
     })
@@ -170,17 +184,20 @@ mod tests {
             yaw: -2.345_678_901_234_567,
             cost: 1.0 / 3.0,
             runner_up: f64::INFINITY,
+            runner_up_bound: true,
             window: (12.005, 72.005),
             candidates: vec![
                 Candidate {
                     yaw: 0.1,
                     cost: 7.25,
                     readings: 41,
+                    complete: false,
                 },
                 Candidate {
                     yaw: -0.0,
                     cost: 1e-300,
                     readings: 0,
+                    complete: true,
                 },
             ],
         };
@@ -191,6 +208,7 @@ mod tests {
         assert_eq!(r.yaw.to_bits(), h.yaw.to_bits());
         assert_eq!(r.cost.to_bits(), h.cost.to_bits());
         assert_eq!(r.runner_up, h.runner_up);
+        assert_eq!(r.runner_up_bound, h.runner_up_bound);
         assert_eq!(r.window, h.window);
         assert_eq!(r.candidates, h.candidates);
         assert_eq!(r.candidates[1].yaw.to_bits(), (-0.0f64).to_bits());
@@ -217,6 +235,7 @@ mod tests {
                 yaw: 0.25,
                 cost: 3.0,
                 runner_up: 9.0,
+                runner_up_bound: false,
                 window: (1.0, 61.0),
                 candidates: Vec::new(),
             })

@@ -39,7 +39,7 @@ pub struct Inputs<'a> {
 struct Engine<'a, 's, S: Store<Node10>, R: Store<TrackRow>> {
     inp: &'a Inputs<'a>,
     /// the processed signals, a sample at a time
-    sig: &'s mut dyn SignalRows,
+    sig: &'s mut (dyn SignalRows + Send),
     x: State,
     p: Cov,
     pred: Predictor,
@@ -81,7 +81,12 @@ fn with_nhc<'e>(events: &'e [Event], t: &[f64], cfg: &FuseConfig) -> Cow<'e, [Ev
 }
 
 impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
-    fn new(inp: &'a Inputs<'a>, sig: &'s mut dyn SignalRows, nodes: &'s mut S, rows: R) -> Self {
+    fn new(
+        inp: &'a Inputs<'a>,
+        sig: &'s mut (dyn SignalRows + Send),
+        nodes: &'s mut S,
+        rows: R,
+    ) -> Self {
         nodes.truncate(0);
         let (cfg, start) = (inp.cfg, inp.start);
         let mut x = State::zeros();
@@ -351,7 +356,11 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
 /// Run the filter over the processed IMU signals `sig` (a row per sample of `inp.t`) and the
 /// time-sorted events; with `smooth`, also the RTS smoother over the nodes (the track and the
 /// nodes kept in memory). `progress` is called with the sample index.
-pub fn run(inp: &Inputs, mut sig: impl SignalRows, progress: impl FnMut(usize)) -> FusedTrack {
+pub fn run(
+    inp: &Inputs,
+    mut sig: impl SignalRows + Send,
+    progress: impl FnMut(usize),
+) -> FusedTrack {
     run_with(inp, &mut sig, &mut Vec::new(), Vec::new(), progress)
 }
 
@@ -360,68 +369,132 @@ pub fn run(inp: &Inputs, mut sig: impl SignalRows, progress: impl FnMut(usize)) 
 /// node leaves fewer smoothed states than node times: the caller asks it why.
 pub fn run_with<R: Store<TrackRow>>(
     inp: &Inputs,
-    sig: &mut dyn SignalRows,
+    sig: &mut (dyn SignalRows + Send),
     nodes: &mut impl Store<Node10>,
     rows: R,
     mut progress: impl FnMut(usize),
 ) -> FusedTrack<R> {
-    let t = inp.t;
-    let m = t.len();
-    if m == 0 {
+    if inp.t.is_empty() {
         return FusedTrack::with_rows(rows);
     }
-    let cfg = inp.cfg;
-    assert!(
-        inp.events.is_sorted_by_key(|e| e.t()),
-        "fusion::run_with: the events are not in time order"
-    );
-    let events = with_nhc(inp.events, t, cfg);
-    let mut ev = events.iter().take_while(|e| e.t() < t[0]).count();
-    let node_every = ((cfg.smoother.node_interval_s / crate::dr::median_dt(t).max(1e-9)).round()
-        as usize)
-        .max(1);
-    assert_eq!(sig.len(), m, "a signal row per sample");
-    let mut engine = Engine::new(inp, sig, nodes, rows);
-    let mut k = 0;
-    while k < m {
-        if k > 0 {
-            engine.predict(k);
+    let mut run = Run::new(inp, sig, nodes, rows);
+    run.advance(inp.t.len(), &mut |_| false, &mut progress);
+    run.finish()
+}
+
+/// A run taken a stretch of samples at a time ([`Run::advance`]) and then finished: the start
+/// search ([`crate::start`]) stops a candidate heading once its misfit is past another's.
+pub struct Run<'a, 's, S: Store<Node10>, R: Store<TrackRow>> {
+    engine: Engine<'a, 's, S, R>,
+    /// the events with the non-holonomic constraint's
+    events: Cow<'a, [Event]>,
+    /// the next event
+    ev: usize,
+    /// the next sample
+    k: usize,
+    /// samples between the smoother's nodes
+    node_every: usize,
+}
+
+impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
+    /// A run over `inp` (at least one sample) and the signals `sig` (a row per sample), its
+    /// smoother's nodes in `nodes` (emptied first) and its filtered track in `rows`.
+    pub fn new(
+        inp: &'a Inputs<'a>,
+        sig: &'s mut (dyn SignalRows + Send),
+        nodes: &'s mut S,
+        rows: R,
+    ) -> Self {
+        let t = inp.t;
+        assert!(!t.is_empty(), "fusion::Run: no sample");
+        assert!(
+            inp.events.is_sorted_by_key(|e| e.t()),
+            "fusion::run_with: the events are not in time order"
+        );
+        assert_eq!(sig.len(), t.len(), "a signal row per sample");
+        let cfg = inp.cfg;
+        let events = with_nhc(inp.events, t, cfg);
+        let ev = events.iter().take_while(|e| e.t() < t[0]).count();
+        let node_every =
+            ((cfg.smoother.node_interval_s / crate::dr::median_dt(t).max(1e-9)).round() as usize)
+                .max(1);
+        Run {
+            engine: Engine::new(inp, sig, nodes, rows),
+            events,
+            ev,
+            k: 0,
+            node_every,
         }
-        let due = |ev: usize| ev < events.len() && events[ev].t() <= t[k];
-        let node_due = k % node_every == 0 || k + 1 == m;
-        // the prior of a node (one is due, or an update may make one): only the smoother's
-        let mut prior = (inp.smooth && (node_due || due(ev))).then_some((engine.x, engine.p));
-        let (mut updated, mut anchored) = (false, false);
-        let mut rerun = None;
-        while due(ev) {
-            let changed = engine.update(&events[ev], k, prior.as_mut().map(|p| &mut p.1));
-            updated |= changed;
-            anchored |= changed && matches!(events[ev].kind(), EventKind::Uwb | EventKind::Milps);
-            ev += 1;
-            rerun = engine.watch();
-            if rerun.is_some() {
-                break;
+    }
+
+    /// The next sample to take (the number of samples taken).
+    pub fn next_sample(&self) -> usize {
+        self.k
+    }
+
+    /// Take the samples before `k_end` (at most all), asking `stop` after each update with its
+    /// diagnostics: true stops the run there, for good (the sample's other updates are not
+    /// taken). Returns whether `stop` stopped it. `progress` is called with the sample index.
+    pub fn advance(
+        &mut self,
+        k_end: usize,
+        stop: &mut dyn FnMut(&Diag) -> bool,
+        progress: &mut dyn FnMut(usize),
+    ) -> bool {
+        let inp = self.engine.inp;
+        let (t, events) = (inp.t, &self.events[..]);
+        let m = k_end.min(t.len());
+        let (engine, ev, k) = (&mut self.engine, &mut self.ev, &mut self.k);
+        while *k < m {
+            if *k > 0 {
+                engine.predict(*k);
             }
+            let due = |ev: usize| ev < events.len() && events[ev].t() <= t[*k];
+            let node_due = *k % self.node_every == 0 || *k + 1 == t.len();
+            // the prior of a node (one is due, or an update may make one): only the smoother's
+            let mut prior = (inp.smooth && (node_due || due(*ev))).then_some((engine.x, engine.p));
+            let (mut updated, mut anchored) = (false, false);
+            let mut rerun = None;
+            while due(*ev) {
+                let changed = engine.update(&events[*ev], *k, prior.as_mut().map(|p| &mut p.1));
+                updated |= changed;
+                anchored |=
+                    changed && matches!(events[*ev].kind(), EventKind::Uwb | EventKind::Milps);
+                *ev += 1;
+                rerun = engine.watch();
+                if engine.out.diag.last().is_some_and(&mut *stop) {
+                    return true;
+                }
+                if rerun.is_some() {
+                    break;
+                }
+            }
+            if let Some(cp) = rerun {
+                (*k, *ev) = engine.restore(cp);
+                *k += 1;
+                continue;
+            }
+            engine.record(*k, prior, node_due || updated);
+            if anchored {
+                engine.checkpoint(*k, *ev);
+            }
+            if *k % 8192 == 0 {
+                progress(*k);
+            }
+            *k += 1;
         }
-        if let Some(cp) = rerun {
-            (k, ev) = engine.restore(cp);
-            k += 1;
-            continue;
-        }
-        engine.record(k, prior, node_due || updated);
-        if anchored {
-            engine.checkpoint(k, ev);
-        }
-        if k % 8192 == 0 {
-            progress(k);
-        }
-        k += 1;
+        false
     }
-    if let Some(b) = &engine.bias {
-        engine.out.gyro_z_bias = Some((b.bz, b.pbb.sqrt()));
+
+    /// The run's track after its last sample: the gyro bias, and with the smoother its pass.
+    pub fn finish(mut self) -> FusedTrack<R> {
+        let engine = &mut self.engine;
+        if let Some(b) = &engine.bias {
+            engine.out.gyro_z_bias = Some((b.bz, b.pbb.sqrt()));
+        }
+        if engine.inp.smooth {
+            engine.smooth();
+        }
+        self.engine.out
     }
-    if inp.smooth {
-        engine.smooth();
-    }
-    engine.out
 }

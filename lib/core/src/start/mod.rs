@@ -3,10 +3,12 @@
 //! stretch of motion against the observations (UWB slots or MILPS cycles), and scored by the
 //! readings' robust misfit; the best heading is refined on a finer grid.
 
-use crate::dr::{Signals, Start};
-use crate::fusion::{self, Event, EventKind, FuseConfig, Geometry};
+mod bank;
+
+use crate::dr::Signals;
+use crate::fusion::{Event, FuseConfig, Geometry};
+use bank::{Bank, Bound};
 use nalgebra::Vector3;
-use rayon::prelude::*;
 
 /// How the heading search runs.
 #[derive(Debug, Clone, Copy)]
@@ -39,8 +41,12 @@ pub struct Candidate {
     pub yaw: f64,
     /// summed robust misfit of the readings in the window
     pub cost: f64,
-    /// readings offered in the window
+    /// readings offered in the window (up to where its run stopped)
     pub readings: usize,
+    /// the run took the whole window; false: it stopped once its misfit passed the best
+    /// complete candidate's, and `cost` is a lower bound (it could be neither chosen nor the
+    /// runner-up)
+    pub complete: bool,
 }
 
 /// The search's result.
@@ -52,67 +58,25 @@ pub struct HeadingSearch {
     pub cost: f64,
     /// the best cost more than two coarse steps away from the chosen heading
     pub runner_up: f64,
+    /// `runner_up` is a lower bound: every heading that far away stopped early (its misfit
+    /// was already past the best complete one's)
+    pub runner_up_bound: bool,
     /// the window scored, s (reference clock)
     pub window: (f64, f64),
     /// every candidate, coarse then fine
     pub candidates: Vec<Candidate>,
 }
 
-/// The robust misfit of one run's updates: each reading used costs its share of the NIS, capped;
-/// each rejected reading the cap.
-fn misfit(diag: &[fusion::Diag], cap: f64) -> (f64, usize) {
-    let mut cost = 0.0;
-    let mut n = 0;
-    for d in diag
-        .iter()
-        .filter(|d| !matches!(d.kind, EventKind::Nhc | EventKind::Baro))
-    {
-        n += d.n_obs;
-        if d.rejected || !d.nis.is_finite() {
-            cost += cap * d.n_obs as f64;
-            continue;
+/// The grid neighbours of heading `yaw` (a fine step either side) that the parabola reads, run
+/// whole where their runs stopped early.
+fn finish_neighbours(bank: &Bank, all: &mut [Candidate], yaw: f64, step: f64) {
+    for d in [-step, step] {
+        let at = all
+            .iter()
+            .position(|c| (crate::rotation::wrap_pi(c.yaw - yaw) - d).abs() < 1e-9);
+        if let Some(i) = at.filter(|&i| !all[i].complete) {
+            all[i] = bank.score_whole(all[i].yaw);
         }
-        let used = d.dof.max(1) as f64;
-        cost += d.nis.min(cap * used) + cap * (d.n_obs.saturating_sub(d.dof)) as f64;
-    }
-    (cost, n)
-}
-
-/// What every candidate of the bank shares: the signals and times of the window, the start
-/// point, the filter and the window's observations.
-struct Bank<'a> {
-    sig: &'a Signals,
-    t: &'a [f64],
-    pos: Vector3<f64>,
-    cfg: &'a FuseConfig,
-    geo: &'a Geometry,
-    events: &'a [Event],
-    cap: f64,
-}
-
-impl Bank<'_> {
-    /// Score every heading of `yaws` from rest at the start point.
-    fn score(&self, yaws: &[f64]) -> Vec<Candidate> {
-        yaws.par_iter()
-            .map(|&yaw| {
-                let start = Start::at_rest(self.pos, yaw);
-                let inputs = fusion::Inputs {
-                    t: self.t,
-                    start: &start,
-                    cfg: self.cfg,
-                    geo: self.geo,
-                    events: self.events,
-                    smooth: false,
-                };
-                let run = fusion::run(&inputs, self.sig, |_| {});
-                let (cost, readings) = misfit(&run.diag, self.cap);
-                Candidate {
-                    yaw,
-                    cost,
-                    readings,
-                }
-            })
-            .collect()
     }
 }
 
@@ -253,13 +217,14 @@ pub fn search_heading(hp: &HeadingProblem, sc: &SearchConfig) -> Option<HeadingS
     let bank = Bank {
         sig: &sig_k,
         t: &t[..k],
+        i0,
         pos: *pos,
         cfg: &cfg,
         geo,
         events: &ev,
         cap: sc.cap,
     };
-    let coarse = bank.score(&coarse_yaws);
+    let coarse = bank.score(&coarse_yaws, Bound::Probed).candidates;
     if coarse.iter().all(|c| c.readings == 0) {
         return None;
     }
@@ -274,22 +239,23 @@ pub fn search_heading(hp: &HeadingProblem, sc: &SearchConfig) -> Option<HeadingS
         .filter(|&j| j != 0)
         .map(|j| crate::rotation::wrap_pi(b0.yaw + j as f64 * sc.fine_step))
         .collect();
-    let fine = bank.score(&fine_yaws);
+    let fine = bank.score(&fine_yaws, Bound::Known(b0.cost)).candidates;
     let mut all = coarse;
     all.extend(fine);
     let grid_best = best(&all);
+    finish_neighbours(&bank, &mut all, grid_best.yaw, sc.fine_step);
     let chosen = refine(&all, grid_best, sc.fine_step);
     let far =
         |c: &Candidate| crate::rotation::wrap_pi(c.yaw - chosen.yaw).abs() > 2.0 * sc.coarse_step;
-    let runner_up = all
+    let runner = all
         .iter()
         .filter(|c| far(c))
-        .map(|c| c.cost)
-        .fold(f64::INFINITY, f64::min);
+        .min_by(|a, b| a.cost.total_cmp(&b.cost));
     Some(HeadingSearch {
         yaw: chosen.yaw,
         cost: chosen.cost,
-        runner_up,
+        runner_up: runner.map_or(f64::INFINITY, |c| c.cost),
+        runner_up_bound: runner.is_some_and(|c| !c.complete),
         window: (t[i0], t[k - 1]),
         candidates: all,
     })
@@ -298,6 +264,8 @@ pub fn search_heading(hp: &HeadingProblem, sc: &SearchConfig) -> Option<HeadingS
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dr::Start;
+    use crate::fusion;
 
     #[test]
     fn the_parabola_finds_the_minimum_between_grid_points() {
@@ -307,6 +275,7 @@ mod tests {
             yaw,
             cost: 5.0 + 40.0 * (yaw - truth).powi(2),
             readings: 10,
+            complete: true,
         };
         let all: Vec<Candidate> = (0..20).map(|i| c(i as f64 * step)).collect();
         let b = *all.iter().min_by(|a, b| a.cost.total_cmp(&b.cost)).unwrap();
@@ -359,13 +328,20 @@ mod tests {
         }
     }
 
-    #[test]
-    fn the_readings_are_taken_in_time_order_whatever_order_they_come_in() {
-        // UWB slots and baselines of a platform at rest facing 40°, given a kind at a time (as
-        // fuse loads them): the same search as given in time order
+    /// A platform at rest facing 40° for 10 s at 200 Hz: its UWB slots seen by two sensors and
+    /// its baselines, given a kind at a time (as fuse loads them).
+    struct AtRest {
+        t: Vec<f64>,
+        sig: Signals,
+        geo: Geometry,
+        pos: Vector3<f64>,
+        yaw: f64,
+        by_kind: Vec<Event>,
+    }
+
+    fn at_rest_problem() -> AtRest {
         let n = 2000;
         let t: Vec<f64> = (0..n).map(|i| i as f64 * 0.005).collect();
-        let sig = at_rest(n);
         let sensor = |x: f64, yaw: f64| crate::obs::Sensor {
             pos: Vector3::new(x, 3.0, 3.0),
             yaw,
@@ -385,9 +361,22 @@ mod tests {
             r: Vector3::new(yaw.cos(), yaw.sin(), 0.0),
             cov: nalgebra::Matrix3::identity() * 1e-3,
         }));
-        let mut in_order = by_kind.clone();
+        AtRest {
+            t,
+            sig: at_rest(n),
+            geo,
+            pos,
+            yaw,
+            by_kind,
+        }
+    }
+
+    #[test]
+    fn the_readings_are_taken_in_time_order_whatever_order_they_come_in() {
+        let p = at_rest_problem();
+        let mut in_order = p.by_kind.clone();
         in_order.sort_by(|a, b| a.t().total_cmp(&b.t()));
-        assert_ne!(in_order, by_kind);
+        assert_ne!(in_order, p.by_kind);
         let cfg = FuseConfig::default();
         let sc = SearchConfig {
             window_s: 8.0,
@@ -395,21 +384,110 @@ mod tests {
         };
         let search = |events: &[Event]| {
             let hp = HeadingProblem {
-                sig: &sig,
-                t: &t,
+                sig: &p.sig,
+                t: &p.t,
                 motion_start: 0.5,
-                pos: &pos,
+                pos: &p.pos,
                 cfg: &cfg,
-                geo: &geo,
+                geo: &p.geo,
                 events,
             };
             search_heading(&hp, &sc).expect("readings in the window")
         };
-        let (a, b) = (search(&in_order), search(&by_kind));
+        let (a, b) = (search(&in_order), search(&p.by_kind));
         assert_eq!(a.candidates, b.candidates);
         assert_eq!(a.yaw.to_bits(), b.yaw.to_bits());
-        let off = crate::rotation::wrap_pi(a.yaw - yaw).to_degrees();
+        let off = crate::rotation::wrap_pi(a.yaw - p.yaw).to_degrees();
         assert!(off.abs() < 2.5, "{}", a.yaw.to_degrees());
+    }
+
+    #[test]
+    fn runs_stopped_at_the_bound_change_no_choice_and_no_thread_count_changes_them() {
+        let p = at_rest_problem();
+        let mut events = p.by_kind.clone();
+        events.sort_by(|a, b| a.t().total_cmp(&b.t()));
+        let cfg = FuseConfig::default();
+        let bank = Bank {
+            sig: &p.sig,
+            t: &p.t,
+            i0: 100,
+            pos: p.pos,
+            cfg: &cfg,
+            geo: &p.geo,
+            events: &events,
+            cap: 9.0,
+        };
+        let yaws: Vec<f64> = (0..24)
+            .map(|i| (i as f64 * 15.0 - 165.0).to_radians())
+            .collect();
+        let whole = bank.score(&yaws, Bound::Known(f64::INFINITY)).candidates;
+        let in_pool = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| bank.score(&yaws, Bound::Probed))
+        };
+        let bounded = in_pool(2);
+        assert_eq!(in_pool(1).candidates, bounded.candidates);
+        assert!(whole.iter().all(|c| c.complete));
+        let best = |cs: &[Candidate]| {
+            cs.iter()
+                .min_by(|a, b| a.cost.total_cmp(&b.cost))
+                .copied()
+                .unwrap()
+        };
+        assert_eq!(best(&bounded.candidates), best(&whole));
+        assert_eq!(bounded.bound, best(&whole).cost);
+        let stopped = bounded.candidates.iter().filter(|c| !c.complete).count();
+        assert!(stopped >= 12, "only {stopped} of 24 runs stopped early");
+        // the misfit and readings where a whole run first passes `bound` after `t_from`
+        let first_past = |yaw: f64, bound: f64, t_from: f64| {
+            let start = Start::at_rest(p.pos, yaw);
+            let inputs = fusion::Inputs {
+                t: &p.t,
+                start: &start,
+                cfg: &cfg,
+                geo: &p.geo,
+                events: &events,
+                smooth: false,
+            };
+            let (mut cost, mut readings) = (0.0, 0);
+            for d in fusion::run(&inputs, &p.sig, |_| {}).diag {
+                let past = |cost: f64| d.t > t_from && cost > bound;
+                if past(cost) {
+                    break;
+                }
+                if let Some((c, n)) = bank::reading_misfit(&d, 9.0) {
+                    (cost, readings) = (cost + c, readings + n);
+                }
+                if past(cost) {
+                    break;
+                }
+            }
+            (cost, readings)
+        };
+        // (the probes run whole whatever their misfit)
+        let check = |scored: &bank::Scored, t_from: f64, probed: bool| {
+            for (b, w) in scored.candidates.iter().zip(&whole) {
+                if b.complete {
+                    assert_eq!(b, w);
+                    assert!(probed || b.cost <= scored.bound);
+                } else {
+                    let past = first_past(b.yaw, scored.bound, t_from);
+                    assert_eq!((b.cost, b.readings), past, "{w:?}");
+                    assert!(b.cost > scored.bound && b.cost <= w.cost);
+                }
+            }
+        };
+        // ranked whole to the rank's end, then stopped at the first reading past the bound
+        check(&bounded, p.t[bank.rank_end() - 1], true);
+        // a known bound: one candidate's whole misfit, which that one reaches and does not pass
+        let mut costs: Vec<f64> = whole.iter().map(|c| c.cost).collect();
+        costs.sort_by(f64::total_cmp);
+        let known = bank.score(&yaws, Bound::Known(costs[12]));
+        check(&known, f64::NEG_INFINITY, false);
+        assert_eq!(known.candidates.iter().filter(|c| c.complete).count(), 13);
     }
 
     #[test]
