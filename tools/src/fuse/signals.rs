@@ -1,8 +1,8 @@
 //! The Kalman methods' processed signals: the IMU read a row group at a time, processed a chunk
-//! at a time ([`dr::SignalStream`]), kept
-//! as one row per sample in a store that holds `--memory` MB and the rest in a temporary file,
-//! and read back a stretch at a time by the filter. Only the first samples the start heading's
-//! search reads are kept whole.
+//! at a time ([`dr::SignalStream`]) on a thread of its own while the filter runs, kept as one
+//! row per sample in a store that holds `--memory` MB and the rest in a temporary file, and read
+//! back a stretch at a time by the filter. Only the first samples the start heading's search
+//! reads are kept whole.
 
 use anyhow::bail;
 use nlos_core::dr::{self, DrConfig, ImuSlices, SignalRow, SignalRows, SignalStream, Signals};
@@ -10,12 +10,18 @@ use nlos_core::store::{Record, Store};
 use nlos_core::sync::RestSums;
 use nlos_io::spill::Spill;
 use std::path::Path;
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::thread::JoinHandle;
 
 use super::baro::BaroFeed;
 use super::imu::{read_batches, scan_imu, Imu};
 
 /// Samples pushed into the stream at a time.
 const CHUNK: usize = 1 << 16;
+/// Rows handed over from the processing thread at a time.
+const PIECE: usize = 8192;
+/// Pieces that may wait to be taken (about 1.4 MB each).
+const WAITING: usize = 4;
 /// Rows read back from the store at a time.
 const READ: usize = 4096;
 
@@ -43,9 +49,10 @@ pub struct Streamed {
 }
 
 /// Read the mobile IMU at `path` twice, a row group at a time: first its times (with
-/// `searches` the rest detector's running sums, for the motion's start), then every
-/// column into the processing with `cfg`, whose rows go to a store in `dir` holding
-/// `mem_bytes` (the start search's window also whole), and the pressures into `baro`.
+/// `searches` the rest detector's running sums, for the motion's start) and the pressures into
+/// `baro`, then every column into the processing with `cfg` on a thread of its own
+/// ([`Feed`]), whose rows go to a store in `dir` holding `mem_bytes` as the run reads them.
+/// Returns once the start search's window is processed (it is kept whole).
 pub fn read_and_process(
     path: &Path,
     cfg: &DrConfig,
@@ -61,9 +68,12 @@ pub fn read_and_process(
         false => 0,
     };
     let mut sums = RestSums::with_capacity(rows);
-    let first = scan_imu(path, cfg, false, |b| {
+    let first = scan_imu(path, cfg, baro.is_some(), |b| {
         if searches {
             sums.push_batch(b.imu.acc[0], b.imu.gyr);
+        }
+        if let Some(f) = &mut baro {
+            f.batch(b.imu.t, b.pressure, b.temperature, path)?;
         }
         Ok(())
     })?;
@@ -73,22 +83,115 @@ pub fn read_and_process(
     let head = motion_start.map_or(0, |s| {
         nlos_core::start::window_samples(&first.t, s, &Default::default())
     });
-    let mut stream = SignalStream::new(cfg, dt0);
-    let mut store = Spill::new(dir, mem_bytes);
-    let mut whole = Signals::default();
-    let mut keep = |s: Signals, store: &mut Spill<SignalRow>| {
-        for k in 0..s.dt.len() {
-            store.push(s.row(k));
+    let feed = Feed::start(path, cfg, dt0, head)?;
+    let mut rows = SpilledRows {
+        store: Spill::new(dir, mem_bytes),
+        n: first.t.len(),
+        feed: Some(feed),
+        buf: Vec::new(),
+        from: 0,
+        error: None,
+    };
+    let whole = rows.take_head()?;
+    let imu = Imu {
+        t: first.t,
+        acc: Default::default(),
+        gyr: Default::default(),
+        pressure: None,
+        temperature: None,
+    };
+    Ok(Streamed {
+        imu,
+        bridged: first.bridged,
+        processed: Processed { rows, head: whole },
+        motion_start,
+        baro_events: baro.map(BaroFeed::finish),
+    })
+}
+
+/// What the processing thread hands over, in order.
+enum Piece {
+    /// the next rows
+    Rows(Vec<SignalRow>),
+    /// the first samples' signals whole (at least the start search's window), once processed
+    Head(Box<Signals>),
+}
+
+/// The IMU read a second time and processed on a thread of its own while the run reads the
+/// rows it has handed over (a few pieces wait at most).
+struct Feed {
+    rx: Receiver<Piece>,
+    thread: Option<JoinHandle<anyhow::Result<()>>>,
+}
+
+impl Feed {
+    fn start(path: &Path, cfg: &DrConfig, dt0: f64, head: usize) -> anyhow::Result<Self> {
+        let (tx, rx) = sync_channel(WAITING);
+        let (path, cfg) = (path.to_path_buf(), cfg.clone());
+        let thread = std::thread::Builder::new()
+            .name("fuse-signals".into())
+            .spawn(move || process(&path, &cfg, dt0, head, &tx))
+            .map_err(|e| anyhow::anyhow!("cannot start the IMU's processing: {e}"))?;
+        Ok(Feed {
+            rx,
+            thread: Some(thread),
+        })
+    }
+
+    /// The thread's own error once it has ended (it hands over nothing more).
+    fn ended(&mut self) -> anyhow::Error {
+        match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(Err(e))) => e,
+            Some(Err(_)) => anyhow::anyhow!("the IMU's processing failed"),
+            _ => anyhow::anyhow!("the IMU's processing ended early"),
         }
-        if whole.dt.len() < head {
-            whole.append(s);
+    }
+
+    /// Wait for the thread's end: its error, if it had one.
+    fn join(mut self) -> anyhow::Result<()> {
+        drop(self.rx);
+        match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => bail!("the IMU's processing failed"),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The processing thread: every column into the stream, its rows handed over in pieces and the
+/// first `head` samples' signals whole. Ends quietly when nobody reads any more.
+fn process(
+    path: &Path,
+    cfg: &DrConfig,
+    dt0: f64,
+    head: usize,
+    tx: &SyncSender<Piece>,
+) -> anyhow::Result<()> {
+    let mut stream = SignalStream::new(cfg, dt0);
+    let mut whole = Some(Signals::default());
+    let send = |p: Piece| {
+        tx.send(p)
+            .map_err(|_| anyhow::anyhow!("the run stopped reading the processed signals"))
+    };
+    let mut hand_over = |s: Signals| -> anyhow::Result<()> {
+        for a in (0..s.dt.len()).step_by(PIECE) {
+            let e = (a + PIECE).min(s.dt.len());
+            send(Piece::Rows((a..e).map(|k| s.row(k)).collect()))?;
+        }
+        let Some(w) = &mut whole else { return Ok(()) };
+        if w.dt.len() < head {
+            w.append(s);
+        }
+        match (w.dt.len() >= head, whole.take()) {
+            (true, Some(w)) => send(Piece::Head(Box::new(w))),
+            (_, w) => {
+                whole = w;
+                Ok(())
+            }
         }
     };
-    // read again, already checked
-    read_batches(path, baro.is_some(), |batch| {
-        if let Some(f) = &mut baro {
-            f.batch(batch.imu.t, batch.pressure, batch.temperature, path)?;
-        }
+    // already checked by the first reading
+    read_batches(path, false, |batch| {
         let b = &batch.imu;
         for a in (0..b.t.len()).step_by(CHUNK) {
             let e = (a + CHUNK).min(b.t.len());
@@ -97,40 +200,26 @@ pub fn read_and_process(
                 acc: b.acc.map(|c| &c[a..e]),
                 gyr: b.gyr.map(|c| &c[a..e]),
             });
-            keep(stream.take(), &mut store);
+            hand_over(stream.take())?;
         }
         Ok(())
     })?;
     stream.finish();
-    keep(stream.take(), &mut store);
-    let imu = Imu {
-        t: first.t,
-        acc: Default::default(),
-        gyr: Default::default(),
-        pressure: None,
-        temperature: None,
-    };
-    let processed = Processed {
-        rows: SpilledRows {
-            store,
-            buf: Vec::new(),
-            from: 0,
-            error: None,
-        },
-        head: whole,
-    };
-    Ok(Streamed {
-        imu,
-        bridged: first.bridged,
-        processed,
-        motion_start,
-        baro_events: baro.map(BaroFeed::finish),
-    })
+    hand_over(stream.take())?;
+    match whole {
+        Some(w) => send(Piece::Head(Box::new(w))),
+        None => Ok(()),
+    }
 }
 
-/// Signal rows in a [`Spill`], read forwards a stretch at a time (and again from a checkpoint).
+/// Signal rows in a [`Spill`], taken from the processing thread as the run reaches them and read
+/// forwards a stretch at a time (and again from a checkpoint).
 pub struct SpilledRows {
     store: Spill<SignalRow>,
+    /// the recording's samples
+    n: usize,
+    /// the processing, until it has handed over every row
+    feed: Option<Feed>,
     /// rows `from..from + buf.len()`
     buf: Vec<SignalRow>,
     from: usize,
@@ -139,11 +228,49 @@ pub struct SpilledRows {
 }
 
 impl SpilledRows {
-    /// A row that could not be read back, or the store's warning: the run's outputs must not be
-    /// written (error) or should say so (warning).
-    pub fn check(&self) -> anyhow::Result<Option<&str>> {
+    /// Take the rows handed over until the first samples' signals come.
+    fn take_head(&mut self) -> anyhow::Result<Signals> {
+        let feed = self.feed.as_mut().expect("the processing runs");
+        loop {
+            match feed.rx.recv() {
+                Ok(Piece::Rows(rows)) => rows.into_iter().for_each(|r| self.store.push(r)),
+                Ok(Piece::Head(whole)) => return Ok(*whole),
+                Err(_) => return Err(feed.ended()),
+            }
+        }
+    }
+
+    /// Take the rows handed over until `n` are in the store.
+    fn take_to(&mut self, n: usize) -> Result<(), String> {
+        while self.store.len() < n {
+            let Some(feed) = self.feed.as_mut() else {
+                return Err(format!("{} of {} rows processed", self.store.len(), self.n));
+            };
+            match feed.rx.recv() {
+                Ok(Piece::Rows(rows)) => rows.into_iter().for_each(|r| self.store.push(r)),
+                Ok(Piece::Head(_)) => {}
+                Err(_) => return Err(feed.ended().to_string()),
+            }
+        }
+        Ok(())
+    }
+
+    /// A row that could not be processed or read back, or the store's warning: the run's
+    /// outputs must not be written (error) or should say so (warning).
+    pub fn check(&mut self) -> anyhow::Result<Option<&str>> {
         if let Some(e) = &self.error {
             bail!("the processed signals: {e}");
+        }
+        if let Some(feed) = self.feed.take() {
+            feed.join()
+                .map_err(|e| anyhow::anyhow!("the processed signals: {e}"))?;
+        }
+        if self.store.len() != self.n {
+            bail!(
+                "the processed signals: {} rows for {} samples",
+                self.store.len(),
+                self.n
+            );
         }
         Ok(self.store.warning())
     }
@@ -156,13 +283,16 @@ impl SpilledRows {
 
 impl SignalRows for SpilledRows {
     fn len(&self) -> usize {
-        self.store.len()
+        self.n
     }
 
     fn row(&mut self, k: usize) -> SignalRow {
         if !(self.from..self.from + self.buf.len()).contains(&k) {
-            let end = (k + READ).min(self.store.len());
-            match self.store.read_range(k..end) {
+            let got = self.take_to(k + 1).and_then(|()| {
+                let end = (k + READ).min(self.store.len());
+                self.store.read_range(k..end)
+            });
+            match got {
                 Ok(rows) => (self.buf, self.from) = (rows, k),
                 Err(e) => {
                     // the run goes on with NaN; its outputs are refused by `check`
@@ -172,5 +302,117 @@ impl SignalRows for SpilledRows {
             }
         }
         self.buf[k - self.from]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nlos_io::provenance::Provenance;
+    use nlos_io::table::{Column, Table};
+
+    /// Five minutes at 200 Hz: 20 s at rest, then pulses forward and turns, with a little noise.
+    fn imu_columns() -> [Vec<f64>; 7] {
+        let n = 60_000;
+        let mut seed = 12345u64;
+        let mut noise = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.02
+        };
+        let mut c: [Vec<f64>; 7] = Default::default();
+        for i in 0..n {
+            let t = i as f64 * 0.005;
+            let moving = t > 20.0;
+            let pulse = |period: f64, len: f64| moving && (t % period) < len;
+            let row = [
+                t,
+                if pulse(10.0, 1.0) { 0.8 } else { 0.0 } + noise(),
+                noise(),
+                9.81 + noise(),
+                noise() * 0.1,
+                noise() * 0.1,
+                if pulse(15.0, 2.0) { 0.5 } else { 0.0 } + noise() * 0.1,
+            ];
+            for (col, v) in c.iter_mut().zip(row) {
+                col.push(v);
+            }
+        }
+        c
+    }
+
+    fn write_imu(path: &Path, c: &[Vec<f64>; 7]) {
+        let names = ["t", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"];
+        let table = (names.iter().zip(c)).fold(Table::new(), |t, (name, col)| {
+            t.with(name, Column::F64(col.clone()))
+        });
+        table
+            .write(path, &Provenance::now("test", "0", Vec::new()))
+            .unwrap();
+    }
+
+    #[test]
+    fn the_rows_handed_over_are_the_whole_recordings_processing() {
+        let d = tempfile::tempdir().unwrap();
+        let path = d.path().join("imu.parquet");
+        let c = imu_columns();
+        write_imu(&path, &c);
+        let cfg = DrConfig::default();
+        let whole = dr::process(
+            &ImuSlices {
+                t: &c[0],
+                acc: [&c[1], &c[2], &c[3]],
+                gyr: [&c[4], &c[5], &c[6]],
+            },
+            &cfg,
+        );
+        // a store of 256 KiB: most rows wait in its temporary file
+        let s = read_and_process(&path, &cfg, None, true, d.path(), 256 << 10).unwrap();
+        let (n, mut rows, head) = (c[0].len(), s.processed.rows, s.processed.head);
+        assert_eq!(rows.len(), n);
+        let motion = s.motion_start.expect("the motion's start");
+        assert!((19.0..22.0).contains(&motion), "{motion}");
+        // the search's window whole: from the start to a minute after the motion's start
+        assert!(
+            head.dt.len() as f64 * 0.005 > motion + 60.0,
+            "{}",
+            head.dt.len()
+        );
+        for k in (0..head.dt.len()).step_by(97) {
+            assert_eq!(head.row(k), whole.row(k), "head, sample {k}");
+        }
+        // forwards, then back to an earlier stretch (a re-run after a lost lock)
+        for k in (0..n).chain(20_000..24_000) {
+            assert_eq!(rows.row(k), whole.row(k), "sample {k}");
+        }
+        assert_eq!(rows.check().unwrap(), None);
+        assert!(rows.most_spilled() > 0);
+    }
+
+    #[test]
+    fn a_processing_that_ends_early_gives_nan_rows_and_refuses_the_run() {
+        let d = tempfile::tempdir().unwrap();
+        let row = SignalRow::read(&[0.25; SignalRow::LEN]);
+        let (tx, rx) = sync_channel(WAITING);
+        let thread = std::thread::spawn(move || {
+            tx.send(Piece::Rows(vec![row; 10])).unwrap();
+            bail!("imu.parquet: the disk went away")
+        });
+        let mut rows = SpilledRows {
+            store: Spill::new(d.path(), 1 << 20),
+            n: 20,
+            feed: Some(Feed {
+                rx,
+                thread: Some(thread),
+            }),
+            buf: Vec::new(),
+            from: 0,
+            error: None,
+        };
+        assert_eq!(rows.row(3), row);
+        assert!(rows.row(15).dt.is_nan());
+        let e = rows.check().unwrap_err().to_string();
+        assert!(e.contains("the disk went away"), "{e}");
     }
 }
