@@ -84,6 +84,32 @@ impl Track {
 
     /// The two samples [`Track::at`] interpolates between at `t` (the last two at the last time).
     pub(crate) fn neighbours(&self, t: f64) -> Result<(usize, usize), AtError> {
+        self.inside(t)?;
+        Ok(self.pair(self.t.partition_point(|&x| x <= t)))
+    }
+
+    /// [`Track::neighbours`] for a time at or after sample `from`'s (a cursor's last lower
+    /// neighbour): the same pair, found by galloping forwards from there.
+    pub(crate) fn neighbours_after(&self, t: f64, from: usize) -> Result<(usize, usize), AtError> {
+        self.inside(t)?;
+        let n = self.t.len();
+        let from = if self.t[from.min(n - 1)] <= t {
+            from.min(n - 1)
+        } else {
+            0
+        };
+        // the first time past t lies after from + step/2 (at most t) and at or before from + step
+        let mut step = 1;
+        while from + step < n && self.t[from + step] <= t {
+            step *= 2;
+        }
+        let lo = from + step / 2;
+        let hi = (from + step).min(n);
+        Ok(self.pair(lo + self.t[lo..hi].partition_point(|&x| x <= t)))
+    }
+
+    /// An error unless `t` lies within the track's times.
+    fn inside(&self, t: f64) -> Result<(), AtError> {
         let n = self.t.len();
         if n == 0 || !(t >= self.t[0] && t <= self.t[n - 1]) {
             return Err(AtError::Outside {
@@ -92,12 +118,18 @@ impl Track {
                 t1: self.t.last().copied().unwrap_or(f64::NAN),
             });
         }
-        let i = self
-            .t
-            .partition_point(|&x| x <= t)
-            .clamp(1, n.max(2) - 1)
-            .min(n - 1);
-        Ok(if n == 1 { (0, 0) } else { (i - 1, i) })
+        Ok(())
+    }
+
+    /// The pair about `i`, the number of samples at or before the time.
+    fn pair(&self, i: usize) -> (usize, usize) {
+        let n = self.t.len();
+        let i = i.clamp(1, n.max(2) - 1).min(n - 1);
+        if n == 1 {
+            (0, 0)
+        } else {
+            (i - 1, i)
+        }
     }
 
     /// The interpolation between samples i0 and i1 at `t` (an error naming the row of a NaN).
@@ -368,6 +400,53 @@ mod tests {
         );
         let a = ape(&shifted, &truth);
         assert!((a.rms - s.norm()).abs() < 1e-12 && (a.max - s.norm()).abs() < 1e-12 && a.n == 101);
+    }
+
+    #[test]
+    fn galloping_from_an_earlier_sample_finds_the_pair_the_search_finds() {
+        // irregular times (gaps of 1 to 40 units); queries on, between, before and after them
+        let t: Vec<f64> = (0..300)
+            .scan(0.0, |s, i| {
+                *s += 1.0 + ((i * 37) % 40) as f64;
+                Some(*s)
+            })
+            .collect();
+        let track = Track {
+            pos: vec![Vector3::zeros(); t.len()],
+            q: None,
+            t: t.clone(),
+        };
+        let queries = t
+            .iter()
+            .flat_map(|&x| [x - 0.5, x, x + 0.25])
+            .chain([-1.0, 1e9]);
+        for q in queries {
+            let want = track.neighbours(q);
+            let lower = want.map_or(0, |(i0, _)| i0);
+            for from in [
+                0,
+                lower / 3,
+                lower.saturating_sub(1),
+                lower,
+                lower + 1,
+                lower + 50,
+                10_000,
+            ] {
+                assert_eq!(
+                    track.neighbours_after(q, from),
+                    want,
+                    "t = {q}, from {from}"
+                );
+            }
+        }
+        // one sample, and the last time
+        let one = Track {
+            t: vec![3.0],
+            pos: vec![Vector3::zeros()],
+            q: None,
+        };
+        assert_eq!(one.neighbours_after(3.0, 0), Ok((0, 0)));
+        assert_eq!(track.neighbours_after(t[299], 0), Ok((298, 299)));
     }
 
     #[test]

@@ -20,6 +20,8 @@ pub struct TrackCursor<S> {
     /// samples base.. of the track
     buf: Track,
     base: usize,
+    /// the last query's lower neighbour in the buffer (the next search starts there)
+    last: usize,
     ended: bool,
     /// the track's first time (for the errors' span)
     first: Option<f64>,
@@ -32,6 +34,7 @@ impl<S: TrackSource> TrackCursor<S> {
             source,
             buf: Track::default(),
             base: 0,
+            last: 0,
             ended: false,
             first: None,
         }
@@ -57,8 +60,9 @@ impl<S: TrackSource> TrackCursor<S> {
                 None => self.ended = true,
             }
         }
-        let (i0, i1) = self.buf.neighbours(t).map_err(|e| self.global(e))?;
+        let (i0, i1) = (self.buf.neighbours_after(t, self.last)).map_err(|e| self.global(e))?;
         let got = self.buf.between(i0, i1, t).map_err(|e| self.global(e));
+        self.last = i0;
         self.drop_before(i0);
         got
     }
@@ -93,6 +97,7 @@ impl<S: TrackSource> TrackCursor<S> {
                 q.drain(..i);
             }
             self.base += i;
+            self.last -= i;
         }
     }
 }
