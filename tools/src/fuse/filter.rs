@@ -19,8 +19,8 @@ use nlos_core::fusion::TrackRow;
 use nlos_core::store::Store;
 use nlos_io::spill::Spill;
 
-/// The observations the method fuses (uwb, milps, baseline) from their files; a missing one is
-/// an error that says which tool makes it.
+/// The observations the method fuses (uwb, milps, baseline) from their files, in time order; a
+/// missing one is an error that says which tool makes it.
 pub fn method_events(
     req: &Request,
     cfg: &FuseConfig,
@@ -57,6 +57,8 @@ pub fn method_events(
         need(&path, "baseline-lsq")?;
         crate::events::baselines(&path, &mut loaded)?;
     }
+    // loaded a kind at a time; the start search and the filter take them in time order
+    loaded.events.sort_by(|x, y| x.t().total_cmp(&y.t()));
     Ok(loaded)
 }
 
@@ -105,6 +107,7 @@ pub fn prepare(
         sources.push(format!("{} barometric heights", heights.len()));
         events.extend(heights);
     }
+    // the heights merged in (a stable sort: at one time the readings before the heights)
     events.sort_by(|x, y| x.t().total_cmp(&y.t()));
     Ok(Prepared {
         events,
