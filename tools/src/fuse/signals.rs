@@ -159,7 +159,8 @@ impl Feed {
 }
 
 /// The processing thread: every column into the stream, its rows handed over in pieces and the
-/// first `head` samples' signals whole. Ends quietly when nobody reads any more.
+/// first `head` samples' signals whole (once they are, or at the end). When the run stops
+/// reading (it failed elsewhere), the thread stops too, with an error nobody reads.
 fn process(
     path: &Path,
     cfg: &DrConfig,
