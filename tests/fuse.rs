@@ -716,11 +716,70 @@ fn tracks_and_nodes_kept_on_disk_give_the_same_tracks(c: &str, d: &Path) {
     // every 7th sample, read back from the file a stretch at a time: the same rows
     let every = d.join("every/uwb.csv");
     let e = every.to_str().unwrap();
-    run_ok(
+    let o = run_ok(
         "fuse",
         &[
-            c, "--method", "uwb", "--memory", "0", "--every", "7", "--out", e, "-q",
+            c,
+            "--method",
+            "uwb",
+            "--memory",
+            "0",
+            "--every",
+            "7",
+            "--out",
+            e,
+            "-q",
+            "--timings",
         ],
+    );
+    // --timings prints its one line also with -q: every step of a Kalman run, in order
+    let log = String::from_utf8_lossy(&o.stderr);
+    let line = log
+        .lines()
+        .find(|l| l.starts_with("fuse: timings: "))
+        .unwrap_or_else(|| panic!("no timings: {log}"));
+    let (steps, total) = line["fuse: timings: ".len()..]
+        .split_once("; ")
+        .expect("steps; total");
+    let names: Vec<&str> = steps
+        .split(", ")
+        .map(|st| {
+            st.rsplitn(2, " ms")
+                .last()
+                .unwrap()
+                .rsplitn(2, ' ')
+                .last()
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "setup",
+            "reading",
+            "events",
+            "start pose",
+            "filter",
+            "writing",
+            "commit"
+        ],
+        "{line}"
+    );
+    let ms = |st: &str| -> f64 {
+        st.split(" ms")
+            .next()
+            .unwrap()
+            .rsplit(' ')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let sum: f64 = steps.split(", ").map(ms).sum();
+    let all = ms(total);
+    assert!(
+        sum > 0.0 && (sum - all).abs() <= 0.1 * steps.split(", ").count() as f64,
+        "{line}"
     );
     let all = Table::read(&Path::new(c).join("fuse/uwb.parquet")).unwrap();
     let some = Table::read(&every).unwrap();

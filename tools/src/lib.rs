@@ -21,6 +21,7 @@ pub mod fuse;
 pub mod import;
 pub mod milps_extract;
 pub mod sync;
+pub mod timings;
 pub mod uwb;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};

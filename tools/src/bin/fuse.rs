@@ -21,6 +21,8 @@ Example:
   fuse out/t1 --method dr --signals out/t1/fuse/dr-signals.parquet --plot out/t1/fuse/dr.png
       also the extracted signals (rates, dynamic accelerations, variances, tilt, ZUPT, baro
       height) as a table, and plots of them (dr-rates.png, dr-acc.png, dr-height.png)
+  fuse out/t1 --method uwb --smooth --timings     also one stderr line: each step's wall time
+                                                   and page faults, and the peak memory
   evaluate out/t1                                  then: MQA at the control points
 
 The start pose: --start X,Y,Z,YAW_DEG, else [platform.start] of campaign.toml (point or xyz, and
@@ -96,6 +98,10 @@ struct Args {
     /// no progress bar
     #[arg(long, short)]
     quiet: bool,
+    /// print on stderr where the run's time went: each step's wall time and page faults, and
+    /// the peak memory (also with --quiet)
+    #[arg(long)]
+    timings: bool,
 }
 
 fn run() -> anyhow::Result<()> {
@@ -127,12 +133,17 @@ fn run() -> anyhow::Result<()> {
         plot: a.plot,
         every: a.every,
         quiet: a.quiet,
+        timings: a.timings,
     };
     req.check()?;
-    let done = fuse::run(&req)?;
+    let mut done = fuse::run(&req)?;
     done.outs.commit()?;
+    done.timings.mark(fuse::Phase::Commit);
     if !req.quiet {
         eprintln!("{}", done.log);
+    }
+    if let Some(line) = done.timings.line("fuse") {
+        eprintln!("{line}");
     }
     Ok(())
 }

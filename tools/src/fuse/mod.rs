@@ -6,6 +6,7 @@ mod dead_reckoning;
 mod filter;
 mod imu;
 pub mod method;
+mod phase;
 mod plan;
 mod plots;
 mod signals;
@@ -13,6 +14,7 @@ mod start;
 mod start_cache;
 mod tables;
 
+pub use phase::Phase;
 pub use start::parse_start;
 
 use anyhow::{bail, Context};
@@ -76,6 +78,8 @@ pub struct Request {
     pub every: usize,
     /// no progress bar and no log line
     pub quiet: bool,
+    /// take the steps' times ([`Finished::timings`])
+    pub timings: bool,
 }
 
 impl Request {
@@ -144,6 +148,8 @@ pub struct Finished {
     pub outs: nlos_io::outputs::Outputs,
     /// the one-line summary (printed unless quiet)
     pub log: String,
+    /// the steps' times, when asked for (the caller marks the commit)
+    pub timings: crate::timings::Timings<Phase>,
 }
 
 /// What the steps of one run share.
@@ -161,6 +167,7 @@ pub(crate) struct Ctx<'a> {
 
 /// Run one request: read, compute, write the staged outputs (the caller commits them).
 pub fn run(req: &Request) -> anyhow::Result<Finished> {
+    let mut timings = crate::timings::Timings::new(req.timings);
     let cfg = req.config()?;
     let dir = req.campaign.as_path();
     let campaign_file = dir.join("campaign.toml");
@@ -177,7 +184,9 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         true => Some(baro::BaroRef::load(req, &campaign)?),
         false => None,
     };
+    timings.mark(Phase::Setup);
     let input = read_input(req, &cfg, &imu_path, &plan, searches, baro_ref.as_ref())?;
+    timings.mark(Phase::Reading);
     let (imu, bridged) = match &input {
         Input::Streamed(s) => (&s.imu, s.bridged),
         Input::Whole { imu, bridged } => (imu, *bridged),
@@ -187,6 +196,7 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         true => filter::method_events(req, &cfg, &campaign, imu, &mut geo)?,
         false => start::search_events(req, &cfg, &campaign, imu, &mut geo)?,
     };
+    timings.mark(Phase::Events);
     let search_dir = plan.out.parent().map(Path::to_path_buf).unwrap_or_default();
     let ctx = Ctx {
         req,
@@ -199,7 +209,7 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
     };
     let log = match input {
         Input::Streamed(s) if req.method.is_filter() => {
-            run_kalman(&ctx, &plan, s, loaded, baro_ref.as_ref())?
+            run_kalman(&ctx, &plan, s, loaded, baro_ref.as_ref(), &mut timings)?
         }
         Input::Streamed(s) => {
             dead_reckoning::streamed(&ctx, &plan, s, &loaded.events, baro_ref.as_ref())?
@@ -210,9 +220,13 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
             dead_reckoning::whole(&ctx, &plan, imu, &loaded, baro, motion_start)?
         }
     };
+    if !req.method.is_filter() {
+        timings.mark(Phase::DeadReckoning);
+    }
     Ok(Finished {
         outs: plan.outs,
         log,
+        timings,
     })
 }
 
@@ -264,6 +278,7 @@ fn run_kalman(
     s: signals::Streamed,
     loaded: crate::events::Loaded,
     baro_ref: Option<&baro::BaroRef>,
+    timings: &mut crate::timings::Timings<Phase>,
 ) -> anyhow::Result<String> {
     let start::Started {
         imu,
@@ -272,6 +287,7 @@ fn run_kalman(
         from: start_from,
         baro_events,
     } = start::start_streamed(ctx, s, &loaded.events)?;
+    timings.mark(Phase::StartPose);
     let prepared = filter::prepare(ctx, loaded, baro_events.zip(baro_ref))?;
     let run = filter::FilterRun {
         req: ctx.req,
@@ -284,5 +300,8 @@ fn run_kalman(
     let mut done = filter::run_filter(&run, &mut rows, prepared)?;
     // the tables need neither the IMU nor its signals: freed before they are built
     drop((imu, rows));
-    filter::write_filtered(ctx.req, &mut done, &start_from, ctx.bridged, plan)
+    timings.mark(Phase::Filter);
+    let log = filter::write_filtered(ctx.req, &mut done, &start_from, ctx.bridged, plan)?;
+    timings.mark(Phase::Writing);
+    Ok(log)
 }
