@@ -107,18 +107,32 @@ impl<T: Record> Spill<T> {
     where
         T: Clone,
     {
+        let mut out = Vec::new();
+        self.read_range_into(r, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Spill::read_range`] into `out` (emptied first): a reader that keeps its buffer reuses
+    /// its memory.
+    pub fn read_range_into(
+        &mut self,
+        r: std::ops::Range<usize>,
+        out: &mut Vec<T>,
+    ) -> Result<(), String>
+    where
+        T: Clone,
+    {
+        out.clear();
         let disk_end = r.end.min(self.on_disk);
-        let mut out = match r.start < disk_end {
-            true => self
-                .read_file(r.start..disk_end)
-                .map_err(|e| self.read_error(e))?,
-            false => Vec::new(),
-        };
+        if r.start < disk_end {
+            self.read_file(r.start..disk_end, out)
+                .map_err(|e| self.read_error(e))?;
+        }
         if r.end > self.on_disk {
             let from = r.start.max(self.on_disk) - self.on_disk;
             out.extend_from_slice(&self.mem[from..r.end - self.on_disk]);
         }
-        Ok(out)
+        Ok(())
     }
 
     fn read_error(&self, e: std::io::Error) -> String {
@@ -128,11 +142,11 @@ impl<T: Record> Spill<T> {
         )
     }
 
-    /// The file's records `r`.
-    fn read_file(&mut self, r: std::ops::Range<usize>) -> std::io::Result<Vec<T>> {
+    /// The file's records `r`, appended to `out`.
+    fn read_file(&mut self, r: std::ops::Range<usize>, out: &mut Vec<T>) -> std::io::Result<()> {
         let file = self.file.as_mut().ok_or(std::io::ErrorKind::NotFound)?;
         file.seek(SeekFrom::Start((r.start * Self::record_bytes()) as u64))?;
-        let mut out = Vec::with_capacity(r.len());
+        out.reserve(r.len());
         let mut nums = vec![0.0; T::LEN];
         let mut bytes = vec![0u8; BATCH.min(r.len()) * Self::record_bytes()];
         let mut left = r.len();
@@ -148,13 +162,15 @@ impl<T: Record> Spill<T> {
             }
             left -= n;
         }
-        Ok(out)
+        Ok(())
     }
 
     /// Read the file's last chunk back into memory (which is empty).
     fn load(&mut self) -> std::io::Result<()> {
         let from = self.on_disk - self.chunk.min(self.on_disk);
-        self.mem = self.read_file(from..self.on_disk)?;
+        let mut mem = Vec::new();
+        self.read_file(from..self.on_disk, &mut mem)?;
+        self.mem = mem;
         self.on_disk = from;
         Ok(())
     }

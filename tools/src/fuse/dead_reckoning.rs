@@ -98,9 +98,8 @@ pub(super) fn streamed(
     inputs.extend(baro_ref.map(|r| r.path.display().to_string()));
     let prov = provenance("fuse", inputs).with("nlos.method", run_name);
     tables::write_track(track.len(), ctx.req.every, &plan.out_tmp, &prov, |idx| {
-        let got = tables::stored_rows(&mut track, idx)
-            .map_err(|e| nlos_io::IoError::content(&plan.out, e))?;
-        Ok(tables::TrackPart::of_dr_rows(&got))
+        tables::TrackPart::of_dr_rows(&mut track, idx)
+            .map_err(|e| nlos_io::IoError::content(&plan.out, e))
     })?;
     if let Some(w) = track.warning() {
         eprintln!("fuse: warning: {run_name}: the track: {w}");

@@ -197,9 +197,7 @@ pub fn write_filtered(
     let prov = provenance("fuse", done.inputs.clone()).with("nlos.method", run_name);
     let rows = &mut done.fused.rows;
     write_track(rows.len(), req.every, &plan.out_tmp, &prov, |idx| {
-        let got = super::tables::stored_rows(rows, idx)
-            .map_err(|e| nlos_io::IoError::content(&plan.out, e))?;
-        Ok(TrackPart::of_rows(got.into_iter()))
+        TrackPart::of_rows(rows, idx).map_err(|e| nlos_io::IoError::content(&plan.out, e))
     })?;
     let (fused, inputs) = (&done.fused, &done.inputs);
     let mut wrote = vec![plan.out.display().to_string()];

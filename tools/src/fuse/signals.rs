@@ -180,8 +180,12 @@ fn process(
             send(Piece::Rows((a..e).map(|k| s.row(k)).collect()))?;
         }
         let Some(w) = &mut whole else { return Ok(()) };
-        if w.dt.len() < head {
-            w.append(s);
+        // only the head's rows are kept (the stream hands over tens of thousands at a time)
+        let need = head.saturating_sub(w.dt.len());
+        match s.dt.len() > need {
+            true if need > 0 => w.append(s.prefix(need)),
+            true => {}
+            false => w.append(s),
         }
         match (w.dt.len() >= head, whole.take()) {
             (true, Some(w)) => send(Piece::Head(Box::new(w))),

@@ -13,80 +13,96 @@ use std::path::Path;
 
 use super::imu::Imu;
 
-/// The track table's rows at some samples: times, states, σ and, where the track has the
-/// column, the ZUPT flags.
-#[derive(Default)]
+/// The track table's rows at some samples, as its columns: t, the ten states, σ of x, y, z, the
+/// yaw and, where the track has the column, the ZUPT flags. Rows are pushed straight into the
+/// columns (no other copy of a row group is made).
 pub struct TrackPart {
     /// time, s
-    pub t: Vec<f64>,
-    /// states
-    pub x: Vec<State>,
+    t: Vec<f64>,
+    /// x, y, z, vx, vy, vz, q0..q3
+    x: [Vec<f64>; 10],
     /// σ of x, y, z, m
-    pub sd: Vec<[f64; 3]>,
+    sd: [Vec<f64>; 3],
+    /// yaw of the orientation, rad
+    yaw: Vec<f64>,
     /// the `zupt` column (none for strapdown)
-    pub zupt: Option<Vec<bool>>,
+    zupt: Option<Vec<bool>>,
 }
 
+/// The state columns' names, in the state's order.
+const STATE_COLUMNS: [&str; 10] = ["x", "y", "z", "vx", "vy", "vz", "q0", "q1", "q2", "q3"];
+
 impl TrackPart {
-    /// Samples `idx` of the dead reckoning's track (with its ZUPT flags, or without the column).
-    pub fn of_dr(tr: &DrTrack, idx: &[usize], zupt: bool) -> Self {
+    /// An empty part with room for `n` rows, with the `zupt` column or without it.
+    pub fn with_capacity(n: usize, zupt: bool) -> Self {
+        let col = || Vec::with_capacity(n);
         TrackPart {
-            zupt: zupt.then(|| idx.iter().map(|&i| tr.flags[i].zupt).collect()),
-            ..Self::of_slices(&tr.t, &tr.x, &tr.sd, idx)
+            t: col(),
+            x: std::array::from_fn(|_| col()),
+            sd: std::array::from_fn(|_| col()),
+            yaw: col(),
+            zupt: zupt.then(|| Vec::with_capacity(n)),
         }
     }
 
-    /// Rows of the dead reckoning read back from its store (with their ZUPT flags).
-    pub fn of_dr_rows(rows: &[DrRow]) -> Self {
-        TrackPart {
-            t: rows.iter().map(|r| r.t).collect(),
-            x: rows.iter().map(|r| r.x).collect(),
-            sd: rows.iter().map(|r| r.sd).collect(),
-            zupt: Some(rows.iter().map(|r| r.flags.zupt).collect()),
+    /// One row (its ZUPT flag is dropped where the part has no `zupt` column).
+    pub fn push(&mut self, t: f64, x: &State, sd: &[f64; 3], zupt: bool) {
+        self.t.push(t);
+        for (c, v) in self.x.iter_mut().zip(x.iter()) {
+            c.push(*v);
         }
+        for (c, v) in self.sd.iter_mut().zip(sd) {
+            c.push(*v);
+        }
+        self.yaw.push(yaw_of(&nlos_core::motion::quat(x)));
+        if let Some(z) = &mut self.zupt {
+            z.push(zupt);
+        }
+    }
+
+    /// Samples `idx` of the dead reckoning's track (with its ZUPT flags, or without the column).
+    pub fn of_dr(tr: &DrTrack, idx: &[usize], zupt: bool) -> Self {
+        let mut p = Self::with_capacity(idx.len(), zupt);
+        for &i in idx {
+            p.push(tr.t[i], &tr.x[i], &tr.sd[i], tr.flags[i].zupt);
+        }
+        p
+    }
+
+    /// Samples `idx` of the dead reckoning's rows in its store (with their ZUPT flags).
+    pub fn of_dr_rows(rows: &mut Spill<DrRow>, idx: &[usize]) -> Result<Self, String> {
+        let mut p = Self::with_capacity(idx.len(), true);
+        each_stored_row(rows, idx, |r| p.push(r.t, &r.x, &r.sd, r.flags.zupt))?;
+        Ok(p)
     }
 
     /// Samples `idx` of a Kalman track given as slices (its `zupt` column all false: no ZUPT
     /// flag ever zeroes the filter's velocity).
     pub fn of_slices(t: &[f64], x: &[State], sd: &[[f64; 3]], idx: &[usize]) -> Self {
-        TrackPart {
-            t: idx.iter().map(|&i| t[i]).collect(),
-            x: idx.iter().map(|&i| x[i]).collect(),
-            sd: idx.iter().map(|&i| sd[i]).collect(),
-            zupt: Some(vec![false; idx.len()]),
+        let mut p = Self::with_capacity(idx.len(), true);
+        for &i in idx {
+            p.push(t[i], &x[i], &sd[i], false);
         }
-    }
-
-    /// The Kalman filter's rows (its `zupt` column all false).
-    pub fn of_rows(rows: impl Iterator<Item = TrackRow>) -> Self {
-        let mut p = TrackPart::default();
-        for r in rows {
-            p.t.push(r.t);
-            p.x.push(r.x);
-            p.sd.push(r.sd);
-        }
-        p.zupt = Some(vec![false; p.t.len()]);
         p
     }
 
-    /// The rows as the track's table (the times and flags moved into it).
+    /// Samples `idx` of the Kalman filter's rows in its store (its `zupt` column all false).
+    pub fn of_rows(rows: &mut Spill<TrackRow>, idx: &[usize]) -> Result<Self, String> {
+        let mut p = Self::with_capacity(idx.len(), true);
+        each_stored_row(rows, idx, |r| p.push(r.t, &r.x, &r.sd, false))?;
+        Ok(p)
+    }
+
+    /// The rows as the track's table (the columns moved into it).
     fn into_table(self) -> Table {
-        let n = self.t.len();
-        let col = |f: &dyn Fn(usize) -> f64| Column::F64((0..n).map(f).collect());
         let mut t = Table::new().with("t", Column::F64(self.t));
-        for (j, n) in ["x", "y", "z", "vx", "vy", "vz", "q0", "q1", "q2", "q3"]
-            .iter()
-            .enumerate()
-        {
-            t.push(n, col(&|i| self.x[i][j]));
+        for (n, c) in STATE_COLUMNS.iter().zip(self.x) {
+            t.push(n, Column::F64(c));
         }
-        for (j, n) in ["sd_x", "sd_y", "sd_z"].iter().enumerate() {
-            t.push(n, col(&|i| self.sd[i][j]));
+        for (n, c) in ["sd_x", "sd_y", "sd_z"].iter().zip(self.sd) {
+            t.push(n, Column::F64(c));
         }
-        t.push(
-            "yaw",
-            col(&|i| yaw_of(&nlos_core::motion::quat(&self.x[i]))),
-        );
+        t.push("yaw", Column::F64(self.yaw));
         if let Some(z) = self.zupt {
             t.push("zupt", Column::Bool(z));
         }
@@ -110,19 +126,23 @@ pub fn write_track(
     })
 }
 
-/// The rows at samples `idx` (ascending) of a store, read a stretch of at most 65 536 samples at
-/// a time (so that `--every` does not read the whole track at once).
-pub fn stored_rows<T: Record + Copy>(rows: &mut Spill<T>, idx: &[usize]) -> Result<Vec<T>, String> {
-    let mut got = Vec::with_capacity(idx.len());
+/// Each row at samples `idx` (ascending) of a store, in order, read a stretch of at most 65 536
+/// samples at a time into one buffer (so that `--every` does not read the whole track at once).
+pub fn each_stored_row<T: Record + Copy>(
+    rows: &mut Spill<T>,
+    idx: &[usize],
+    mut each: impl FnMut(&T),
+) -> Result<(), String> {
+    let mut stretch = Vec::new();
     let mut rest = idx;
     while let Some(&a) = rest.first() {
         let n = rest.partition_point(|&i| i < a + 65_536);
         let b = rest[n - 1] + 1;
-        let stretch = rows.read_range(a..b)?;
-        got.extend(rest[..n].iter().map(|&i| stretch[i - a]));
+        rows.read_range_into(a..b, &mut stretch)?;
+        rest[..n].iter().for_each(|&i| each(&stretch[i - a]));
         rest = &rest[n..];
     }
-    Ok(got)
+    Ok(())
 }
 
 /// The extracted signals (--signals).
