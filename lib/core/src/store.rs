@@ -40,6 +40,29 @@ impl<T> Store<T> for Vec<T> {
     }
 }
 
+/// A store that keeps nothing but the count of what it was given: for a run whose entries
+/// nobody reads (the start search's candidates keep no track), so that they cost no memory.
+/// `pop` gives nothing back.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct Discard {
+    len: usize,
+}
+
+impl<T> Store<T> for Discard {
+    fn push(&mut self, _: T) {
+        self.len += 1;
+    }
+    fn len(&self) -> usize {
+        self.len
+    }
+    fn truncate(&mut self, n: usize) {
+        self.len = self.len.min(n);
+    }
+    fn pop(&mut self) -> Option<T> {
+        None
+    }
+}
+
 /// An entry written as a fixed number of f64 (bit for bit: it reads back equal).
 pub trait Record: Sized {
     /// The number of f64 of one entry.
@@ -85,6 +108,20 @@ impl Record for Node10 {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_discarding_store_counts_and_cuts_back_like_a_vec_but_keeps_nothing() {
+        let (mut d, mut v) = (Discard::default(), Vec::new());
+        for i in 0..5 {
+            Store::push(&mut d, i);
+            Store::push(&mut v, i);
+        }
+        Store::<i32>::truncate(&mut d, 3);
+        Store::truncate(&mut v, 3);
+        Store::<i32>::truncate(&mut d, 7);
+        assert_eq!(Store::<i32>::len(&d), Store::len(&v));
+        assert_eq!(Store::<i32>::pop(&mut d), None);
+    }
+
     use super::*;
 
     #[test]

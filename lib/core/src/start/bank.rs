@@ -6,8 +6,8 @@
 
 use super::Candidate;
 use crate::dr::{Signals, Start};
-use crate::fusion::{self, Diag, Event, EventKind, FuseConfig, Geometry, TrackRow};
-use crate::store::Node10;
+use crate::fusion::{self, Diag, Event, EventKind, FuseConfig, Geometry};
+use crate::store::{Discard, Node10};
 use nalgebra::Vector3;
 use rayon::prelude::*;
 
@@ -65,7 +65,7 @@ pub struct Scored {
 /// One candidate's run and its misfit so far.
 struct Scoring<'a, 's> {
     yaw: f64,
-    run: fusion::Run<'a, 's, Vec<Node10>, Vec<TrackRow>>,
+    run: fusion::Run<'a, 's, Vec<Node10>, Discard>,
     cost: f64,
     readings: usize,
     stopped: bool,
@@ -126,7 +126,8 @@ impl Bank<'_> {
             .zip(sigs.iter_mut().zip(nodes.iter_mut()))
             .map(|((&yaw, inp), (sig, nodes))| Scoring {
                 yaw,
-                run: fusion::Run::new(inp, sig, nodes, Vec::new()),
+                // the misfit is read from the updates' diagnostics: no track is kept
+                run: fusion::Run::new(inp, sig, nodes, Discard::default()),
                 cost: 0.0,
                 readings: 0,
                 stopped: false,
