@@ -6,7 +6,11 @@
 
 use crate::inertial::delta_r;
 use crate::rotation::{m_delta_q, rot_matrix};
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3, Vector4};
+use nalgebra::allocator::Allocator;
+use nalgebra::{
+    DefaultAllocator, Dim, Matrix, Matrix3, MatrixView, OMatrix, SMatrix, SVector, Storage,
+    Vector3, Vector4, U1, U10, U3, U4,
+};
 
 /// The state vector (5.21).
 pub type State = SVector<f64, 10>;
@@ -249,23 +253,33 @@ pub fn f_q_ft(f: &Cov, q: &Cov) -> Cov {
     let fp = f.fixed_rows::<3>(0);
     let fv = f.fixed_view::<3, 7>(3, 3);
     let fq = f.fixed_view::<4, 4>(6, 6);
-    // T = F Q by row blocks, then R_ab = T_a F_bᵀ over the columns where F_b is not zero
-    let tp = fp * q;
-    let tv = fv * q.fixed_rows::<7>(3);
-    let tq = fq * q.fixed_rows::<4>(6);
+    // T = F Q by row blocks, each over the columns R = T Fᵀ reads of it (the upper blocks),
+    // then R_ab = T_a F_bᵀ over the columns where F_b is not zero
+    let dt = position_rows_dt(f);
+    let xp = f.fixed_view::<3, 4>(0, 6);
+    let tp = match dt {
+        Some(dt) => position_rows_times(dt, &xp, q),
+        None => fp * q,
+    };
+    let tv = fv * q.fixed_view::<7, 7>(3, 3);
+    let tq = fq * q.fixed_view::<4, 4>(6, 6);
     let mut r = Cov::zeros();
-    r.fixed_view_mut::<3, 3>(0, 0)
-        .copy_from(&(tp * fp.transpose()));
+    // R_pp = T_p F_pᵀ = (F_p T_pᵀ)ᵀ, each entry summed in the same order
+    let rpp = match dt {
+        Some(dt) => position_rows_times(dt, &xp, &tp.transpose()).transpose(),
+        None => tp * fp.transpose(),
+    };
+    r.fixed_view_mut::<3, 3>(0, 0).copy_from(&rpp);
     r.fixed_view_mut::<3, 3>(0, 3)
         .copy_from(&(tp.fixed_columns::<7>(3) * fv.transpose()));
     r.fixed_view_mut::<3, 4>(0, 6)
         .copy_from(&(tp.fixed_columns::<4>(6) * fq.transpose()));
     r.fixed_view_mut::<3, 3>(3, 3)
-        .copy_from(&(tv.fixed_columns::<7>(3) * fv.transpose()));
+        .copy_from(&(tv * fv.transpose()));
     r.fixed_view_mut::<3, 4>(3, 6)
-        .copy_from(&(tv.fixed_columns::<4>(6) * fq.transpose()));
+        .copy_from(&(tv.fixed_columns::<4>(3) * fq.transpose()));
     r.fixed_view_mut::<4, 4>(6, 6)
-        .copy_from(&(tq.fixed_columns::<4>(6) * fq.transpose()));
+        .copy_from(&(tq * fq.transpose()));
     // the lower blocks mirror the upper ones; the diagonal blocks made symmetric
     for i in 0..10 {
         for j in 0..i {
@@ -280,6 +294,43 @@ pub fn f_q_ft(f: &Cov, q: &Cov) -> Cov {
         }
     }
     r
+}
+
+/// Δt where F's position rows are `[I, Δt·I, X]` (every transition of (5.22): ṗ = v, the
+/// quaternion columns X free), else `None`.
+fn position_rows_dt(f: &Cov) -> Option<f64> {
+    let dt = f[(0, 3)];
+    let pattern = (0..3).all(|i| {
+        (0..6).all(|j| {
+            let want = match j {
+                _ if j == i => 1.0,
+                _ if j == i + 3 => dt,
+                _ => 0.0,
+            };
+            f[(i, j)] == want
+        })
+    });
+    pattern.then_some(dt)
+}
+
+/// `[I, Δt·I, X] A` for the position rows of [`position_rows_dt`], each entry summed in the
+/// order of the full product (its zero terms add nothing, its unit ones are exact): the same bits.
+fn position_rows_times<C: Dim, S: Storage<f64, U10, C>>(
+    dt: f64,
+    x: &MatrixView<f64, U3, U4, U1, U10>,
+    a: &Matrix<f64, U10, C, S>,
+) -> OMatrix<f64, U3, C>
+where
+    DefaultAllocator: Allocator<U3, C>,
+{
+    let (_, c) = a.shape_generic();
+    OMatrix::<f64, U3, C>::from_fn_generic(U3, c, |i, j| {
+        let mut s = a[(i, j)] + dt * a[(3 + i, j)];
+        for k in 0..4 {
+            s += x[(i, k)] * a[(6 + k, j)];
+        }
+        s
+    })
 }
 
 /// `F A` for any `a`: with the block pattern of [`motion_pattern`] about 670 products instead of
@@ -451,6 +502,31 @@ mod tests {
         }
         assert!(motion_pattern(&transition(&x, &w, &u, 0.005, true)));
         assert!(!motion_pattern(&dense));
+    }
+
+    /// The block product sums each entry as the full product does, without its zero terms.
+    #[test]
+    fn the_block_product_gives_the_full_products_bits_on_its_upper_blocks() {
+        let x = state(quat_normalize(&Vector4::new(0.9, 0.1, -0.2, 0.3)));
+        let m = Cov::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 * 0.01 - 0.04);
+        let q = m * m.transpose() + Cov::identity() * 1e-3;
+        for (i, full) in [true, false].into_iter().enumerate() {
+            let w = Vector3::new(0.05, -0.02, 0.4 + i as f64);
+            let f = transition(&x, &w, &Vector3::new(0.3, 0.1, -0.05), 0.005, full);
+            assert_eq!(position_rows_dt(&f), Some(0.005));
+            let (got, want) = (f_q_ft(&f, &q), f * q * f.transpose());
+            for a in 0..10 {
+                for b in a..10 {
+                    // the diagonal blocks are averaged with their mirror: compare the others
+                    if block_of(a) != block_of(b) {
+                        assert_eq!(got[(a, b)].to_bits(), want[(a, b)].to_bits(), "({a}, {b})");
+                    }
+                }
+            }
+        }
+        let mut other = transition(&x, &Vector3::zeros(), &Vector3::zeros(), 0.005, true);
+        other[(1, 4)] = 0.01;
+        assert_eq!(position_rows_dt(&other), None);
     }
 
     /// (5.52)'s noise as (5.34) and (5.62) write its factors, every pair summed over all ten rows.
