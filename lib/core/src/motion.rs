@@ -334,18 +334,31 @@ where
 }
 
 /// `F A` for any `a`: with the block pattern of [`motion_pattern`] about 670 products instead of
-/// 1 000 (the smoother's transition over a span is the product of its samples' F).
+/// 1 000, 360 when `a` has the pattern too (the smoother's transition over a span is the product
+/// of its samples' F, which keeps it); the position rows without their zero and unit terms.
 pub fn f_times(f: &Cov, a: &Cov) -> Cov {
     if !motion_pattern(f) {
         return f * a;
     }
     let mut r = Cov::zeros();
-    r.fixed_rows_mut::<3>(0)
-        .copy_from(&(f.fixed_rows::<3>(0) * a));
-    r.fixed_rows_mut::<3>(3)
-        .copy_from(&(f.fixed_view::<3, 7>(3, 3) * a.fixed_rows::<7>(3)));
-    r.fixed_rows_mut::<4>(6)
-        .copy_from(&(f.fixed_view::<4, 4>(6, 6) * a.fixed_rows::<4>(6)));
+    let tp = match position_rows_dt(f) {
+        Some(dt) => position_rows_times(dt, &f.fixed_view::<3, 4>(0, 6), a),
+        None => f.fixed_rows::<3>(0) * a,
+    };
+    r.fixed_rows_mut::<3>(0).copy_from(&tp);
+    let (fv, fq) = (f.fixed_view::<3, 7>(3, 3), f.fixed_view::<4, 4>(6, 6));
+    if motion_pattern(a) {
+        // the velocity and quaternion rows of `a` are zero left of their own block
+        r.fixed_view_mut::<3, 7>(3, 3)
+            .copy_from(&(fv * a.fixed_view::<7, 7>(3, 3)));
+        r.fixed_view_mut::<4, 4>(6, 6)
+            .copy_from(&(fq * a.fixed_view::<4, 4>(6, 6)));
+    } else {
+        r.fixed_rows_mut::<3>(3)
+            .copy_from(&(fv * a.fixed_rows::<7>(3)));
+        r.fixed_rows_mut::<4>(6)
+            .copy_from(&(fq * a.fixed_rows::<4>(6)));
+    }
     r
 }
 
@@ -500,6 +513,12 @@ mod tests {
             let err = (f_times(&f, &m) - f * m).abs().max() / (f * m).abs().max();
             assert!(err < 1e-14, "{err}");
         }
+        // a product of transitions keeps the pattern: its F A is F A to the bit
+        let a = transition(&x, &w, &u, 0.005, false) * transition(&x, &u, &w, 0.005, true);
+        assert!(motion_pattern(&a));
+        let f = transition(&x, &w, &u, 0.005, true);
+        let bits = |c: &Cov| c.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&f_times(&f, &a)), bits(&(f * a)));
         assert!(motion_pattern(&transition(&x, &w, &u, 0.005, true)));
         assert!(!motion_pattern(&dense));
     }
