@@ -174,12 +174,15 @@ fn process(
         tx.send(p)
             .map_err(|_| anyhow::anyhow!("the run stopped reading the processed signals"))
     };
-    let mut hand_over = |s: Signals| -> anyhow::Result<()> {
+    // returns whether the head is still to be handed over
+    let mut hand_over = |s: Signals| -> anyhow::Result<bool> {
         for a in (0..s.dt.len()).step_by(PIECE) {
             let e = (a + PIECE).min(s.dt.len());
             send(Piece::Rows((a..e).map(|k| s.row(k)).collect()))?;
         }
-        let Some(w) = &mut whole else { return Ok(()) };
+        let Some(w) = &mut whole else {
+            return Ok(false);
+        };
         // only the head's rows are kept (the stream hands over tens of thousands at a time)
         let need = head.saturating_sub(w.dt.len());
         match s.dt.len() > need {
@@ -188,24 +191,30 @@ fn process(
             false => w.append(s),
         }
         match (w.dt.len() >= head, whole.take()) {
-            (true, Some(w)) => send(Piece::Head(Box::new(w))),
+            (true, Some(w)) => send(Piece::Head(Box::new(w))).map(|()| false),
             (_, w) => {
                 whole = w;
-                Ok(())
+                Ok(true)
             }
         }
     };
     // already checked by the first reading
+    let mut head_pending = true;
     read_batches(path, false, |batch| {
         let b = &batch.imu;
-        for a in (0..b.t.len()).step_by(CHUNK) {
-            let e = (a + CHUNK).min(b.t.len());
+        let mut a = 0;
+        while a < b.t.len() {
+            // pieces until the start search's window is handed over (the run waits for it;
+            // the stream gives the same rows whatever its chunks), then whole chunks
+            let chunk = if head_pending { PIECE } else { CHUNK };
+            let e = (a + chunk).min(b.t.len());
             stream.push(&ImuSlices {
                 t: &b.t[a..e],
                 acc: b.acc.map(|c| &c[a..e]),
                 gyr: b.gyr.map(|c| &c[a..e]),
             });
-            hand_over(stream.take())?;
+            head_pending = hand_over(stream.take())?;
+            a = e;
         }
         Ok(())
     })?;
