@@ -16,8 +16,10 @@ use std::thread::JoinHandle;
 use super::baro::BaroFeed;
 use super::imu::{read_batches, scan_imu, Imu};
 
-/// Samples pushed into the stream at a time.
-const CHUNK: usize = 1 << 16;
+/// Samples pushed into the stream at a time: the run waits for the start search's window, which
+/// the stream hands over about 900 samples after they are pushed, and small chunks keep the
+/// stream's own buffers small (the rows are the same whatever the chunks).
+const CHUNK: usize = 1 << 13;
 /// Rows handed over from the processing thread at a time.
 const PIECE: usize = 8192;
 /// Pieces that may wait to be taken (about 1.4 MB each).
@@ -174,15 +176,12 @@ fn process(
         tx.send(p)
             .map_err(|_| anyhow::anyhow!("the run stopped reading the processed signals"))
     };
-    // returns whether the head is still to be handed over
-    let mut hand_over = |s: Signals| -> anyhow::Result<bool> {
+    let mut hand_over = |s: Signals| -> anyhow::Result<()> {
         for a in (0..s.dt.len()).step_by(PIECE) {
             let e = (a + PIECE).min(s.dt.len());
             send(Piece::Rows((a..e).map(|k| s.row(k)).collect()))?;
         }
-        let Some(w) = &mut whole else {
-            return Ok(false);
-        };
+        let Some(w) = &mut whole else { return Ok(()) };
         // only the head's rows are kept (the stream hands over tens of thousands at a time)
         let need = head.saturating_sub(w.dt.len());
         match s.dt.len() > need {
@@ -191,30 +190,24 @@ fn process(
             false => w.append(s),
         }
         match (w.dt.len() >= head, whole.take()) {
-            (true, Some(w)) => send(Piece::Head(Box::new(w))).map(|()| false),
+            (true, Some(w)) => send(Piece::Head(Box::new(w))),
             (_, w) => {
                 whole = w;
-                Ok(true)
+                Ok(())
             }
         }
     };
     // already checked by the first reading
-    let mut head_pending = true;
     read_batches(path, false, |batch| {
         let b = &batch.imu;
-        let mut a = 0;
-        while a < b.t.len() {
-            // pieces until the start search's window is handed over (the run waits for it;
-            // the stream gives the same rows whatever its chunks), then whole chunks
-            let chunk = if head_pending { PIECE } else { CHUNK };
-            let e = (a + chunk).min(b.t.len());
+        for a in (0..b.t.len()).step_by(CHUNK) {
+            let e = (a + CHUNK).min(b.t.len());
             stream.push(&ImuSlices {
                 t: &b.t[a..e],
                 acc: b.acc.map(|c| &c[a..e]),
                 gyr: b.gyr.map(|c| &c[a..e]),
             });
-            head_pending = hand_over(stream.take())?;
-            a = e;
+            hand_over(stream.take())?;
         }
         Ok(())
     })?;
