@@ -182,7 +182,7 @@ fn process(
             send(Piece::Rows((a..e).map(|k| s.row(k)).collect()))?;
         }
         let Some(w) = &mut whole else { return Ok(()) };
-        // only the head's rows are kept (the stream hands over tens of thousands at a time)
+        // only the head's rows are kept (a hand-over may reach past it)
         let need = head.saturating_sub(w.dt.len());
         match s.dt.len() > need {
             true if need > 0 => w.append(s.prefix(need)),
