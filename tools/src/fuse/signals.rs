@@ -235,14 +235,25 @@ pub struct SpilledRows {
 }
 
 impl SpilledRows {
+    /// Take the next piece the processing hands over: its rows into the store, or the first
+    /// samples' signals (returned). An error once it hands over nothing more.
+    fn take_piece(&mut self) -> anyhow::Result<Option<Signals>> {
+        let Some(feed) = self.feed.as_mut() else {
+            bail!("{} of {} rows processed", self.store.len(), self.n);
+        };
+        match feed.rx.recv() {
+            Ok(Piece::Rows(rows)) => rows.into_iter().for_each(|r| self.store.push(r)),
+            Ok(Piece::Head(whole)) => return Ok(Some(*whole)),
+            Err(_) => return Err(feed.ended()),
+        }
+        Ok(None)
+    }
+
     /// Take the rows handed over until the first samples' signals come.
     fn take_head(&mut self) -> anyhow::Result<Signals> {
-        let feed = self.feed.as_mut().expect("the processing runs");
         loop {
-            match feed.rx.recv() {
-                Ok(Piece::Rows(rows)) => rows.into_iter().for_each(|r| self.store.push(r)),
-                Ok(Piece::Head(whole)) => return Ok(*whole),
-                Err(_) => return Err(feed.ended()),
+            if let Some(whole) = self.take_piece()? {
+                return Ok(whole);
             }
         }
     }
@@ -250,14 +261,7 @@ impl SpilledRows {
     /// Take the rows handed over until `n` are in the store.
     fn take_to(&mut self, n: usize) -> Result<(), String> {
         while self.store.len() < n {
-            let Some(feed) = self.feed.as_mut() else {
-                return Err(format!("{} of {} rows processed", self.store.len(), self.n));
-            };
-            match feed.rx.recv() {
-                Ok(Piece::Rows(rows)) => rows.into_iter().for_each(|r| self.store.push(r)),
-                Ok(Piece::Head(_)) => {}
-                Err(_) => return Err(feed.ended().to_string()),
-            }
+            self.take_piece().map_err(|e| e.to_string())?;
         }
         Ok(())
     }
@@ -297,10 +301,10 @@ impl SignalRows for SpilledRows {
         if !(self.from..self.from + self.buf.len()).contains(&k) {
             let got = self.take_to(k + 1).and_then(|()| {
                 let end = (k + READ).min(self.store.len());
-                self.store.read_range(k..end)
+                self.store.read_range_into(k..end, &mut self.buf)
             });
             match got {
-                Ok(rows) => (self.buf, self.from) = (rows, k),
+                Ok(()) => self.from = k,
                 Err(e) => {
                     // the run goes on with NaN; its outputs are refused by `check`
                     self.error.get_or_insert(e);

@@ -195,7 +195,11 @@ pub fn search_heading(hp: &HeadingProblem, sc: &SearchConfig) -> Option<HeadingS
     } = *hp;
     let w = Window::of(hp, sc);
     let (i0, k, t_end) = (w.i0, w.k, w.t_end);
-    let sig_k = sig.prefix(k);
+    // the window's signals: a caller that kept exactly them lends them
+    let sig_k = match sig.dt.len() == k {
+        true => std::borrow::Cow::Borrowed(sig),
+        false => std::borrow::Cow::Owned(sig.prefix(k)),
+    };
     let mut ev: Vec<Event> = events.iter().filter(|e| e.t() <= t_end).cloned().collect();
     // the filter takes its events in time order; a caller's may come a kind at a time
     ev.sort_by(|a, b| a.t().total_cmp(&b.t()));
