@@ -7,6 +7,10 @@
 //! A file that cannot be made or written is no spill: the entries stay in memory and
 //! [`Spill::warning`] says why. A spilled chunk that cannot be read back ends `pop` early and
 //! [`Spill::error`] says why: the caller must not use what it got.
+//!
+//! A reader that only goes forwards says which entries it will not read again
+//! ([`Spill::forget_before`]): they leave memory without being written, and the file is written
+//! over from its start once it holds none that are still wanted.
 
 use nlos_core::store::{Record, Store};
 use std::fs::File;
@@ -22,8 +26,12 @@ pub struct Spill<T: Record> {
     dir: PathBuf,
     /// the newest entries
     mem: Vec<T>,
-    /// the oldest entries, in the file (its first `on_disk` records)
-    on_disk: usize,
+    /// the index of the first entry in memory; the file holds entries `file_base..front`
+    front: usize,
+    /// the entry at the file's start (the ones before it were let go)
+    file_base: usize,
+    /// the entries before this one are not read again
+    gone: usize,
     file: Option<File>,
     /// entries moved to (or read back from) the file at a time
     chunk: usize,
@@ -43,7 +51,9 @@ impl<T: Record> Spill<T> {
         Self {
             dir: dir.to_path_buf(),
             mem: Vec::new(),
-            on_disk: 0,
+            front: 0,
+            file_base: 0,
+            gone: 0,
             file: None,
             chunk,
             most_spilled: 0,
@@ -68,7 +78,20 @@ impl<T: Record> Spill<T> {
 
     /// How many entries are in the file now.
     pub fn spilled(&self) -> usize {
-        self.on_disk
+        self.front - self.file_base
+    }
+
+    /// The entries before `n` will not be read again (nor popped, nor truncated into): those
+    /// in memory go without being written once they are half of it, and the file starts
+    /// again from its beginning when it holds none of the others.
+    pub fn forget_before(&mut self, n: usize) {
+        self.gone = self.gone.max(n.min(self.len()));
+        let unwanted = self.gone.saturating_sub(self.front);
+        if unwanted >= BATCH.min(self.chunk) && 2 * unwanted >= self.mem.len() {
+            self.mem.drain(..unwanted);
+            self.front += unwanted;
+            self.file_base = self.front;
+        }
     }
 
     /// The most entries the file held at once.
@@ -82,13 +105,18 @@ impl<T: Record> Spill<T> {
             Some(f) => f,
             None => self.file.insert(tempfile::tempfile_in(&self.dir)?),
         };
+        // the entries let go are not written; the file holds only those when they reach it
+        let skip = self.gone.saturating_sub(self.front).min(self.chunk);
+        if skip > 0 {
+            self.file_base = self.front + skip;
+        }
         file.seek(SeekFrom::Start(
-            (self.on_disk * Self::record_bytes()) as u64,
+            ((self.front + skip - self.file_base) * Self::record_bytes()) as u64,
         ))?;
         // a batch of records at a time: the chunk is never copied whole
         let mut nums = vec![0.0; T::LEN];
         let mut bytes = Vec::with_capacity(BATCH * Self::record_bytes());
-        for batch in self.mem[..self.chunk].chunks(BATCH) {
+        for batch in self.mem[skip..self.chunk].chunks(BATCH) {
             bytes.clear();
             for x in batch {
                 x.write(&mut nums);
@@ -97,8 +125,8 @@ impl<T: Record> Spill<T> {
             file.write_all(&bytes)?;
         }
         self.mem.drain(..self.chunk);
-        self.on_disk += self.chunk;
-        self.most_spilled = self.most_spilled.max(self.on_disk);
+        self.front += self.chunk;
+        self.most_spilled = self.most_spilled.max(self.spilled());
         Ok(())
     }
 
@@ -123,14 +151,21 @@ impl<T: Record> Spill<T> {
         T: Clone,
     {
         out.clear();
-        let disk_end = r.end.min(self.on_disk);
+        if r.start < self.gone.max(self.file_base) && !r.is_empty() {
+            return Err(format!(
+                "entry {} was let go (entries before {} are not kept)",
+                r.start,
+                self.gone.max(self.file_base)
+            ));
+        }
+        let disk_end = r.end.min(self.front);
         if r.start < disk_end {
             self.read_file(r.start..disk_end, out)
                 .map_err(|e| self.read_error(e))?;
         }
-        if r.end > self.on_disk {
-            let from = r.start.max(self.on_disk) - self.on_disk;
-            out.extend_from_slice(&self.mem[from..r.end - self.on_disk]);
+        if r.end > self.front {
+            let from = r.start.max(self.front) - self.front;
+            out.extend_from_slice(&self.mem[from..r.end - self.front]);
         }
         Ok(())
     }
@@ -145,7 +180,8 @@ impl<T: Record> Spill<T> {
     /// The file's records `r`, appended to `out`.
     fn read_file(&mut self, r: std::ops::Range<usize>, out: &mut Vec<T>) -> std::io::Result<()> {
         let file = self.file.as_mut().ok_or(std::io::ErrorKind::NotFound)?;
-        file.seek(SeekFrom::Start((r.start * Self::record_bytes()) as u64))?;
+        let offset = (r.start - self.file_base) * Self::record_bytes();
+        file.seek(SeekFrom::Start(offset as u64))?;
         out.reserve(r.len());
         let mut nums = vec![0.0; T::LEN];
         let mut bytes = vec![0u8; BATCH.min(r.len()) * Self::record_bytes()];
@@ -167,11 +203,11 @@ impl<T: Record> Spill<T> {
 
     /// Read the file's last chunk back into memory (which is empty).
     fn load(&mut self) -> std::io::Result<()> {
-        let from = self.on_disk - self.chunk.min(self.on_disk);
+        let from = self.front - self.chunk.min(self.spilled());
         let mut mem = Vec::new();
-        self.read_file(from..self.on_disk, &mut mem)?;
+        self.read_file(from..self.front, &mut mem)?;
         self.mem = mem;
-        self.on_disk = from;
+        self.front = from;
         Ok(())
     }
 }
@@ -199,21 +235,22 @@ impl<T: Record> Store<T> for Spill<T> {
     }
 
     fn len(&self) -> usize {
-        self.on_disk + self.mem.len()
+        self.front + self.mem.len()
     }
 
     fn truncate(&mut self, n: usize) {
-        if n >= self.on_disk {
-            self.mem.truncate(n - self.on_disk);
+        assert!(n >= self.gone, "Spill::truncate into entries let go");
+        if n >= self.front {
+            self.mem.truncate(n - self.front);
         } else {
             // the file's records past `n` are written over by the next spill
-            self.on_disk = n;
+            self.front = n;
             self.mem.clear();
         }
     }
 
     fn pop(&mut self) -> Option<T> {
-        if self.mem.is_empty() && self.on_disk > 0 && self.error.is_none() {
+        if self.mem.is_empty() && self.spilled() > 0 && self.error.is_none() {
             if let Err(e) = self.load() {
                 self.error = Some(self.read_error(e));
             }
@@ -298,6 +335,73 @@ mod tests {
         assert!(s.error().is_none() && s.warning().is_none());
         // nothing is left in the folder: the file had no name
         assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 0);
+    }
+
+    #[test]
+    fn entries_let_go_are_not_written_and_the_file_starts_again() {
+        let d = tempfile::tempdir().unwrap();
+        // chunks of 1024 records (BATCH), 2048 in memory at most
+        let mut s: Spill<R> = Spill::new(d.path(), 2048 * 24 * 2);
+        let (n, lag) = (40_000, 3_000);
+        let mut most_wanted = 0;
+        for i in 0..n {
+            Store::push(&mut s, r(i));
+            if i % 500 == 0 && i >= lag {
+                // a reader `lag` entries behind the writer reads its next stretch, then lets
+                // the entries before it go
+                let from = i - lag;
+                assert_eq!(
+                    s.read_range(from..from + 700).unwrap(),
+                    (from..from + 700).map(r).collect::<Vec<_>>()
+                );
+                s.forget_before(from);
+                most_wanted = most_wanted.max(Store::len(&s) - from);
+            }
+        }
+        assert_eq!(Store::len(&s), n);
+        // the file held the entries still wanted and at most a chunk before them, never all
+        assert!(s.most_spilled() > 0, "the test must reach the file");
+        assert!(
+            s.most_spilled() <= most_wanted + 2048,
+            "{} spilled at most",
+            s.most_spilled()
+        );
+        let tail = n - lag - 500..n;
+        assert_eq!(
+            s.read_range(tail.clone()).unwrap(),
+            tail.map(r).collect::<Vec<_>>()
+        );
+        let e = s.read_range(10..20).unwrap_err();
+        assert!(e.contains("let go"), "{e}");
+    }
+
+    #[test]
+    fn in_memory_entries_let_go_leave_without_a_file() {
+        let d = tempfile::tempdir().unwrap();
+        let mut s: Spill<R> = Spill::new(d.path(), 1 << 20);
+        for i in 0..100_000 {
+            Store::push(&mut s, r(i));
+            if i % 4096 == 0 {
+                s.forget_before(i);
+            }
+        }
+        // never more than two forgetting intervals in memory, nothing in a file
+        assert!(s.mem.len() <= 2 * 4096, "{}", s.mem.len());
+        assert_eq!(s.most_spilled(), 0);
+        assert_eq!(
+            s.read_range(98_304..100_000).unwrap(),
+            (98_304..100_000).map(r).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    #[should_panic(expected = "let go")]
+    fn a_truncation_into_entries_let_go_is_refused() {
+        let d = tempfile::tempdir().unwrap();
+        let mut s: Spill<R> = Spill::new(d.path(), 1 << 20);
+        (0..10).for_each(|i| Store::push(&mut s, r(i)));
+        s.forget_before(5);
+        Store::truncate(&mut s, 3);
     }
 
     #[test]

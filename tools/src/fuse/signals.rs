@@ -314,6 +314,10 @@ impl SignalRows for SpilledRows {
         }
         self.buf[k - self.from]
     }
+
+    fn forget_before(&mut self, k: usize) {
+        self.store.forget_before(k);
+    }
 }
 
 #[cfg(test)]

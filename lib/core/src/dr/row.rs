@@ -60,6 +60,9 @@ pub trait SignalRows {
     }
     /// Sample `k` (< len).
     fn row(&mut self, k: usize) -> SignalRow;
+    /// The rows before `k` will not be read again: a store may let them go (whole signals
+    /// keep them).
+    fn forget_before(&mut self, _k: usize) {}
 }
 
 impl SignalRows for &Signals {

@@ -136,6 +136,8 @@ pub fn run_rows(
             flags,
         });
         if k % 8192 == 0 {
+            // forwards only: no row before this one is read again
+            sig.forget_before(k);
             progress(k);
         }
     }

@@ -479,6 +479,9 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
                 engine.checkpoint(*k, *ev);
             }
             if *k % 8192 == 0 {
+                // a re-run goes back to a kept checkpoint at the earliest
+                let oldest = engine.checkpoints.oldest_sample().unwrap_or(*k);
+                engine.sig.forget_before(oldest);
                 progress(*k);
             }
             *k += 1;

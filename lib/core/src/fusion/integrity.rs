@@ -178,6 +178,11 @@ impl Checkpoints {
         }
     }
 
+    /// The sample of the oldest checkpoint kept: no re-run goes back further.
+    pub(super) fn oldest_sample(&self) -> Option<usize> {
+        self.kept.front().map(|c| c.k)
+    }
+
     /// The latest checkpoint before `t` that is later than `after`; the later ones are dropped.
     pub(super) fn before(&mut self, t: f64, after: f64) -> Option<Checkpoint> {
         while self.kept.back().is_some_and(|c| c.t >= t) {

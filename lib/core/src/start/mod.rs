@@ -494,6 +494,70 @@ mod tests {
         assert_eq!(known.candidates.iter().filter(|c| c.complete).count(), 13);
     }
 
+    /// Signals that refuse a row the run said it would not read again.
+    struct Forgetful<'a> {
+        sig: &'a Signals,
+        gone: usize,
+    }
+
+    impl crate::dr::SignalRows for Forgetful<'_> {
+        fn len(&self) -> usize {
+            self.sig.dt.len()
+        }
+        fn row(&mut self, k: usize) -> crate::dr::SignalRow {
+            assert!(
+                k >= self.gone,
+                "row {k} read after the rows before {} were let go",
+                self.gone
+            );
+            self.sig.row(k)
+        }
+        fn forget_before(&mut self, k: usize) {
+            self.gone = self.gone.max(k);
+        }
+    }
+
+    #[test]
+    fn a_rerun_after_a_lost_lock_reads_no_row_the_run_let_go() {
+        // 60 s at rest, a slot every 50 ms (the checkpoints' queue is full by 26 s), and from
+        // 40.85 s slots 3 m off: the lock is lost at 41 s, just after the run let rows go (at
+        // sample 8192, 40.96 s), and the run goes back to a checkpoint before both
+        let p = at_rest_problem();
+        let n = 12_000;
+        let t: Vec<f64> = (0..n).map(|i| i as f64 * 0.005).collect();
+        let sig = at_rest(n);
+        let off = p.pos + Vector3::new(3.0, 0.0, 0.0);
+        let events: Vec<Event> = (1..1200)
+            .map(|i| {
+                let ti = 0.05 * i as f64;
+                slot_at(ti, &p.geo, if ti < 40.84 { &p.pos } else { &off }, p.yaw)
+            })
+            .collect();
+        let start = Start::at_rest(p.pos, p.yaw);
+        let inputs = fusion::Inputs {
+            t: &t,
+            start: &start,
+            cfg: &FuseConfig::default(),
+            geo: &p.geo,
+            events: &events,
+            smooth: true,
+        };
+        let whole = fusion::run(&inputs, &sig, |_| {});
+        let mut forgetful = Forgetful { sig: &sig, gone: 0 };
+        let mut nodes = Vec::new();
+        let kept = fusion::run_with(&inputs, &mut forgetful, &mut nodes, Vec::new(), |_| {});
+        let rerun = whole.lost_locks.first().and_then(|l| l.rerun_from_t);
+        assert!(rerun.is_some_and(|r| r < 40.96), "{:?}", whole.lost_locks);
+        assert!(
+            forgetful.gone > 2000,
+            "rows before {} let go",
+            forgetful.gone
+        );
+        assert_eq!(kept.rows, whole.rows);
+        assert_eq!(kept.smooth_x, whole.smooth_x);
+        assert_eq!(kept.lost_locks, whole.lost_locks);
+    }
+
     #[test]
     #[should_panic(expected = "not in time order")]
     fn the_filter_refuses_events_out_of_time_order() {
