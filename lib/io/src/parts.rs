@@ -155,6 +155,11 @@ impl<'p> Sink<'p> {
     }
 }
 
+/// The codec of every Parquet file written: Snappy, which every Parquet reader has, and which
+/// writes and reads our float tables several times faster than zstd for about 15 % more bytes
+/// (docs/benchmarks.md, "Parquet's codec").
+const CODEC: pl::ParquetCompression = pl::ParquetCompression::Snappy;
+
 /// A Parquet writer at `path` with the provenance, its schema and first row group from `first`.
 fn batched_writer(
     path: &Path,
@@ -164,6 +169,7 @@ fn batched_writer(
     let bad = |e: pl::PolarsError| parquet_error(path, e);
     let file = File::create(path).map_err(|e| IoError::os(path, e))?;
     let mut w = pl::ParquetWriter::new(file)
+        .with_compression(CODEC)
         .with_key_value_metadata(Some(pl::KeyValueMetadata::from_static(prov.pairs())))
         .batched(first.schema())
         .map_err(bad)?;
@@ -240,6 +246,25 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn every_column_chunk_is_written_with_the_codec() {
+        let d = tempfile::tempdir().unwrap();
+        let path = d.path().join("a.parquet");
+        let prov = Provenance::now("test", "0", vec!["x".into()]);
+        table(270_000, 0.5).write(&path, &prov).unwrap();
+        let meta = crate::columns::parquet_metadata(&path).unwrap();
+        let codecs: Vec<String> = (meta.row_groups.iter())
+            .flat_map(|rg| rg.parquet_columns().iter())
+            .map(|c| format!("{:?}", c.compression()))
+            .collect();
+        assert_eq!(codecs.len(), 4, "two row groups of two columns");
+        assert!(
+            codecs.iter().all(|c| *c == format!("{CODEC:?}")),
+            "{codecs:?}"
+        );
+        assert_eq!(format!("{CODEC:?}"), "Snappy");
     }
 
     #[test]
