@@ -338,6 +338,19 @@ impl Lms {
         }
         e
     }
+
+    /// [`Lms::adapt`] on `x` towards `d`, then [`Lms::output`] for `y` with the adapted
+    /// coefficients, in one pass: the same numbers bit for bit.
+    pub fn adapt_then_output(&mut self, x: &[f64], d: f64, y: &[f64]) -> f64 {
+        let step = self.nu * (d - self.output(x));
+        // the sum starts where `Iterator::sum` starts and adds in the same order
+        let mut out: f64 = std::iter::empty::<f64>().sum();
+        for ((h, &xi), &yi) in self.h.iter_mut().zip(x).zip(y) {
+            *h += step * xi;
+            out += *h * yi;
+        }
+        out
+    }
 }
 
 /// Barometric height with the differential LMS filter (seed 5.3.2.4): the LMS filter adapts on
@@ -373,12 +386,10 @@ pub struct BaroHeights {
     n: usize,
     p0: f64,
     z_ref: f64,
-    /// the last `n` reference and mobile pressures
-    win_ref: std::collections::VecDeque<f64>,
-    win_mob: std::collections::VecDeque<f64>,
-    /// the windows made contiguous for the filter
-    buf_ref: Vec<f64>,
-    buf_mob: Vec<f64>,
+    /// the last `n` reference and mobile pressures, each written at `i` and `i + n` of 2n
+    /// slots (`i` the sample's index mod n): the window in order is `[i + 1, i + 1 + n)`
+    ring_ref: Vec<f64>,
+    ring_mob: Vec<f64>,
     seen: usize,
 }
 
@@ -390,10 +401,8 @@ impl BaroHeights {
             n,
             p0,
             z_ref,
-            win_ref: Default::default(),
-            win_mob: Default::default(),
-            buf_ref: Vec::with_capacity(n),
-            buf_mob: Vec::with_capacity(n),
+            ring_ref: vec![0.0; 2 * n],
+            ring_mob: vec![0.0; 2 * n],
             seen: 0,
         }
     }
@@ -401,22 +410,20 @@ impl BaroHeights {
     /// The next sample's mobile and reference pressure (mbar) and temperature (°C); the
     /// heights now known are appended to `out`.
     pub fn push(&mut self, p_mobile: f64, p_ref: f64, temp_c: f64, out: &mut Vec<f64>) {
-        self.win_ref.push_back(p_ref);
-        self.win_mob.push_back(p_mobile);
-        if self.win_ref.len() > self.n {
-            self.win_ref.pop_front();
-            self.win_mob.pop_front();
-        }
-        self.seen += 1;
-        if self.seen < self.n || self.n == 0 {
+        let n = self.n;
+        if n == 0 {
+            self.seen += 1;
             return;
         }
-        self.buf_ref.clear();
-        self.buf_ref.extend(self.win_ref.iter());
-        self.buf_mob.clear();
-        self.buf_mob.extend(self.win_mob.iter());
-        self.lms.adapt(&self.buf_ref, self.p0);
-        let y = self.lms.output(&self.buf_mob);
+        let i = self.seen % n;
+        (self.ring_ref[i], self.ring_ref[i + n]) = (p_ref, p_ref);
+        (self.ring_mob[i], self.ring_mob[i + n]) = (p_mobile, p_mobile);
+        self.seen += 1;
+        if self.seen < n {
+            return;
+        }
+        let w = i + 1..i + 1 + n;
+        let y = (self.lms).adapt_then_output(&self.ring_ref[w.clone()], self.p0, &self.ring_mob[w]);
         let z =
             crate::baro::height_from_pressure(y, self.p0, crate::baro::kelvin(temp_c), self.z_ref);
         // the first n − 1 samples take the first full window's height
@@ -690,6 +697,33 @@ mod tests {
         let tail = &errs[errs.len() - 500..];
         let worst = tail.iter().cloned().fold(0.0, f64::max);
         assert!(worst < 0.05, "LMS error after convergence {worst} mbar");
+    }
+
+    #[test]
+    fn the_heights_a_sample_at_a_time_are_the_windows_filtered_directly_to_the_bit() {
+        let (n, m) = (7, 300);
+        let wave = |k: usize, a: f64| 1013.0 + a * ((k * 37 % 11) as f64 - 5.0) + 1e-3 * k as f64;
+        let p_ref: Vec<f64> = (0..m).map(|k| wave(k, 0.01)).collect();
+        let p_mob: Vec<f64> = (0..m).map(|k| wave(k + 3, 0.02) - 0.1).collect();
+        let temp = |k: usize| 20.0 + 0.01 * k as f64;
+        let mut streamed = Vec::new();
+        let mut h = BaroHeights::new(n, 1e-6, 1000.0, 0.5);
+        (0..m).for_each(|k| h.push(p_mob[k], p_ref[k], temp(k), &mut streamed));
+        h.finish(&mut streamed);
+        // the filter on each window as slices of the whole recording (5.6)–(5.12), (5.47)
+        let mut lms = Lms::new(n, 1e-6);
+        let mut direct = Vec::new();
+        for k in n - 1..m {
+            let w = k + 1 - n..k + 1;
+            lms.adapt(&p_ref[w.clone()], 1000.0);
+            let y = lms.output(&p_mob[w]);
+            let z = crate::baro::height_from_pressure(y, 1000.0, crate::baro::kelvin(temp(k)), 0.5);
+            let copies = if k == n - 1 { n } else { 1 };
+            direct.extend(std::iter::repeat_n(z, copies));
+        }
+        assert_eq!(streamed.len(), m);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&streamed), bits(&direct));
     }
 
     #[test]
