@@ -1,11 +1,15 @@
 //! What the plots draw of a track, gathered a sample at a time and bounded: the floor plan's
 //! positions (every tenth sample, fewer on a long track) and the horizontal error against the
-//! truth (every sample up to [`MAX_POINTS`], beyond that each bucket's smallest and largest).
+//! truth (every sample up to [`ERROR_POINTS`], beyond that each bucket's smallest and largest).
 
 use nalgebra::Vector3;
 
-/// Most points a track's error series keeps (two per bucket beyond it).
+/// Most points a track's floor plan keeps (twice the bound).
 pub const MAX_POINTS: usize = 200_000;
+
+/// Most points a track's error over time keeps (two per bucket beyond it): the 1300-pixel plot
+/// gets three buckets per pixel column, so the extremes draw the line every sample would.
+pub const ERROR_POINTS: usize = 8192;
 
 /// What the plots draw of one track.
 pub struct TrackPlot {
@@ -81,10 +85,10 @@ struct ErrorBuilder {
 impl ErrorBuilder {
     fn new(rows: usize) -> Self {
         ErrorBuilder {
-            bucket: if rows <= MAX_POINTS {
+            bucket: if rows <= ERROR_POINTS {
                 1
             } else {
-                rows.div_ceil(MAX_POINTS / 2)
+                rows.div_ceil(ERROR_POINTS / 2)
             },
             out: ErrorSeries::default(),
             n: 0,
@@ -148,7 +152,7 @@ mod tests {
     #[test]
     fn a_short_track_keeps_every_sample_and_a_long_one_its_extremes_within_the_bound() {
         let p = Vector3::new(1.0, 2.0, 0.0);
-        for rows in [1_000, MAX_POINTS + 1, 3 * MAX_POINTS] {
+        for rows in [1_000, ERROR_POINTS + 1, 3 * MAX_POINTS] {
             let mut b = PlotBuilder::new(rows, true);
             for i in 0..rows {
                 // a spike at one sample, NaN (outside the truth) over a stretch
@@ -164,7 +168,7 @@ mod tests {
             let plot = b.finish();
             let e = plot.error.unwrap();
             assert!(
-                e.t.len() <= MAX_POINTS && e.t.len() == e.e.len(),
+                e.t.len() <= ERROR_POINTS && e.t.len() == e.e.len(),
                 "{rows}: {}",
                 e.t.len()
             );
@@ -182,7 +186,7 @@ mod tests {
                 e.e.iter().any(|x| x.is_nan()),
                 "{rows}: the stretch outside the truth shows"
             );
-            if rows <= MAX_POINTS {
+            if rows <= ERROR_POINTS {
                 assert_eq!(e.t.len(), rows);
             }
             assert!(
