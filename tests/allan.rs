@@ -499,6 +499,51 @@ fn the_same_input_gives_the_same_bytes_whatever_the_thread_count() {
     }
 }
 
+/// Columns analysed one after the other (the second in the first one's memory) give each
+/// column's own curve: the same table rows as the column alone.
+#[test]
+fn each_column_of_several_is_the_column_analysed_alone() {
+    let d = tempfile::tempdir().unwrap();
+    let mut x: u64 = 11;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let n = 300_000;
+    let a: Vec<f64> = (0..n).map(|_| 50.0 + next()).collect();
+    let b: Vec<f64> = (0..n).map(|_| 0.01 * next()).collect();
+    let input = d.path().join("ab.parquet");
+    Table::new()
+        .with("a", nlos_io::Column::F64(a))
+        .with("b", nlos_io::Column::F64(b))
+        .write(
+            &input,
+            &nlos_io::provenance::Provenance::now("test", "0", vec![]),
+        )
+        .unwrap();
+    let run = |cols: &str| {
+        let out = d.path().join(format!("{}.csv", cols.replace(',', "-")));
+        let args = [input.to_str().unwrap(), "--columns", cols, "--rate", "200"];
+        let o = out.to_str().unwrap();
+        run_ok("allan", &[&args[..], &["--out", o, "-q"]].concat());
+        let t = Table::read(&out).unwrap();
+        let (ch, dev) = (t.strs("channel").unwrap(), t.f64s("dev").unwrap());
+        move |c: &str| -> Vec<f64> {
+            ch.iter()
+                .zip(&dev)
+                .filter(|(n, _)| *n == c)
+                .map(|(_, v)| *v)
+                .collect()
+        }
+    };
+    let (both, alone_b, alone_a) = (run("a,b"), run("b"), run("a"));
+    assert!(both("b").len() > 10);
+    assert_eq!(both("b"), alone_b("b"));
+    assert_eq!(both("a"), alone_a("a"));
+}
+
 /// `allan --kalibr` on the ADIS16405 recording: Kalibr's keys, each density the largest over the
 /// axes of the −½ line, against the published overlapping ADEV (σ(τ)·√τ at τ = 0.16 s, inside
 /// every axis' fitted range), converted to SI (deg/s → rad/s, g → m/s²).

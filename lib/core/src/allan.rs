@@ -189,6 +189,24 @@ impl PrefixBuilder {
         }
     }
 
+    /// [`PrefixBuilder::with_capacity`] writing into `buf`'s memory (emptied first; from
+    /// [`Prefix::into_buffer`]): a caller analysing column after column touches fresh pages once.
+    pub fn reusing(n: usize, mut buf: Vec<f64>) -> Self {
+        buf.clear();
+        buf.reserve_exact(n + 1);
+        Self {
+            s: buf,
+            ..Self::with_capacity(0)
+        }
+        .reserve_anchors(n)
+    }
+
+    fn reserve_anchors(mut self, n: usize) -> Self {
+        self.a_hi.reserve_exact((n >> SHIFT) + 2);
+        self.a_lo.reserve_exact((n >> SHIFT) + 2);
+        self
+    }
+
     /// The next samples of the signal.
     pub fn push(&mut self, xs: &[f64]) {
         if let Some(c) = self.c {
@@ -297,6 +315,11 @@ impl Prefix {
     /// Number of samples.
     pub fn len(&self) -> usize {
         self.n
+    }
+
+    /// The memory of the sums, for the next signal's [`PrefixBuilder::reusing`].
+    pub fn into_buffer(self) -> Vec<f64> {
+        self.s
     }
 
     /// Whether there are no samples.
@@ -1165,6 +1188,26 @@ mod tests {
             );
         }
         assert!(deviations(&p, Kind::Oadev, &[0, 200_000], 0.01, 0.683, &|_| ()).is_empty());
+    }
+
+    #[test]
+    fn sums_built_in_a_reused_buffer_are_the_fresh_ones_in_its_memory() {
+        let mut rng = Rng::new(7);
+        let first: Vec<f64> = (0..3 * BLOCK + 17).map(|_| rng.normal()).collect();
+        let second: Vec<f64> = (0..2 * BLOCK + 5).map(|_| 3.0 + rng.normal()).collect();
+        let buf = Prefix::new(&first).into_buffer();
+        let (at, cap) = (buf.as_ptr(), buf.capacity());
+        let mut b = PrefixBuilder::reusing(second.len(), buf);
+        b.push(&second[..100]);
+        b.push(&second[100..]);
+        let (reused, fresh) = (b.finish(), Prefix::new(&second));
+        assert_eq!(
+            (&reused.s, &reused.a_hi, &reused.a_lo),
+            (&fresh.s, &fresh.a_hi, &fresh.a_lo)
+        );
+        // a shorter signal fits: the same allocation, none made
+        let s = reused.into_buffer();
+        assert_eq!((s.as_ptr(), s.capacity()), (at, cap));
     }
 
     #[test]

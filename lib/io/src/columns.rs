@@ -138,10 +138,11 @@ pub trait ColumnSink {
     fn end(&mut self) -> Result<()>;
 }
 
-/// Most rows a Parquet batch holds (32 MB of f64): a row group larger than this is read in slices
+/// Most rows a Parquet batch holds (16 MB of f64): a row group larger than this is read in slices
 /// (polars decodes a whole row group to slice it, so slices cost more; most files have smaller
-/// groups).
-pub const BATCH_ROWS: usize = 1 << 22;
+/// groups). Half of 2²² rows: `allan`'s 72-hour file of 2²²-row groups peaked 40 MB lower and
+/// ran as fast (docs/benchmarks.md, "allan").
+pub const BATCH_ROWS: usize = 1 << 21;
 
 /// Read numeric columns one after the other, each in consecutive batches. For Parquet the batches
 /// are its row groups (sliced to at most [`BATCH_ROWS`] rows), decoded a few at a time (one per

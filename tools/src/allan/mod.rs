@@ -190,6 +190,8 @@ struct Analysis<'a> {
     current: Option<Reading>,
     channels: Vec<Channel>,
     t_compute: std::time::Duration,
+    /// the last column's prefix sums' memory, for the next column (its pages already touched)
+    spare: Vec<f64>,
 }
 
 impl ColumnSink for Analysis<'_> {
@@ -207,7 +209,7 @@ impl ColumnSink for Analysis<'_> {
             name,
             n,
             ms,
-            prefix: PrefixBuilder::with_capacity(n),
+            prefix: PrefixBuilder::reusing(n, std::mem::take(&mut self.spare)),
         });
         Ok(())
     }
@@ -238,7 +240,7 @@ impl ColumnSink for Analysis<'_> {
         let points = deviations(&prefix, req.kind, &ms, self.tau0, req.conf, &|k| {
             pb.inc(k as u64)
         });
-        drop(prefix);
+        self.spare = prefix.into_buffer();
         self.t_compute += t.elapsed();
         let coeffs = coefficients(&points);
         self.channels.push(Channel {
@@ -262,6 +264,7 @@ fn analyse(req: &Request, tau0: f64, rows: Option<RowRange>) -> anyhow::Result<V
         current: None,
         channels: Vec::new(),
         t_compute: std::time::Duration::ZERO,
+        spare: Vec::new(),
     };
     for_each_f64_column_batches(&req.input, &req.columns, &mut a)?;
     a.pb.finish_and_clear();
