@@ -181,12 +181,7 @@ pub struct PrefixBuilder {
 impl PrefixBuilder {
     /// A builder for about `n` samples (memory for the sums is reserved once).
     pub fn with_capacity(n: usize) -> Self {
-        Self {
-            s: Vec::with_capacity(n + 1),
-            a_hi: Vec::with_capacity((n >> SHIFT) + 2),
-            a_lo: Vec::with_capacity((n >> SHIFT) + 2),
-            ..Default::default()
-        }
+        Self::reusing(n, Vec::new())
     }
 
     /// [`PrefixBuilder::with_capacity`] writing into `buf`'s memory (emptied first; from
@@ -196,15 +191,10 @@ impl PrefixBuilder {
         buf.reserve_exact(n + 1);
         Self {
             s: buf,
-            ..Self::with_capacity(0)
+            a_hi: Vec::with_capacity((n >> SHIFT) + 2),
+            a_lo: Vec::with_capacity((n >> SHIFT) + 2),
+            ..Default::default()
         }
-        .reserve_anchors(n)
-    }
-
-    fn reserve_anchors(mut self, n: usize) -> Self {
-        self.a_hi.reserve_exact((n >> SHIFT) + 2);
-        self.a_lo.reserve_exact((n >> SHIFT) + 2);
-        self
     }
 
     /// The next samples of the signal.

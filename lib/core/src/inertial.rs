@@ -423,7 +423,9 @@ impl BaroHeights {
             return;
         }
         let w = i + 1..i + 1 + n;
-        let y = (self.lms).adapt_then_output(&self.ring_ref[w.clone()], self.p0, &self.ring_mob[w]);
+        let y = self
+            .lms
+            .adapt_then_output(&self.ring_ref[w.clone()], self.p0, &self.ring_mob[w]);
         let z =
             crate::baro::height_from_pressure(y, self.p0, crate::baro::kelvin(temp_c), self.z_ref);
         // the first n − 1 samples take the first full window's height

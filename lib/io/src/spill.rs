@@ -151,11 +151,11 @@ impl<T: Record> Spill<T> {
         T: Clone,
     {
         out.clear();
-        if r.start < self.gone.max(self.file_base) && !r.is_empty() {
+        // (the file's first entry is never past `gone`: it moves only to entries let go)
+        if r.start < self.gone && !r.is_empty() {
             return Err(format!(
                 "entry {} was let go (entries before {} are not kept)",
-                r.start,
-                self.gone.max(self.file_base)
+                r.start, self.gone
             ));
         }
         let disk_end = r.end.min(self.front);
