@@ -201,10 +201,12 @@ impl<T: Record> Spill<T> {
         Ok(())
     }
 
-    /// Read the file's last chunk back into memory (which is empty).
+    /// Read the file's last chunk back into memory (which is empty), into the memory's pages
+    /// (a fresh buffer per chunk would touch fresh pages at every load).
     fn load(&mut self) -> std::io::Result<()> {
         let from = self.front - self.chunk.min(self.spilled());
-        let mut mem = Vec::new();
+        let mut mem = std::mem::take(&mut self.mem);
+        mem.clear();
         self.read_file(from..self.front, &mut mem)?;
         self.mem = mem;
         self.front = from;

@@ -53,7 +53,8 @@ struct Args {
     smooth: bool,
     /// Kalman methods and dr: MB each of the processed signals, the track and the smoother's
     /// nodes held in memory (default 32: 17, 13 and 10 minutes at 200 Hz); a longer run keeps
-    /// the older ones in temporary files beside the track, which the system removes when fuse ends
+    /// the older ones in temporary files beside the track, which the system removes when fuse
+    /// ends. The IMU's columns (50 minutes) are read once when they fit, else twice
     #[arg(long, value_name = "MB")]
     memory: Option<usize>,
     /// MILPS as distance and elevation (3.7)–(3.9), without the heading

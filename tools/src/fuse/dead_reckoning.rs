@@ -92,7 +92,7 @@ pub(super) fn streamed(
     {
         eprintln!("fuse: warning: {run_name}: the processed signals: {w}");
     }
-    let signals_spilled = rows.most_spilled();
+    let (signals_spilled, read_twice) = (rows.most_spilled(), rows.read_again());
     drop(rows);
     let mut inputs = vec![ctx.imu_path.display().to_string()];
     inputs.extend(baro_ref.map(|r| r.path.display().to_string()));
@@ -110,6 +110,9 @@ pub(super) fn streamed(
         log.push_str(&format!(
             "; {spilled} rows of the track and the signals waited in temporary files (--memory)"
         ));
+    }
+    if read_twice {
+        log.push_str(&format!("; {}", super::signals::READ_TWICE));
     }
     Ok(log)
 }

@@ -10,7 +10,7 @@ use super::baro::BaroRef;
 use super::imu::Imu;
 use super::method::Obs;
 use super::plan::Plan;
-use super::signals::SpilledRows;
+use super::signals::{SpilledRows, READ_TWICE};
 use super::tables::{diag_table, write_track, TrackPart};
 use super::{Ctx, Request};
 use crate::events::Loaded;
@@ -80,6 +80,8 @@ pub struct Filtered {
     samples: usize,
     /// the most track rows and smoother nodes that waited in temporary files at once
     spilled: usize,
+    /// whether the IMU's file was read twice (its columns more than --memory)
+    read_twice: bool,
 }
 
 /// The events a Kalman run fuses (with --baro also the barometric heights), in time order, and
@@ -181,6 +183,7 @@ pub fn run_filter(
         sources,
         samples: r.t.len(),
         spilled: nodes.most_spilled() + fused.rows.most_spilled() + sig.most_spilled(),
+        read_twice: sig.read_again(),
         fused,
     })
 }
@@ -221,6 +224,9 @@ pub fn write_filtered(
             "; {} rows of the track, the smoother's nodes and the signals waited in temporary files (--memory)",
             done.spilled
         ));
+    }
+    if done.read_twice {
+        log.push_str(&format!("; {READ_TWICE}"));
     }
     if fused.smoother_failures > 0 {
         log.push_str(&format!(

@@ -5,6 +5,7 @@ mod baro;
 mod dead_reckoning;
 mod filter;
 mod imu;
+mod kept;
 pub mod method;
 mod phase;
 mod plan;

@@ -14,7 +14,8 @@ use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::thread::JoinHandle;
 
 use super::baro::BaroFeed;
-use super::imu::{read_batches, scan_imu, Imu};
+use super::imu::{scan_imu, Imu};
+use super::kept::{Keeper, Source};
 
 /// Samples pushed into the stream at a time: the run waits for the start search's window, which
 /// the stream hands over about 900 samples after they are pushed, and small chunks keep the
@@ -26,6 +27,8 @@ const PIECE: usize = 8192;
 const WAITING: usize = 4;
 /// Rows read back from the store at a time.
 const READ: usize = 4096;
+/// The log's note when the processing read the IMU's file again.
+pub const READ_TWICE: &str = "the IMU's file read twice (its columns are more than --memory)";
 
 /// The processed signals, as the filter and the start search read them.
 pub struct Processed {
@@ -50,10 +53,11 @@ pub struct Streamed {
     pub baro_events: Option<Vec<nlos_core::fusion::Event>>,
 }
 
-/// Read the mobile IMU at `path` twice, a row group at a time: first its times (with
-/// `searches` the rest detector's running sums, for the motion's start) and the pressures into
-/// `baro`, then every column into the processing with `cfg` on a thread of its own
-/// ([`Feed`]), whose rows go to a store in `dir` holding `mem_bytes` as the run reads them.
+/// Read the mobile IMU at `path` a row group at a time: first its times (with `searches` the
+/// rest detector's running sums, for the motion's start) and the pressures into `baro`, then
+/// every column into the processing with `cfg` on a thread of its own ([`Feed`]), whose rows go
+/// to a store in `dir` holding `mem_bytes` as the run reads them. The processing takes the
+/// columns the first reading decoded when they fit in `mem_bytes`, else it reads the file again.
 /// Returns once the start search's window is processed (it is kept whole).
 pub fn read_and_process(
     path: &Path,
@@ -70,7 +74,10 @@ pub fn read_and_process(
         false => 0,
     };
     let mut sums = RestSums::with_capacity(rows);
+    // the columns the processing reads, kept when they fit the bound: no second reading
+    let mut keeper = Keeper::new(mem_bytes);
     let first = scan_imu(path, cfg, baro.is_some(), |b| {
+        keeper.batch(&b.imu);
         if searches {
             sums.push_batch(b.imu.acc[0], b.imu.gyr);
         }
@@ -85,7 +92,9 @@ pub fn read_and_process(
     let head = motion_start.map_or(0, |s| {
         nlos_core::start::window_samples(&first.t, s, &Default::default())
     });
-    let feed = Feed::start(path, cfg, dt0, head)?;
+    let source = keeper.source(path.to_path_buf());
+    let read_again = matches!(source, Source::File(_));
+    let feed = Feed::start(source, cfg, dt0, head)?;
     let mut rows = SpilledRows {
         store: Spill::new(dir, mem_bytes),
         n: first.t.len(),
@@ -93,6 +102,7 @@ pub fn read_and_process(
         buf: Vec::new(),
         from: 0,
         error: None,
+        read_again,
     };
     let whole = rows.take_head()?;
     let imu = Imu {
@@ -127,12 +137,12 @@ struct Feed {
 }
 
 impl Feed {
-    fn start(path: &Path, cfg: &DrConfig, dt0: f64, head: usize) -> anyhow::Result<Self> {
+    fn start(source: Source, cfg: &DrConfig, dt0: f64, head: usize) -> anyhow::Result<Self> {
         let (tx, rx) = sync_channel(WAITING);
-        let (path, cfg) = (path.to_path_buf(), cfg.clone());
+        let cfg = cfg.clone();
         let thread = std::thread::Builder::new()
             .name("fuse-signals".into())
-            .spawn(move || process(&path, &cfg, dt0, head, &tx))
+            .spawn(move || process(source, &cfg, dt0, head, &tx))
             .map_err(|e| anyhow::anyhow!("cannot start the IMU's processing: {e}"))?;
         Ok(Feed {
             rx,
@@ -164,7 +174,7 @@ impl Feed {
 /// first `head` samples' signals whole (once they are, or at the end). When the run stops
 /// reading (it failed elsewhere), the thread stops too, with an error nobody reads.
 fn process(
-    path: &Path,
+    source: Source,
     cfg: &DrConfig,
     dt0: f64,
     head: usize,
@@ -198,8 +208,7 @@ fn process(
         }
     };
     // already checked by the first reading
-    read_batches(path, false, |batch| {
-        let b = &batch.imu;
+    source.for_each(|b| {
         for a in (0..b.t.len()).step_by(CHUNK) {
             let e = (a + CHUNK).min(b.t.len());
             stream.push(&ImuSlices {
@@ -232,6 +241,8 @@ pub struct SpilledRows {
     from: usize,
     /// why rows could not be read back
     error: Option<String>,
+    /// whether the processing read the IMU's file again (its columns were more than the bound)
+    read_again: bool,
 }
 
 impl SpilledRows {
@@ -289,6 +300,11 @@ impl SpilledRows {
     /// Rows moved to the file at most at once.
     pub fn most_spilled(&self) -> usize {
         self.store.most_spilled()
+    }
+
+    /// Whether the processing read the IMU's file a second time.
+    pub fn read_again(&self) -> bool {
+        self.read_again
     }
 }
 
@@ -369,6 +385,23 @@ mod tests {
 
     #[test]
     fn the_rows_handed_over_are_the_whole_recordings_processing() {
+        // a store of 256 KiB: most rows wait in its temporary file, the IMU is read again
+        let s = rows_handed_over_match(256 << 10);
+        assert!(s.processed.rows.read_again());
+        assert!(s.processed.rows.most_spilled() > 0);
+    }
+
+    #[test]
+    fn columns_kept_from_the_first_reading_give_the_same_rows() {
+        // 4 MiB hold the recording's 3.4 MB of columns (not its 10 MB of rows): no second reading
+        let s = rows_handed_over_match(4 << 20);
+        assert!(!s.processed.rows.read_again());
+        assert!(s.processed.rows.most_spilled() > 0);
+    }
+
+    /// Check every row handed over (and the start search's head) against the whole recording's
+    /// processing with a store of `mem` bytes.
+    fn rows_handed_over_match(mem: usize) -> Streamed {
         let d = tempfile::tempdir().unwrap();
         let path = d.path().join("imu.parquet");
         let c = imu_columns();
@@ -382,9 +415,8 @@ mod tests {
             },
             &cfg,
         );
-        // a store of 256 KiB: most rows wait in its temporary file
-        let s = read_and_process(&path, &cfg, None, true, d.path(), 256 << 10).unwrap();
-        let (n, mut rows, head) = (c[0].len(), s.processed.rows, s.processed.head);
+        let mut s = read_and_process(&path, &cfg, None, true, d.path(), mem).unwrap();
+        let (n, rows, head) = (c[0].len(), &mut s.processed.rows, &s.processed.head);
         assert_eq!(rows.len(), n);
         let motion = s.motion_start.expect("the motion's start");
         assert!((19.0..22.0).contains(&motion), "{motion}");
@@ -402,7 +434,7 @@ mod tests {
             assert_eq!(rows.row(k), whole.row(k), "sample {k}");
         }
         assert_eq!(rows.check().unwrap(), None);
-        assert!(rows.most_spilled() > 0);
+        s
     }
 
     #[test]
@@ -424,6 +456,7 @@ mod tests {
             buf: Vec::new(),
             from: 0,
             error: None,
+            read_again: false,
         };
         assert_eq!(rows.row(3), row);
         assert!(rows.row(15).dt.is_nan());
