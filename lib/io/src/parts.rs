@@ -5,7 +5,9 @@
 
 use crate::atomic::write_atomic;
 use crate::provenance::Provenance;
-use crate::table::{csv_writer, frame, no_csv_gz, row_groups, write_csv_rows, Format, Table};
+use crate::table::{
+    csv_writer, frame, frame_owned, no_csv_gz, row_groups, write_csv_rows, Format, Table,
+};
 use crate::{IoError, Result};
 use polars::prelude as pl;
 use std::fs::File;
@@ -23,7 +25,7 @@ pub fn write_in_parts(
     write_atomic(path, |tmp| {
         let mut sink = Sink::open(path, tmp, prov)?;
         for r in row_groups(nrows) {
-            sink.push(&part(r)?)?;
+            sink.push_owned(part(r)?)?;
         }
         sink.finish()
     })
@@ -56,9 +58,9 @@ pub fn write_two_in_parts(
                     break;
                 }
                 let tables = part(r.clone())?;
-                for ((sink, t), r) in sinks.iter_mut().zip(&tables).zip(&r) {
+                for ((sink, t), r) in sinks.iter_mut().zip(tables).zip(&r) {
                     match (t, r) {
-                        (Some(t), Some(_)) => sink.push(t)?,
+                        (Some(t), Some(_)) => sink.push_owned(t)?,
                         (None, None) => {}
                         _ => {
                             return Err(IoError::content(
@@ -120,6 +122,21 @@ impl<'p> Sink<'p> {
     /// The next rows: all of `t`.
     pub(crate) fn push(&mut self, t: &Table) -> Result<()> {
         self.push_rows(t, 0..t.nrows())
+    }
+
+    /// The next rows: all of `t`, its number columns moved into the writer's frame.
+    pub(crate) fn push_owned(&mut self, t: Table) -> Result<()> {
+        match &mut self.kind {
+            SinkKind::Csv { .. } => self.push(&t),
+            SinkKind::Parquet(w) => {
+                let df = frame_owned(t, self.tmp)?;
+                match w {
+                    None => *w = Some(Box::new(batched_writer(self.tmp, self.prov, &df)?)),
+                    Some(w) => w.write_batch(&df).map_err(|e| parquet_error(self.tmp, e))?,
+                }
+                Ok(())
+            }
+        }
     }
 
     /// The next rows: rows `r` of `t`.
@@ -246,6 +263,44 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_table_of_every_kind_written_in_parts_is_the_bytes_of_it_written_whole() {
+        let d = tempfile::tempdir().unwrap();
+        let prov = Provenance::now("test", "0", vec!["x".into()]);
+        // two row groups; the parts' number columns are moved into the writer, the whole's copied
+        let n = 270_000;
+        let cols = |r: Range<usize>| {
+            let num = |i: usize| i as f64 / 3.0 - 7.0;
+            Table::new()
+                .with("f", Column::F64(r.clone().map(num).collect()))
+                .with(
+                    "o",
+                    Column::OptF64(r.clone().map(|i| (i % 5 != 0).then(|| num(i))).collect()),
+                )
+                .with("i", Column::I64(r.clone().map(|i| i as i64 - 9).collect()))
+                .with(
+                    "s",
+                    Column::Str(r.clone().map(|i| format!("s{}", i % 13)).collect()),
+                )
+                .with(
+                    "os",
+                    Column::OptStr(
+                        r.clone()
+                            .map(|i| (i % 3 == 0).then(|| format!("o{i}")))
+                            .collect(),
+                    ),
+                )
+                .with("b", Column::Bool(r.map(|i| i % 2 == 0).collect()))
+        };
+        let (whole, parts) = (d.path().join("w.parquet"), d.path().join("p.parquet"));
+        cols(0..n).write(&whole, &prov).unwrap();
+        write_in_parts(&parts, &prov, n, |r| Ok(cols(r))).unwrap();
+        assert_eq!(
+            std::fs::read(&whole).unwrap(),
+            std::fs::read(&parts).unwrap()
+        );
     }
 
     #[test]

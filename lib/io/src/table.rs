@@ -590,6 +590,30 @@ fn to_polars(name: &str, c: &Column, r: std::ops::Range<usize>) -> pl::Column {
     s.into()
 }
 
+/// Column `c` as a polars column, its numbers moved rather than copied.
+fn into_polars(name: &str, c: Column) -> pl::Column {
+    let n: pl::PlSmallStr = name.into();
+    let s = match c {
+        Column::F64(v) => pl::Series::from(pl::Float64Chunked::from_vec(n, v)),
+        Column::I64(v) => pl::Series::from(pl::Int64Chunked::from_vec(n, v)),
+        other => return to_polars(name, &other, 0..other.len()),
+    };
+    s.into()
+}
+
+/// The whole table as a polars frame, its number columns moved into it (no copy of them, no
+/// fresh pages for one).
+pub(crate) fn frame_owned(t: Table, path: &Path) -> Result<pl::DataFrame> {
+    let n = t.nrows();
+    let cols: Vec<pl::Column> = t
+        .names
+        .iter()
+        .zip(t.columns)
+        .map(|(name, c)| into_polars(name, c))
+        .collect();
+    pl::DataFrame::new(n, cols).map_err(|e| IoError::content(path, e.to_string()))
+}
+
 /// Rows `r` of the table as a polars frame.
 pub(crate) fn frame(t: &Table, r: std::ops::Range<usize>, path: &Path) -> Result<pl::DataFrame> {
     let cols: Vec<pl::Column> = t
@@ -694,14 +718,13 @@ pub fn rewrite_parquet(
         let first = slice(0)?;
         let kinds = first.kinds();
         let mut sink = Sink::parquet(tmp, prov);
-        sink.push(&first)?;
-        drop(first);
+        sink.push_owned(first)?;
         for start in (ROW_GROUP..n).step_by(ROW_GROUP) {
             let t = slice(start)?;
             if let Some(c) = (0..kinds.len()).find(|&c| t.kinds()[c] != kinds[c]) {
                 return Err(IoError::content(src, format!("column `{}` holds another kind of value from row {} on than before (a null in an integer column?); it cannot be copied a row group at a time", t.names[c], start + 1)));
             }
-            sink.push(&t)?;
+            sink.push_owned(t)?;
         }
         sink.finish()
     })
