@@ -129,8 +129,8 @@ enum Piece {
     Head(Box<Signals>),
 }
 
-/// The IMU read a second time and processed on a thread of its own while the run reads the
-/// rows it has handed over (a few pieces wait at most).
+/// The IMU processed on a thread of its own (from the first reading's columns, or the file read
+/// again: [`Source`]) while the run reads the rows it has handed over (a few pieces wait at most).
 struct Feed {
     rx: Receiver<Piece>,
     thread: Option<JoinHandle<anyhow::Result<()>>>,
