@@ -102,6 +102,29 @@ impl<S: TrackSource> TrackCursor<S> {
     }
 }
 
+/// [`TrackCursor`]'s answers over a track held whole, read where it lies: no batch of it is
+/// copied (a campaign's truth, kept once, is read by every track's evaluation).
+pub struct InPlace<'a> {
+    track: &'a Track,
+    /// the last query's lower neighbour (the next search starts there)
+    last: usize,
+}
+
+impl<'a> InPlace<'a> {
+    /// A cursor at the track's start.
+    pub fn new(track: &'a Track) -> Self {
+        InPlace { track, last: 0 }
+    }
+
+    /// [`Track::at`] at `t`, the search started at the last query's neighbour; the times asked
+    /// for must not decrease.
+    pub fn at(&mut self, t: f64) -> Pose {
+        let (i0, i1) = self.track.neighbours_after(t, self.last)?;
+        self.last = i0;
+        self.track.between(i0, i1, t)
+    }
+}
+
 /// A pose at a time, as a track or the truth gives it ([`Track::at`]).
 pub trait PoseAt {
     /// Position (and orientation) at `t`.
@@ -243,6 +266,15 @@ mod tests {
                 };
                 assert_eq!(bits(&a), bits(&b), "t = {t}, batches of {size}");
             }
+        }
+        // in place: every answer Track::at's, its errors too
+        let mut c = InPlace::new(&whole);
+        for &t in &times {
+            assert_eq!(
+                format!("{:?}", c.at(t)),
+                format!("{:?}", whole.at(t)),
+                "t = {t}, in place"
+            );
         }
     }
 }

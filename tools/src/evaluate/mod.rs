@@ -24,10 +24,10 @@ use std::path::{Path, PathBuf};
 use crate::provenance;
 use crossings::{Crossings, PointCheck, PointRow};
 use nlos_core::eval::Track;
-use nlos_core::track_cursor::{Batches, TrackCursor};
+use nlos_core::track_cursor::{InPlace, TrackCursor};
 use readings::{readings_check, readings_table, Against, Readings};
 use summary::Scoring;
-use track::{FileSource, TrackReader, TruthRows};
+use track::{FileSource, TrackReader, TruthCursor};
 use tum::TumFiles;
 
 /// A plot format of `--plots`.
@@ -127,10 +127,10 @@ impl TruthInfo {
     }
 
     /// A cursor over the truth, at its start.
-    pub fn cursor(&self) -> anyhow::Result<TrackCursor<TruthRows<'_>>> {
+    pub fn cursor(&self) -> anyhow::Result<TruthCursor<'_>> {
         Ok(match &self.kept {
-            Some(k) => TrackCursor::new(TruthRows::Kept(Batches::new(k, 1 << 18))),
-            None => TrackCursor::new(TruthRows::File(FileSource::open(&self.path)?)),
+            Some(k) => TruthCursor::Kept(InPlace::new(k)),
+            None => TruthCursor::File(Box::new(TrackCursor::new(FileSource::open(&self.path)?))),
         })
     }
 }
@@ -440,7 +440,7 @@ mod tests {
             }
         }
         assert!(k > 40_000);
-        a.into_source().finish().unwrap();
-        b.into_source().finish().unwrap();
+        a.finish().unwrap();
+        b.finish().unwrap();
     }
 }

@@ -64,7 +64,7 @@ pub fn score(
     }
     let has_truth = truth.is_some();
     if let Some(c) = truth {
-        c.into_source().finish()?;
+        c.finish()?;
     }
     if let Some(w) = tum {
         w.finish()?;

@@ -4,8 +4,8 @@
 
 use anyhow::bail;
 use nalgebra::{Vector3, Vector4};
-use nlos_core::eval::Track;
-use nlos_core::track_cursor::{Batches, TrackCursor, TrackSource};
+use nlos_core::eval::{Pose, Track};
+use nlos_core::track_cursor::{InPlace, TrackCursor, TrackSource};
 use nlos_io::row_groups::{Cells, RowBatch, RowGroups};
 use std::path::{Path, PathBuf};
 
@@ -151,30 +151,29 @@ impl TrackSource for FileSource {
     }
 }
 
-/// The truth's rows for a cursor: from its file a row group at a time, or from the copy kept
-/// in memory (the same rows: a cursor answers the same over any batches).
-pub enum TruthRows<'a> {
-    /// read from the file
-    File(FileSource),
+/// A cursor over the truth: over its file a row group at a time, or over the copy kept in
+/// memory, read in place (the same answers: a cursor answers as [`Track::at`] does).
+pub enum TruthCursor<'a> {
+    /// read from the file (boxed: the reader is large beside a kept copy's cursor)
+    File(Box<TrackCursor<FileSource>>),
     /// the kept copy
-    Kept(Batches<'a>),
+    Kept(InPlace<'a>),
 }
 
-impl TruthRows<'_> {
+impl TruthCursor<'_> {
+    /// The truth's pose at `t` (the times asked for must not decrease).
+    pub fn at(&mut self, t: f64) -> Pose {
+        match self {
+            TruthCursor::File(c) => c.at(t),
+            TruthCursor::Kept(c) => c.at(t),
+        }
+    }
+
     /// The read error that ended the file early, if one did.
     pub fn finish(self) -> anyhow::Result<()> {
         match self {
-            TruthRows::File(f) => f.finish(),
-            TruthRows::Kept(_) => Ok(()),
-        }
-    }
-}
-
-impl TrackSource for TruthRows<'_> {
-    fn next_batch(&mut self) -> Option<Track> {
-        match self {
-            TruthRows::File(f) => f.next_batch(),
-            TruthRows::Kept(b) => b.next_batch(),
+            TruthCursor::File(c) => c.into_source().finish(),
+            TruthCursor::Kept(_) => Ok(()),
         }
     }
 }
