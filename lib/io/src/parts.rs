@@ -98,7 +98,7 @@ enum SinkKind {
 
 impl<'p> Sink<'p> {
     /// A sink writing `tmp` in the format of `target`'s extension.
-    fn open(target: &Path, tmp: &'p Path, prov: &'p Provenance) -> Result<Self> {
+    pub(crate) fn open(target: &Path, tmp: &'p Path, prov: &'p Provenance) -> Result<Self> {
         let kind = match Format::of(target)? {
             Format::Csv => SinkKind::Csv {
                 w: Box::new(csv_writer(tmp)?),

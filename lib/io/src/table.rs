@@ -711,13 +711,10 @@ pub fn rewrite_parquet(
         each(&mut t)?;
         Ok(t)
     };
-    if n <= ROW_GROUP {
-        return slice(0)?.write(dst, prov);
-    }
     write_atomic(dst, |tmp| {
         let first = slice(0)?;
         let kinds = first.kinds();
-        let mut sink = Sink::parquet(tmp, prov);
+        let mut sink = Sink::open(dst, tmp, prov)?;
         sink.push_owned(first)?;
         for start in (ROW_GROUP..n).step_by(ROW_GROUP) {
             let t = slice(start)?;
@@ -990,6 +987,23 @@ mod tests {
             "{e}"
         );
         assert!(!d.path().join("x.parquet").exists(), "nothing written");
+        // a table of one row group: the bytes Table::read, changed and written, give
+        let small = d.path().join("small.parquet");
+        Table::new()
+            .with(
+                "t",
+                Column::F64((0..1000).map(|i| i as f64 / 200.0).collect()),
+            )
+            .write(&small, &prov)
+            .unwrap();
+        let mut all = Table::read(&small).unwrap();
+        double(&mut all).unwrap();
+        all.write(&whole, &prov).unwrap();
+        rewrite_parquet(&small, &rows, &prov, double).unwrap();
+        assert_eq!(
+            std::fs::read(&whole).unwrap(),
+            std::fs::read(&rows).unwrap()
+        );
     }
 
     #[test]
