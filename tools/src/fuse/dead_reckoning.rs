@@ -92,7 +92,7 @@ pub(super) fn streamed(
     {
         eprintln!("fuse: warning: {run_name}: the processed signals: {w}");
     }
-    let (signals_spilled, read_twice) = (rows.most_spilled(), rows.read_again());
+    let (signals_spilled, read_twice) = (rows.most_spilled(), rows.read_twice());
     drop(rows);
     let mut inputs = vec![ctx.imu_path.display().to_string()];
     inputs.extend(baro_ref.map(|r| r.path.display().to_string()));

@@ -183,7 +183,7 @@ pub fn run_filter(
         sources,
         samples: r.t.len(),
         spilled: nodes.most_spilled() + fused.rows.most_spilled() + sig.most_spilled(),
-        read_twice: sig.read_again(),
+        read_twice: sig.read_twice(),
         fused,
     })
 }

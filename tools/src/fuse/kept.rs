@@ -39,9 +39,9 @@ impl Batch {
 /// it, none (the processing reads the file again).
 pub struct Keeper {
     batches: Vec<Batch>,
+    /// the bytes of the row groups seen, up to the first past the bound
     bytes: usize,
     limit: usize,
-    over: bool,
 }
 
 impl Keeper {
@@ -51,28 +51,30 @@ impl Keeper {
             batches: Vec::new(),
             bytes: 0,
             limit,
-            over: false,
         }
+    }
+
+    /// Whether the row groups seen are more than the bound (none is kept then).
+    fn over(&self) -> bool {
+        self.bytes > self.limit
     }
 
     /// The next row group of the first reading.
     pub fn batch(&mut self, imu: &ImuSlices) {
-        if self.over {
+        if self.over() {
             return;
         }
         self.bytes += imu.t.len() * ROW_BYTES;
-        if self.bytes > self.limit {
-            self.over = true;
-            self.batches = Vec::new();
-            return;
+        match self.over() {
+            true => self.batches = Vec::new(),
+            false => self.batches.push(Batch::of(imu)),
         }
-        self.batches.push(Batch::of(imu));
     }
 
     /// Where the processing takes the row groups from, the file at `path` once more when they
     /// were not all kept.
     pub fn source(self, path: PathBuf) -> Source {
-        match self.over {
+        match self.over() {
             true => Source::File(path),
             false => Source::Kept(self.batches),
         }

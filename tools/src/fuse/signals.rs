@@ -93,7 +93,7 @@ pub fn read_and_process(
         nlos_core::start::window_samples(&first.t, s, &Default::default())
     });
     let source = keeper.source(path.to_path_buf());
-    let read_again = matches!(source, Source::File(_));
+    let read_twice = matches!(source, Source::File(_));
     let feed = Feed::start(source, cfg, dt0, head)?;
     let mut rows = SpilledRows {
         store: Spill::new(dir, mem_bytes),
@@ -102,7 +102,7 @@ pub fn read_and_process(
         buf: Vec::new(),
         from: 0,
         error: None,
-        read_again,
+        read_twice,
     };
     let whole = rows.take_head()?;
     let imu = Imu {
@@ -242,7 +242,7 @@ pub struct SpilledRows {
     /// why rows could not be read back
     error: Option<String>,
     /// whether the processing read the IMU's file again (its columns were more than the bound)
-    read_again: bool,
+    read_twice: bool,
 }
 
 impl SpilledRows {
@@ -303,8 +303,8 @@ impl SpilledRows {
     }
 
     /// Whether the processing read the IMU's file a second time.
-    pub fn read_again(&self) -> bool {
-        self.read_again
+    pub fn read_twice(&self) -> bool {
+        self.read_twice
     }
 }
 
@@ -387,7 +387,7 @@ mod tests {
     fn the_rows_handed_over_are_the_whole_recordings_processing() {
         // a store of 256 KiB: most rows wait in its temporary file, the IMU is read again
         let s = rows_handed_over_match(256 << 10);
-        assert!(s.processed.rows.read_again());
+        assert!(s.processed.rows.read_twice());
         assert!(s.processed.rows.most_spilled() > 0);
     }
 
@@ -395,7 +395,7 @@ mod tests {
     fn columns_kept_from_the_first_reading_give_the_same_rows() {
         // 4 MiB hold the recording's 3.4 MB of columns (not its 10 MB of rows): no second reading
         let s = rows_handed_over_match(4 << 20);
-        assert!(!s.processed.rows.read_again());
+        assert!(!s.processed.rows.read_twice());
         assert!(s.processed.rows.most_spilled() > 0);
     }
 
@@ -456,7 +456,7 @@ mod tests {
             buf: Vec::new(),
             from: 0,
             error: None,
-            read_again: false,
+            read_twice: false,
         };
         assert_eq!(rows.row(3), row);
         assert!(rows.row(15).dt.is_nan());
