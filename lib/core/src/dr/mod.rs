@@ -17,6 +17,7 @@ mod predictor;
 mod row;
 mod run;
 mod signals;
+mod span;
 mod state;
 mod stream;
 mod track_rows;

@@ -2,7 +2,8 @@
 
 use super::config::{CurveSelect, DrConfig};
 use super::row::SignalRow;
-use super::state::{apply_velocity_rows, relay, zero_velocity, Flags};
+use super::span::{SampleCov, Span};
+use super::state::{apply_velocity_rows, relay_state, Flags};
 
 use crate::motion::{self, Cov, State};
 use crate::rotation::quat_normalize;
@@ -111,6 +112,8 @@ pub struct Predictor {
     /// with a bias: ∂x_k/∂b of the last step, the state's sensitivity to it (zero outside the
     /// peaks)
     pub last_bias_jacobian: motion::StateVec,
+    /// the samples whose covariance is still to be propagated ([`Predictor::step_spanned`])
+    span: Span,
 }
 
 /// What the modifications of one step see.
@@ -146,6 +149,7 @@ impl Predictor {
             brake: BrakeEntry::default(),
             gyro_z_bias: None,
             last_bias_jacobian: motion::StateVec::zeros(),
+            span: Span::default(),
         }
     }
 
@@ -196,6 +200,48 @@ impl Predictor {
         x: &mut State,
         q: &mut Cov,
     ) -> (Flags, Cov) {
+        let (fl, f) = self.step_spanned(s, x, q, true, 1);
+        (fl, f.expect("a span of one sample is propagated at once"))
+    }
+
+    /// One step of the state; the covariance `q` follows once per span ([`super::span`]): when
+    /// `close` asks for it, when the span holds `max` samples, or at a modification it must take
+    /// at once. Returns the flags and, where `q` moved, the transition it moved with (of two
+    /// spans, where a change of the level flag ended one before this sample).
+    pub fn step_spanned(
+        &mut self,
+        s: &SignalRow,
+        x: &mut State,
+        q: &mut Cov,
+        close: bool,
+        max: usize,
+    ) -> (Flags, Option<Cov>) {
+        let before = self
+            .span
+            .level_differs(s.level)
+            .then(|| self.span.propagate(&self.cfg, x, q).f);
+        let (fl, sample) = self.step_state(s, x);
+        let must = self.span.push(sample);
+        let after =
+            (close || must || self.span.len() >= max).then(|| self.span.propagate(&self.cfg, x, q));
+        let mut gb = self.last_bias_jacobian;
+        if let Some(a) = after.as_ref().and_then(|p| p.relay_rows.as_ref()) {
+            apply_velocity_rows(a, &mut gb);
+        }
+        if fl.zupt {
+            gb.fixed_rows_mut::<3>(3).fill(0.0);
+        }
+        self.last_bias_jacobian = gb;
+        let f = match (before, after) {
+            (Some(b), Some(a)) => Some(motion::f_times(&a.f, &b)),
+            (b, a) => a.map(|a| a.f).or(b),
+        };
+        (fl, f)
+    }
+
+    /// The state's half of a step (5.22) with the modifications of 5.3.2; what the covariance
+    /// needs of it is returned. Sets the bias sensitivity before the re-lay and the ZUPT.
+    fn step_state(&mut self, s: &SignalRow, x: &mut State) -> (Flags, SampleCov) {
         let dt = s.dt;
         let in_peak = s.w[2] != 0.0;
         let (w, u) = self.inputs(s);
@@ -206,16 +252,13 @@ impl Predictor {
         } else {
             1.0
         };
-        let var_u = Vector3::from(s.var_u) * f;
-        let var_w = Vector3::from(s.var_w) * f;
-        let mut f = motion::transition(x, &w, &u, dt, cfg.full_jacobian);
+        let x_before = *x;
         // ∂x_k/∂b = −∂f/∂φ̇z (5.62) inside a z-rate peak; the modifications below map it on
-        let mut gb = if in_peak && self.gyro_z_bias.is_some() {
+        self.last_bias_jacobian = if in_peak && self.gyro_z_bias.is_some() {
             -motion::a_matrix(x, dt).column(2).into_owned()
         } else {
             motion::StateVec::zeros()
         };
-        *q = motion::propagate_cov_with(q, &f, x, dt, &var_u, &var_w);
         *x = motion::predict(x, &w, &u, dt);
         let qn = quat_normalize(&motion::quat(x));
         x.fixed_rows_mut::<4>(6).copy_from(&qn);
@@ -224,13 +267,11 @@ impl Predictor {
             x.fixed_rows_mut::<3>(3).fill(0.0);
         }
         let (pitch, level) = (s.pitch, s.level);
+        let mut relay_x = None;
         if level && cfg.level_attitude {
             let with_cov = cfg.level_attitude_cov && motion::vel(x).norm() > 1e-6;
-            if let Some(a) = relay(x, q, with_cov) {
-                // part of this step's transition: the smoother's F is J·F
-                apply_velocity_rows(&a, &mut f);
-                apply_velocity_rows(&a, &mut gb);
-            }
+            relay_x = with_cov.then_some(*x);
+            relay_state(x);
         }
         let view = StepView {
             dt,
@@ -246,23 +287,37 @@ impl Predictor {
         };
         let mut fl = Flags::default();
         let phase_changed = self.modify(&view, x, &mut fl);
-        self.modification_noise(x, q, w[2], dt, phase_changed);
+        let turn_var = self.turn_variance(w[2], dt);
+        let moving = motion::vel(x).norm() > 1e-6;
         // at rest: all three windowed variances below ε_ZUPT (5.3.2.1) and no acceleration peak
         // (the variance window reaches into the start of a peak before the platform moves)
         let at_rest =
             s.acc_raw_var.iter().all(|v| *v < self.cfg.zupt_eps) && s.u.iter().all(|v| *v == 0.0);
-        if self.cfg.zupt && at_rest {
-            zero_velocity(x, q, self.cfg.sigma_zupt_mps);
+        let zupt = self.cfg.zupt && at_rest;
+        if zupt {
+            x.fixed_rows_mut::<3>(3).fill(0.0);
             self.v_flat = 0.0;
             self.phase = Phase::Flat;
             self.exit_peak = false;
             self.exit_peak_z = false;
             self.curve_sums = (0.0, 0.0, 0.0);
             fl.zupt = true;
-            gb.fixed_rows_mut::<3>(3).fill(0.0);
         }
-        self.last_bias_jacobian = gb;
-        (fl, f)
+        let sample = SampleCov {
+            x_before,
+            w,
+            u,
+            dt,
+            var_u: Vector3::from(s.var_u) * f,
+            var_w: Vector3::from(s.var_w) * f,
+            level,
+            relay_x,
+            moving,
+            phase_changed: phase_changed && self.cfg.sigma_speed_model_mps > 0.0,
+            turn_var,
+            zupt,
+        };
+        (fl, sample)
     }
 
     /// The modifications of 5.3.2.2: in a curve the centripetal speed (5.35), on a slope the
@@ -414,43 +469,20 @@ impl Predictor {
         }
     }
 
-    /// The covariance of what the modifications do: a speed set by a model at the transitions,
-    /// the heading error of a turn, a lateral and a velocity random walk throughout.
-    fn modification_noise(
-        &mut self,
-        x: &State,
-        q: &mut Cov,
-        wz: f64,
-        dt: f64,
-        phase_changed: bool,
-    ) {
-        let cfg = &self.cfg;
-        let r = crate::rotation::baseline_direction(&motion::quat(x));
-        if phase_changed && cfg.sigma_speed_model_mps > 0.0 {
-            let add = r * r.transpose() * cfg.sigma_speed_model_mps.powi(2);
-            let mut blk = q.fixed_view_mut::<3, 3>(3, 3);
-            blk += add;
-        }
+    /// The turn's heading error (the seed's σ relative to the angle turned, not in its
+    /// equations): the variance to add where a z-rate peak ends, else 0.
+    fn turn_variance(&mut self, wz: f64, dt: f64) -> f64 {
         if wz != 0.0 {
             self.turn += wz * dt;
-        } else if self.turn != 0.0 {
-            if cfg.sigma_turn_rel > 0.0 {
-                add_heading_variance(x, q, (cfg.sigma_turn_rel * self.turn).powi(2));
-            }
-            self.turn = 0.0;
+            return 0.0;
         }
-        if cfg.lateral_random_walk_mps > 0.0 && motion::vel(x).norm() > 1e-6 {
-            let n = Vector3::new(-r[1], r[0], 0.0);
-            let n = n / n.norm().max(1e-12);
-            let add = n * n.transpose() * (cfg.lateral_random_walk_mps.powi(2) * dt);
-            let mut blk = q.fixed_view_mut::<3, 3>(0, 0);
-            blk += add;
-        }
-        if cfg.vel_random_walk > 0.0 {
-            for i in 3..6 {
-                q[(i, i)] += cfg.vel_random_walk.powi(2) * dt;
-            }
-        }
+        let var = if self.turn != 0.0 && self.cfg.sigma_turn_rel > 0.0 {
+            (self.cfg.sigma_turn_rel * self.turn).powi(2)
+        } else {
+            0.0
+        };
+        self.turn = 0.0;
+        var
     }
 }
 

@@ -149,6 +149,13 @@ pub(super) fn relay(x: &mut State, q: &mut Cov, with_cov: bool) -> Option<SMatri
     a
 }
 
+/// The level re-lay of the state alone ([`level_state_at`]; its covariance follows in
+/// [`relay`] at the span's end, [`super::span`]).
+pub(super) fn relay_state(x: &mut State) {
+    let h = FloorHeading::of(x);
+    level_state_at(x, &h);
+}
+
 /// [`level_state_cov_at`] at the state's own floor heading (for the tests).
 #[cfg(test)]
 pub(super) fn level_state_cov(x: &State, q: &mut Cov) -> SMatrix<f64, 3, 10> {

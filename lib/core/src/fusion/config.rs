@@ -110,6 +110,11 @@ pub struct FilterConfig {
     pub student_nu: f64,
     /// with `student_nu`: MILPS updates scale too (else only UWB ones)
     pub student_milps: bool,
+    /// not in the seed: the covariance (5.52) is propagated over spans of at most this long, s
+    /// (and to every update and smoother node), with the transition of the span's mean inputs
+    /// ([`crate::dr::Predictor::step_spanned`]); 0: at every IMU sample, as the seed. With the
+    /// gyro z bias state: every sample
+    pub cov_span_s: f64,
 }
 
 impl FilterConfig {
@@ -142,6 +147,7 @@ impl Default for FilterConfig {
             failure_sigma_vel_mps: 0.5,
             student_nu: 0.0,
             student_milps: false,
+            cov_span_s: 0.05,
         }
     }
 }
@@ -347,6 +353,7 @@ impl FuseConfig {
                 self.filter.failure_sigma_vel_mps,
             ),
             ("filter.student_nu", self.filter.student_nu),
+            ("filter.cov_span_s", self.filter.cov_span_s),
             ("integrity.sigma_pos_m", self.integrity.sigma_pos_m),
             ("integrity.sigma_vel_mps", self.integrity.sigma_vel_mps),
             ("integrity.sigma_yaw_deg", self.integrity.sigma_yaw_deg),

@@ -111,11 +111,17 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
         }
     }
 
-    /// The prediction to sample k with its transition (a ZUPT zeroes the velocity rows).
-    fn predict(&mut self, k: usize) {
+    /// The prediction to sample k; its covariance too where `close` asks for it or its span
+    /// is full (a ZUPT zeroes the smoother's velocity rows of the transition).
+    fn predict(&mut self, k: usize, close: bool, span_max: usize) {
         self.pred.gyro_z_bias = self.bias.as_ref().map(|b| b.bz);
         let s = self.sig.row(k);
-        let (fl, mut f) = self.pred.step_with_transition(&s, &mut self.x, &mut self.p);
+        let (fl, f) = self
+            .pred
+            .step_spanned(&s, &mut self.x, &mut self.p, close, span_max);
+        let Some(mut f) = f else {
+            return;
+        };
         if let Some(b) = &mut self.bias {
             let g = self.pred.last_bias_jacobian;
             b.propagate(&mut self.p, &f, fl.zupt, &g, s.dt);
@@ -394,6 +400,8 @@ pub struct Run<'a, 's, S: Store<Node10>, R: Store<TrackRow>> {
     k: usize,
     /// samples between the smoother's nodes
     node_every: usize,
+    /// samples in a span of the covariance's propagation at most (1 with the bias state)
+    span_max: usize,
 }
 
 impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
@@ -415,15 +423,19 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
         let cfg = inp.cfg;
         let events = with_nhc(inp.events, t, cfg);
         let ev = events.iter().take_while(|e| e.t() < t[0]).count();
-        let node_every =
-            ((cfg.smoother.node_interval_s / crate::dr::median_dt(t).max(1e-9)).round() as usize)
-                .max(1);
+        let dt = crate::dr::median_dt(t).max(1e-9);
+        let node_every = ((cfg.smoother.node_interval_s / dt).round() as usize).max(1);
+        let span_max = match cfg.filter.gyro_z_bias {
+            true => 1,
+            false => ((cfg.filter.cov_span_s / dt).round() as usize).max(1),
+        };
         Run {
             engine: Engine::new(inp, sig, nodes, rows),
             events,
             ev,
             k: 0,
             node_every,
+            span_max,
         }
     }
 
@@ -446,11 +458,12 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
         let m = k_end.min(t.len());
         let (engine, ev, k) = (&mut self.engine, &mut self.ev, &mut self.k);
         while *k < m {
-            if *k > 0 {
-                engine.predict(*k);
-            }
             let due = |ev: usize| ev < events.len() && events[ev].t() <= t[*k];
             let node_due = *k % self.node_every == 0 || *k + 1 == t.len();
+            if *k > 0 {
+                // an update and a node need the covariance at this sample
+                engine.predict(*k, node_due || due(*ev), self.span_max);
+            }
             // the prior of a node (one is due, or an update may make one): only the smoother's
             let mut prior = (inp.smooth && (node_due || due(*ev))).then_some((engine.x, engine.p));
             let (mut updated, mut anchored) = (false, false);

@@ -1,0 +1,262 @@
+//! The covariance's half of the prediction over a span of samples: the state moves a sample at
+//! a time ([`super::Predictor`]), the covariance (5.52) once per span, with the transition of the
+//! span's mean rates and accelerations over its whole length, the input noise of its samples
+//! summed, and the modifications' covariance (re-lay, model σ, turn, ZUPT) of its last sample.
+//! A span of one sample is the per-sample propagation to the bit.
+
+use nalgebra::{SMatrix, Vector3};
+
+use super::config::DrConfig;
+use super::predictor::add_heading_variance;
+use super::state::{apply_velocity_rows, relay, zero_velocity};
+use crate::motion::{self, Cov, State};
+
+/// What one sample's state step leaves for the covariance.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct SampleCov {
+    /// the state before the step
+    pub x_before: State,
+    /// the rates and accelerations the step integrated
+    pub w: Vector3<f64>,
+    pub u: Vector3<f64>,
+    pub dt: f64,
+    /// their variances (5.53), (5.63)
+    pub var_u: Vector3<f64>,
+    pub var_w: Vector3<f64>,
+    /// the sample is level (its attitude re-laid)
+    pub level: bool,
+    /// the state before its re-lay, where the re-lay carries its covariance
+    pub relay_x: Option<State>,
+    /// moving after the modifications (the lateral random walk applies)
+    pub moving: bool,
+    /// a model started or stopped setting the speed (its σ is added)
+    pub phase_changed: bool,
+    /// the heading variance of a turn that ended here, rad²
+    pub turn_var: f64,
+    /// at rest: the velocity zeroed
+    pub zupt: bool,
+}
+
+impl SampleCov {
+    /// A modification the covariance must take at this sample, so the span ends here.
+    fn ends_span(&self) -> bool {
+        self.zupt || self.phase_changed || self.turn_var > 0.0
+    }
+}
+
+/// The samples since the covariance was last propagated.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Span {
+    /// the state before the first sample
+    x0: State,
+    n: usize,
+    /// Σ Δt, Σ φ̇ Δt, Σ u Δt
+    t: f64,
+    wdt: Vector3<f64>,
+    udt: Vector3<f64>,
+    /// Σ of the input variances
+    var_u: Vector3<f64>,
+    var_w: Vector3<f64>,
+    /// Σ Δt of the moving samples
+    moving_t: f64,
+    /// the first sample's level flag
+    level: bool,
+    /// the last sample
+    last: Option<SampleCov>,
+}
+
+/// A span's propagation: its transition (the smoother's F) and the re-lay's velocity rows of its
+/// last sample, if it was re-laid with its covariance.
+pub(super) struct Propagated {
+    pub f: Cov,
+    pub relay_rows: Option<SMatrix<f64, 3, 10>>,
+}
+
+impl Span {
+    /// Samples in the span.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Whether a sample of this level flag starts a new span (the span's samples are all level
+    /// or all not, so that the last one's re-lay stands for all).
+    pub fn level_differs(&self, level: bool) -> bool {
+        self.n > 0 && self.level != level
+    }
+
+    /// Add a sample; true when its modifications end the span.
+    pub fn push(&mut self, s: SampleCov) -> bool {
+        if self.n == 0 {
+            self.x0 = s.x_before;
+            self.level = s.level;
+        }
+        self.n += 1;
+        self.t += s.dt;
+        self.wdt += s.w * s.dt;
+        self.udt += s.u * s.dt;
+        self.var_u += s.var_u;
+        self.var_w += s.var_w;
+        if s.moving {
+            self.moving_t += s.dt;
+        }
+        self.last = Some(s);
+        s.ends_span()
+    }
+
+    /// Propagate `q` over the span, which ends at state `x` (5.52), and empty it. The transition
+    /// is (5.22)'s Jacobian at the span's first state for its mean inputs over its length; the
+    /// input noise the samples' variances summed at their mean Δt.
+    pub fn propagate(&mut self, cfg: &DrConfig, x: &State, q: &mut Cov) -> Propagated {
+        let sp = std::mem::take(self);
+        let last = sp.last.expect("a span of at least one sample");
+        let (w, u) = if sp.n == 1 {
+            (last.w, last.u)
+        } else {
+            (sp.wdt / sp.t, sp.udt / sp.t)
+        };
+        let mut f = motion::transition(&sp.x0, &w, &u, sp.t, cfg.full_jacobian);
+        let dt_mean = sp.t / sp.n as f64;
+        *q = motion::propagate_cov_with(q, &f, &sp.x0, dt_mean, &sp.var_u, &sp.var_w);
+        let mut relay_rows = None;
+        if let Some(mut xr) = last.relay_x {
+            // the velocity random walk of the earlier samples went through their re-lays
+            if sp.n > 1 {
+                add_velocity_walk(cfg, q, sp.t - last.dt);
+            }
+            relay_rows = relay(&mut xr, q, true);
+            if let Some(a) = &relay_rows {
+                apply_velocity_rows(a, &mut f);
+            }
+        }
+        let walk_t = if last.relay_x.is_some() {
+            last.dt
+        } else {
+            sp.t
+        };
+        modification_noise(cfg, x, q, &last, sp.moving_t, walk_t);
+        if last.zupt {
+            zero_velocity(&mut x.clone(), q, cfg.sigma_zupt_mps);
+        }
+        Propagated { f, relay_rows }
+    }
+}
+
+/// The velocity random walk over `t` s.
+fn add_velocity_walk(cfg: &DrConfig, q: &mut Cov, t: f64) {
+    if cfg.vel_random_walk > 0.0 {
+        for i in 3..6 {
+            q[(i, i)] += cfg.vel_random_walk.powi(2) * t;
+        }
+    }
+}
+
+/// The covariance of what the modifications do, at the span's end `x`: a speed set by a model
+/// at the transitions, the heading error of a turn, the lateral random walk over the moving
+/// time and the velocity random walk over `walk_t`.
+fn modification_noise(
+    cfg: &DrConfig,
+    x: &State,
+    q: &mut Cov,
+    last: &SampleCov,
+    moving_t: f64,
+    walk_t: f64,
+) {
+    let r = crate::rotation::baseline_direction(&motion::quat(x));
+    if last.phase_changed {
+        let add = r * r.transpose() * cfg.sigma_speed_model_mps.powi(2);
+        let mut blk = q.fixed_view_mut::<3, 3>(3, 3);
+        blk += add;
+    }
+    if last.turn_var > 0.0 {
+        add_heading_variance(x, q, last.turn_var);
+    }
+    if cfg.lateral_random_walk_mps > 0.0 && moving_t > 0.0 {
+        let n = Vector3::new(-r[1], r[0], 0.0);
+        let n = n / n.norm().max(1e-12);
+        let add = n * n.transpose() * (cfg.lateral_random_walk_mps.powi(2) * moving_t);
+        let mut blk = q.fixed_view_mut::<3, 3>(0, 0);
+        blk += add;
+    }
+    add_velocity_walk(cfg, q, walk_t);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{initial_cov, DrConfig, Predictor, SignalRow};
+    use crate::motion::{Cov, State};
+    use crate::rotation::quat_from_euler;
+
+    /// A level platform at 1 m/s turning at `wz` rad/s, accelerating a little, or at rest.
+    fn row(wz: f64, rest: bool) -> SignalRow {
+        SignalRow {
+            dt: 0.005,
+            w: [0.0, 0.0, wz],
+            var_w: [1e-4; 3],
+            wz_smooth: wz,
+            u: [if rest { 0.0 } else { 0.05 }, 0.0, 0.0],
+            var_u: [1e-2; 3],
+            axy_smooth: [0.05, 0.0],
+            pitch: 0.0,
+            level: true,
+            acc_raw_var: [if rest { 0.0 } else { 1.0 }; 3],
+        }
+    }
+
+    fn start(speed: f64) -> (State, Cov) {
+        let mut x = State::zeros();
+        x[3] = speed;
+        x.fixed_rows_mut::<4>(6)
+            .copy_from(&quat_from_euler(0.0, 0.0, 0.4));
+        x[3] = speed * 0.4f64.cos();
+        x[4] = speed * 0.4f64.sin();
+        (x, initial_cov(&DrConfig::default()))
+    }
+
+    /// The same rows once sample by sample and once in spans of `max` (closed every `max`):
+    /// the states and both covariances at the end.
+    fn both(rows: &[SignalRow], speed: f64, max: usize) -> ([State; 2], [Cov; 2]) {
+        let cfg = DrConfig::default();
+        let (mut xa, mut qa) = start(speed);
+        let (mut xb, mut qb) = (xa, qa);
+        let (mut pa, mut pb) = (Predictor::new(&cfg, speed), Predictor::new(&cfg, speed));
+        for (k, s) in rows.iter().enumerate() {
+            pa.step_with_transition(s, &mut xa, &mut qa);
+            let close = k + 1 == rows.len();
+            pb.step_spanned(s, &mut xb, &mut qb, close, max);
+        }
+        ([xa, xb], [qa, qb])
+    }
+
+    fn rel_diff(a: &Cov, b: &Cov) -> f64 {
+        (a - b).norm() / a.norm()
+    }
+
+    #[test]
+    fn spans_move_the_state_as_samples_do_and_the_covariance_nearly_so() {
+        // 2 s straight, 2 s of a turn at 0.3 rad/s, 1 s straight: spans of 10 samples
+        let rows: Vec<SignalRow> = (0..1000)
+            .map(|k| row(if (400..800).contains(&k) { 0.3 } else { 0.0 }, false))
+            .collect();
+        let ([xa, xb], [qa, qb]) = both(&rows, 1.0, 10);
+        assert_eq!(xa, xb, "the state does not depend on the spans");
+        let d = rel_diff(&qa, &qb);
+        // the noise a span injects reaches the position only at its end: 0.6 % less position
+        // variance after 5 s here (measured), the Frobenius norm's difference bounded at 1 %
+        assert!(d < 1e-2, "spans of 10: relative difference {d:e}");
+        // the position block, what the track's σ and the updates read most
+        let (pa, pb) = (qa.fixed_view::<3, 3>(0, 0), qb.fixed_view::<3, 3>(0, 0));
+        let dp = (pa - pb).norm() / pa.norm();
+        assert!(dp < 1e-2, "position block: relative difference {dp:e}");
+        // and it is the span's length that makes the difference: spans of 2 are closer
+        let ([_, _], [qa2, qb2]) = both(&rows, 1.0, 2);
+        assert!(rel_diff(&qa2, &qb2) < d, "spans of 2 against spans of 10");
+    }
+
+    #[test]
+    fn at_rest_every_sample_ends_its_span_so_spans_change_nothing() {
+        let rows: Vec<SignalRow> = (0..300).map(|_| row(0.0, true)).collect();
+        let ([xa, xb], [qa, qb]) = both(&rows, 0.0, 10);
+        assert_eq!(xa, xb);
+        assert_eq!(qa, qb, "a ZUPT takes its covariance at once");
+    }
+}
