@@ -76,32 +76,53 @@ pub trait Record: Sized {
 /// The fusion's smoother node: 10-state means, covariances and the transition.
 pub type Node10 = RtsNode<Const<10>>;
 
-impl Record for Node10 {
-    const LEN: usize = 10 + 100 + 10 + 100 + 100;
+/// The 55 entries on and above the diagonal of a 10 × 10 matrix, column by column.
+const UPPER: usize = 55;
 
-    fn write(&self, out: &mut [f64]) {
-        let parts: [&[f64]; 5] = [
-            self.xf.as_slice(),
-            self.pf.as_slice(),
-            self.xp.as_slice(),
-            self.pp.as_slice(),
-            self.f.as_slice(),
-        ];
-        let mut at = 0;
-        for p in parts {
-            out[at..at + p.len()].copy_from_slice(p);
-            at += p.len();
-        }
+/// A covariance's upper triangle into `out` (its lower half is its mirror).
+fn write_upper(m: &SMatrix<f64, 10, 10>, out: &mut [f64]) {
+    let mut at = 0;
+    for c in 0..10 {
+        out[at..at + c + 1].copy_from_slice(&m.column(c).as_slice()[..c + 1]);
+        at += c + 1;
     }
+}
 
+/// The symmetric matrix of [`write_upper`]'s numbers.
+fn read_upper(v: &[f64]) -> SMatrix<f64, 10, 10> {
+    let mut m = SMatrix::<f64, 10, 10>::zeros();
+    let mut at = 0;
+    for c in 0..10 {
+        for r in 0..=c {
+            m[(r, c)] = v[at + r];
+            m[(c, r)] = v[at + r];
+        }
+        at += c + 1;
+    }
+    m
+}
+
+/// A node as 230 numbers: the covariances by their upper triangles (the filter keeps them
+/// exactly symmetric: the updates symmetrise, `f_q_ft` and the re-lay mirror), so a node reads
+/// back to the bit; 28 % less than whole matrices.
+impl Record for Node10 {
+    const LEN: usize = 10 + UPPER + 10 + UPPER + 100;
+    fn write(&self, out: &mut [f64]) {
+        let (pf, xp, pp, f) = (10, 10 + UPPER, 20 + UPPER, 20 + 2 * UPPER);
+        out[..10].copy_from_slice(self.xf.as_slice());
+        write_upper(&self.pf, &mut out[pf..xp]);
+        out[xp..pp].copy_from_slice(self.xp.as_slice());
+        write_upper(&self.pp, &mut out[pp..f]);
+        out[f..].copy_from_slice(self.f.as_slice());
+    }
     fn read(v: &[f64]) -> Self {
-        let m = |at: usize| SMatrix::<f64, 10, 10>::from_column_slice(&v[at..at + 100]);
+        let (pf, xp, pp, f) = (10, 10 + UPPER, 20 + UPPER, 20 + 2 * UPPER);
         Node10 {
-            xf: SVector::<f64, 10>::from_column_slice(&v[0..10]),
-            pf: m(10),
-            xp: SVector::<f64, 10>::from_column_slice(&v[110..120]),
-            pp: m(120),
-            f: m(220),
+            xf: SVector::<f64, 10>::from_column_slice(&v[..10]),
+            pf: read_upper(&v[pf..xp]),
+            xp: SVector::<f64, 10>::from_column_slice(&v[xp..pp]),
+            pp: read_upper(&v[pp..f]),
+            f: SMatrix::<f64, 10, 10>::from_column_slice(&v[f..f + 100]),
         }
     }
 }
@@ -128,13 +149,17 @@ mod tests {
     fn a_node_reads_back_to_the_bit() {
         let val = |i: usize| (i as f64 * 0.37).sin() / 3.0;
         let m = |o: usize| SMatrix::<f64, 10, 10>::from_fn(|r, c| val(o + 10 * c + r));
+        // covariances are symmetric, the transition is not
+        let sym =
+            |o: usize| SMatrix::<f64, 10, 10>::from_fn(|r, c| val(o + r.max(c) * 10 + r.min(c)));
         let n = Node10 {
             xf: SVector::<f64, 10>::from_fn(|r, _| val(r)),
-            pf: m(10),
+            pf: sym(10),
             xp: SVector::<f64, 10>::from_fn(|r, _| -val(r + 3)),
-            pp: m(500),
+            pp: sym(500),
             f: m(900),
         };
+        assert_ne!(n.f, n.f.transpose());
         let mut v = vec![0.0; Node10::LEN];
         n.write(&mut v);
         let r = Node10::read(&v);

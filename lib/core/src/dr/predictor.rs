@@ -114,6 +114,8 @@ pub struct Predictor {
     pub last_bias_jacobian: motion::StateVec,
     /// the samples whose covariance is still to be propagated ([`Predictor::step_spanned`])
     span: Span,
+    /// the last sample's level flag
+    was_level: bool,
 }
 
 /// What the modifications of one step see.
@@ -150,6 +152,7 @@ impl Predictor {
             gyro_z_bias: None,
             last_bias_jacobian: motion::StateVec::zeros(),
             span: Span::default(),
+            was_level: false,
         }
     }
 
@@ -316,7 +319,9 @@ impl Predictor {
             phase_changed: phase_changed && self.cfg.sigma_speed_model_mps > 0.0,
             turn_var,
             zupt,
+            level_begins: level && !self.was_level,
         };
+        self.was_level = level;
         (fl, sample)
     }
 

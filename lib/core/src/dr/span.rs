@@ -35,12 +35,15 @@ pub(super) struct SampleCov {
     pub turn_var: f64,
     /// at rest: the velocity zeroed
     pub zupt: bool,
+    /// the first level sample after one that was not: its re-lay takes what the slope left in
+    /// the velocity, which a later sample's re-lay would not stand for
+    pub level_begins: bool,
 }
 
 impl SampleCov {
     /// A modification the covariance must take at this sample, so the span ends here.
     fn ends_span(&self) -> bool {
-        self.zupt || self.phase_changed || self.turn_var > 0.0
+        self.zupt || self.phase_changed || self.turn_var > 0.0 || self.level_begins
     }
 }
 
@@ -250,6 +253,44 @@ mod tests {
         // and it is the span's length that makes the difference: spans of 2 are closer
         let ([_, _], [qa2, qb2]) = both(&rows, 1.0, 2);
         assert!(rel_diff(&qa2, &qb2) < d, "spans of 2 against spans of 10");
+    }
+
+    #[test]
+    fn the_covariance_stays_exactly_symmetric_through_turns_and_re_lays() {
+        // the smoother's nodes keep only the upper triangles (store::Node10)
+        let rows: Vec<SignalRow> = (0..600)
+            .map(|k| row(if (200..400).contains(&k) { 0.3 } else { 0.0 }, false))
+            .collect();
+        for max in [1, 10] {
+            let ([_, _], [qa, qb]) = both(&rows, 1.0, max);
+            for q in [qa, qb] {
+                let bits = |i: usize, j: usize| q[(i, j)].to_bits();
+                assert!(
+                    (0..10).all(|i| (0..i).all(|j| bits(i, j) == bits(j, i))),
+                    "spans of {max}: {q:e}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_first_level_sample_after_a_slope_takes_its_re_lay_at_once() {
+        // 1 s off the level with a vertical acceleration (the velocity tilts), then 1 s level:
+        // the first re-lay takes the tilt out of the velocity and its covariance
+        let rows: Vec<SignalRow> = (0..400)
+            .map(|k| {
+                let mut r = row(0.0, false);
+                if k < 200 {
+                    r.level = false;
+                    r.u[2] = 0.5;
+                }
+                r
+            })
+            .collect();
+        let ([xa, xb], [qa, qb]) = both(&rows, 1.0, 10);
+        assert_eq!(xa, xb);
+        let d = rel_diff(&qa, &qb);
+        assert!(d < 1e-2, "relative difference {d:e}");
     }
 
     #[test]

@@ -178,7 +178,27 @@ fn level_state_cov_at(x: &State, q: &mut Cov, h: &FloorHeading) -> SMatrix<f64, 
     apply_velocity_rows(&a, q);
     let qat = q.fixed_columns::<7>(3) * a.fixed_columns::<7>(3).transpose();
     q.fixed_columns_mut::<3>(3).copy_from(&qat);
+    mirror_velocity_rows(q);
     a
+}
+
+/// Make the velocity rows and columns of `q` exactly symmetric after J Q Jᵀ: the rows' A·Q
+/// mirrored into the columns, the velocity block the mean of its two halves (the products sum
+/// in different orders, so the halves differ in their last bits).
+fn mirror_velocity_rows(q: &mut Cov) {
+    for i in 3..6 {
+        for j in 0..10 {
+            match j {
+                3..6 if j > i => {
+                    let m = 0.5 * (q[(i, j)] + q[(j, i)]);
+                    q[(i, j)] = m;
+                    q[(j, i)] = m;
+                }
+                3..6 => {}
+                _ => q[(j, i)] = q[(i, j)],
+            }
+        }
+    }
 }
 
 /// M ← J·M for the J of [`level_state_cov_at`], given its velocity rows `a` (zero in columns 0..3).
