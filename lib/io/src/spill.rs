@@ -47,7 +47,8 @@ impl<T: Record> Spill<T> {
     /// A store that holds about `mem_bytes` of entries in memory (at least two) and makes its
     /// file in `dir` when it needs one.
     pub fn new(dir: &Path, mem_bytes: usize) -> Self {
-        let chunk = (mem_bytes / 2 / Self::record_bytes()).max(1);
+        // an entry in memory is the value, which may be larger than its record on disk
+        let chunk = (mem_bytes / 2 / std::mem::size_of::<T>().max(1)).max(1);
         Self {
             dir: dir.to_path_buf(),
             mem: Vec::new(),
@@ -300,6 +301,39 @@ mod tests {
         let back: Vec<R> = std::iter::from_fn(|| Store::pop(&mut s)).collect();
         assert_eq!(back.len(), 100);
         assert!(back.iter().rev().enumerate().all(|(i, x)| *x == r(i)));
+    }
+
+    /// A value larger in memory than on disk: three numbers and what follows from them.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    struct Wide([f64; 3], [f64; 3]);
+
+    impl Record for Wide {
+        const LEN: usize = 3;
+        fn write(&self, out: &mut [f64]) {
+            out.copy_from_slice(&self.0);
+        }
+        fn read(v: &[f64]) -> Self {
+            Wide([v[0], v[1], v[2]], [-v[0], -v[1], -v[2]])
+        }
+    }
+
+    #[test]
+    fn the_memory_bound_counts_the_values_not_their_records() {
+        let d = tempfile::tempdir().unwrap();
+        // six values of 48 bytes (their records are 24): chunks of 3, at most 6 in memory
+        let mut s: Spill<Wide> = Spill::new(d.path(), 6 * 48);
+        for i in 0..50 {
+            let v = r(i).0;
+            Store::push(&mut s, Wide(v, v.map(|x| -x)));
+            assert!(
+                s.mem.capacity() <= 6,
+                "capacity {} at {i}",
+                s.mem.capacity()
+            );
+        }
+        assert_eq!(s.spilled() + s.mem.len(), 50);
+        let back: Vec<Wide> = std::iter::from_fn(|| Store::pop(&mut s)).collect();
+        assert!(back.iter().rev().enumerate().all(|(i, x)| x.0 == r(i).0));
     }
 
     #[test]
