@@ -104,7 +104,7 @@ fn read_upper(v: &[f64]) -> SMatrix<f64, 10, 10> {
 
 /// A node as 230 numbers: the covariances by their upper triangles (the filter keeps them
 /// exactly symmetric: the updates symmetrise, `f_q_ft` and the re-lay mirror), so a node reads
-/// back to the bit; 28 % less than whole matrices.
+/// back to the bit; 28 % less than whole matrices in a temporary file (`nlos_io::spill`).
 impl Record for Node10 {
     const LEN: usize = 10 + UPPER + 10 + UPPER + 100;
     fn write(&self, out: &mut [f64]) {
