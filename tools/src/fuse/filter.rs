@@ -134,7 +134,8 @@ pub struct FilterRun<'a> {
     pub plan: &'a Plan,
 }
 
-/// The filter (and smoother) over the prepared events.
+/// The filter (and smoother) over the prepared events; the filtered track is written to the
+/// plan's temporary path while the smoother runs.
 pub fn run_filter(
     r: &FilterRun,
     sig: &mut SpilledRows,
@@ -159,10 +160,18 @@ pub fn run_filter(
     let spill_dir = plan.out_tmp.parent().unwrap_or(Path::new("."));
     let mut nodes = Spill::new(spill_dir, req.memory_bytes());
     let rows = Spill::new(spill_dir, req.memory_bytes());
-    let fused = fusion::run_with(&run_inputs, sig, &mut nodes, rows, |k| {
-        pb.set_position(k as u64)
-    });
+    // the filtered track is written while the smoother's pass runs
+    let prov = provenance("fuse", inputs.clone()).with("nlos.method", run_name);
+    let write = |rows: &mut Spill<TrackRow>, _: &[Diag]| {
+        write_track(rows.len(), req.every, &plan.out_tmp, &prov, |idx| {
+            TrackPart::of_rows(rows, idx).map_err(|e| nlos_io::IoError::content(&plan.out, e))
+        })
+    };
+    let progress = |k: usize| pb.set_position(k as u64);
+    let (fused, written) =
+        fusion::run_with_beside(&run_inputs, sig, &mut nodes, rows, progress, write);
     pb.finish_and_clear();
+    written?;
     if let Some(w) = sig
         .check()
         .map_err(|e| anyhow::anyhow!("{run_name}: {e}"))?
@@ -188,20 +197,17 @@ pub fn run_filter(
     })
 }
 
-/// Write the track, the smoothed track and the diagnostics; returns the log line.
+/// Write the smoothed track and the diagnostics (the track is written by [`run_filter`]);
+/// returns the log line.
 pub fn write_filtered(
-    req: &Request,
-    done: &mut Filtered,
+    done: &Filtered,
     start_from: &str,
     bridged: usize,
     plan: &Plan,
 ) -> anyhow::Result<String> {
     let run_name = plan.run_name.as_str();
     let prov = provenance("fuse", done.inputs.clone()).with("nlos.method", run_name);
-    let rows = &mut done.fused.rows;
-    write_track(rows.len(), req.every, &plan.out_tmp, &prov, |idx| {
-        TrackPart::of_rows(rows, idx).map_err(|e| nlos_io::IoError::content(&plan.out, e))
-    })?;
+    // (the filtered track was written beside the smoother's pass, `run_filter`)
     let (fused, inputs) = (&done.fused, &done.inputs);
     let mut wrote = vec![plan.out.display().to_string()];
     if let Some((sp, sp_tmp)) = &plan.smooth {

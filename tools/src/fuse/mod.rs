@@ -298,11 +298,11 @@ fn run_kalman(
         start: &start,
         plan,
     };
-    let mut done = filter::run_filter(&run, &mut rows, prepared)?;
+    let done = filter::run_filter(&run, &mut rows, prepared)?;
     // the tables need neither the IMU nor its signals: freed before they are built
     drop((imu, rows));
     timings.mark(Phase::Filter);
-    let log = filter::write_filtered(ctx.req, &mut done, &start_from, ctx.bridged, plan)?;
+    let log = filter::write_filtered(&done, &start_from, ctx.bridged, plan)?;
     timings.mark(Phase::Writing);
     Ok(log)
 }

@@ -337,25 +337,40 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
         }
         add_heading_variance(&self.x, &mut self.p, cfg.sigma_yaw_deg.to_radians().powi(2));
     }
+}
 
-    /// The RTS pass over the nodes.
-    fn smooth(&mut self) {
-        if self.nodes.is_empty() {
-            return;
-        }
-        // the smoothed covariances are seen once, back to front: only their σ is kept
-        let mut sd = vec![[0.0; 3]; self.nodes.len()];
-        let (xs, failed) = rts_pop(
-            &mut *self.nodes,
-            |x| {
-                let qn = quat_normalize(&motion::quat(x));
-                x.fixed_rows_mut::<4>(6).copy_from(&qn);
-            },
-            |k, p: &Cov| sd[k] = [0, 1, 2].map(|i| p[(i, i)].max(0.0).sqrt()),
-        );
-        self.out.smooth_sd = sd;
-        self.out.smooth_x = xs;
-        self.out.smoother_failures = failed.len();
+/// What the RTS pass leaves: the smoothed states and σ of x, y, z per node, and how many nodes
+/// could not be solved.
+struct Smoothed {
+    x: Vec<State>,
+    sd: Vec<[f64; 3]>,
+    failures: usize,
+}
+
+impl Smoothed {
+    fn into_track<R>(self, out: &mut FusedTrack<R>) {
+        out.smooth_x = self.x;
+        out.smooth_sd = self.sd;
+        out.smoother_failures = self.failures;
+    }
+}
+
+/// The RTS pass over the nodes (emptied).
+fn smooth_nodes<S: Store<Node10>>(nodes: &mut S) -> Smoothed {
+    // the smoothed covariances are seen once, back to front: only their σ is kept
+    let mut sd = vec![[0.0; 3]; nodes.len()];
+    let (x, failed) = rts_pop(
+        nodes,
+        |x| {
+            let qn = quat_normalize(&motion::quat(x));
+            x.fixed_rows_mut::<4>(6).copy_from(&qn);
+        },
+        |k, p: &Cov| sd[k] = [0, 1, 2].map(|i| p[(i, i)].max(0.0).sqrt()),
+    );
+    Smoothed {
+        x,
+        sd,
+        failures: failed.len(),
     }
 }
 
@@ -386,6 +401,27 @@ pub fn run_with<R: Store<TrackRow>>(
     let mut run = Run::new(inp, sig, nodes, rows);
     run.advance(inp.t.len(), &mut |_| false, &mut progress);
     run.finish()
+}
+
+/// [`run_with`], and `beside` on the filtered rows and the diagnostics while the smoother's
+/// backward pass runs on this thread (they touch different stores: the results are those of the
+/// two in turn; `fuse` writes the filtered track beside the pass).
+pub fn run_with_beside<R: Store<TrackRow> + Send, T: Send>(
+    inp: &Inputs,
+    sig: &mut (dyn SignalRows + Send),
+    nodes: &mut impl Store<Node10>,
+    rows: R,
+    mut progress: impl FnMut(usize),
+    beside: impl FnOnce(&mut R, &[Diag]) -> T + Send,
+) -> (FusedTrack<R>, T) {
+    if inp.t.is_empty() {
+        let mut out = FusedTrack::with_rows(rows);
+        let got = beside(&mut out.rows, &out.diag);
+        return (out, got);
+    }
+    let mut run = Run::new(inp, sig, nodes, rows);
+    run.advance(inp.t.len(), &mut |_| false, &mut progress);
+    run.finish_beside(beside)
 }
 
 /// A run taken a stretch of samples at a time ([`Run::advance`]) and then finished: the start
@@ -508,9 +544,42 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
         if let Some(b) = &engine.bias {
             engine.out.gyro_z_bias = Some((b.bz, b.pbb.sqrt()));
         }
-        if engine.inp.smooth {
-            engine.smooth();
+        if engine.inp.smooth && !engine.nodes.is_empty() {
+            smooth_nodes(&mut *engine.nodes).into_track(&mut engine.out);
         }
         self.engine.out
+    }
+
+    /// [`Run::finish`], with `beside` run on the filtered rows and the diagnostics on a thread
+    /// of its own while the smoother's pass runs here.
+    pub fn finish_beside<T: Send>(
+        mut self,
+        beside: impl FnOnce(&mut R, &[Diag]) -> T + Send,
+    ) -> (FusedTrack<R>, T)
+    where
+        R: Send,
+    {
+        let engine = &mut self.engine;
+        if let Some(b) = &engine.bias {
+            engine.out.gyro_z_bias = Some((b.bz, b.pbb.sqrt()));
+        }
+        let smooth = engine.inp.smooth && !engine.nodes.is_empty();
+        let (out, nodes) = (&mut engine.out, &mut *engine.nodes);
+        let (rows, diag) = (&mut out.rows, &out.diag);
+        let (smoothed, got) = match smooth {
+            false => (None, beside(rows, diag)),
+            true => std::thread::scope(|s| {
+                let other = s.spawn(move || beside(rows, diag));
+                let smoothed = smooth_nodes(nodes);
+                let got = other
+                    .join()
+                    .unwrap_or_else(|e| std::panic::resume_unwind(e));
+                (Some(smoothed), got)
+            }),
+        };
+        if let Some(sm) = smoothed {
+            sm.into_track(out);
+        }
+        (self.engine.out, got)
     }
 }

@@ -23,7 +23,7 @@ mod variants;
 pub use config::{
     FilterConfig, FilterKind, FuseConfig, IntegrityConfig, ObsConfig, OutlierConfig, SmootherConfig,
 };
-pub use engine::{run, run_with, Inputs, Run};
+pub use engine::{run, run_with, run_with_beside, Inputs, Run};
 pub use events::{CoilGeom, Event, EventKind, Geometry, UwbReading};
 pub use integrity::{LockState, LostLock};
 pub use model::{coil_field_jac, slot_field, slot_field_jac, Obs, Row};

@@ -556,6 +556,20 @@ mod tests {
         assert_eq!(kept.rows, whole.rows);
         assert_eq!(kept.smooth_x, whole.smooth_x);
         assert_eq!(kept.lost_locks, whole.lost_locks);
+        // the rows handed to a second thread while the smoother's pass runs are all of them
+        let mut forgetful = Forgetful { sig: &sig, gone: 0 };
+        let (beside, seen) = fusion::run_with_beside(
+            &inputs,
+            &mut forgetful,
+            &mut Vec::new(),
+            Vec::new(),
+            |_| {},
+            |rows: &mut Vec<_>, diag: &[_]| (rows.clone(), diag.len()),
+        );
+        assert_eq!(seen, (whole.rows.clone(), whole.diag.len()));
+        assert_eq!(beside.rows, whole.rows);
+        assert_eq!(beside.smooth_x, whole.smooth_x);
+        assert_eq!(beside.smooth_sd, whole.smooth_sd);
     }
 
     #[test]
