@@ -326,6 +326,13 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
         (c.k, c.ev)
     }
 
+    /// The gyro bias estimate and its σ at the run's end, into the track.
+    fn keep_bias(&mut self) {
+        if let Some(b) = &self.bias {
+            self.out.gyro_z_bias = Some((b.bz, b.pbb.sqrt()));
+        }
+    }
+
     /// The re-run's prior: the horizontal position, velocity and heading widened, and the AKF's
     /// window emptied (λ = 1): it holds the innovations of the lost stretch.
     fn widen(&mut self) {
@@ -541,9 +548,7 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
     /// The run's track after its last sample: the gyro bias, and with the smoother its pass.
     pub fn finish(mut self) -> FusedTrack<R> {
         let engine = &mut self.engine;
-        if let Some(b) = &engine.bias {
-            engine.out.gyro_z_bias = Some((b.bz, b.pbb.sqrt()));
-        }
+        engine.keep_bias();
         if engine.inp.smooth && !engine.nodes.is_empty() {
             smooth_nodes(&mut *engine.nodes).into_track(&mut engine.out);
         }
@@ -560,9 +565,7 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
         R: Send,
     {
         let engine = &mut self.engine;
-        if let Some(b) = &engine.bias {
-            engine.out.gyro_z_bias = Some((b.bz, b.pbb.sqrt()));
-        }
+        engine.keep_bias();
         let smooth = engine.inp.smooth && !engine.nodes.is_empty();
         let (out, nodes) = (&mut engine.out, &mut *engine.nodes);
         let (rows, diag) = (&mut out.rows, &out.diag);
