@@ -8,7 +8,7 @@ use nalgebra::{SMatrix, Vector3};
 
 use super::config::DrConfig;
 use super::predictor::add_heading_variance;
-use super::state::{apply_velocity_rows, relay, zero_velocity};
+use super::state::{apply_velocity_rows, level_state_cov, zero_velocity_cov};
 use crate::motion::{self, Cov, State};
 
 /// What one sample's state step leaves for the covariance.
@@ -121,15 +121,14 @@ impl Span {
         let dt_mean = sp.t / sp.n as f64;
         *q = motion::propagate_cov_with(q, &f, &sp.x0, dt_mean, &sp.var_u, &sp.var_w);
         let mut relay_rows = None;
-        if let Some(mut xr) = last.relay_x {
+        if let Some(xr) = &last.relay_x {
             // the velocity random walk of the earlier samples went through their re-lays
             if sp.n > 1 {
                 add_velocity_walk(cfg, q, sp.t - last.dt);
             }
-            relay_rows = relay(&mut xr, q, true);
-            if let Some(a) = &relay_rows {
-                apply_velocity_rows(a, &mut f);
-            }
+            let a = level_state_cov(xr, q);
+            apply_velocity_rows(&a, &mut f);
+            relay_rows = Some(a);
         }
         let walk_t = if last.relay_x.is_some() {
             last.dt
@@ -138,7 +137,7 @@ impl Span {
         };
         modification_noise(cfg, x, q, &last, sp.moving_t, walk_t);
         if last.zupt {
-            zero_velocity(&mut x.clone(), q, cfg.sigma_zupt_mps);
+            zero_velocity_cov(q, cfg.sigma_zupt_mps);
         }
         Propagated { f, relay_rows }
     }

@@ -140,24 +140,15 @@ fn level_state_at(x: &mut State, h: &FloorHeading) {
     x.fixed_rows_mut::<3>(3).copy_from(&nv);
 }
 
-/// The level re-lay ([`level_state_at`]), its covariance first ([`level_state_cov_at`]) where
-/// `with_cov`; returns the Jacobian's velocity rows then.
-pub(super) fn relay(x: &mut State, q: &mut Cov, with_cov: bool) -> Option<SMatrix<f64, 3, 10>> {
-    let h = FloorHeading::of(x);
-    let a = with_cov.then(|| level_state_cov_at(x, q, &h));
-    level_state_at(x, &h);
-    a
-}
-
-/// The level re-lay of the state alone ([`level_state_at`]; its covariance follows in
-/// [`relay`] at the span's end, [`super::span`]).
+/// The level re-lay of the state ([`level_state_at`] at its own floor heading); its covariance
+/// follows at the span's end ([`level_state_cov`], [`super::span`]).
 pub(super) fn relay_state(x: &mut State) {
     let h = FloorHeading::of(x);
     level_state_at(x, &h);
 }
 
-/// [`level_state_cov_at`] at the state's own floor heading (for the tests).
-#[cfg(test)]
+/// [`level_state_cov_at`] at the state's own floor heading: the re-lay's covariance for the
+/// state before it.
 pub(super) fn level_state_cov(x: &State, q: &mut Cov) -> SMatrix<f64, 3, 10> {
     level_state_cov_at(x, q, &FloorHeading::of(x))
 }
@@ -245,9 +236,8 @@ fn velocity_rows(x: &State, h: &FloorHeading) -> SMatrix<f64, 3, 10> {
     a
 }
 
-/// Zero the velocity, with a small σ and no correlations.
-pub(super) fn zero_velocity(x: &mut State, q: &mut Cov, sigma: f64) {
-    x.fixed_rows_mut::<3>(3).fill(0.0);
+/// The covariance of a zeroed velocity (ZUPT): a small σ and no correlations.
+pub(super) fn zero_velocity_cov(q: &mut Cov, sigma: f64) {
     for i in 3..6 {
         for j in 0..10 {
             q[(i, j)] = 0.0;
