@@ -4,7 +4,7 @@
 #   every FILE exists: run COMMAND; on success STAMP says "ran", on failure the step fails
 #   a FILE is missing: STAMP says "skipped: needs FILE (missing)" and the step succeeds, so that
 #   the methods that do not need that stream still run (a recorded campaign without UWB, …)
-# (bash's own string operations rather than dirname and basename: make demo calls this 75 times)
+# (bash's own string operations rather than dirname and basename: make demo calls this some 70 times)
 set -euo pipefail
 stamp=$1; shift
 missing=()
@@ -13,7 +13,7 @@ while [ "$#" -gt 0 ] && [ "$1" != "--" ]; do
   shift
 done
 [ "$#" -gt 0 ] && shift
-case $stamp in */*) dir=${stamp%/*} ;; *) dir=. ;; esac
+case $stamp in */*) dir=${stamp%/*}; dir=${dir:-/} ;; *) dir=. ;; esac
 name=${stamp##*/}
 [ -d "$dir" ] || mkdir -p "$dir"
 # the toolkit's own file (nlos_io::outputs): a campaign folder holding it may be replaced
