@@ -138,6 +138,11 @@ pub struct DrConfig {
     pub gyro_z_corruption_dps: f64,
     /// seed of that noise
     pub gyro_z_corruption_seed: u64,
+    /// not in the seed: `fuse --method dr` propagates its covariance (5.52) once per span of at
+    /// most this long and at every barometric fix and the last sample
+    /// ([`crate::dr::Predictor::step_spanned`]); a row inside a span carries the σ at the span
+    /// before. 0: at every IMU sample, as the seed, s. (The Kalman methods: `filter.cov_span_s`.)
+    pub cov_span_s: f64,
     /// barometer (5.3.2.4)
     pub baro: BaroConfig,
 }
@@ -235,6 +240,7 @@ impl Default for DrConfig {
             max_gap_s: 0.1,
             gyro_z_corruption_dps: 0.0,
             gyro_z_corruption_seed: 743,
+            cov_span_s: 0.05,
             baro: BaroConfig::default(),
         }
     }
@@ -293,6 +299,9 @@ impl DrConfig {
         }
         if !(0.0..1.0).contains(&self.flank) {
             return bad("dr.flank", "must lie in [0, 1)");
+        }
+        if !(self.cov_span_s.is_finite() && self.cov_span_s >= 0.0) {
+            return bad("dr.cov_span_s", "must be zero (every sample) or positive");
         }
         if !(self.uphill_entry_s.is_finite() && self.uphill_entry_s >= 0.0) {
             return bad("dr.uphill_entry_s", "must be zero (off) or positive");

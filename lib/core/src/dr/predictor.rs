@@ -224,7 +224,7 @@ impl Predictor {
             .level_differs(s.level)
             .then(|| self.span.propagate(&self.cfg, x, q).f);
         let (fl, sample) = self.step_state(s, x);
-        let must = self.span.push(sample);
+        let must = self.span.push(sample, self.cfg.full_jacobian);
         let after =
             (close || must || self.span.len() >= max).then(|| self.span.propagate(&self.cfg, x, q));
         let mut gb = self.last_bias_jacobian;

@@ -1,8 +1,10 @@
 //! The covariance's half of the prediction over a span of samples: the state moves a sample at
-//! a time ([`super::Predictor`]), the covariance (5.52) once per span, with the transition of the
-//! span's mean rates and accelerations over its whole length, the input noise of its samples
-//! summed, and the modifications' covariance (re-lay, model σ, turn, ZUPT) of its last sample.
-//! A span of one sample is the per-sample propagation to the bit.
+//! a time ([`super::Predictor`]), the covariance (5.52) once per span, with the product of its
+//! samples' transitions (formed as they come), the input noise of its samples summed, and the
+//! modifications' covariance (re-lay, model σ, turn, ZUPT) of its last sample. A span of one
+//! sample is the per-sample propagation to the bit. (One transition for the whole span, at its
+//! first state for its mean rates, is second-order off in a way that keeps its sign: over 11
+//! minutes of dead reckoning it doubled the σ; docs/fuse.md, "Covariance in spans".)
 
 use nalgebra::{SMatrix, Vector3};
 
@@ -53,10 +55,8 @@ pub(super) struct Span {
     /// the state before the first sample
     x0: State,
     n: usize,
-    /// Σ Δt, Σ φ̇ Δt, Σ u Δt
+    /// Σ Δt
     t: f64,
-    wdt: Vector3<f64>,
-    udt: Vector3<f64>,
     /// Σ of the input variances
     var_u: Vector3<f64>,
     var_w: Vector3<f64>,
@@ -66,6 +66,8 @@ pub(super) struct Span {
     level: bool,
     /// the last sample
     last: Option<SampleCov>,
+    /// the product of the samples' transitions (5.22), the last one's leftmost
+    phi: Cov,
 }
 
 /// A span's propagation: its transition (the smoother's F) and the re-lay's velocity rows of its
@@ -88,15 +90,23 @@ impl Span {
     }
 
     /// Add a sample; true when its modifications end the span.
-    pub fn push(&mut self, s: SampleCov) -> bool {
+    pub fn push(&mut self, s: SampleCov, full: bool) -> bool {
+        if self.n == 0 {
+            self.phi = motion::transition(&s.x_before, &s.w, &s.u, s.dt, full);
+        } else if s.w == Vector3::zeros() && s.u == Vector3::zeros() {
+            // no rate and no acceleration (outside the extraction's peaks, most samples): the
+            // transition is the position's Δt·velocity and the identity, to rounding
+            add_velocity_rows_to_position(&mut self.phi, s.dt);
+        } else {
+            let f = motion::transition(&s.x_before, &s.w, &s.u, s.dt, full);
+            self.phi = motion::f_times(&f, &self.phi);
+        }
         if self.n == 0 {
             self.x0 = s.x_before;
             self.level = s.level;
         }
         self.n += 1;
         self.t += s.dt;
-        self.wdt += s.w * s.dt;
-        self.udt += s.u * s.dt;
         self.var_u += s.var_u;
         self.var_w += s.var_w;
         if s.moving {
@@ -107,17 +117,12 @@ impl Span {
     }
 
     /// Propagate `q` over the span, which ends at state `x` (5.52), and empty it. The transition
-    /// is (5.22)'s Jacobian at the span's first state for its mean inputs over its length; the
-    /// input noise the samples' variances summed at their mean Δt.
+    /// is the product of the samples' Jacobians of (5.22); the input noise the samples' variances
+    /// summed at their mean Δt.
     pub fn propagate(&mut self, cfg: &DrConfig, x: &State, q: &mut Cov) -> Propagated {
         let sp = std::mem::take(self);
         let last = sp.last.expect("a span of at least one sample");
-        let (w, u) = if sp.n == 1 {
-            (last.w, last.u)
-        } else {
-            (sp.wdt / sp.t, sp.udt / sp.t)
-        };
-        let mut f = motion::transition(&sp.x0, &w, &u, sp.t, cfg.full_jacobian);
+        let mut f = sp.phi;
         let dt_mean = sp.t / sp.n as f64;
         *q = motion::propagate_cov_with(q, &f, &sp.x0, dt_mean, &sp.var_u, &sp.var_w);
         let mut relay_rows = None;
@@ -140,6 +145,15 @@ impl Span {
             zero_velocity_cov(q, cfg.sigma_zupt_mps);
         }
         Propagated { f, relay_rows }
+    }
+}
+
+/// `p ← F p` for the transition without inputs: the position rows gain Δt times the velocity's.
+fn add_velocity_rows_to_position(p: &mut Cov, dt: f64) {
+    for i in 0..3 {
+        for j in 0..10 {
+            p[(i, j)] += dt * p[(3 + i, j)];
+        }
     }
 }
 
@@ -252,6 +266,36 @@ mod tests {
         // and it is the span's length that makes the difference: spans of 2 are closer
         let ([_, _], [qa2, qb2]) = both(&rows, 1.0, 2);
         assert!(rel_diff(&qa2, &qb2) < d, "spans of 2 against spans of 10");
+    }
+
+    #[test]
+    fn spans_keep_a_long_dead_reckoning_s_covariance() {
+        // two minutes off the level with rates and accelerations that change within every span
+        // (no update to reset the covariance): each span's error, had it a sign, would compound
+        let rows: Vec<SignalRow> = (0..24_000)
+            .map(|k| {
+                let t = k as f64 * 0.005;
+                let mut r = row(0.25 * (t * 1.3).sin(), false);
+                r.w[1] = 0.4 * (t * 2.1).cos();
+                r.u = [
+                    0.3 * (t * 0.7).sin(),
+                    0.1 * (t * 1.9).cos(),
+                    0.2 * (t * 3.1).sin(),
+                ];
+                r.level = false;
+                r
+            })
+            .collect();
+        let ([xa, xb], [qa, qb]) = both(&rows, 1.0, 10);
+        assert_eq!(xa, xb);
+        let (pa, pb) = (qa.fixed_view::<3, 3>(0, 0), qb.fixed_view::<3, 3>(0, 0));
+        let dp = (pa - pb).norm() / pa.norm();
+        assert!(
+            dp < 5e-3,
+            "position block after 2 min: relative difference {dp:e}"
+        );
+        let d = rel_diff(&qa, &qb);
+        assert!(d < 5e-3, "relative difference {d:e}");
     }
 
     #[test]

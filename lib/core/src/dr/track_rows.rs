@@ -100,9 +100,17 @@ pub struct DrRun<'a> {
     pub fixes: &'a [BaroFix],
 }
 
+/// The samples in a span of the covariance's propagation at most (`dr.cov_span_s` at the median
+/// Δt of `t`; 1 = every sample).
+fn span_samples(cfg: &DrConfig, t: &[f64]) -> usize {
+    let dt = super::median_dt(t).max(1e-9);
+    ((cfg.cov_span_s / dt).round() as usize).max(1)
+}
+
 /// The dead reckoning (5.22) with the covariance (5.52) over the rows of `sig`, with the
-/// modifications of 5.3.2 as configured: `each` gets every sample's row in order, `progress`
-/// the sample index now and then. Returns the covariance at the end.
+/// modifications of 5.3.2 as configured: `each` gets every sample's row in order (its σ from
+/// the covariance at the end of the span before, [`DrConfig::cov_span_s`]), `progress` the
+/// sample index now and then. Returns the covariance at the end.
 pub fn run_rows(
     r: &DrRun,
     sig: &mut dyn SignalRows,
@@ -117,10 +125,14 @@ pub fn run_rows(
         .copy_from(&quat_normalize(&start.q));
     let mut qxx = initial_cov(cfg);
     let mut pred = Predictor::new(cfg, start.vel.norm());
+    let span_max = span_samples(cfg, t);
     let mut fixes = r.fixes.iter().peekable();
     for (k, &tk) in t.iter().enumerate() {
         let flags = if k > 0 {
-            pred.step(&sig.row(k), &mut x, &mut qxx)
+            // a fix, and the covariance returned at the end, need the covariance at their sample
+            let close = k + 1 == t.len() || fixes.peek().is_some_and(|f| f.t <= tk);
+            pred.step_spanned(&sig.row(k), &mut x, &mut qxx, close, span_max)
+                .0
         } else {
             Flags::default()
         };
