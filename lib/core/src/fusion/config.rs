@@ -111,9 +111,9 @@ pub struct FilterConfig {
     /// with `student_nu`: MILPS updates scale too (else only UWB ones)
     pub student_milps: bool,
     /// not in the seed: the covariance (5.52) is propagated over spans of at most this long, s
-    /// (and to every update and smoother node), with the transition of the span's mean inputs
+    /// (and to every update and smoother node), with the product of its samples' transitions
     /// ([`crate::dr::Predictor::step_spanned`]); 0: at every IMU sample, as the seed. With the
-    /// gyro z bias state: every sample
+    /// gyro z bias state: every sample. (The dead reckoning: `dr.cov_span_s`.)
     pub cov_span_s: f64,
 }
 
