@@ -58,8 +58,14 @@ pub fn predict(x: &State, w: &Vector3<f64>, u: &Vector3<f64>, dt: f64) -> State 
 /// Eqs. (5.30)–(5.33): the seed's transition matrix `Φ = diag(Φ11, Φ22)`, `Φ11 = [[I, Δt·I], [0, C]]`,
 /// `Φ22 = M_Δq` (5.32). It ignores how C and R(q)·u depend on q; see [`jacobian_state`].
 pub fn phi(q: &Vector4<f64>, w: &Vector3<f64>, dt: f64) -> Cov {
+    phi_of(&rot_matrix(q), &delta_r(w, dt), w, dt)
+}
+
+/// [`phi`] from R(q) and ΔR(φ̇Δt), which the full Jacobian needs too (C = R ΔR Rᵀ as
+/// [`c_matrix`] forms it).
+fn phi_of(r: &Matrix3<f64>, dr: &Matrix3<f64>, w: &Vector3<f64>, dt: f64) -> Cov {
     let mut f = Cov::identity();
-    let c = c_matrix(q, w, dt);
+    let c = r * dr * r.transpose();
     for i in 0..3 {
         f[(i, 3 + i)] = dt;
     }
@@ -104,11 +110,10 @@ pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
 pub fn jacobian_state(x: &State, w: &Vector3<f64>, u: &Vector3<f64>, dt: f64) -> Cov {
     let q = quat(x);
     let v = vel(x);
-    let mut f = phi(&q, w, dt);
     let r = rot_matrix(&q);
-    let dru = d_rot_times(&q, u);
-    // C v = R ΔR Rᵀ v: d/dq = dR(b)/dq |_{b = ΔR Rᵀ v} + R ΔR · d(Rᵀ v)/dq, Rᵀ = R(q*)
     let dr = delta_r(w, dt);
+    let mut f = phi_of(&r, &dr, w, dt);
+    // C v = R ΔR Rᵀ v: d/dq = dR(b)/dq |_{b = ΔR Rᵀ v} + R ΔR · d(Rᵀ v)/dq, Rᵀ = R(q*)
     let b = dr * (r.transpose() * v);
     let qc = Vector4::new(q[0], -q[1], -q[2], -q[3]);
     let mut drt = d_rot_times(&qc, &v);
@@ -118,8 +123,13 @@ pub fn jacobian_state(x: &State, w: &Vector3<f64>, u: &Vector3<f64>, dt: f64) ->
         }
     }
     let dcv = d_rot_times(&q, &b) + r * dr * drt;
-    let fp = dru * (0.5 * dt * dt);
-    let fv = dcv + dru * dt;
+    // R(q)·u's dependence on q: none without an acceleration (outside its peaks, most samples)
+    let (fp, fv) = if *u == Vector3::zeros() {
+        (SMatrix::<f64, 3, 4>::zeros(), dcv)
+    } else {
+        let dru = d_rot_times(&q, u);
+        (dru * (0.5 * dt * dt), dcv + dru * dt)
+    };
     f.fixed_view_mut::<3, 4>(0, 6).copy_from(&fp);
     f.fixed_view_mut::<3, 4>(3, 6).copy_from(&fv);
     f
@@ -405,6 +415,14 @@ mod tests {
         let fd = fd_state(&x, &w, &u, dt);
         let err = (f - fd).abs().max();
         assert!(err < 1e-8, "max |F − FD| = {err}");
+        // without an acceleration (the branch that skips ∂(R u)/∂q), and without any input
+        for w0 in [w, Vector3::zeros()] {
+            let z = Vector3::zeros();
+            let err0 = (jacobian_state(&x, &w0, &z, dt) - fd_state(&x, &w0, &z, dt))
+                .abs()
+                .max();
+            assert!(err0 < 1e-8, "u = 0, w = {w0:?}: max |F − FD| = {err0}");
+        }
         // the seed's Φ is F without the q-columns of rows 1–6
         let p = phi(&q, &w, dt);
         for r in 0..10 {
