@@ -34,10 +34,10 @@ pub fn quat(x: &State) -> Vector4<f64> {
     Vector4::new(x[6], x[7], x[8], x[9])
 }
 
-/// Eq. (5.29): `C = R(q) · ΔR(φ̇) · R(q)ᵀ`, the rotation of the velocity direction by the gyro.
-pub fn c_matrix(q: &Vector4<f64>, w: &Vector3<f64>, dt: f64) -> Matrix3<f64> {
-    let r = rot_matrix(q);
-    r * delta_r(w, dt) * r.transpose()
+/// Eq. (5.29): `C = R(q) · ΔR(φ̇) · R(q)ᵀ`, the rotation of the velocity direction by the gyro,
+/// from R(q) and ΔR(φ̇Δt) ([`delta_r`]).
+pub fn c_matrix(r: &Matrix3<f64>, dr: &Matrix3<f64>) -> Matrix3<f64> {
+    r * dr * r.transpose()
 }
 
 /// Eq. (5.22): `x_{k+1} = Φ(φ̇_{k+1}) · x_k + B · R(q_k) · u_{k+1}` for extracted body rates `w`
@@ -61,11 +61,10 @@ pub fn phi(q: &Vector4<f64>, w: &Vector3<f64>, dt: f64) -> Cov {
     phi_of(&rot_matrix(q), &delta_r(w, dt), w, dt)
 }
 
-/// [`phi`] from R(q) and ΔR(φ̇Δt), which the full Jacobian needs too (C = R ΔR Rᵀ as
-/// [`c_matrix`] forms it).
+/// [`phi`] from R(q) and ΔR(φ̇Δt), which the full Jacobian needs too.
 fn phi_of(r: &Matrix3<f64>, dr: &Matrix3<f64>, w: &Vector3<f64>, dt: f64) -> Cov {
     let mut f = Cov::identity();
-    let c = r * dr * r.transpose();
+    let c = c_matrix(r, dr);
     for i in 0..3 {
         f[(i, 3 + i)] = dt;
     }

@@ -92,6 +92,8 @@ impl Span {
     /// Add a sample; true when its modifications end the span.
     pub fn push(&mut self, s: SampleCov, full: bool) -> bool {
         if self.n == 0 {
+            self.x0 = s.x_before;
+            self.level = s.level;
             self.phi = motion::transition(&s.x_before, &s.w, &s.u, s.dt, full);
         } else if s.w == Vector3::zeros() && s.u == Vector3::zeros() {
             // no rate and no acceleration (outside the extraction's peaks, most samples): the
@@ -100,10 +102,6 @@ impl Span {
         } else {
             let f = motion::transition(&s.x_before, &s.w, &s.u, s.dt, full);
             self.phi = motion::f_times(&f, &self.phi);
-        }
-        if self.n == 0 {
-            self.x0 = s.x_before;
-            self.level = s.level;
         }
         self.n += 1;
         self.t += s.dt;
