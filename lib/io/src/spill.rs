@@ -284,19 +284,24 @@ mod tests {
         R([i as f64, (i as f64).sqrt(), -1.0 / (i as f64 + 0.5)])
     }
 
+    /// Push `xs`, checking after each that memory holds room for at most `cap` entries.
+    fn push_within<T: Record>(s: &mut Spill<T>, xs: impl Iterator<Item = T>, cap: usize) {
+        for (i, x) in xs.enumerate() {
+            Store::push(s, x);
+            assert!(
+                s.mem.capacity() <= cap,
+                "capacity {} at {i}",
+                s.mem.capacity()
+            );
+        }
+    }
+
     #[test]
     fn the_memory_never_holds_more_than_its_bound() {
         let d = tempfile::tempdir().unwrap();
         // chunks of 3 records: at most 6 in memory, a bound no doubling meets
         let mut s: Spill<R> = Spill::new(d.path(), 6 * 24);
-        for i in 0..100 {
-            Store::push(&mut s, r(i));
-            assert!(
-                s.mem.capacity() <= 6,
-                "capacity {} at {i}",
-                s.mem.capacity()
-            );
-        }
+        push_within(&mut s, (0..100).map(r), 6);
         assert_eq!(s.spilled() + s.mem.len(), 100);
         let back: Vec<R> = std::iter::from_fn(|| Store::pop(&mut s)).collect();
         assert_eq!(back.len(), 100);
@@ -322,15 +327,11 @@ mod tests {
         let d = tempfile::tempdir().unwrap();
         // six values of 48 bytes (their records are 24): chunks of 3, at most 6 in memory
         let mut s: Spill<Wide> = Spill::new(d.path(), 6 * 48);
-        for i in 0..50 {
+        let wide = |i| {
             let v = r(i).0;
-            Store::push(&mut s, Wide(v, v.map(|x| -x)));
-            assert!(
-                s.mem.capacity() <= 6,
-                "capacity {} at {i}",
-                s.mem.capacity()
-            );
-        }
+            Wide(v, v.map(|x| -x))
+        };
+        push_within(&mut s, (0..50).map(wide), 6);
         assert_eq!(s.spilled() + s.mem.len(), 50);
         let back: Vec<Wide> = std::iter::from_fn(|| Store::pop(&mut s)).collect();
         assert!(back.iter().rev().enumerate().all(|(i, x)| x.0 == r(i).0));
