@@ -15,11 +15,26 @@ sed -e "s|^testfield_file = .*|testfield_file = \"$tf\"|" -e "s|^name = .*|name 
   configs/campaigns/t2.toml > "$OUT/long.toml"
 sed -e "s|^testfield_file = .*|testfield_file = \"$tf\"|" configs/campaigns/t2.toml > "$OUT/short.toml"
 
-# one step: NAME CAMPAIGN CMD… → "seconds kilobytes" into $OUT/<campaign>-<name>.time
+# one step: NAME CAMPAIGN CMD… → "seconds kilobytes" into $OUT/<campaign>-<name>.time: the median
+# wall time of the runs (the short campaign's step runs SHORT_RUNS times, the long one's once),
+# taken by the shell's clock to the microsecond (/usr/bin/time's 10 ms steps would be a tenth of
+# a 0.1 s run), and the largest peak RSS (/usr/bin/time)
+SHORT_RUNS=${SHORT_RUNS:-5}
 step() {
   local name=$1 c=$2; shift 2
-  /usr/bin/time -f '%e %M' -o "$OUT/$c-$name.time" "$@" > /dev/null 2> "$OUT/$c-$name.log" \
-    || { echo "bench-long: $name on $c failed (see $OUT/$c-$name.log)" >&2; tail -1 "$OUT/$c-$name.log" >&2; echo "nan nan" > "$OUT/$c-$name.time"; }
+  local runs=1 walls=() kb=0 i t0 m
+  [ "$c" = short ] && runs=$SHORT_RUNS
+  for ((i = 0; i < runs; i++)); do
+    t0=$EPOCHREALTIME
+    if ! /usr/bin/time -f '%M' -o "$OUT/$c-$name.rss" "$@" > /dev/null 2> "$OUT/$c-$name.log"; then
+      echo "bench-long: $name on $c failed (see $OUT/$c-$name.log)" >&2; tail -1 "$OUT/$c-$name.log" >&2
+      echo "nan nan" > "$OUT/$c-$name.time"; return
+    fi
+    walls+=("$(awk -v a="$t0" -v b="$EPOCHREALTIME" 'BEGIN { printf "%.6f", b - a }')")
+    m=$(tail -n 1 "$OUT/$c-$name.rss"); [ "$m" -gt "$kb" ] && kb=$m
+  done
+  printf '%s %s\n' "$(printf '%s\n' "${walls[@]}" | sort -g | awk '{ w[NR] = $1 } END { print w[int((NR + 1) / 2)] }')" "$kb" \
+    > "$OUT/$c-$name.time"
 }
 chain() {
   local c=$1 d=$OUT/$1
@@ -38,12 +53,12 @@ chain short
 chain long
 samples() { grep -oE '[0-9]+ IMU samples' "$OUT/$1-simulate.log" | grep -oE '[0-9]+'; }
 ns=$(samples short); nl=$(samples long)
-echo "| tool | 11 min: wall (s) | peak RSS (MB) | ${HOURS} h: wall (s) | peak RSS (MB) | time ratio | RSS per IMU sample (B) |"
+echo "| tool | 11 min: wall (s, median of $SHORT_RUNS) | peak RSS (MB) | ${HOURS} h: wall (s) | peak RSS (MB) | time ratio | RSS per IMU sample (B) |"
 echo "| --- | --- | --- | --- | --- | --- | --- |"
 for s in simulate sync milps-extract "fuse dr" "fuse uwb --smooth" "fuse uwb+milps --baro --smooth" evaluate allan; do
   read -r ts ms < "$OUT/short-$s.time"; read -r tl ml < "$OUT/long-$s.time"
   awk -v s="$s" -v ts="$ts" -v ms="$ms" -v tl="$tl" -v ml="$ml" -v nl="$nl" \
-    'BEGIN { printf "| `%s` | %.2f | %.0f | %.2f | %.0f | %.1f | %.0f |\n", s, ts, ms/1024, tl, ml/1024, tl/ts, ml*1024/nl }'
+    'BEGIN { printf "| `%s` | %.3f | %.0f | %.2f | %.0f | %.1f | %.0f |\n", s, ts, ms/1024, tl, ml/1024, tl/ts, ml*1024/nl }'
 done
 echo
 echo "IMU samples: $ns (11 min) and $nl (${HOURS} h, $laps laps); the ratio of the recordings: $(awk -v a="$nl" -v b="$ns" 'BEGIN{printf "%.1f", a/b}')."

@@ -32,6 +32,9 @@ pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 
 /// Run a tool's body; on error print `tool: error: …` as one line on stderr and exit with 1.
 pub fn main_with(tool: &str, run: impl FnOnce() -> anyhow::Result<()>) -> std::process::ExitCode {
+    // before any thread starts; where memory comes from changes no result, so whatever glibc
+    // takes of it, the run goes on
+    nlos_malloc::tune();
     match run() {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
