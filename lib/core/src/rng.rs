@@ -27,6 +27,9 @@ fn splitmix64(x: &mut u64) -> u64 {
 /// [`crate::start::fingerprint`].
 pub(crate) struct Fnv1a(pub(crate) u64);
 
+/// FNV-1a's 64-bit prime.
+const FNV_PRIME: u64 = 0x0000_0100_0000_01B3;
+
 impl Fnv1a {
     pub(crate) fn new() -> Self {
         Self(0xcbf2_9ce4_8422_2325)
@@ -36,15 +39,19 @@ impl Fnv1a {
     pub(crate) fn bytes(&mut self, b: &[u8]) {
         for &x in b {
             self.0 ^= x as u64;
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01B3);
+            self.0 = self.0.wrapping_mul(FNV_PRIME);
         }
     }
 
-    /// Hash numbers by their bits (exact, and far faster than their `Debug` text), with their count.
+    /// Hash numbers by their bits (exact, and far faster than their `Debug` text), with their
+    /// count: FNV-1a's step over a number's 64 bits at once, not its eight bytes (a fuse run
+    /// fingerprints 27 columns of a minute of signals). Each step is a bijection of the state for
+    /// a given number, so a single changed number always changes the hash.
     pub(crate) fn f64s(&mut self, v: &[f64]) {
         self.bytes(&(v.len() as u64).to_le_bytes());
         for x in v {
-            self.bytes(&x.to_bits().to_le_bytes());
+            self.0 ^= x.to_bits();
+            self.0 = self.0.wrapping_mul(FNV_PRIME);
         }
     }
 }
