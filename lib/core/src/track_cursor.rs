@@ -3,6 +3,7 @@
 //! query's lower neighbour on in memory (a 10-hour truth or track is never whole).
 
 use crate::eval::{AtError, Pose, Track};
+use std::collections::VecDeque;
 
 /// Where a cursor's samples come from: the next batch of samples, in time order; `None` at
 /// the end (a source that fails ends early and keeps its error for its owner to report).
@@ -48,6 +49,11 @@ impl<S: TrackSource> TrackCursor<S> {
     /// The source, the cursor done with.
     pub fn into_source(self) -> S {
         self.source
+    }
+
+    /// The source, to hand it more (a [`Fed`] cursor).
+    fn source_mut(&mut self) -> &mut S {
+        &mut self.source
     }
 
     /// [`Track::at`] at `t`; the times asked for must not decrease. (An `Outside` error's span
@@ -122,6 +128,68 @@ impl<'a> InPlace<'a> {
         let (i0, i1) = self.track.neighbours_after(t, self.last)?;
         self.last = i0;
         self.track.between(i0, i1, t)
+    }
+}
+
+/// The batches handed to a [`Fed`] cursor that it has not read yet.
+#[derive(Default)]
+struct Queue(VecDeque<Track>);
+
+impl TrackSource for Queue {
+    fn next_batch(&mut self) -> Option<Track> {
+        self.0.pop_front()
+    }
+}
+
+/// A track read at times known beforehand while a pass that reads it for something else hands
+/// it its batches: the answers of a [`TrackCursor`] over the same batches, bit for bit (errors
+/// too), without reading the track a second time. A time is answered once a batch after it has
+/// come (never sooner, so the cursor never takes the queue's end for the track's); what it holds
+/// is what that cursor would, and nothing once every time is answered.
+pub struct Fed {
+    cursor: TrackCursor<Queue>,
+    /// the times, non-decreasing (`None`: not asked)
+    times: Vec<Option<f64>>,
+    out: Vec<Option<Pose>>,
+}
+
+impl Fed {
+    /// A cursor for `times` (non-decreasing; `None` entries are skipped).
+    pub fn new(times: &[Option<f64>]) -> Self {
+        Fed {
+            cursor: TrackCursor::new(Queue::default()),
+            times: times.to_vec(),
+            out: Vec::with_capacity(times.len()),
+        }
+    }
+
+    /// The track's next batch: every time before its last sample is answered.
+    pub fn feed(&mut self, batch: &Track) {
+        if self.out.len() == self.times.len() {
+            return;
+        }
+        let Some(&last) = batch.t.last() else {
+            return;
+        };
+        self.cursor.source_mut().0.push_back(batch.clone());
+        // a NaN time reads no batch, so it is answered in its turn
+        self.answer_while(|t| t < last || t.is_nan());
+    }
+
+    /// The track has ended: the answers at every time.
+    pub fn finish(mut self) -> Vec<Option<Pose>> {
+        self.answer_while(|_| true);
+        self.out
+    }
+
+    fn answer_while(&mut self, ready: impl Fn(f64) -> bool) {
+        while let Some(&next) = self.times.get(self.out.len()) {
+            match next {
+                None => self.out.push(None),
+                Some(t) if ready(t) => self.out.push(Some(self.cursor.at(t))),
+                Some(_) => break,
+            }
+        }
     }
 }
 
@@ -266,6 +334,23 @@ mod tests {
                 };
                 assert_eq!(bits(&a), bits(&b), "t = {t}, batches of {size}");
             }
+        }
+        // fed a batch at a time: every answer the cursor's over the same batches, its errors too
+        let mut asked: Vec<Option<f64>> = times.iter().map(|&t| Some(t)).collect();
+        asked.insert(5, None);
+        asked.insert(9, Some(f64::NAN));
+        for size in [1, 4096, 65_537, 200_000] {
+            let mut c = TrackCursor::new(Batches::new(&whole, size));
+            let want: Vec<String> = (asked.iter())
+                .map(|t| format!("{:?}", t.map(|t| c.at(t))))
+                .collect();
+            let mut fed = Fed::new(&asked);
+            let mut batches = Batches::new(&whole, size);
+            while let Some(b) = batches.next_batch() {
+                fed.feed(&b);
+            }
+            let got: Vec<String> = fed.finish().iter().map(|p| format!("{p:?}")).collect();
+            assert_eq!(got, want, "batches of {size}");
         }
         // in place: every answer Track::at's, its errors too
         let mut c = InPlace::new(&whole);

@@ -265,8 +265,7 @@ fn score_tracks(
         checks: &checks,
     };
     for (k, path) in paths.iter().enumerate() {
-        let scored = pass::score(path, ev.truth.as_ref(), tum_files.get(k))?;
-        let poses = pass::crossing_poses(path, &times)?;
+        let scored = pass::score(path, ev.truth.as_ref(), tum_files.get(k), &times)?;
         let run = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -282,7 +281,7 @@ fn score_tracks(
             .cloned()
             .or(from_meta)
             .unwrap_or_else(|| run.clone());
-        let (summary, points) = summary::score_track(&scoring, &scored, &poses, &run, &method);
+        let (summary, points) = summary::score_track(&scoring, &scored, &run, &method);
         ev.summaries.push(summary);
         ev.points.extend(points);
         ev.tracks.push(LoadedTrack {

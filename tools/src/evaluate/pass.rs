@@ -1,10 +1,12 @@
 //! One pass over a track file, a row group at a time, with the truth read beside it by a
-//! cursor: the APE and NEES sums, the rows holding NaN, the TUM lines and the plots' series.
-//! The deviations at the crossings are a second cursor over the track ([`crossing_poses`]).
+//! cursor: the APE and NEES sums, the rows holding NaN, the TUM lines, the plots' series and the
+//! track's poses at the crossings (a cursor fed the same row groups). [`crossing_poses`] reads
+//! another file's poses at given times (the reference yaws).
 
 use nalgebra::Vector3;
 use nlos_core::eval::{no_rotation, tum_line, Ape, ApeSum, NeesSum, Pose};
 use nlos_core::rotation::Quat;
+use nlos_core::track_cursor::Fed;
 use std::io::Write;
 use std::path::Path;
 
@@ -25,20 +27,24 @@ pub struct Scored {
     pub plot: TrackPlot,
     /// the file's key-value metadata
     pub metadata: Vec<(String, String)>,
+    /// the track's pose at each of the times asked for (`None` where not asked)
+    pub poses: Vec<Option<Pose>>,
 }
 
 /// Score the track at `path` against `truth` (where there is one), writing its TUM files where
-/// asked.
+/// asked, and read its poses at `times` (non-decreasing; `None` entries are skipped).
 pub fn score(
     path: &Path,
     truth: Option<&TruthInfo>,
     tum: Option<&TumFiles>,
+    times: &[Option<f64>],
 ) -> anyhow::Result<Scored> {
     let mut reader = TrackReader::open(path)?;
     let mut truth = truth.map(TruthInfo::cursor).transpose()?;
     let (mut ape, mut nees, mut nan_rows) = (ApeSum::default(), NeesSum::default(), 0);
     let mut plot = PlotBuilder::new(reader.rows(), truth.is_some());
     let mut tum = tum.map(TumWriter::create).transpose()?;
+    let mut at_times = Fed::new(times);
     while let Some(piece) = reader.next_piece()? {
         let tr = &piece.track;
         for i in 0..tr.t.len() {
@@ -61,6 +67,7 @@ pub fn score(
                 w.add(t, &p, q, at.as_ref())?;
             }
         }
+        at_times.feed(tr);
     }
     let has_truth = truth.is_some();
     if let Some(c) = truth {
@@ -77,11 +84,12 @@ pub fn score(
         nan_rows,
         plot: plot.finish(),
         metadata: reader.metadata().to_vec(),
+        poses: at_times.finish(),
     })
 }
 
-/// The track's pose at each of `times` (non-decreasing; `None` entries are skipped), by a
-/// cursor over its file.
+/// The pose of the track or truth at `path` at each of `times` (non-decreasing; `None` entries
+/// are skipped), by a cursor over its file.
 pub fn crossing_poses(path: &Path, times: &[Option<f64>]) -> anyhow::Result<Vec<Option<Pose>>> {
     let mut c = FileSource::cursor(path)?;
     let out = times.iter().map(|t| t.map(|t| c.at(t))).collect();

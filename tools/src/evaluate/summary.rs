@@ -1,6 +1,6 @@
 //! One row of summary.csv per track: the MQA (7.2) at the crossings, the APE and the NEES.
 
-use nlos_core::eval::{mqa, Pose};
+use nlos_core::eval::mqa;
 use nlos_io::{Column, Table};
 
 use super::crossings::{deviation, Crossing, PointCheck, PointRow};
@@ -46,17 +46,16 @@ pub struct Scoring<'a> {
     pub checks: &'a [PointCheck<'a>],
 }
 
-/// Score one track from its pass and its poses at the crossings: its row of summary.csv and
+/// Score one track from its pass (with its poses at the crossings): its row of summary.csv and
 /// its rows of deviations.csv.
 pub fn score_track(
     s: &Scoring,
     scored: &Scored,
-    poses: &[Option<Pose>],
     run: &str,
     method: &str,
 ) -> (Summary, Vec<PointRow>) {
     let mut points = Vec::new();
-    for ((c, chk), pose) in s.crossings.iter().zip(s.checks).zip(poses) {
+    for ((c, chk), pose) in s.crossings.iter().zip(s.checks).zip(&scored.poses) {
         let (status, dev) = deviation(pose.as_ref(), chk);
         points.push(PointRow {
             run: run.to_string(),
