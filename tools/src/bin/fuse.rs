@@ -52,7 +52,7 @@ struct Args {
     #[arg(long)]
     smooth: bool,
     /// Kalman methods and dr: MB each of the processed signals, the track and the smoother's
-    /// nodes held in memory (default 32: 17, 13 and 10 minutes at 200 Hz); a longer run keeps
+    /// nodes held in memory (default 32: 17, 13 and 15 minutes at 200 Hz); a longer run keeps
     /// the older ones in temporary files beside the track, which the system removes when fuse
     /// ends. The IMU's columns (50 minutes) are read once when they fit, else twice
     #[arg(long, value_name = "MB")]

@@ -16,7 +16,7 @@ use super::{Ctx, Request};
 use crate::events::Loaded;
 use crate::{progress, provenance};
 use nlos_core::fusion::TrackRow;
-use nlos_core::store::Store;
+use nlos_core::store::{PackedNodes, Store};
 use nlos_io::spill::Spill;
 
 /// The observations the method fuses (uwb, milps, baseline) from their files, in time order; a
@@ -158,7 +158,7 @@ pub fn run_filter(
         smooth: req.smooth,
     };
     let spill_dir = plan.out_tmp.parent().unwrap_or(Path::new("."));
-    let mut nodes = Spill::new(spill_dir, req.memory_bytes());
+    let mut nodes = PackedNodes(Spill::new(spill_dir, req.memory_bytes()));
     let rows = Spill::new(spill_dir, req.memory_bytes());
     // the filtered track is written while the smoother's pass runs
     let prov = provenance("fuse", inputs.clone()).with("nlos.method", run_name);
@@ -181,17 +181,17 @@ pub fn run_filter(
     if let Some(w) = fused.rows.warning() {
         eprintln!("fuse: warning: {run_name}: the track: {w}");
     }
-    if let Some(e) = nodes.error() {
+    if let Some(e) = nodes.0.error() {
         bail!("{run_name}: the smoother's nodes: {e}");
     }
-    if let Some(w) = nodes.warning() {
+    if let Some(w) = nodes.0.warning() {
         eprintln!("fuse: warning: {run_name}: the smoother's nodes: {w}");
     }
     Ok(Filtered {
         inputs,
         sources,
         samples: r.t.len(),
-        spilled: nodes.most_spilled() + fused.rows.most_spilled() + sig.most_spilled(),
+        spilled: nodes.0.most_spilled() + fused.rows.most_spilled() + sig.most_spilled(),
         read_twice: sig.read_twice(),
         fused,
     })
