@@ -239,9 +239,16 @@ pub fn search_heading(hp: &HeadingProblem, sc: &SearchConfig) -> Option<HeadingS
     };
     let b0 = best(&coarse);
     let n_fine = (sc.coarse_step / sc.fine_step).round() as i64;
+    // the headings the coarse grid scored already (the best, and its neighbours where the fine
+    // step divides the coarse one) are not run again
+    let scored = |y: f64| {
+        coarse
+            .iter()
+            .any(|c| crate::rotation::wrap_pi(c.yaw - y).abs() < 1e-9)
+    };
     let fine_yaws: Vec<f64> = (-n_fine..=n_fine)
-        .filter(|&j| j != 0)
         .map(|j| crate::rotation::wrap_pi(b0.yaw + j as f64 * sc.fine_step))
+        .filter(|&y| !scored(y))
         .collect();
     let fine = bank.score(&fine_yaws, Bound::Known(b0.cost)).candidates;
     let mut all = coarse;
