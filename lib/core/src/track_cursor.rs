@@ -144,8 +144,9 @@ impl TrackSource for Queue {
 /// A track read at times known beforehand while a pass that reads it for something else hands
 /// it its batches: the answers of a [`TrackCursor`] over the same batches, bit for bit (errors
 /// too), without reading the track a second time. A time is answered once a batch after it has
-/// come (never sooner, so the cursor never takes the queue's end for the track's); what it holds
-/// is what that cursor would, and nothing once every time is answered.
+/// come (never sooner, so the cursor never takes the queue's end for the track's); it holds no
+/// more than that cursor does when it answers the next time, and nothing once every time is
+/// answered.
 pub struct Fed {
     cursor: TrackCursor<Queue>,
     /// the times, non-decreasing (`None`: not asked)
