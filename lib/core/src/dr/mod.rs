@@ -26,7 +26,7 @@ pub use config::{BaroConfig, ConfigError, CurveSelect, DrConfig};
 pub use predictor::{add_heading_variance, Predictor};
 pub use row::{SignalRow, SignalRows};
 pub use run::{nees_diag, run, strapdown};
-pub use signals::{median_dt, process, ImuSlices, Signals};
+pub use signals::{median_dt, process, samples_in, ImuSlices, Signals};
 pub use state::{initial_cov, BaroInput, DrTrack, Flags, Start};
 pub use stream::{process_chunked, SignalStream};
 pub use track_rows::{run_rows, BaroFix, BaroPicker, DrRow, DrRun};

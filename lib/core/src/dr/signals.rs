@@ -217,6 +217,12 @@ pub fn median_dt(t: &[f64]) -> f64 {
     crate::select::select_rank(n, |i| t[i + 1] - t[i], n / 2).unwrap_or(0.0)
 }
 
+/// The samples in `seconds` at the interval `dt` (rounded, at least one): a span of the
+/// covariance's propagation at most, the smoother's node interval.
+pub fn samples_in(seconds: f64, dt: f64) -> usize {
+    ((seconds / dt).round() as usize).max(1)
+}
+
 /// The processing's parameters in samples, from the configuration and the median Δt.
 #[derive(Debug, Clone)]
 pub(crate) struct ProcessParams {

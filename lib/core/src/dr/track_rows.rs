@@ -100,13 +100,6 @@ pub struct DrRun<'a> {
     pub fixes: &'a [BaroFix],
 }
 
-/// The samples in a span of the covariance's propagation at most (`dr.cov_span_s` at the median
-/// Δt of `t`; 1 = every sample).
-fn span_samples(cfg: &DrConfig, t: &[f64]) -> usize {
-    let dt = super::median_dt(t).max(1e-9);
-    ((cfg.cov_span_s / dt).round() as usize).max(1)
-}
-
 /// The dead reckoning (5.22) with the covariance (5.52) over the rows of `sig`, with the
 /// modifications of 5.3.2 as configured: `each` gets every sample's row in order (its σ from
 /// the covariance at the end of the span before, [`DrConfig::cov_span_s`]), `progress` the
@@ -125,7 +118,8 @@ pub fn run_rows(
         .copy_from(&quat_normalize(&start.q));
     let mut qxx = initial_cov(cfg);
     let mut pred = Predictor::new(cfg, start.vel.norm());
-    let span_max = span_samples(cfg, t);
+    // a span of the covariance's propagation at most: `dr.cov_span_s` at the median Δt
+    let span_max = super::samples_in(cfg.cov_span_s, super::median_dt(t).max(1e-9));
     let mut fixes = r.fixes.iter().peekable();
     for (k, &tk) in t.iter().enumerate() {
         let flags = if k > 0 {

@@ -467,10 +467,10 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
         let events = with_nhc(inp.events, t, cfg);
         let ev = events.iter().take_while(|e| e.t() < t[0]).count();
         let dt = crate::dr::median_dt(t).max(1e-9);
-        let node_every = ((cfg.smoother.node_interval_s / dt).round() as usize).max(1);
+        let node_every = crate::dr::samples_in(cfg.smoother.node_interval_s, dt);
         let span_max = match cfg.filter.gyro_z_bias {
             true => 1,
-            false => ((cfg.filter.cov_span_s / dt).round() as usize).max(1),
+            false => crate::dr::samples_in(cfg.filter.cov_span_s, dt),
         };
         Run {
             engine: Engine::new(inp, sig, nodes, rows),
