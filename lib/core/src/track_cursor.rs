@@ -157,11 +157,14 @@ pub struct Fed {
 impl Fed {
     /// A cursor for `times` (non-decreasing; `None` entries are skipped).
     pub fn new(times: &[Option<f64>]) -> Self {
-        Fed {
+        let mut fed = Fed {
             cursor: TrackCursor::new(Queue::default()),
             times: times.to_vec(),
             out: Vec::with_capacity(times.len()),
-        }
+        };
+        // the times not asked before the first asked one: none of them waits for a batch
+        fed.answer_while(|_| false);
+        fed
     }
 
     /// The track's next batch: every time before its last sample is answered.
@@ -353,6 +356,11 @@ mod tests {
             let got: Vec<String> = fed.finish().iter().map(|p| format!("{p:?}")).collect();
             assert_eq!(got, want, "batches of {size}");
         }
+        // nothing asked: no batch is held
+        let mut none = Fed::new(&[None, None]);
+        none.feed(&Batches::new(&whole, 4096).next_batch().unwrap());
+        assert!(none.cursor.source_mut().0.is_empty());
+        assert_eq!(none.finish(), vec![None, None]);
         // in place: every answer Track::at's, its errors too
         let mut c = InPlace::new(&whole);
         for &t in &times {
