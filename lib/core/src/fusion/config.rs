@@ -186,6 +186,11 @@ pub struct ObsConfig {
     /// (`fuse` falls back to the half period less milps-extract's default guard without them).
     /// The orientation-free rows (`milps_orientation_free`) keep the flip's geometry
     pub milps_slot_model: bool,
+    /// the slot model's sum in this many Gauss points per cluster and sign of its weights
+    /// ([`crate::milps::compress_slot`]: exact for the field's polynomial part below twice
+    /// that degree; 6 give the sum of every sample to 10⁻¹¹ of the field 0.6 m from a coil at
+    /// 1 m/s); 0 sums every sample
+    pub milps_slot_nodes: usize,
     /// MILPS as distance and elevation (3.7)–(3.9), which need no heading, instead of the field
     /// vector through (7.1)
     pub milps_orientation_free: bool,
@@ -216,6 +221,7 @@ impl Default for ObsConfig {
             milps_sigma_floor_mgs: 0.0,
             milps_sigma_rel: 0.01,
             milps_slot_model: true,
+            milps_slot_nodes: 6,
             milps_orientation_free: false,
             sigma_baro_m: 0.15,
             baro_interval_s: 1.0,

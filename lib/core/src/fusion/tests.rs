@@ -408,3 +408,44 @@ fn a_slots_field_alone_is_the_field_beside_its_jacobians_to_the_bit() {
         assert_eq!(slot_field(&p, &v, &c, &[]), Vector3::zeros());
     }
 }
+
+#[test]
+fn the_slot_in_a_few_gauss_points_gives_the_field_and_its_jacobian_of_every_sample() {
+    let g = geo();
+    let q = quat_from_euler(0.05, -0.1, 0.8);
+    let rows = vec![Row::Field(0, 0), Row::Field(0, 1), Row::Field(0, 2)];
+    let w = crate::milps::slot_weights(crate::milps::Method::Trend, 92, 91, 0.5, 0.005, true);
+    let short = crate::milps::compress_slot(&w, 6);
+    assert!(short.len() <= 24, "{} points", short.len());
+    let c = g.coils[0].pos;
+    // passing the coil at 1.5 m, 0.9 m and 0.6 m, at walking pace and twice that
+    for (dist, speed) in [(1.5, 0.5), (0.9, 0.5), (0.9, 1.0), (0.6, 1.0)] {
+        let x = DVector::from_vec(vec![
+            c[0] - 0.1,
+            c[1] + dist,
+            c[2],
+            speed,
+            0.1,
+            0.0,
+            q[0],
+            q[1],
+            q[2],
+            q[3],
+        ]);
+        let obs = |slot| Obs {
+            rows: rows.clone(),
+            geo: &g,
+            lag: 0.004,
+            slot,
+        };
+        let (full, few) = (obs(Some(&w[..])), obs(Some(&short[..])));
+        let (v_full, v_few) = (full.value(&x), few.value(&x));
+        let (h_full, h_few) = (full.jacobian(&x), few.jacobian(&x));
+        let dv = (&v_full - &v_few).amax() / v_full.amax();
+        let dh = (&h_full - &h_few).amax() / h_full.amax();
+        assert!(
+            dv < 1e-9 && dh < 1e-8,
+            "{dist} m, {speed} m/s: field {dv}, Jacobian {dh}"
+        );
+    }
+}

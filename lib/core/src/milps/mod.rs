@@ -25,7 +25,8 @@
 //! scatter; what cancels within a block (the mains, over whole periods) no longer counts.
 //!
 //! One concern per file: `extract` (the cycles), `weights` (the extraction as a functional of
-//! the field along the slot), `noise` (the derotation's variance, a rate stream's white noise),
+//! the field along the slot), `quadrature` (that functional in a few points), `noise` (the
+//! derotation's variance, a rate stream's white noise),
 //! `derotate` (rotation compensation), `hard_iron` (the offset's sphere fit), `grid` (switching
 //! edges and their grid), `edge_stream` (the edges and their threshold a batch at a time).
 
@@ -35,6 +36,7 @@ mod extract;
 mod grid;
 mod hard_iron;
 mod noise;
+mod quadrature;
 mod weights;
 
 pub use derotate::{derotate, Derotation};
@@ -46,6 +48,7 @@ pub use noise::{
     add_derotation_noise, derotation_noise_factor, derotation_noise_var, white_noise_sigma,
     WhiteNoise,
 };
+pub use quadrature::compress as compress_slot;
 pub use weights::slot_weights;
 
 #[cfg(test)]
