@@ -313,6 +313,16 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
         });
     }
 
+    /// Keep only the checkpoints a later loss can go back to: it names a rejection still in
+    /// the monitor's windows or one of the events from `next_event_t` on.
+    fn prune_checkpoints(&mut self, next_event_t: f64) {
+        let t = self
+            .monitor
+            .oldest_t()
+            .map_or(next_event_t, |t| t.min(next_event_t));
+        self.checkpoints.prune_before(t);
+    }
+
     /// Go back to a checkpoint, its prior widened; returns its sample and next event.
     fn restore(&mut self, c: Checkpoint) -> (usize, usize) {
         (self.x, self.p, self.pred, self.bias, self.akf, self.f_acc) =
@@ -533,6 +543,7 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
             engine.record(*k, prior, node_due || updated);
             if anchored {
                 engine.checkpoint(*k, *ev);
+                engine.prune_checkpoints(events.get(*ev).map_or(f64::INFINITY, |e| e.t()));
             }
             if *k % 8192 == 0 {
                 // a re-run goes back to a kept checkpoint at the earliest

@@ -129,6 +129,15 @@ impl Monitor {
         }
     }
 
+    /// The oldest outcome still in a window: a loss found later names no earlier rejection
+    /// (`None`: the windows are empty).
+    pub(super) fn oldest_t(&self) -> Option<f64> {
+        self.recent
+            .iter()
+            .filter_map(|w| w.front().map(|(t, _)| *t))
+            .reduce(f64::min)
+    }
+
     /// Up to when a kind's updates belong to a re-run.
     pub(super) fn relock_until(&self, kind: EventKind) -> f64 {
         slot(kind).map_or(f64::NEG_INFINITY, |i| self.quiet_until[i])
@@ -174,6 +183,14 @@ impl Checkpoints {
     pub(super) fn push(&mut self, c: Checkpoint) {
         self.kept.push_back(c);
         if self.kept.len() > KEPT {
+            self.kept.pop_front();
+        }
+    }
+
+    /// Let go of the checkpoints that no loss naming a rejection at `t` or later goes back
+    /// to: all but the latest before `t` and the ones after it.
+    pub(super) fn prune_before(&mut self, t: f64) {
+        while self.kept.get(1).is_some_and(|c| c.t < t) {
             self.kept.pop_front();
         }
     }
@@ -297,5 +314,56 @@ mod tests {
         // not to the last re-run's start or before it
         assert!(c.before(3.5, 3.0).is_none());
         assert_eq!(c.before(2.5, 1.0).unwrap().t, 2.0);
+    }
+
+    #[test]
+    fn pruning_keeps_every_checkpoint_a_later_rejection_can_go_back_to() {
+        let cfg = crate::dr::DrConfig::default();
+        let cp = |t: f64| Checkpoint {
+            t,
+            k: t as usize,
+            ev: 0,
+            x: State::zeros(),
+            p: Cov::identity(),
+            pred: Predictor::new(&cfg, 0.0),
+            bias: None,
+            akf: AkfWindow::new(),
+            f_acc: Cov::identity(),
+            lengths: Lengths {
+                track: 0,
+                diag: 0,
+                nodes: 0,
+            },
+        };
+        let fill = || {
+            let mut c = Checkpoints::default();
+            (1..=8).for_each(|t| c.push(cp(t as f64)));
+            c
+        };
+        let mut pruned = fill();
+        pruned.prune_before(5.5);
+        // the latest before 5.5 stays, with the ones after it
+        assert_eq!(pruned.oldest_sample(), Some(5));
+        for t in [5.5, 6.0, 7.25, 9.0] {
+            let (a, b) = (fill().before(t, 0.0), pruned.clone().before(t, 0.0));
+            assert_eq!(a.map(|c| c.t), b.map(|c| c.t), "a rejection at {t}");
+        }
+        // never the last one
+        pruned.prune_before(f64::INFINITY);
+        assert_eq!(pruned.oldest_sample(), Some(8));
+    }
+
+    #[test]
+    fn the_oldest_outcome_is_the_earliest_front_of_the_windows() {
+        let (mut m, c) = (Monitor::default(), cfg());
+        assert_eq!(m.oldest_t(), None);
+        m.observe(&c, &diag(2.0, EventKind::Milps, false));
+        m.observe(&c, &diag(3.0, EventKind::Uwb, false));
+        assert_eq!(m.oldest_t(), Some(2.0));
+        // a window of five lets its first outcomes go
+        for t in [4.0, 5.0, 6.0, 7.0, 8.0] {
+            m.observe(&c, &diag(t, EventKind::Milps, false));
+        }
+        assert_eq!(m.oldest_t(), Some(3.0));
     }
 }
