@@ -171,6 +171,12 @@ impl<T: Record> Spill<T> {
         Ok(())
     }
 
+    /// Entries `r` where they lie, when all of them are in memory (none let go).
+    pub fn in_memory(&self, r: std::ops::Range<usize>) -> Option<&[T]> {
+        let ok = r.start >= self.front.max(self.gone) && r.start <= r.end && r.end <= self.len();
+        ok.then(|| &self.mem[r.start - self.front..r.end - self.front])
+    }
+
     fn read_error(&self, e: std::io::Error) -> String {
         format!(
             "cannot read back the temporary file in {}: {e}",
@@ -428,6 +434,30 @@ mod tests {
         assert_eq!(
             s.read_range(98_304..100_000).unwrap(),
             (98_304..100_000).map(r).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn entries_are_lent_in_place_only_where_all_of_them_are_in_memory() {
+        let d = tempfile::tempdir().unwrap();
+        // chunks of 3 records: the first ones go to the file
+        let mut s: Spill<R> = Spill::new(d.path(), 6 * 24);
+        (0..20).for_each(|i| Store::push(&mut s, r(i)));
+        let front = s.len() - s.mem.len();
+        assert!(front > 0);
+        let held: Vec<R> = s.in_memory(front..20).unwrap().to_vec();
+        assert_eq!(held, (front..20).map(r).collect::<Vec<_>>());
+        assert_eq!(s.in_memory(20..20).map(|x| x.len()), Some(0));
+        // one entry in the file, past the end, or let go: not lent
+        assert!(s.in_memory(front - 1..20).is_none());
+        assert!(s.in_memory(front..21).is_none());
+        let mut t: Spill<R> = Spill::new(d.path(), 1 << 20);
+        (0..10).for_each(|i| Store::push(&mut t, r(i)));
+        t.forget_before(5);
+        assert!(t.in_memory(4..10).is_none());
+        assert_eq!(
+            t.in_memory(5..10).unwrap(),
+            &(5..10).map(r).collect::<Vec<_>>()[..]
         );
     }
 

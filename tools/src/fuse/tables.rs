@@ -126,8 +126,9 @@ pub fn write_track(
     })
 }
 
-/// Each row at samples `idx` (ascending) of a store, in order, read a stretch of at most 65 536
-/// samples at a time into one buffer (so that `--every` does not read the whole track at once).
+/// Each row at samples `idx` (ascending) of a store, in order: where it lies when the stretch is
+/// in memory, else read a stretch of at most 65 536 samples at a time into one buffer (so that
+/// `--every` does not read the whole track at once).
 pub fn each_stored_row<T: Record + Copy>(
     rows: &mut Spill<T>,
     idx: &[usize],
@@ -138,8 +139,14 @@ pub fn each_stored_row<T: Record + Copy>(
     while let Some(&a) = rest.first() {
         let n = rest.partition_point(|&i| i < a + 65_536);
         let b = rest[n - 1] + 1;
-        rows.read_range_into(a..b, &mut stretch)?;
-        rest[..n].iter().for_each(|&i| each(&stretch[i - a]));
+        let held = match rows.in_memory(a..b) {
+            Some(rows) => rows,
+            None => {
+                rows.read_range_into(a..b, &mut stretch)?;
+                &stretch[..]
+            }
+        };
+        rest[..n].iter().for_each(|&i| each(&held[i - a]));
         rest = &rest[n..];
     }
     Ok(())
