@@ -327,7 +327,7 @@ impl Lms {
 
     /// Output for the window `x` (5.6).
     pub fn output(&self, x: &[f64]) -> f64 {
-        self.h.iter().zip(x).map(|(h, x)| h * x).sum()
+        dot(&self.h, x)
     }
 
     /// One adaptation step on window `x` towards the desired `d` (5.7)–(5.12); returns the error.
@@ -340,17 +340,30 @@ impl Lms {
     }
 
     /// [`Lms::adapt`] on `x` towards `d`, then [`Lms::output`] for `y` with the adapted
-    /// coefficients, in one pass: the same numbers bit for bit.
+    /// coefficients: the same numbers bit for bit.
     pub fn adapt_then_output(&mut self, x: &[f64], d: f64, y: &[f64]) -> f64 {
-        let step = self.nu * (d - self.output(x));
-        // the sum starts where `Iterator::sum` starts and adds in the same order
-        let mut out: f64 = std::iter::empty::<f64>().sum();
-        for ((h, &xi), &yi) in self.h.iter_mut().zip(x).zip(y) {
-            *h += step * xi;
-            out += *h * yi;
-        }
-        out
+        self.adapt(x, d);
+        self.output(y)
     }
+}
+
+/// Σ aᵢ bᵢ as four interleaved partial sums, joined pairwise, then the last `len % 4` terms in
+/// order: independent additions a processor overlaps (a 51-tap window's sum in one chain was
+/// most of a barometric height's time), the same order whatever the thread.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let whole = n - n % 4;
+    let mut lanes = [0.0; 4];
+    for (ca, cb) in a[..whole].chunks_exact(4).zip(b[..whole].chunks_exact(4)) {
+        for j in 0..4 {
+            lanes[j] += ca[j] * cb[j];
+        }
+    }
+    let mut sum = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+    for i in whole..n {
+        sum += a[i] * b[i];
+    }
+    sum
 }
 
 /// Barometric height with the differential LMS filter (seed 5.3.2.4): the LMS filter adapts on
@@ -699,6 +712,25 @@ mod tests {
         let tail = &errs[errs.len() - 500..];
         let worst = tail.iter().cloned().fold(0.0, f64::max);
         assert!(worst < 0.05, "LMS error after convergence {worst} mbar");
+    }
+
+    #[test]
+    fn the_four_lane_dot_product_is_the_sum_of_the_products() {
+        for n in 0..14 {
+            // integers: every partial sum exact, whatever the order
+            let a: Vec<f64> = (0..n).map(|i| (i * 7 % 5) as f64 - 2.0).collect();
+            let b: Vec<f64> = (0..n).map(|i| (i * 3 % 4) as f64 + 1.0).collect();
+            let plain: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+            assert_eq!(dot(&a, &b), plain, "n = {n}");
+            // pressures: to rounding
+            let p: Vec<f64> = (0..n).map(|i| 1013.25 + 0.1 * (i as f64).sin()).collect();
+            let h = vec![1.0 / 51.0; n];
+            let plain: f64 = h.iter().zip(&p).map(|(x, y)| x * y).sum();
+            assert!(
+                (dot(&h, &p) - plain).abs() <= 1e-14 * plain.abs().max(1.0),
+                "n = {n}"
+            );
+        }
     }
 
     #[test]
