@@ -287,16 +287,15 @@ mod tests {
         assert!(!is_rejection(&m));
     }
 
-    #[test]
-    fn the_checkpoint_gone_back_to_is_the_latest_before_the_first_rejection() {
-        let cfg = crate::dr::DrConfig::default();
-        let cp = |t: f64| Checkpoint {
+    /// A checkpoint at `t` s, sample `t` (its state does not matter here).
+    fn cp(t: f64) -> Checkpoint {
+        Checkpoint {
             t,
             k: t as usize,
             ev: 0,
             x: State::zeros(),
             p: Cov::identity(),
-            pred: Predictor::new(&cfg, 0.0),
+            pred: Predictor::new(&crate::dr::DrConfig::default(), 0.0),
             bias: None,
             akf: AkfWindow::new(),
             f_acc: Cov::identity(),
@@ -305,7 +304,11 @@ mod tests {
                 diag: 0,
                 nodes: 0,
             },
-        };
+        }
+    }
+
+    #[test]
+    fn the_checkpoint_gone_back_to_is_the_latest_before_the_first_rejection() {
         let mut c = Checkpoints::default();
         for t in [1.0, 2.0, 3.0, 4.0] {
             c.push(cp(t));
@@ -318,23 +321,6 @@ mod tests {
 
     #[test]
     fn pruning_keeps_every_checkpoint_a_later_rejection_can_go_back_to() {
-        let cfg = crate::dr::DrConfig::default();
-        let cp = |t: f64| Checkpoint {
-            t,
-            k: t as usize,
-            ev: 0,
-            x: State::zeros(),
-            p: Cov::identity(),
-            pred: Predictor::new(&cfg, 0.0),
-            bias: None,
-            akf: AkfWindow::new(),
-            f_acc: Cov::identity(),
-            lengths: Lengths {
-                track: 0,
-                diag: 0,
-                nodes: 0,
-            },
-        };
         let fill = || {
             let mut c = Checkpoints::default();
             (1..=8).for_each(|t| c.push(cp(t as f64)));
