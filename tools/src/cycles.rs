@@ -33,22 +33,25 @@ pub type Slot = Arc<[(f64, f64)]>;
 
 /// The extraction's weights per cycle row, from the cycles' sample counts n_pos/n_neg (`None`
 /// without those columns), the method from [`extraction_method`];
-/// `dt` is the stream's sample step, s. Rows with the same counts share one weight vector.
-pub fn slot_weights_per_row(ct: &Table, dt: f64, m: &Milps) -> Option<Vec<Slot>> {
+/// `dt` is the stream's sample step, s. Rows with the same counts share one weight vector,
+/// its sum taken in `nodes` Gauss points per part ([`milps::compress_slot`]; 0: every sample).
+pub fn slot_weights_per_row(ct: &Table, dt: f64, m: &Milps, nodes: usize) -> Option<Vec<Slot>> {
     let (a, b) = (ct.i64s("n_pos").ok()?, ct.i64s("n_neg").ok()?);
     let counts = a
         .iter()
         .zip(&b)
         .map(|(&a, &b)| (a.max(0) as usize, b.max(0) as usize));
-    Some(slot_weights_for(ct, counts, dt, m))
+    Some(slot_weights_for(ct, counts, dt, m, nodes))
 }
 
-/// The weights for the given (n_pos, n_neg) per row, the method from [`extraction_method`].
+/// The weights for the given (n_pos, n_neg) per row, the method from [`extraction_method`], in
+/// `nodes` Gauss points per part (0: every sample).
 pub fn slot_weights_for(
     ct: &Table,
     counts: impl IntoIterator<Item = (usize, usize)>,
     dt: f64,
     m: &Milps,
+    nodes: usize,
 ) -> Vec<Slot> {
     let method = extraction_method(ct);
     let positive_first = matches!(m.positive_half, PositiveHalf::First);
@@ -59,7 +62,8 @@ pub fn slot_weights_for(
             cache
                 .entry((a, b))
                 .or_insert_with(|| {
-                    milps::slot_weights(method, a, b, m.half_period_s, dt, positive_first).into()
+                    let w = milps::slot_weights(method, a, b, m.half_period_s, dt, positive_first);
+                    milps::compress_slot(&w, nodes).into()
                 })
                 .clone()
         })

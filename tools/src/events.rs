@@ -9,7 +9,6 @@ use nlos_core::campaign::Milps;
 use nlos_core::fusion::{CoilGeom, Event, FuseConfig, Geometry, UwbReading};
 use nlos_io::config::Campaign;
 use nlos_io::{Column, Table};
-use std::collections::HashMap;
 use std::path::Path;
 
 /// Events read from files, with what was read.
@@ -99,33 +98,17 @@ fn kappa(
 }
 
 /// The slot model of every cycle (`obs.milps_slot_model`): the extraction's weights per cluster
-/// size. The sizes come from the cycles' n_pos and n_neg; where a table lacks them, from the half
-/// period less milps-extract's default guard of 0.02 s at each end (said on stderr).
-/// Each sum is then taken in `nodes` Gauss points per part (`obs.milps_slot_nodes`,
-/// [`nlos_core::milps::compress_slot`]), once per distinct slot.
+/// size, each sum taken in `nodes` Gauss points per part (`obs.milps_slot_nodes`). The sizes
+/// come from the cycles' n_pos and n_neg; where a table lacks them, from the half period less
+/// milps-extract's default guard of 0.02 s at each end (said on stderr).
 fn slot_models(ct: &Table, path: &Path, dt: f64, m: &Milps, nodes: usize) -> Vec<Slot> {
-    let full = slot_weights(ct, path, dt, m);
-    // rows of one cluster size share their weights: keyed by where those lie
-    let mut short: HashMap<*const (f64, f64), Slot> = HashMap::new();
-    full.iter()
-        .map(|w| {
-            short
-                .entry(w.as_ptr())
-                .or_insert_with(|| nlos_core::milps::compress_slot(w, nodes).into())
-                .clone()
-        })
-        .collect()
-}
-
-/// The extraction's weights per cycle row, shared between the rows of one cluster size.
-fn slot_weights(ct: &Table, path: &Path, dt: f64, m: &Milps) -> Vec<Slot> {
-    crate::cycles::slot_weights_per_row(ct, dt, m).unwrap_or_else(|| {
+    crate::cycles::slot_weights_per_row(ct, dt, m, nodes).unwrap_or_else(|| {
         let n = ((m.half_period_s - 0.04) / dt).round().max(1.0) as usize;
         eprintln!(
             "fuse: {}: no n_pos/n_neg columns; the slot model takes {n} samples per half",
             path.display()
         );
-        crate::cycles::slot_weights_for(ct, vec![(n, n); ct.nrows()], dt, m)
+        crate::cycles::slot_weights_for(ct, vec![(n, n); ct.nrows()], dt, m, nodes)
     })
 }
 

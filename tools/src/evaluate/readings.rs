@@ -195,7 +195,7 @@ fn milps_readings(
     let bt = [tt.f64s("bx")?, tt.f64s("by")?, tt.f64s("bz")?];
     let by_coil = truth_cycles(&tt.f64s("t")?, &tt.strs("coil")?);
     let dt = 1.0 / at.cfg.imu.rate_hz;
-    let weights = crate::cycles::slot_weights_per_row(&ct, dt, &at.cfg.milps);
+    let weights = crate::cycles::slot_weights_per_row(&ct, dt, &at.cfg.milps, 0);
     let obs = &at.fuse.obs;
     // the truth where the cycles read it: at the flip and half a sample either side
     let h = 0.5 * dt;

@@ -7,8 +7,8 @@
 //! weights are a positive measure, whose Gauss nodes and weights come from the recurrence of
 //! its orthogonal polynomials (the Stieltjes procedure) and the eigenvalues of their Jacobi
 //! matrix (Golub–Welsch). The coil's field along a cluster is smooth (the platform moves a
-//! fraction of its distance to the coil in a half period), so six nodes give it to about 10⁻⁹
-//! of itself where the full sum takes 90 samples.
+//! fraction of its distance to the coil in a half period), so six nodes give it to about 10⁻¹¹
+//! of itself 0.6 m from a coil at 1 m/s where the full sum takes 90 samples.
 
 use nalgebra::{DMatrix, SymmetricEigen};
 
