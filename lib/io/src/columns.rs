@@ -260,6 +260,24 @@ pub(crate) fn checked_pieces(
     Ok(())
 }
 
+/// A column's values with its empty cells as NaN: each array's values copied whole, then the
+/// empty ones overwritten (not an `Option` per cell: the cells' iterator was most of a reading).
+pub(crate) fn nan_filled(ca: &pl::Float64Chunked) -> Vec<f64> {
+    let mut out = Vec::with_capacity(ca.len());
+    for arr in ca.downcast_iter() {
+        let start = out.len();
+        out.extend_from_slice(arr.values().as_slice());
+        if let Some(valid) = arr.validity().filter(|v| v.unset_bits() > 0) {
+            for (x, ok) in out[start..].iter_mut().zip(valid.iter()) {
+                if !ok {
+                    *x = f64::NAN;
+                }
+            }
+        }
+    }
+    out
+}
+
 /// A Parquet file's metadata (row groups and their sizes), read once.
 pub(crate) fn parquet_metadata(path: &Path) -> Result<pl::FileMetadataRef> {
     let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;

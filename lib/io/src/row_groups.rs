@@ -2,7 +2,7 @@
 //! (its columns decoded in parallel), or a CSV table as one batch. A reader that walks two files
 //! side by side (a track and its truth) pulls the next batch of each when it needs it.
 
-use crate::columns::{checked_metadata, checked_pieces, read_slice, slices, Slice};
+use crate::columns::{checked_metadata, checked_pieces, nan_filled, read_slice, slices, Slice};
 use crate::table::{Format, Table};
 use crate::Result;
 use polars::prelude as pl;
@@ -99,7 +99,7 @@ impl RowGroups {
             .map(|(n, &c)| {
                 let ca = read_slice(&self.path, meta, n, sl)?;
                 match c {
-                    Cells::NanAllowed => Ok(ca.iter().map(|x| x.unwrap_or(f64::NAN)).collect()),
+                    Cells::NanAllowed => Ok(nan_filled(&ca)),
                     Cells::Finite => {
                         let mut out = Vec::with_capacity(sl.len);
                         checked_pieces(&self.path, n, sl.row0, &ca, |_, v| {
@@ -187,6 +187,8 @@ mod tests {
             }
             assert_eq!(t.len(), n, "{name}");
             assert!(x[7].is_nan() && x[9].is_nan() && x[8] == 16.0, "{name}");
+            let mut others = (x.iter().enumerate()).filter(|&(i, _)| i != 7 && i != 9);
+            assert!(others.all(|(i, &v)| v == 2.0 * i as f64), "{name}");
             assert_eq!(t[n - 1], (n - 1) as f64);
             let strict = RowGroups::open(&p, &["x"], &[Cells::Finite]);
             let e = match strict.and_then(|r| r.collect::<Result<Vec<_>>>()) {
