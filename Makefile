@@ -56,12 +56,12 @@ generalize: build
 
 ## timings (docs/benchmarks.md; fuse needs make demo first): the simulator, one fuse call with and without
 ## the kept start search, allan against allantools (installed into out/bench/allan/venv),
-## and the chain on a 10-hour campaign (wall time and peak RSS per tool)
+## and the chain on a 10-hour campaign (wall time, the median of three runs, and peak RSS per tool)
 bench: build
 	pipelines/bench-simulate.sh
 	pipelines/bench-fuse.sh $(DEMO)/t2
 	pipelines/bench-allan.sh
-	pipelines/bench-long.sh 10 out/bench-long
+	LONG_RUNS=3 pipelines/bench-long.sh 10 out/bench-long
 
 ## agreement with Python peers, installed into virtual environments under out/ (not part of make test)
 crosscheck: build

@@ -3,6 +3,7 @@
 # the chain on it, each with its wall time and peak RSS (/usr/bin/time), beside the same chain on
 # the two-lap t2 (11 minutes); prints one markdown table with the ratios long / short.
 #   pipelines/bench-long.sh [HOURS] [OUT]       (make bench; default 10 h into out/bench-long)
+#   SHORT_RUNS=5 LONG_RUNS=1: how often each step runs on the short and the long campaign (median)
 set -euo pipefail
 HOURS=${1:-10}
 OUT=${2:-out/bench-long}
@@ -16,13 +17,15 @@ sed -e "s|^testfield_file = .*|testfield_file = \"$tf\"|" -e "s|^name = .*|name 
 sed -e "s|^testfield_file = .*|testfield_file = \"$tf\"|" configs/campaigns/t2.toml > "$OUT/short.toml"
 
 # one step: NAME CAMPAIGN CMD… → "seconds kilobytes" into $OUT/<campaign>-<name>.time: the median
-# wall time of the runs (the short campaign's step runs SHORT_RUNS times, the long one's once),
+# wall time of the runs (the short campaign's step runs SHORT_RUNS times, the long one's
+# LONG_RUNS times: once unless asked, as a long run takes minutes),
 # taken by the shell's clock to the microsecond (/usr/bin/time's 10 ms steps would be a tenth of
 # a 0.1 s run), and the largest peak RSS (/usr/bin/time)
 SHORT_RUNS=${SHORT_RUNS:-5}
+LONG_RUNS=${LONG_RUNS:-1}
 step() {
   local name=$1 c=$2; shift 2
-  local runs=1 walls=() kb=0 i t0 m
+  local runs=$LONG_RUNS walls=() kb=0 i t0 m
   [ "$c" = short ] && runs=$SHORT_RUNS
   for ((i = 0; i < runs; i++)); do
     t0=$EPOCHREALTIME
@@ -53,7 +56,7 @@ chain short
 chain long
 samples() { grep -oE '[0-9]+ IMU samples' "$OUT/$1-simulate.log" | grep -oE '[0-9]+'; }
 ns=$(samples short); nl=$(samples long)
-echo "| tool | 11 min: wall (s, median of $SHORT_RUNS) | peak RSS (MB) | ${HOURS} h: wall (s) | peak RSS (MB) | time ratio | RSS per IMU sample (B) |"
+echo "| tool | 11 min: wall (s, median of $SHORT_RUNS) | peak RSS (MB) | ${HOURS} h: wall (s, median of $LONG_RUNS) | peak RSS (MB) | time ratio | RSS per IMU sample (B) |"
 echo "| --- | --- | --- | --- | --- | --- | --- |"
 for s in simulate sync milps-extract "fuse dr" "fuse uwb --smooth" "fuse uwb+milps --baro --smooth" evaluate allan; do
   read -r ts ms < "$OUT/short-$s.time"; read -r tl ml < "$OUT/long-$s.time"
