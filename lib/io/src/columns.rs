@@ -261,7 +261,7 @@ pub(crate) fn checked_pieces(
 }
 
 /// A column's values with its empty cells as NaN: each array's values copied whole, then the
-/// empty ones overwritten (not an `Option` per cell: the cells' iterator was most of a reading).
+/// empty ones overwritten (an `Option` per cell costs several times the copy).
 pub(crate) fn nan_filled(ca: &pl::Float64Chunked) -> Vec<f64> {
     let mut out = Vec::with_capacity(ca.len());
     for arr in ca.downcast_iter() {
