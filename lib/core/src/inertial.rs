@@ -338,13 +338,6 @@ impl Lms {
         }
         e
     }
-
-    /// [`Lms::adapt`] on `x` towards `d`, then [`Lms::output`] for `y` with the adapted
-    /// coefficients: the same numbers bit for bit.
-    pub fn adapt_then_output(&mut self, x: &[f64], d: f64, y: &[f64]) -> f64 {
-        self.adapt(x, d);
-        self.output(y)
-    }
 }
 
 /// Σ aᵢ bᵢ as four interleaved partial sums, joined pairwise, then the last `len % 4` terms in
@@ -436,9 +429,9 @@ impl BaroHeights {
             return;
         }
         let w = i + 1..i + 1 + n;
-        let y = self
-            .lms
-            .adapt_then_output(&self.ring_ref[w.clone()], self.p0, &self.ring_mob[w]);
+        // adapted on the reference's window, the filter then gives the mobile's pressure
+        self.lms.adapt(&self.ring_ref[w.clone()], self.p0);
+        let y = self.lms.output(&self.ring_mob[w]);
         let z =
             crate::baro::height_from_pressure(y, self.p0, crate::baro::kelvin(temp_c), self.z_ref);
         // the first n − 1 samples take the first full window's height
