@@ -27,6 +27,38 @@
 
 use crate::stats::chi2_quantile;
 
+mod lanes;
+use lanes::Lanes;
+
+/// What a sum of squared differences does with each difference besides squaring it: the modified
+/// deviation keeps them; where they are dropped, the second difference takes the vector path.
+trait Terms {
+    /// the differences are wanted
+    const KEPT: bool;
+    /// the next difference
+    fn take(&mut self, d: f64);
+}
+
+/// The differences are not wanted.
+struct Dropped;
+
+impl Terms for Dropped {
+    const KEPT: bool = false;
+    #[inline(always)]
+    fn take(&mut self, _: f64) {}
+}
+
+/// Each difference handed to a closure.
+struct Kept<F>(F);
+
+impl<F: FnMut(f64)> Terms for Kept<F> {
+    const KEPT: bool = true;
+    #[inline(always)]
+    fn take(&mut self, d: f64) {
+        (self.0)(d)
+    }
+}
+
 /// Which deviation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Kind {
@@ -146,7 +178,8 @@ fn kernel3(
 
 /// [`kernel3`] for the second difference (1, −2, 1), without the products: 1·a and −2·b are exact,
 /// so `(a − (b + b)) + c` is bit for bit `1·a + (−2)·b + 1·c`, in four additions instead of three
-/// products and two additions (the overlapping ADEV's inner loop).
+/// products and two additions. This path hands each difference on (the modified deviation's);
+/// the overlapping ADEV, which drops them, runs the same bits on vectors ([`Lanes`]).
 #[inline(always)]
 fn kernel_second_difference(
     a: &[f64],
@@ -341,23 +374,25 @@ impl Prefix {
         m: usize,
         count: usize,
         stride: usize,
-        f: impl FnMut(f64),
+        terms: impl Terms,
     ) -> f64 {
-        self.sum_sq_range(coeffs, m, 0, count, stride, f)
+        self.sum_sq_range(coeffs, m, 0, count, stride, terms)
     }
 
     /// As `sum_sq` over the terms t ∈ [t0, t1) (j = t·stride).
     #[inline(always)]
-    fn sum_sq_range(
+    fn sum_sq_range<T: Terms>(
         &self,
         coeffs: &[f64],
         m: usize,
         t0: usize,
         count: usize,
         stride: usize,
-        mut f: impl FnMut(f64),
+        mut terms: T,
     ) -> f64 {
         let nc = coeffs.len();
+        let lanes = Lanes::here();
+        let mut f = |d: f64| terms.take(d);
         let mut total = 0.0f64;
         let mut comp = 0.0f64;
         if stride == 1 {
@@ -378,13 +413,15 @@ impl Prefix {
                 let mut acc = 0.0f64;
                 match nc {
                     3 if coeffs == [1.0, -2.0, 1.0] => {
-                        acc = kernel_second_difference(
+                        let (a, b, c) = (
                             &self.s[j..j + len],
                             &self.s[j + m..j + m + len],
                             &self.s[j + 2 * m..j + 2 * m + len],
-                            base,
-                            &mut f,
                         );
+                        acc = match T::KEPT {
+                            true => kernel_second_difference(a, b, c, base, &mut f),
+                            false => lanes.second_difference(a, b, c, base),
+                        };
                     }
                     3 => {
                         acc = kernel3(
@@ -473,7 +510,7 @@ impl Prefix {
             for (l, &m) in ms.iter().enumerate() {
                 let stop = end.min(counts[l]);
                 if stop > j {
-                    out[l] += self.sum_sq_range(coeffs, m, j, stop, 1, |_| ());
+                    out[l] += self.sum_sq_range(coeffs, m, j, stop, 1, Dropped);
                 }
             }
             j = end;
@@ -627,7 +664,7 @@ pub fn deviation(p: &Prefix, kind: Kind, m: usize, tau0: f64, conf: f64) -> Opti
                 return None;
             }
             let count = l - 1;
-            let ss = p.sum_sq(&[1.0, -2.0, 1.0], m, count, m, |_| ());
+            let ss = p.sum_sq(&[1.0, -2.0, 1.0], m, count, m, Dropped);
             (
                 ss / (2.0 * mf * mf * count as f64),
                 l,
@@ -636,7 +673,7 @@ pub fn deviation(p: &Prefix, kind: Kind, m: usize, tau0: f64, conf: f64) -> Opti
         }
         Kind::Oadev => {
             let count = n - 2 * m + 1;
-            let ss = p.sum_sq(&[1.0, -2.0, 1.0], m, count, 1, |_| ());
+            let ss = p.sum_sq(&[1.0, -2.0, 1.0], m, count, 1, Dropped);
             (
                 ss / (2.0 * mf * mf * count as f64),
                 count,
@@ -649,7 +686,7 @@ pub fn deviation(p: &Prefix, kind: Kind, m: usize, tau0: f64, conf: f64) -> Opti
                 return None;
             }
             let mut d = Vec::with_capacity(nd);
-            p.sum_sq(&[1.0, -2.0, 1.0], m, nd, 1, |x| d.push(x));
+            p.sum_sq(&[1.0, -2.0, 1.0], m, nd, 1, Kept(|x| d.push(x)));
             let count = nd - m + 1;
             // sliding window sums of m consecutive D with a compensated running sum
             let (mut w, mut comp) = (0.0f64, 0.0f64);
@@ -676,7 +713,7 @@ pub fn deviation(p: &Prefix, kind: Kind, m: usize, tau0: f64, conf: f64) -> Opti
         }
         Kind::Hdev => {
             let count = (n - 3 * m) / m + 1;
-            let ss = p.sum_sq(&[-1.0, 3.0, -3.0, 1.0], m, count, m, |_| ());
+            let ss = p.sum_sq(&[-1.0, 3.0, -3.0, 1.0], m, count, m, Dropped);
             (
                 ss / (6.0 * mf * mf * count as f64),
                 count,
@@ -685,7 +722,7 @@ pub fn deviation(p: &Prefix, kind: Kind, m: usize, tau0: f64, conf: f64) -> Opti
         }
         Kind::Ohdev => {
             let count = n - 3 * m + 1;
-            let ss = p.sum_sq(&[-1.0, 3.0, -3.0, 1.0], m, count, 1, |_| ());
+            let ss = p.sum_sq(&[-1.0, 3.0, -3.0, 1.0], m, count, 1, Dropped);
             (
                 ss / (6.0 * mf * mf * count as f64),
                 count,
