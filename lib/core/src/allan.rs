@@ -194,14 +194,20 @@ fn kernel_second_difference(
 /// Builds a [`Prefix`] from a signal handed over piece by piece (the batches of a Parquet column
 /// as they are read), so that memory holds the prefix sums and one piece, never the signal. The
 /// first block is kept until it is complete (its mean is the centring constant); every sum is the
-/// one of a single sequential pass, so the result is the same however the signal is cut.
+/// one of a single sequential pass, so the result is the same however the signal is cut. Whole
+/// blocks of a piece are summed in parallel (each block's local sums start from 0 and do not
+/// depend on the others; only the anchors are chained, in order), so the first touches of the
+/// sums' memory are shared by the threads.
 #[derive(Debug, Default)]
 pub struct PrefixBuilder {
     /// the first block's samples, until the centring constant is known
     head: Vec<f64>,
     /// the centring constant, once the first block is complete
     c: Option<f64>,
+    /// the sums' memory: the expected length, written up to `filled` (pushed past it)
     s: Vec<f64>,
+    /// the sums written so far
+    filled: usize,
     a_hi: Vec<f64>,
     a_lo: Vec<f64>,
     /// the sum so far of the current block
@@ -217,11 +223,17 @@ impl PrefixBuilder {
         Self::reusing(n, Vec::new())
     }
 
-    /// [`PrefixBuilder::with_capacity`] writing into `buf`'s memory (emptied first; from
+    /// [`PrefixBuilder::with_capacity`] writing into `buf`'s memory (its values overwritten; from
     /// [`Prefix::into_buffer`]): a caller analysing column after column touches fresh pages once.
+    /// New memory is taken zeroed from the system, so its pages are first touched where the sums
+    /// are written.
     pub fn reusing(n: usize, mut buf: Vec<f64>) -> Self {
-        buf.clear();
-        buf.reserve_exact(n + 1);
+        if buf.capacity() > n {
+            buf.truncate(n + 1);
+            buf.resize(n + 1, 0.0);
+        } else {
+            buf = vec![0.0; n + 1];
+        }
         Self {
             s: buf,
             a_hi: Vec::with_capacity((n >> SHIFT) + 2),
@@ -245,27 +257,68 @@ impl PrefixBuilder {
         }
     }
 
-    /// The local sums of `xs`, a block at a time; each new block's anchor is the running total.
+    /// The local sums of `xs`: the current block's rest, then the whole blocks that fit the
+    /// reserved memory (in parallel), then what is left a block at a time; each new block's
+    /// anchor is the running total.
     fn feed(&mut self, mut xs: &[f64], c: f64) {
+        let at = self.filled & (BLOCK - 1);
+        if at != 0 {
+            let take = (BLOCK - at).min(xs.len());
+            self.feed_within_block(&xs[..take], c);
+            xs = &xs[take..];
+        }
+        let room = self.s.len().saturating_sub(self.filled);
+        let whole = (xs.len().min(room) >> SHIFT) << SHIFT;
+        if whole > 0 {
+            self.feed_whole_blocks(&xs[..whole], c);
+            xs = &xs[whole..];
+        }
         while !xs.is_empty() {
-            let at = self.s.len() & (BLOCK - 1);
-            if at == 0 {
+            if self.filled & (BLOCK - 1) == 0 {
                 self.start_block();
             }
-            let take = (BLOCK - at).min(xs.len());
-            let mut local = self.local;
-            for &x in &xs[..take] {
-                self.s.push(local);
-                local += x - c;
-            }
-            self.local = local;
+            let take = (BLOCK - (self.filled & (BLOCK - 1))).min(xs.len());
+            self.feed_within_block(&xs[..take], c);
             xs = &xs[take..];
         }
     }
 
+    /// The local sums of samples that all lie in the current block, one after the other.
+    fn feed_within_block(&mut self, xs: &[f64], c: f64) {
+        let mut local = self.local;
+        for &x in xs {
+            match self.s.get_mut(self.filled) {
+                Some(slot) => *slot = local,
+                None => self.s.push(local),
+            }
+            self.filled += 1;
+            local += x - c;
+        }
+        self.local = local;
+    }
+
+    /// Whole blocks (`xs` a multiple of the block, starting at a block, inside the reserved
+    /// memory): each block's local sums in parallel, then the anchors in order.
+    fn feed_whole_blocks(&mut self, xs: &[f64], c: f64) {
+        use rayon::prelude::*;
+        let first = self.filled;
+        let out = &mut self.s[first..first + xs.len()];
+        let totals: Vec<f64> = out
+            .par_chunks_mut(BLOCK)
+            .zip(xs.par_chunks(BLOCK))
+            .map(|(o, x)| local_sums(o, x, c))
+            .collect();
+        for (b, total) in totals.into_iter().enumerate() {
+            self.filled = first + (b << SHIFT);
+            self.start_block();
+            self.local = total;
+        }
+        self.filled = first + xs.len();
+    }
+
     /// Close the block before (its sum into the double-double total) and anchor the next.
     fn start_block(&mut self) {
-        if !self.s.is_empty() {
+        if self.filled > 0 {
             let (t, e) = two_sum(self.hi, self.local);
             let (h2, l2) = two_sum(t, self.lo + e);
             self.hi = h2;
@@ -283,11 +336,12 @@ impl PrefixBuilder {
             let c = mean_of_first_block(&head);
             self.feed(&head, c);
         }
-        let n = self.s.len();
+        let n = self.filled;
         if n.is_multiple_of(BLOCK) {
             // S_N starts a new block: its anchor, local part 0
             self.start_block();
         }
+        self.s.truncate(n);
         self.s.push(self.local);
         Prefix {
             n,
@@ -296,6 +350,16 @@ impl PrefixBuilder {
             a_lo: self.a_lo,
         }
     }
+}
+
+/// A block's local prefix sums of `x − c` into `out` (from 0), and the block's total.
+fn local_sums(out: &mut [f64], x: &[f64], c: f64) -> f64 {
+    let mut local = 0.0;
+    for (o, &v) in out.iter_mut().zip(x) {
+        *o = local;
+        local += v - c;
+    }
+    local
 }
 
 /// The mean of the first block's samples (of all when fewer), summed in order; 0 for none.
@@ -1215,6 +1279,62 @@ mod tests {
             );
         }
         assert!(deviations(&p, Kind::Oadev, &[0, 200_000], 0.01, 0.683, &|_| ()).is_empty());
+    }
+
+    /// The prefix sums as one sequential pass writes them: (s, a_hi, a_lo).
+    fn sequential_prefix(y: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let c = mean_of_first_block(y);
+        let (mut s, mut a_hi, mut a_lo) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut hi, mut lo, mut local) = (0.0, 0.0, 0.0);
+        for k in 0..=y.len() {
+            if k % BLOCK == 0 {
+                if k > 0 {
+                    let (t, e) = two_sum(hi, local);
+                    (hi, lo) = two_sum(t, lo + e);
+                }
+                a_hi.push(hi);
+                a_lo.push(lo);
+                local = 0.0;
+            }
+            s.push(local);
+            if k < y.len() {
+                local += y[k] - c;
+            }
+        }
+        (s, a_hi, a_lo)
+    }
+
+    #[test]
+    fn sums_built_in_pieces_and_parallel_blocks_are_the_sequential_pass() {
+        let mut rng = Rng::new(11);
+        let y: Vec<f64> = (0..9 * BLOCK + 333).map(|_| 9.81 + rng.normal()).collect();
+        let cuts: [&[usize]; 4] = [
+            &[],
+            &[1, BLOCK - 1, BLOCK, BLOCK + 1],
+            &[5 * BLOCK, 5 * BLOCK + 7],
+            &[100, 3 * BLOCK + 5, 8 * BLOCK],
+        ];
+        for n in [0, 1, BLOCK - 1, BLOCK, BLOCK + 1, 4 * BLOCK, y.len()] {
+            let want = sequential_prefix(&y[..n]);
+            for cut in cuts {
+                // the exact length reserved, too little (the rest pushed), and more than needed
+                for reserve in [n, n / 2, 2 * n + BLOCK] {
+                    let mut b = PrefixBuilder::with_capacity(reserve);
+                    let mut at = 0;
+                    for &c in cut.iter().filter(|&&c| c < n).chain([&n]) {
+                        b.push(&y[at..c]);
+                        at = c;
+                    }
+                    let p = b.finish();
+                    assert_eq!(p.n, n);
+                    assert_eq!(
+                        (&p.s, &p.a_hi, &p.a_lo),
+                        (&want.0, &want.1, &want.2),
+                        "n = {n}, cuts {cut:?}, reserve {reserve}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
