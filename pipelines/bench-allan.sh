@@ -2,6 +2,7 @@
 # Benchmark `allan` against allantools (installed here into a virtual environment) on the same files:
 #   1. one channel of 5·10⁷ samples, overlapping ADEV at octave τ: wall time of both, and the ratio;
 #   2. the seed's case, 72 h at 200 Hz × 6 channels (51.84·10⁶ rows): wall time and peak memory.
+# Each case is run ALLAN_RUNS times (default 3) and the medians are reported.
 # usage: pipelines/bench-allan.sh [WORKDIR]   (default out/bench/allan; needs ~4 GB of disk)
 set -euo pipefail
 work=${1:-out/bench/allan}
@@ -33,11 +34,18 @@ if not os.path.exists(six):
     cols["t"] = np.arange(n) / 200.0
     pq.write_table(pa.table(cols), six, compression="none", row_group_size=4_000_000)
 PY
-echo "== one channel, 5e7 samples, oadev, octave tau"
-ours_log=$( { /usr/bin/time -f '%e %M' "$bin/allan" "$work/one_5e7.parquet" --columns gyr_x --rate 200 --kind oadev --taus octave --out "$work/ours_one.csv" --timing -q > /dev/null; } 2>&1)
-ours=$(tail -n 1 <<<"$ours_log")
-ours_compute=$(sed -nE 's/.*prefix sums and deviations ([0-9.]+) s.*/\1/p' <<<"$ours_log")
-peer=$("$py" - "$work" <<'PY'
+# each case runs ALLAN_RUNS times (default 3), ours and the peer alike, alternating; the medians
+# are compared (one run of either moves by a third with what the machine did just before)
+runs=${ALLAN_RUNS:-3}
+median() { printf '%s\n' "$@" | sort -g | awk '{v[NR] = $1} END {print v[int((NR + 1) / 2)]}'; }
+echo "== one channel, 5e7 samples, oadev, octave tau (median of $runs runs each)"
+o_wall=(); o_kb=(); o_comp=(); p_comp=(); p_read=()
+for i in $(seq "$runs"); do
+  ours_log=$( { /usr/bin/time -f '%e %M' "$bin/allan" "$work/one_5e7.parquet" --columns gyr_x --rate 200 --kind oadev --taus octave --out "$work/ours_one.csv" --timing -q > /dev/null; } 2>&1)
+  read -r w kb <<<"$(tail -n 1 <<<"$ours_log")"
+  o_wall+=("$w"); o_kb+=("$kb")
+  o_comp+=("$(sed -nE 's/.*prefix sums and deviations ([0-9.]+) s.*/\1/p' <<<"$ours_log")")
+  peer=$("$py" - "$work" <<'PY'
 import sys, time, pyarrow.parquet as pq, allantools, numpy as np
 work = sys.argv[1]
 t_read = time.perf_counter()
@@ -50,8 +58,12 @@ np.savetxt(f"{work}/peer_one.csv", np.c_[taus, dev], delimiter=",", header="tau_
 print(f"{dt:.2f} {read:.2f}")
 PY
 )
-read -r peer peer_read <<<"$peer"
-read -r ours_s ours_kb <<<"$ours"
+  read -r c r <<<"$peer"
+  p_comp+=("$c"); p_read+=("$r")
+  echo "run $i: ours ${w} s end to end (${o_comp[-1]} s prefix sums and deviations); allantools ${c} s + ${r} s reading"
+done
+ours_s=$(median "${o_wall[@]}"); ours_kb=$(median "${o_kb[@]}"); ours_compute=$(median "${o_comp[@]}")
+peer=$(median "${p_comp[@]}"); peer_read=$(median "${p_read[@]}")
 echo "ours: ${ours_s} s end to end (of which ${ours_compute} s prefix sums and deviations), peak ${ours_kb} kB"
 echo "allantools.oadev: ${peer} s compute, plus ${peer_read} s reading the file with pyarrow"
 "$py" - "$work" "$ours_s" "$peer" "$ours_compute" "$peer_read" <<'PY'
@@ -65,10 +77,16 @@ print(f"agreement over {len(common)} taus: max relative difference {worst:.2e}")
 print(f"speed ratio allantools/ours, end to end (file to result): {(peer + peer_read) / ours:.1f}x")
 print(f"speed ratio allantools/ours, computation only: {peer / ours_c:.1f}x")
 PY
-echo "== 72 h at 200 Hz x 6 channels, adev (the seed's), octave tau"
-six=$( { /usr/bin/time -f '%e %M' "$bin/allan" "$work/six_72h.parquet" --columns acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z --kind adev --out "$work/ours_six.csv" -q > /dev/null; } 2>&1 | tail -n 1)
-read -r six_s six_kb <<<"$six"
-echo "ours: ${six_s} s, peak memory $((six_kb / 1024)) MiB (the file holds $((72*3600*200*7*8/1024/1024)) MiB of float64)"
-six=$( { /usr/bin/time -f '%e %M' "$bin/allan" "$work/six_72h.parquet" --columns acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z --kind oadev --out "$work/ours_six_o.csv" -q > /dev/null; } 2>&1 | tail -n 1)
-read -r six_s six_kb <<<"$six"
-echo "ours, oadev: ${six_s} s, peak memory $((six_kb / 1024)) MiB"
+six_case() {
+  local kind=$1 out=$2 walls=() kbs=() w kb
+  for i in $(seq "$runs"); do
+    read -r w kb <<<"$( { /usr/bin/time -f '%e %M' "$bin/allan" "$work/six_72h.parquet" --columns acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z --kind "$kind" --out "$work/$out" -q > /dev/null; } 2>&1 | tail -n 1)"
+    walls+=("$w"); kbs+=("$kb")
+  done
+  echo "$(median "${walls[@]}") $(median "${kbs[@]}") ${walls[*]}"
+}
+echo "== 72 h at 200 Hz x 6 channels, adev (the seed's), octave tau (median of $runs runs)"
+read -r six_s six_kb six_all <<<"$(six_case adev ours_six.csv)"
+echo "ours: ${six_s} s (runs: ${six_all}), peak memory $((six_kb / 1024)) MiB (the file holds $((72*3600*200*7*8/1024/1024)) MiB of float64)"
+read -r six_s six_kb six_all <<<"$(six_case oadev ours_six_o.csv)"
+echo "ours, oadev: ${six_s} s (runs: ${six_all}), peak memory $((six_kb / 1024)) MiB"
