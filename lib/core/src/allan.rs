@@ -261,11 +261,8 @@ impl PrefixBuilder {
     /// reserved memory (in parallel), then what is left a block at a time; each new block's
     /// anchor is the running total.
     fn feed(&mut self, mut xs: &[f64], c: f64) {
-        let at = self.filled & (BLOCK - 1);
-        if at != 0 {
-            let take = (BLOCK - at).min(xs.len());
-            self.feed_within_block(&xs[..take], c);
-            xs = &xs[take..];
+        if self.filled & (BLOCK - 1) != 0 {
+            xs = &xs[self.feed_block(xs, c)..];
         }
         let room = self.s.len().saturating_sub(self.filled);
         let whole = (xs.len().min(room) >> SHIFT) << SHIFT;
@@ -274,27 +271,26 @@ impl PrefixBuilder {
             xs = &xs[whole..];
         }
         while !xs.is_empty() {
-            if self.filled & (BLOCK - 1) == 0 {
-                self.start_block();
-            }
-            let take = (BLOCK - (self.filled & (BLOCK - 1))).min(xs.len());
-            self.feed_within_block(&xs[..take], c);
-            xs = &xs[take..];
+            xs = &xs[self.feed_block(xs, c)..];
         }
     }
 
-    /// The local sums of samples that all lie in the current block, one after the other.
-    fn feed_within_block(&mut self, xs: &[f64], c: f64) {
-        let mut local = self.local;
-        for &x in xs {
-            match self.s.get_mut(self.filled) {
-                Some(slot) => *slot = local,
-                None => self.s.push(local),
-            }
-            self.filled += 1;
-            local += x - c;
+    /// The samples of `xs` up to the current block's end (a new block anchored first where one
+    /// begins), one after the other; returns how many it took.
+    fn feed_block(&mut self, xs: &[f64], c: f64) -> usize {
+        let at = self.filled & (BLOCK - 1);
+        if at == 0 {
+            self.start_block();
         }
-        self.local = local;
+        let take = (BLOCK - at).min(xs.len());
+        let end = self.filled + take;
+        if self.s.len() < end {
+            // past the reserved length
+            self.s.resize(end, 0.0);
+        }
+        self.local = local_sums(&mut self.s[self.filled..end], &xs[..take], c, self.local);
+        self.filled = end;
+        take
     }
 
     /// Whole blocks (`xs` a multiple of the block, starting at a block, inside the reserved
@@ -306,7 +302,7 @@ impl PrefixBuilder {
         let totals: Vec<f64> = out
             .par_chunks_mut(BLOCK)
             .zip(xs.par_chunks(BLOCK))
-            .map(|(o, x)| local_sums(o, x, c))
+            .map(|(o, x)| local_sums(o, x, c, 0.0))
             .collect();
         for (b, total) in totals.into_iter().enumerate() {
             self.filled = first + (b << SHIFT);
@@ -352,9 +348,9 @@ impl PrefixBuilder {
     }
 }
 
-/// A block's local prefix sums of `x − c` into `out` (from 0), and the block's total.
-fn local_sums(out: &mut [f64], x: &[f64], c: f64) -> f64 {
-    let mut local = 0.0;
+/// Local prefix sums of `x − c` into `out`, continuing from `local` (0 at a block's start), and
+/// the sum after the last.
+fn local_sums(out: &mut [f64], x: &[f64], c: f64, mut local: f64) -> f64 {
     for (o, &v) in out.iter_mut().zip(x) {
         *o = local;
         local += v - c;
