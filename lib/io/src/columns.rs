@@ -3,6 +3,7 @@
 //! holding text. Every cell is checked: an empty cell, NaN, infinity or text is an error that names
 //! the file, the row and the column.
 
+use crate::mapped::{MapWindow, Mapped};
 use crate::table::{csv_reader, csv_record_error, Format};
 use crate::{IoError, Result};
 use polars::prelude as pl;
@@ -193,12 +194,14 @@ pub fn for_each_row_batch(
     match Format::of(path)? {
         Format::Parquet => {
             let meta = checked_metadata(path, names)?;
+            let mut window = MapWindow::open(path)?;
             // whole row groups: polars decodes a whole group to slice it
             for sl in slices(&meta, usize::MAX) {
+                let map = window.next(slice_bytes(&meta, names, sl))?;
                 let cols: Vec<Result<Vec<f64>>> = names
                     .par_iter()
                     .map(|n| {
-                        let ca = read_slice(path, &meta, n, sl)?;
+                        let ca = read_slice(path, &map, &meta, n, sl)?;
                         let mut out = Vec::with_capacity(sl.len);
                         checked_pieces(path, n, sl.row0, &ca, |_, v| {
                             out.extend_from_slice(v);
@@ -294,13 +297,32 @@ pub(crate) fn parquet_metadata(path: &Path) -> Result<pl::FileMetadataRef> {
 pub(crate) struct Slice {
     pub(crate) row0: usize,
     pub(crate) len: usize,
+    /// the row group it lies in
+    pub(crate) group: usize,
+}
+
+/// The bytes of the file the columns `names` of slice `sl` lie in: polars reads their whole
+/// column chunks in the slice's row group.
+pub(crate) fn slice_bytes<S: AsRef<str>>(
+    meta: &pl::FileMetadataRef,
+    names: &[S],
+    sl: Slice,
+) -> u64 {
+    let rg = &meta.row_groups[sl.group];
+    let sizes = names
+        .iter()
+        .filter_map(|n| rg.columns_under_root_iter(n.as_ref()));
+    sizes
+        .flatten()
+        .map(|c| c.compressed_size().max(0) as u64)
+        .sum()
 }
 
 /// The row groups of a file, those above `max_rows` cut into slices of at most that many rows.
 pub(crate) fn slices(meta: &pl::FileMetadataRef, max_rows: usize) -> Vec<Slice> {
     let mut out = Vec::new();
     let mut row0 = 0usize;
-    for rg in &meta.row_groups {
+    for (group, rg) in meta.row_groups.iter().enumerate() {
         let rows = rg.num_rows();
         let mut off = 0usize;
         while off < rows {
@@ -308,6 +330,7 @@ pub(crate) fn slices(meta: &pl::FileMetadataRef, max_rows: usize) -> Vec<Slice> 
             out.push(Slice {
                 row0: row0 + off,
                 len,
+                group,
             });
             off += len;
         }
@@ -327,10 +350,14 @@ fn parquet_batches(
 ) -> Result<()> {
     use rayon::prelude::*;
     let all = slices(meta, max_rows);
+    let mut window = MapWindow::open(path)?;
     for group in all.chunks(rayon::current_num_threads().max(1)) {
+        let bytes = group.iter().map(|sl| slice_bytes(meta, &[name], *sl)).sum();
+        let map = window.next(bytes)?;
+        let map = &map;
         let decoded: Vec<Result<pl::Float64Chunked>> = group
             .par_iter()
-            .map(|sl| read_slice(path, meta, name, *sl))
+            .map(|sl| read_slice(path, map, meta, name, *sl))
             .collect();
         for (sl, ca) in group.iter().zip(decoded) {
             checked_pieces(path, name, sl.row0, &ca?, |row, v| sink.batch(row, v))?;
@@ -339,16 +366,16 @@ fn parquet_batches(
     Ok(())
 }
 
-/// One slice of column `name`, decoded alone, as f64.
+/// One slice of column `name` of the file at `path` (mapped as `map`), decoded alone, as f64.
 pub(crate) fn read_slice(
     path: &Path,
+    map: &Mapped,
     meta: &pl::FileMetadataRef,
     name: &str,
     sl: Slice,
 ) -> Result<pl::Float64Chunked> {
-    let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
     let df = crate::guard::no_panic(path, || {
-        let mut r = pl::ParquetReader::new(file);
+        let mut r = map.reader();
         r.set_metadata(meta.clone());
         r.with_columns(Some(vec![name.to_string()]))
             .with_slice(Some((sl.row0, sl.len)))

@@ -26,6 +26,7 @@ pub mod atomic;
 pub mod columns;
 pub mod config;
 pub mod guard;
+mod mapped;
 pub mod outputs;
 pub mod parts;
 pub mod provenance;
