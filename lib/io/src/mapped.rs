@@ -48,26 +48,76 @@ pub(crate) struct MapWindow {
     map: Mapped,
     /// bytes read through `map`
     read: u64,
+    /// the window, bytes
+    limit: u64,
 }
 
 impl MapWindow {
     /// Map `path`.
     pub(crate) fn open(path: &Path) -> Result<Self> {
+        Self::with_limit(path, MAP_WINDOW)
+    }
+
+    /// Map `path`, renewing the mapping after `limit` bytes.
+    fn with_limit(path: &Path, limit: u64) -> Result<Self> {
         Ok(MapWindow {
             path: path.to_path_buf(),
             map: Mapped::open(path)?,
             read: 0,
+            limit,
         })
     }
 
     /// The mapping to read `bytes` more through: the current one, or a fresh one when those bytes
     /// would take it past the window (the old one is unmapped once its readers are done).
     pub(crate) fn next(&mut self, bytes: u64) -> Result<Mapped> {
-        if self.read > 0 && self.read + bytes > MAP_WINDOW {
+        if self.read > 0 && self.read + bytes > self.limit {
             self.map = Mapped::open(&self.path)?;
             self.read = 0;
         }
         self.read += bytes;
         Ok(self.map.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::columns::{parquet_metadata, read_slice, slice_bytes, slices};
+    use crate::provenance::Provenance;
+    use crate::{Column, Table};
+
+    #[test]
+    fn slices_read_through_renewed_mappings_are_the_file() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("a.parquet");
+        // 600 000 rows: three row groups of about 2 MB each as written
+        let a: Vec<f64> = (0..600_000).map(|i| (i as f64 * 0.37).sin()).collect();
+        let prov = Provenance::now("t", "0", vec![]);
+        Table::new()
+            .with("a", Column::F64(a.clone()))
+            .write(&p, &prov)
+            .unwrap();
+        let meta = parquet_metadata(&p).unwrap();
+        let sls = slices(&meta, usize::MAX);
+        assert_eq!(sls.len(), 3);
+        // a window that holds one group's chunk: every slice after the first gets a fresh mapping
+        let one = slice_bytes(&meta, &["a"], sls[0]);
+        assert!(one > 100_000, "a group's column chunk is counted: {one}");
+        let mut w = MapWindow::with_limit(&p, one + 1).unwrap();
+        let (mut got, mut maps) = (Vec::new(), Vec::<Mapped>::new());
+        for sl in sls {
+            let bytes = slice_bytes(&meta, &["a"], sl);
+            let map = w.next(bytes).unwrap();
+            let ca = read_slice(&p, &map, &meta, "a", sl).unwrap();
+            got.extend(ca.into_no_null_iter());
+            maps.push(map);
+        }
+        assert_eq!(got, a);
+        assert!(!Arc::ptr_eq(&maps[0].0, &maps[1].0) && !Arc::ptr_eq(&maps[1].0, &maps[2].0));
+        // a window of the whole file keeps the one mapping
+        let mut w = MapWindow::with_limit(&p, 64 << 20).unwrap();
+        let first = w.next(1).unwrap();
+        assert!(Arc::ptr_eq(&first.0, &w.next(1 << 20).unwrap().0));
     }
 }
