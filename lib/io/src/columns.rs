@@ -3,9 +3,10 @@
 //! holding text. Every cell is checked: an empty cell, NaN, infinity or text is an error that names
 //! the file, the row and the column.
 
-use crate::mapped::{MapWindow, Mapped};
+use crate::mapped::MapWindow;
 use crate::table::{csv_reader, csv_record_error, Format};
 use crate::{IoError, Result};
+use polars::io::mmap::MmapBytesReader;
 use polars::prelude as pl;
 use polars::prelude::SerReader;
 use std::path::Path;
@@ -194,14 +195,12 @@ pub fn for_each_row_batch(
     match Format::of(path)? {
         Format::Parquet => {
             let meta = checked_metadata(path, names)?;
-            let mut window = MapWindow::open(path)?;
             // whole row groups: polars decodes a whole group to slice it
             for sl in slices(&meta, usize::MAX) {
-                let map = window.next(slice_bytes(&meta, names, sl))?;
                 let cols: Vec<Result<Vec<f64>>> = names
                     .par_iter()
                     .map(|n| {
-                        let ca = read_slice(path, &map, &meta, n, sl)?;
+                        let ca = read_slice(path, &meta, n, sl)?;
                         let mut out = Vec::with_capacity(sl.len);
                         checked_pieces(path, n, sl.row0, &ca, |_, v| {
                             out.extend_from_slice(v);
@@ -357,7 +356,7 @@ fn parquet_batches(
         let map = &map;
         let decoded: Vec<Result<pl::Float64Chunked>> = group
             .par_iter()
-            .map(|sl| read_slice(path, map, meta, name, *sl))
+            .map(|sl| decode_slice(path, map.reader(), meta, name, *sl))
             .collect();
         for (sl, ca) in group.iter().zip(decoded) {
             checked_pieces(path, name, sl.row0, &ca?, |row, v| sink.batch(row, v))?;
@@ -366,16 +365,27 @@ fn parquet_batches(
     Ok(())
 }
 
-/// One slice of column `name` of the file at `path` (mapped as `map`), decoded alone, as f64.
+/// One slice of column `name`, decoded alone, as f64 (polars maps the file for it, and unmaps it
+/// once decoded: a column read slice after slice goes through [`MapWindow`] instead).
 pub(crate) fn read_slice(
     path: &Path,
-    map: &Mapped,
+    meta: &pl::FileMetadataRef,
+    name: &str,
+    sl: Slice,
+) -> Result<pl::Float64Chunked> {
+    let file = std::fs::File::open(path).map_err(|e| IoError::os(path, e))?;
+    decode_slice(path, pl::ParquetReader::new(file), meta, name, sl)
+}
+
+/// One slice of column `name` of the file at `path`, decoded alone by `r`, as f64.
+pub(crate) fn decode_slice<R: MmapBytesReader>(
+    path: &Path,
+    mut r: pl::ParquetReader<R>,
     meta: &pl::FileMetadataRef,
     name: &str,
     sl: Slice,
 ) -> Result<pl::Float64Chunked> {
     let df = crate::guard::no_panic(path, || {
-        let mut r = map.reader();
         r.set_metadata(meta.clone());
         r.with_columns(Some(vec![name.to_string()]))
             .with_slice(Some((sl.row0, sl.len)))

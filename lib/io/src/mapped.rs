@@ -37,18 +37,22 @@ impl Mapped {
     }
 }
 
-/// Most bytes of a file read through one mapping before it is replaced by a fresh one: the pages
-/// a mapping has read stay in the process's resident memory until it is unmapped, so a long file
-/// read through a single mapping would hold all of it.
+/// Most bytes of a file read through one mapping before it is replaced by a fresh one: a few of a
+/// column's slices (docs/benchmarks.md, "allan": larger windows read little faster). The pages a
+/// mapping has read stay in the process's resident memory until it is unmapped, so a long file
+/// read through one mapping would hold all of it.
 pub(crate) const MAP_WINDOW: u64 = 32 << 20;
 
-/// A file's mapping for reading it in order, replaced after every [`MAP_WINDOW`] bytes read.
+/// A file's mapping for reading a column of it in order, replaced after every [`MAP_WINDOW`]
+/// bytes read.
 pub(crate) struct MapWindow {
     path: std::path::PathBuf,
     map: Mapped,
     /// bytes read through `map`
     read: u64,
-    /// the window, bytes
+    /// slices read through `map`
+    slices: usize,
+    /// the bytes one mapping serves
     limit: u64,
 }
 
@@ -64,6 +68,7 @@ impl MapWindow {
             path: path.to_path_buf(),
             map: Mapped::open(path)?,
             read: 0,
+            slices: 0,
             limit,
         })
     }
@@ -71,11 +76,12 @@ impl MapWindow {
     /// The mapping to read `bytes` more through: the current one, or a fresh one when those bytes
     /// would take it past the window (the old one is unmapped once its readers are done).
     pub(crate) fn next(&mut self, bytes: u64) -> Result<Mapped> {
-        if self.read > 0 && self.read + bytes > self.limit {
+        if self.slices > 0 && self.read + bytes > self.limit {
             self.map = Mapped::open(&self.path)?;
-            self.read = 0;
+            (self.read, self.slices) = (0, 0);
         }
         self.read += bytes;
+        self.slices += 1;
         Ok(self.map.clone())
     }
 }
@@ -83,7 +89,7 @@ impl MapWindow {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::columns::{parquet_metadata, read_slice, slice_bytes, slices};
+    use crate::columns::{decode_slice, parquet_metadata, slice_bytes, slices};
     use crate::provenance::Provenance;
     use crate::{Column, Table};
 
@@ -109,7 +115,7 @@ mod tests {
         for sl in sls {
             let bytes = slice_bytes(&meta, &["a"], sl);
             let map = w.next(bytes).unwrap();
-            let ca = read_slice(&p, &map, &meta, "a", sl).unwrap();
+            let ca = decode_slice(&p, map.reader(), &meta, "a", sl).unwrap();
             got.extend(ca.into_no_null_iter());
             maps.push(map);
         }

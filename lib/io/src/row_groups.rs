@@ -2,10 +2,7 @@
 //! (its columns decoded in parallel), or a CSV table as one batch. A reader that walks two files
 //! side by side (a track and its truth) pulls the next batch of each when it needs it.
 
-use crate::columns::{
-    checked_metadata, checked_pieces, nan_filled, read_slice, slice_bytes, slices, Slice,
-};
-use crate::mapped::{MapWindow, Mapped};
+use crate::columns::{checked_metadata, checked_pieces, nan_filled, read_slice, slices, Slice};
 use crate::table::{Format, Table};
 use crate::Result;
 use polars::prelude as pl;
@@ -43,8 +40,6 @@ pub struct RowGroups {
 enum Source {
     Parquet {
         meta: pl::FileMetadataRef,
-        /// the file's mapping, renewed as the slices are read
-        window: MapWindow,
         slices: VecDeque<Slice>,
     },
     /// the CSV table's one batch, until it is taken
@@ -63,15 +58,7 @@ impl RowGroups {
                 let kv = meta.key_value_metadata().clone().unwrap_or_default();
                 let kv = kv.into_iter().map(|k| (k.key, k.value.unwrap_or_default()));
                 let slices = slices(&meta, usize::MAX).into();
-                let window = MapWindow::open(path)?;
-                (
-                    Source::Parquet {
-                        meta,
-                        window,
-                        slices,
-                    },
-                    kv.collect(),
-                )
+                (Source::Parquet { meta, slices }, kv.collect())
             }
             _ => {
                 let (batch, metadata) = csv_batch(path, &names, cells)?;
@@ -103,19 +90,14 @@ impl RowGroups {
     }
 
     /// One Parquet slice, its columns decoded in parallel.
-    fn parquet_batch(
-        &self,
-        map: &Mapped,
-        meta: &pl::FileMetadataRef,
-        sl: Slice,
-    ) -> Result<RowBatch> {
+    fn parquet_batch(&self, meta: &pl::FileMetadataRef, sl: Slice) -> Result<RowBatch> {
         use rayon::prelude::*;
         let cols: Vec<Result<Vec<f64>>> = self
             .names
             .par_iter()
             .zip(&self.cells)
             .map(|(n, &c)| {
-                let ca = read_slice(&self.path, map, meta, n, sl)?;
+                let ca = read_slice(&self.path, meta, n, sl)?;
                 match c {
                     Cells::NanAllowed => Ok(nan_filled(&ca)),
                     Cells::Finite => {
@@ -142,18 +124,10 @@ impl Iterator for RowGroups {
     fn next(&mut self) -> Option<Result<RowBatch>> {
         match &mut self.source {
             Source::Csv(b) => b.take().map(Ok),
-            Source::Parquet {
-                meta,
-                window,
-                slices,
-            } => {
+            Source::Parquet { meta, slices } => {
                 let sl = slices.pop_front()?;
                 let meta = meta.clone();
-                let map = match window.next(slice_bytes(&meta, &self.names, sl)) {
-                    Ok(m) => m,
-                    Err(e) => return Some(Err(e)),
-                };
-                Some(self.parquet_batch(&map, &meta, sl))
+                Some(self.parquet_batch(&meta, sl))
             }
         }
     }
