@@ -97,7 +97,7 @@ mod tests {
     fn slices_read_through_renewed_mappings_are_the_file() {
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("a.parquet");
-        // 600 000 rows: three row groups of about 2 MB each as written
+        // 600 000 rows: three row groups as written (262 144 rows each at most)
         let a: Vec<f64> = (0..600_000).map(|i| (i as f64 * 0.37).sin()).collect();
         let prov = Provenance::now("t", "0", vec![]);
         Table::new()
