@@ -300,21 +300,12 @@ pub(crate) struct Slice {
     pub(crate) group: usize,
 }
 
-/// The bytes of the file the columns `names` of slice `sl` lie in: polars reads their whole
-/// column chunks in the slice's row group.
-pub(crate) fn slice_bytes<S: AsRef<str>>(
-    meta: &pl::FileMetadataRef,
-    names: &[S],
-    sl: Slice,
-) -> u64 {
+/// The bytes of the file column `name` of slice `sl` lies in: polars reads its whole column
+/// chunk in the slice's row group.
+pub(crate) fn slice_bytes(meta: &pl::FileMetadataRef, name: &str, sl: Slice) -> u64 {
     let rg = &meta.row_groups[sl.group];
-    let sizes = names
-        .iter()
-        .filter_map(|n| rg.columns_under_root_iter(n.as_ref()));
-    sizes
-        .flatten()
-        .map(|c| c.compressed_size().max(0) as u64)
-        .sum()
+    let chunks = rg.columns_under_root_iter(name).into_iter().flatten();
+    chunks.map(|c| c.compressed_size().max(0) as u64).sum()
 }
 
 /// The row groups of a file, those above `max_rows` cut into slices of at most that many rows.
@@ -351,9 +342,8 @@ fn parquet_batches(
     let all = slices(meta, max_rows);
     let mut window = MapWindow::open(path)?;
     for group in all.chunks(rayon::current_num_threads().max(1)) {
-        let bytes = group.iter().map(|sl| slice_bytes(meta, &[name], *sl)).sum();
-        let map = window.next(bytes)?;
-        let map = &map;
+        let bytes = group.iter().map(|sl| slice_bytes(meta, name, *sl)).sum();
+        let map = &window.next(bytes)?;
         let decoded: Vec<Result<pl::Float64Chunked>> = group
             .par_iter()
             .map(|sl| decode_slice(path, map.reader(), meta, name, *sl))

@@ -50,8 +50,6 @@ pub(crate) struct MapWindow {
     map: Mapped,
     /// bytes read through `map`
     read: u64,
-    /// slices read through `map`
-    slices: usize,
     /// the bytes one mapping serves
     limit: u64,
 }
@@ -68,7 +66,6 @@ impl MapWindow {
             path: path.to_path_buf(),
             map: Mapped::open(path)?,
             read: 0,
-            slices: 0,
             limit,
         })
     }
@@ -76,12 +73,11 @@ impl MapWindow {
     /// The mapping to read `bytes` more through: the current one, or a fresh one when those bytes
     /// would take it past the window (the old one is unmapped once its readers are done).
     pub(crate) fn next(&mut self, bytes: u64) -> Result<Mapped> {
-        if self.slices > 0 && self.read + bytes > self.limit {
+        if self.read > 0 && self.read + bytes > self.limit {
             self.map = Mapped::open(&self.path)?;
-            (self.read, self.slices) = (0, 0);
+            self.read = 0;
         }
         self.read += bytes;
-        self.slices += 1;
         Ok(self.map.clone())
     }
 }
@@ -108,12 +104,12 @@ mod tests {
         let sls = slices(&meta, usize::MAX);
         assert_eq!(sls.len(), 3);
         // a window that holds one group's chunk: every slice after the first gets a fresh mapping
-        let one = slice_bytes(&meta, &["a"], sls[0]);
+        let one = slice_bytes(&meta, "a", sls[0]);
         assert!(one > 100_000, "a group's column chunk is counted: {one}");
         let mut w = MapWindow::with_limit(&p, one + 1).unwrap();
         let (mut got, mut maps) = (Vec::new(), Vec::<Mapped>::new());
         for sl in sls {
-            let bytes = slice_bytes(&meta, &["a"], sl);
+            let bytes = slice_bytes(&meta, "a", sl);
             let map = w.next(bytes).unwrap();
             let ca = decode_slice(&p, map.reader(), &meta, "a", sl).unwrap();
             got.extend(ca.into_no_null_iter());
