@@ -1031,3 +1031,69 @@ fn the_adaptive_filters_stay_within_twice_the_ikf_on_t1r() {
     );
     assert!(xy["akf-xx-all"] > 2.0 * ikf, "the seed's scaling: {xy:?}");
 }
+
+/// The processed signals a campaign's runs keep (`fuse/.signals/*.bin`).
+fn kept_signals(fuse: &Path) -> Vec<PathBuf> {
+    match std::fs::read_dir(fuse.join(".signals")) {
+        Ok(rd) => rd
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "bin"))
+            .collect(),
+        Err(_) => Vec::new(),
+    }
+}
+
+#[test]
+fn a_campaigns_runs_share_its_processed_signals_and_get_the_same_tracks() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = simulate(d.path(), "t1");
+    let c = dir.to_str().unwrap();
+    run_ok("sync", &[c, "-q"]);
+    let fuse = dir.join("fuse");
+    let columns = |name: &str| Table::read(&fuse.join(name)).unwrap().columns;
+    run_ok("fuse", &[c, "--method", "dr", "-q"]);
+    let kept = kept_signals(&fuse);
+    assert_eq!(kept.len(), 1, "{kept:?}");
+    let dr = columns("dr.parquet");
+    // a Kalman method reads the same signals: no second file, the same track as processing anew
+    run_ok("fuse", &[c, "--method", "uwb", "-q"]);
+    assert_eq!(kept_signals(&fuse), kept);
+    let uwb = columns("uwb.parquet");
+    std::fs::remove_dir_all(fuse.join(".signals")).unwrap();
+    run_ok("fuse", &[c, "--method", "uwb", "-q"]);
+    assert_eq!(columns("uwb.parquet"), uwb);
+    assert_eq!(kept_signals(&fuse), kept, "kept afresh under the same name");
+    // the kept file is what a run reads: a changed number there changes the track
+    let bytes = std::fs::read(&kept[0]).unwrap();
+    let mut changed = bytes.clone();
+    // sample 2000's Δt (its first word), doubled
+    let at = 16 + 2000 * 28 * 8;
+    let dt = f64::from_le_bytes(changed[at..at + 8].try_into().unwrap());
+    changed[at..at + 8].copy_from_slice(&(2.0 * dt).to_le_bytes());
+    std::fs::write(&kept[0], &changed).unwrap();
+    run_ok("fuse", &[c, "--method", "dr", "-q"]);
+    assert_ne!(columns("dr.parquet"), dr);
+    // a spoilt file is no cache: the signals are processed again, the track is the first's and
+    // the file is kept whole again; what another build kept is removed then
+    std::fs::write(&kept[0], &bytes[..bytes.len() - 8]).unwrap();
+    let stale = fuse.join(".signals/1234abcd-0123456789abcdef.bin");
+    std::fs::write(&stale, "kept by another build").unwrap();
+    run_ok("fuse", &[c, "--method", "dr", "-q"]);
+    assert_eq!(columns("dr.parquet"), dr);
+    assert_eq!(std::fs::read(&kept[0]).unwrap(), bytes);
+    assert!(!stale.exists(), "another build's signals are removed");
+    // other processing settings, other signals: a second file
+    let route3 = config("fuse-route3.toml");
+    run_ok(
+        "fuse",
+        &[
+            c,
+            "--method",
+            "dr",
+            "-q",
+            "--config",
+            route3.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(kept_signals(&fuse).len(), 2);
+}

@@ -24,19 +24,21 @@ fn splitmix64(x: &mut u64) -> u64 {
 
 /// FNV-1a over text, fed through `fmt::Write` (so `write!` can hash a value's `Debug` form
 /// without building the string): names of random streams here, the start search's inputs in
-/// [`crate::start::fingerprint`].
-pub(crate) struct Fnv1a(pub(crate) u64);
+/// [`crate::start::fingerprint`], and numbers by their bits (`fuse`'s kept signals).
+pub struct Fnv1a(pub u64);
 
 /// FNV-1a's 64-bit prime.
 const FNV_PRIME: u64 = 0x0000_0100_0000_01B3;
 
 impl Fnv1a {
-    pub(crate) fn new() -> Self {
+    /// FNV-1a's offset basis.
+    #[allow(clippy::new_without_default)]
+    pub fn new() -> Self {
         Self(0xcbf2_9ce4_8422_2325)
     }
 
     /// Hash bytes.
-    pub(crate) fn bytes(&mut self, b: &[u8]) {
+    pub fn bytes(&mut self, b: &[u8]) {
         for &x in b {
             self.0 ^= x as u64;
             self.0 = self.0.wrapping_mul(FNV_PRIME);
@@ -47,7 +49,7 @@ impl Fnv1a {
     /// count: FNV-1a's step over a number's 64 bits at once, not its eight bytes (a fuse run
     /// fingerprints 27 columns of a minute of signals). Each step is a bijection of the state for
     /// a given number, so a single changed number always changes the hash.
-    pub(crate) fn f64s(&mut self, v: &[f64]) {
+    pub fn f64s(&mut self, v: &[f64]) {
         self.bytes(&(v.len() as u64).to_le_bytes());
         for x in v {
             self.0 ^= x.to_bits();

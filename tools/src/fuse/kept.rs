@@ -3,6 +3,7 @@
 //! longer than the bound). Either way the row groups are the same, so are the signals.
 
 use nlos_core::dr::ImuSlices;
+use nlos_core::rng::Fnv1a;
 use std::path::PathBuf;
 
 use super::imu::read_batches;
@@ -90,6 +91,19 @@ pub enum Source {
 }
 
 impl Source {
+    /// Hash the kept row groups' columns by their bits into `h` and return their rows; `None`
+    /// for a file read again (nothing hashed).
+    pub fn fingerprint(&self, h: &mut Fnv1a) -> Option<usize> {
+        let Source::Kept(batches) = self else {
+            return None;
+        };
+        for b in batches {
+            h.f64s(&b.t);
+            b.acc.iter().chain(&b.gyr).for_each(|c| h.f64s(c));
+        }
+        Some(batches.iter().map(|b| b.t.len()).sum())
+    }
+
     /// Every row group in order (a kept one freed once `each` has seen it); `each`'s error
     /// stops the reading and is the one returned.
     pub fn for_each(

@@ -6,6 +6,8 @@ mod dead_reckoning;
 mod filter;
 mod imu;
 mod kept;
+mod kept_folder;
+mod kept_signals;
 pub mod method;
 mod phase;
 mod plan;
@@ -268,7 +270,9 @@ fn read_input(
         .map(|r| baro::BaroFeed::new(r, b, interval))
         .transpose()?;
     let mem = req.memory_bytes();
-    let s = signals::read_and_process(imu_path, &cfg.dr, feed, searches, spill_dir, mem)?;
+    // the signals are kept beside the track for the campaign's other runs, as the start search is
+    let kept = plan.out.parent();
+    let s = signals::read_and_process(imu_path, &cfg.dr, feed, searches, spill_dir, mem, kept)?;
     Ok(Input::Streamed(s))
 }
 

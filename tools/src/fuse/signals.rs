@@ -9,13 +9,14 @@ use nlos_core::dr::{self, DrConfig, ImuSlices, SignalRow, SignalRows, SignalStre
 use nlos_core::store::{Record, Store};
 use nlos_core::sync::RestSums;
 use nlos_io::spill::Spill;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::thread::JoinHandle;
 
 use super::baro::BaroFeed;
 use super::imu::{scan_imu, Imu};
 use super::kept::{Keeper, Source};
+use super::kept_signals::Kept;
 
 /// Samples pushed into the stream at a time: the run waits for the start search's window, which
 /// the stream hands over about 900 samples after they are pushed, and small chunks keep the
@@ -58,7 +59,9 @@ pub struct Streamed {
 /// every column into the processing with `cfg` on a thread of its own ([`Feed`]), whose rows go
 /// to a store in `dir` holding `mem_bytes` as the run reads them. The processing takes the
 /// columns the first reading decoded when they fit in `mem_bytes`, else it reads the file again.
-/// Returns once the start search's window is processed (it is kept whole).
+/// With `kept`, the campaign's `fuse/` folder, the signals of columns that fit are read from
+/// there when a run kept them, and kept there when not ([`Kept`]). Returns once the start
+/// search's window is processed (it is kept whole).
 pub fn read_and_process(
     path: &Path,
     cfg: &DrConfig,
@@ -66,6 +69,7 @@ pub fn read_and_process(
     searches: bool,
     dir: &Path,
     mem_bytes: usize,
+    kept: Option<&Path>,
 ) -> anyhow::Result<Streamed> {
     super::imu::require(path)?;
     // the rest detector's running sums, not the columns, for the motion's start
@@ -94,7 +98,14 @@ pub fn read_and_process(
     });
     let source = keeper.source(path.to_path_buf());
     let read_twice = matches!(source, Source::File(_));
-    let feed = Feed::start(source, cfg, dt0, head)?;
+    let job = Job {
+        source,
+        cfg: cfg.clone(),
+        dt0,
+        head,
+        kept: kept.map(Path::to_path_buf),
+    };
+    let feed = Feed::start(job)?;
     let mut rows = SpilledRows {
         store: Spill::new(dir, mem_bytes),
         n: first.t.len(),
@@ -136,13 +147,25 @@ struct Feed {
     thread: Option<JoinHandle<anyhow::Result<()>>>,
 }
 
+/// What the processing thread is given.
+struct Job {
+    /// the IMU's row groups
+    source: Source,
+    cfg: DrConfig,
+    /// the sampling interval (the median)
+    dt0: f64,
+    /// the first samples whose signals are handed over whole too
+    head: usize,
+    /// the folder the signals are kept in (for the campaign's other runs), if any
+    kept: Option<PathBuf>,
+}
+
 impl Feed {
-    fn start(source: Source, cfg: &DrConfig, dt0: f64, head: usize) -> anyhow::Result<Self> {
+    fn start(job: Job) -> anyhow::Result<Self> {
         let (tx, rx) = sync_channel(WAITING);
-        let cfg = cfg.clone();
         let thread = std::thread::Builder::new()
             .name("fuse-signals".into())
-            .spawn(move || process(source, &cfg, dt0, head, &tx))
+            .spawn(move || process(job, &tx))
             .map_err(|e| anyhow::anyhow!("cannot start the IMU's processing: {e}"))?;
         Ok(Feed {
             rx,
@@ -170,42 +193,37 @@ impl Feed {
     }
 }
 
-/// The processing thread: every column into the stream, its rows handed over in pieces and the
-/// first `head` samples' signals whole (once they are, or at the end). When the run stops
-/// reading (it failed elsewhere), the thread stops too, with an error nobody reads.
-fn process(
-    source: Source,
-    cfg: &DrConfig,
-    dt0: f64,
-    head: usize,
-    tx: &SyncSender<Piece>,
-) -> anyhow::Result<()> {
-    let mut stream = SignalStream::new(cfg, dt0);
-    let mut whole = Some(Signals::default());
-    let send = |p: Piece| {
-        tx.send(p)
-            .map_err(|_| anyhow::anyhow!("the run stopped reading the processed signals"))
+/// The processing thread: every column into the stream (or the kept signals read back), its
+/// rows handed over in pieces and the first `head` samples' signals whole (once they are, or at
+/// the end). When the run stops reading (it failed elsewhere), the thread stops too, with an
+/// error nobody reads.
+fn process(job: Job, tx: &SyncSender<Piece>) -> anyhow::Result<()> {
+    let Job {
+        source,
+        cfg,
+        dt0,
+        head,
+        kept,
+    } = job;
+    let mut hand = HandOver {
+        tx,
+        head,
+        whole: Some(Signals::default()),
     };
-    let mut hand_over = |s: Signals| -> anyhow::Result<()> {
-        for a in (0..s.dt.len()).step_by(PIECE) {
-            let e = (a + PIECE).min(s.dt.len());
-            send(Piece::Rows((a..e).map(|k| s.row(k)).collect()))?;
+    let kept = kept.and_then(|d| Kept::of(&d, &source, &cfg, dt0));
+    if let Some(k) = &kept {
+        if k.read(|s| hand.take(s))? {
+            return hand.finish();
         }
-        let Some(w) = &mut whole else { return Ok(()) };
-        // only the head's rows are kept (a hand-over may reach past it)
-        let need = head.saturating_sub(w.dt.len());
-        match s.dt.len() > need {
-            true if need > 0 => w.append(s.prefix(need)),
-            true => {}
-            false => w.append(s),
+    }
+    let mut keeping = kept.as_ref().and_then(Kept::begin);
+    let mut stream = SignalStream::new(&cfg, dt0);
+    let mut take = |stream: &mut SignalStream| -> anyhow::Result<()> {
+        let s = stream.take();
+        if keeping.as_mut().is_some_and(|w| !w.push(&s)) {
+            keeping = None;
         }
-        match (w.dt.len() >= head, whole.take()) {
-            (true, Some(w)) => send(Piece::Head(Box::new(w))),
-            (_, w) => {
-                whole = w;
-                Ok(())
-            }
-        }
+        hand.take(s)
     };
     // already checked by the first reading
     source.for_each(|b| {
@@ -216,15 +234,62 @@ fn process(
                 acc: b.acc.map(|c| &c[a..e]),
                 gyr: b.gyr.map(|c| &c[a..e]),
             });
-            hand_over(stream.take())?;
+            take(&mut stream)?;
         }
         Ok(())
     })?;
     stream.finish();
-    hand_over(stream.take())?;
-    match whole {
-        Some(w) => send(Piece::Head(Box::new(w))),
-        None => Ok(()),
+    take(&mut stream)?;
+    if let Some(w) = keeping {
+        w.finish();
+    }
+    hand.finish()
+}
+
+/// The processing's rows on their way to the run: in pieces, and the first `head` samples'
+/// signals whole.
+struct HandOver<'t> {
+    tx: &'t SyncSender<Piece>,
+    head: usize,
+    /// the first samples' signals, until they are handed over
+    whole: Option<Signals>,
+}
+
+impl HandOver<'_> {
+    fn send(&self, p: Piece) -> anyhow::Result<()> {
+        self.tx
+            .send(p)
+            .map_err(|_| anyhow::anyhow!("the run stopped reading the processed signals"))
+    }
+
+    /// The next samples' signals.
+    fn take(&mut self, s: Signals) -> anyhow::Result<()> {
+        for a in (0..s.dt.len()).step_by(PIECE) {
+            let e = (a + PIECE).min(s.dt.len());
+            self.send(Piece::Rows((a..e).map(|k| s.row(k)).collect()))?;
+        }
+        let Some(w) = &mut self.whole else {
+            return Ok(());
+        };
+        // only the head's rows are kept (a hand-over may reach past it)
+        let need = self.head.saturating_sub(w.dt.len());
+        match s.dt.len() > need {
+            true if need > 0 => w.append(s.prefix(need)),
+            true => {}
+            false => w.append(s),
+        }
+        if w.dt.len() >= self.head {
+            return self.finish();
+        }
+        Ok(())
+    }
+
+    /// Hand over the first samples' signals (at the end: all there are), once.
+    fn finish(&mut self) -> anyhow::Result<()> {
+        match self.whole.take() {
+            Some(w) => self.send(Piece::Head(Box::new(w))),
+            None => Ok(()),
+        }
     }
 }
 
@@ -415,7 +480,7 @@ mod tests {
             },
             &cfg,
         );
-        let mut s = read_and_process(&path, &cfg, None, true, d.path(), mem).unwrap();
+        let mut s = read_and_process(&path, &cfg, None, true, d.path(), mem, None).unwrap();
         let (n, rows, head) = (c[0].len(), &mut s.processed.rows, &s.processed.head);
         assert_eq!(rows.len(), n);
         let motion = s.motion_start.expect("the motion's start");

@@ -1,17 +1,16 @@
 //! One start-heading search shared by a campaign's runs. The search's result is kept beside the
-//! track, under `.start-search/<build>-<fingerprint>.txt`: the `fuse` binary itself (a rebuilt
-//! binary searches again, and removes what other builds kept) and the fingerprint of everything
-//! the search reads. A run whose search has the same key reads the result instead of running the
-//! 30-odd filters again; the result is the same to the bit (f64 kept as their bits). The folder
-//! carries fuse's output marker, so that `simulate --force` and the other tools replace it with
-//! the campaign instead of refusing a user's files. Runs started together (make -j) search once:
-//! the first takes the key's lock file (`<key>.lock`), the others wait for it and read its result.
-//! A cache that cannot be read, locked or written is no cache: the search runs, nothing else
-//! changes.
+//! track, under `.start-search/<build>-<fingerprint>.txt` ([`KeptFolder`]): the fingerprint of
+//! everything the search reads. A run whose search has the same key reads the result instead of
+//! running the 30-odd filters again; the result is the same to the bit (f64 kept as their bits).
+//! Runs started together (make -j) search once: the first takes the key's lock file
+//! (`<key>.lock`), the others wait for it and read its result. A cache that cannot be read,
+//! locked or written is no cache: the search runs, nothing else changes.
 
 use nlos_core::start::SearchConfig;
 use nlos_core::start::{fingerprint, search_heading, Candidate, HeadingProblem, HeadingSearch};
 use std::path::{Path, PathBuf};
+
+use super::kept_folder::KeptFolder;
 
 /// The search of `hp`, from the cache under `dir` when it holds it, else run (and kept there).
 pub fn search(dir: &Path, hp: &HeadingProblem, sc: &SearchConfig) -> Option<HeadingSearch> {
@@ -33,8 +32,8 @@ fn kept_or_run(
     }
     let h = run()?;
     if let Some(k) = key {
-        forget_other_builds(k);
-        write(&k.path, &h);
+        k.folder.forget_other_builds(&[".txt", ".lock"]);
+        write(k, &h);
     }
     Some(h)
 }
@@ -42,7 +41,7 @@ fn kept_or_run(
 /// The key's lock file, held (released when dropped); `None` where the folder cannot be made
 /// or the file system cannot lock.
 fn lock(k: &KeyPath) -> Option<std::fs::File> {
-    if !prepare_folder(&k.dir) {
+    if !k.folder.prepare() {
         return None;
     }
     let f = std::fs::OpenOptions::new()
@@ -55,49 +54,19 @@ fn lock(k: &KeyPath) -> Option<std::fs::File> {
     Some(f)
 }
 
-/// Make the folder of kept searches, with fuse's output marker; false when it cannot be.
-fn prepare_folder(dir: &Path) -> bool {
-    std::fs::create_dir_all(dir).is_ok() && nlos_io::outputs::mark_kept_folder(dir, "fuse").is_ok()
-}
-
 /// Where a search is kept: `.start-search/<build>-<fingerprint>.txt` under `dir`.
 struct KeyPath {
     /// the folder of kept searches
-    dir: PathBuf,
-    /// the binary's identity (size and build time), the file name's first part
-    build: String,
+    folder: KeptFolder,
     /// the whole file
     path: PathBuf,
 }
 
 /// The key of `hp`'s search; `None` when the binary cannot be identified.
 fn key_path(dir: &Path, hp: &HeadingProblem, sc: &SearchConfig) -> Option<KeyPath> {
-    let exe = std::fs::metadata(std::env::current_exe().ok()?).ok()?;
-    let built = exe
-        .modified()
-        .ok()?
-        .duration_since(std::time::UNIX_EPOCH)
-        .ok()?;
-    let build = format!("{:x}", exe.len().rotate_left(32) ^ built.as_nanos() as u64);
-    let dir = dir.join(".start-search");
-    let path = dir.join(format!("{build}-{:016x}.txt", fingerprint(hp, sc)));
-    Some(KeyPath { dir, build, path })
-}
-
-/// Remove the searches (and their lock files) kept by other builds of `fuse` (they would never
-/// be read again).
-fn forget_other_builds(k: &KeyPath) {
-    let Ok(entries) = std::fs::read_dir(&k.dir) else {
-        return;
-    };
-    let mine = format!("{}-", k.build);
-    for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        let kept = name.ends_with(".txt") || name.ends_with(".lock");
-        if kept && !name.starts_with(&mine) {
-            let _ = std::fs::remove_file(e.path());
-        }
-    }
+    let folder = KeptFolder::of(dir, ".start-search")?;
+    let path = folder.file(fingerprint(hp, sc), "txt");
+    Some(KeyPath { folder, path })
 }
 
 /// The kept search: `yaw cost runner_up t0 t1 runner_up_bound` and one `yaw cost readings
@@ -163,14 +132,11 @@ fn read(path: &Path) -> Option<HeadingSearch> {
 }
 
 /// Keep the search (written whole, then renamed: a run beside it reads all of it or nothing).
-fn write(path: &Path, h: &HeadingSearch) {
-    let Some(dir) = path.parent() else { return };
-    if !prepare_folder(dir) {
-        return;
-    }
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    if std::fs::write(&tmp, text(h)).is_ok() && std::fs::rename(&tmp, path).is_err() {
-        let _ = std::fs::remove_file(&tmp);
+fn write(k: &KeyPath, h: &HeadingSearch) {
+    if let Some(mut w) = k.folder.begin(&k.path) {
+        if w.write(text(h).as_bytes()).is_ok() {
+            w.commit();
+        }
     }
 }
 
@@ -202,8 +168,16 @@ mod tests {
             ],
         };
         let d = tempfile::tempdir().unwrap();
-        let p = d.path().join(".start-search").join("k.txt");
-        write(&p, &h);
+        let folder = KeptFolder {
+            dir: d.path().join(".start-search"),
+            build: "b0".into(),
+        };
+        let k = KeyPath {
+            path: folder.dir.join("k.txt"),
+            folder,
+        };
+        let p = k.path.clone();
+        write(&k, &h);
         let r = read(&p).unwrap();
         assert_eq!(r.yaw.to_bits(), h.yaw.to_bits());
         assert_eq!(r.cost.to_bits(), h.cost.to_bits());
@@ -223,8 +197,10 @@ mod tests {
         let dir = d.path().join(".start-search");
         let key = KeyPath {
             path: dir.join("b0-f0.txt"),
-            build: "b0".into(),
-            dir,
+            folder: KeptFolder {
+                dir,
+                build: "b0".into(),
+            },
         };
         let searches = std::sync::atomic::AtomicUsize::new(0);
         let run = || {
@@ -249,12 +225,15 @@ mod tests {
         assert_eq!(yaws, vec![0.25; 4]);
         assert_eq!(searches.load(std::sync::atomic::Ordering::SeqCst), 1);
         // another build's search and lock file are removed when this build keeps one
-        let other = [key.dir.join("b9-f0.txt"), key.dir.join("b9-f0.lock")];
+        let other = [
+            key.folder.dir.join("b9-f0.txt"),
+            key.folder.dir.join("b9-f0.lock"),
+        ];
         for p in &other {
             std::fs::write(p, "").unwrap();
         }
         let key2 = KeyPath {
-            path: key.dir.join("b0-f1.txt"),
+            path: key.folder.dir.join("b0-f1.txt"),
             ..key
         };
         assert!(kept_or_run(Some(&key2), run).is_some());

@@ -107,6 +107,29 @@ impl Signals {
         cols
     }
 
+    /// The columns of [`Signals::f64_columns`], in its order, to fill (`fuse`'s kept signals).
+    pub fn f64_columns_mut(&mut self) -> Vec<&mut Vec<f64>> {
+        let Signals {
+            dt,
+            gyr,
+            gravity,
+            acc,
+            acc_raw_var,
+        } = self;
+        let crate::inertial::Gravity {
+            roll,
+            pitch,
+            level: _,
+            dynamic,
+        } = gravity;
+        let mut cols = vec![dt, roll, pitch];
+        for c in gyr.iter_mut().chain(acc) {
+            cols.extend([&mut c.smooth, &mut c.var, &mut c.extracted]);
+        }
+        cols.extend(dynamic.iter_mut().chain(acc_raw_var));
+        cols
+    }
+
     /// The signals of the first `k` samples (a window at the recording's start).
     pub fn prefix(&self, k: usize) -> Signals {
         let cut = |v: &Vec<f64>| v[..k.min(v.len())].to_vec();

@@ -398,3 +398,23 @@ fn the_levelled_covariance_is_j_q_jt_with_every_correlation() {
         (q - want).amax()
     );
 }
+
+#[test]
+fn the_columns_to_fill_are_the_columns_read_in_their_order() {
+    let mut s = Signals::default();
+    for (i, c) in s.f64_columns_mut().into_iter().enumerate() {
+        c.extend([i as f64, -(i as f64)]);
+    }
+    let cols = s.f64_columns();
+    assert_eq!(cols.len(), 27);
+    for (i, c) in cols.iter().enumerate() {
+        assert_eq!(*c, &[i as f64, -(i as f64)][..], "column {i}");
+    }
+    // the rows read the columns they are named for
+    s.gravity.level = vec![true, false];
+    let r = s.row(1);
+    assert_eq!(r.dt, -0.0);
+    assert_eq!(r.pitch, -2.0);
+    assert_eq!(r.w[0], -5.0);
+    assert_eq!(r.acc_raw_var[2], -26.0);
+}
