@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Time one `fuse` call on a campaign (issue 21's case: t2, --method uwb+milps --baro --smooth), the
-# start search run (a fresh folder) against the start search kept by an earlier run of the
-# campaign, and check that both give the same MQA (evaluate on each).
+# start searched and the signals processed (nothing kept, as in a fresh folder) against both kept
+# by an earlier run of the campaign, and check that both give the same MQA (evaluate on each).
 #   pipelines/bench-fuse.sh [CAMPAIGN_DIR] [RUNS]   (default out/demo/t2, 5; make demo first)
 # With BEFORE=<folder of an earlier build's fuse and evaluate>, the same for that build too, the
 # two builds' runs alternating, and the ratios this build / BEFORE of the median times and of the
@@ -35,7 +35,7 @@ done
 for k in $(seq "$runs"); do
   for i in "${!builds[@]}"; do
     b=${builds[$i]} c="$work/c-$i"
-    rm -rf "$c/fuse/.start-search"
+    rm -rf "$c/fuse/.start-search" "$c/fuse/.signals"
     cold[$b]+="$(wall "$b/fuse" "$c" "${flags[@]}" --quiet) "
     [ "$k" = 1 ] && mqa_cold[$b]=$(mqa "$b" "$c")
     warm[$b]+="$(wall "$b/fuse" "$c" "${flags[@]}" --quiet) "
@@ -46,9 +46,9 @@ for b in "${builds[@]}"; do
   c=$(printf '%s\n' ${cold[$b]} | median)
   w=$(printf '%s\n' ${warm[$b]} | median)
   echo "fuse $src ${flags[*]} ($b): $runs runs each"
-  echo "  searching the start: ${cold[$b]}s, median $c s"
-  echo "  start search kept:   ${warm[$b]}s, median $w s"
-  awk -v c="$c" -v w="$w" 'BEGIN {printf "  ratio kept/searched: %.2f\n", w / c}'
+  echo "  nothing kept (start searched, signals processed): ${cold[$b]}s, median $c s"
+  echo "  start search and signals kept:                     ${warm[$b]}s, median $w s"
+  awk -v c="$c" -v w="$w" 'BEGIN {printf "  ratio kept/not kept: %.2f\n", w / c}'
   echo "  xy MQA, searched: ${mqa_cold[$b]}"
   echo "  xy MQA, kept:     ${mqa_warm[$b]}"
   [ "${mqa_cold[$b]}" = "${mqa_warm[$b]}" ] || { echo "bench-fuse: the two runs of $b differ" >&2; exit 1; }
@@ -57,7 +57,7 @@ if [ -n "$before" ]; then
   for case in cold warm; do
     declare -n times=$case
     n=$(printf '%s\n' ${times[$bin]} | median); o=$(printf '%s\n' ${times[$before]} | median)
-    awk -v n="$n" -v o="$o" -v c="$case" 'BEGIN {printf "time ratio this build / before (%s): %.2f\n", (c == "cold" ? "start searched" : "start kept"), n / o}'
+    awk -v n="$n" -v o="$o" -v c="$case" 'BEGIN {printf "time ratio this build / before (%s): %.2f\n", (c == "cold" ? "nothing kept" : "search and signals kept"), n / o}'
   done
   # the MQA ratio of each run, this build over the one before
   paste <(echo "${mqa_warm[$bin]}" | tr -s ' ' '\n' | paste - -) <(echo "${mqa_warm[$before]}" | tr -s ' ' '\n' | paste - -) |
