@@ -1034,13 +1034,7 @@ fn the_adaptive_filters_stay_within_twice_the_ikf_on_t1r() {
 
 /// The processed signals a campaign's runs keep (`fuse/.signals/*.bin`).
 fn kept_signals(fuse: &Path) -> Vec<PathBuf> {
-    match std::fs::read_dir(fuse.join(".signals")) {
-        Ok(rd) => rd
-            .map(|e| e.unwrap().path())
-            .filter(|p| p.extension().is_some_and(|x| x == "bin"))
-            .collect(),
-        Err(_) => Vec::new(),
-    }
+    files_with_ext(&fuse.join(".signals"), "bin")
 }
 
 #[test]

@@ -420,15 +420,9 @@ fn a_slow_platform_keeps_its_speed_through_wide_curves_and_ramp_feet() {
     assert!(seed_rules > 2.0 * ours, "the seed's rules: {seed_rules} m");
 }
 
-/// The searches kept under a track folder's `.start-search` (its output marker aside).
+/// The start searches a campaign's runs keep (`fuse/.start-search/*.txt`).
 fn kept_searches(fuse: &Path) -> Vec<PathBuf> {
-    match std::fs::read_dir(fuse.join(".start-search")) {
-        Ok(rd) => rd
-            .map(|e| e.unwrap().path())
-            .filter(|p| p.extension().is_some_and(|x| x == "txt"))
-            .collect(),
-        Err(_) => Vec::new(),
-    }
+    files_with_ext(&fuse.join(".start-search"), "txt")
 }
 
 /// The start line of a fuse log.

@@ -145,3 +145,14 @@ pub fn truth_start(dir: &Path) -> String {
     let yaw = nlos_core::rotation::yaw_of(&q).to_degrees();
     format!("{},{},{},{yaw}", c("x"), c("y"), c("z"))
 }
+
+/// The files ending in `.ext` in `dir` (none where it does not exist).
+pub fn files_with_ext(dir: &Path, ext: &str) -> Vec<PathBuf> {
+    match std::fs::read_dir(dir) {
+        Ok(rd) => rd
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == ext))
+            .collect(),
+        Err(_) => Vec::new(),
+    }
+}
