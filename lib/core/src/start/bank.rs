@@ -52,6 +52,8 @@ pub struct Bank<'a> {
     pub geo: &'a Geometry,
     pub events: &'a [Event],
     pub cap: f64,
+    /// the median interval of `t` ([`crate::dr::median_dt`]), selected once for every candidate
+    pub dt: f64,
 }
 
 /// The bank's candidates, and the misfit their runs were stopped past.
@@ -127,7 +129,7 @@ impl Bank<'_> {
             .map(|((&yaw, inp), (sig, nodes))| Scoring {
                 yaw,
                 // the misfit is read from the updates' diagnostics: no track is kept
-                run: fusion::Run::new(inp, sig, nodes, Discard::default()),
+                run: fusion::Run::with_interval(inp, sig, nodes, Discard::default(), self.dt),
                 cost: 0.0,
                 readings: 0,
                 stopped: false,

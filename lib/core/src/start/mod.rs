@@ -227,6 +227,7 @@ pub fn search_heading(hp: &HeadingProblem, sc: &SearchConfig) -> Option<HeadingS
         geo,
         events: &ev,
         cap: sc.cap,
+        dt: crate::dr::median_dt(&t[..k]),
     };
     let coarse = bank.score(&coarse_yaws, Bound::Probed).candidates;
     if coarse.iter().all(|c| c.readings == 0) {
@@ -427,6 +428,7 @@ mod tests {
             geo: &p.geo,
             events: &events,
             cap: 9.0,
+            dt: crate::dr::median_dt(&p.t),
         };
         let yaws: Vec<f64> = (0..24)
             .map(|i| (i as f64 * 15.0 - 165.0).to_radians())
