@@ -70,6 +70,15 @@ pub(super) struct Span {
     phi: Cov,
 }
 
+/// A span's sums, taken out of it ([`Span::empty`]).
+struct Sums {
+    n: usize,
+    t: f64,
+    var_u: Vector3<f64>,
+    var_w: Vector3<f64>,
+    moving_t: f64,
+}
+
 /// A span's propagation: its transition (the smoother's F) and the re-lay's velocity rows of its
 /// last sample, if it was re-laid with its covariance.
 pub(super) struct Propagated {
@@ -78,6 +87,24 @@ pub(super) struct Propagated {
 }
 
 impl Span {
+    /// Take the span's sums and leave it empty (its first sample sets the rest again), in place:
+    /// the span is a kilobyte and a half, and the filter propagates once per few samples.
+    fn empty(&mut self) -> Sums {
+        let sums = Sums {
+            n: self.n,
+            t: self.t,
+            var_u: self.var_u,
+            var_w: self.var_w,
+            moving_t: self.moving_t,
+        };
+        self.n = 0;
+        self.t = 0.0;
+        self.var_u = Vector3::zeros();
+        self.var_w = Vector3::zeros();
+        self.moving_t = 0.0;
+        sums
+    }
+
     /// Samples in the span.
     pub fn len(&self) -> usize {
         self.n
@@ -118,11 +145,11 @@ impl Span {
     /// is the product of the samples' Jacobians of (5.22); the input noise the samples' variances
     /// summed at their mean Δt.
     pub fn propagate(&mut self, cfg: &DrConfig, x: &State, q: &mut Cov) -> Propagated {
-        let sp = std::mem::take(self);
-        let last = sp.last.expect("a span of at least one sample");
-        let mut f = sp.phi;
+        let last = self.last.take().expect("a span of at least one sample");
+        let sp = self.empty();
+        let mut f = self.phi;
         let dt_mean = sp.t / sp.n as f64;
-        *q = motion::propagate_cov_with(q, &f, &sp.x0, dt_mean, &sp.var_u, &sp.var_w);
+        *q = motion::propagate_cov_with(q, &f, &self.x0, dt_mean, &sp.var_u, &sp.var_w);
         let mut relay_rows = None;
         if let Some(xr) = &last.relay_x {
             // the velocity random walk of the earlier samples went through their re-lays
