@@ -88,7 +88,7 @@ pub(super) struct Propagated {
 
 impl Span {
     /// Take the span's sums and leave it empty (its first sample sets the rest again), in place:
-    /// the span is a kilobyte and a half, and the filter propagates once per few samples.
+    /// the span holds a transition and a sample (over a kilobyte), propagated every few samples.
     fn empty(&mut self) -> Sums {
         let sums = Sums {
             n: self.n,
