@@ -19,6 +19,8 @@ use super::kept_folder::{Keeping, KeptFolder};
 
 /// The file's first eight bytes (its format's version).
 const MAGIC: &[u8; 8] = b"nlossig1";
+/// The header's bytes: the magic and the sample count.
+const HEAD: usize = MAGIC.len() + 8;
 /// Numbers per sample: the 27 columns and the level flag.
 const WORDS: usize = 28;
 /// Samples read back at a time.
@@ -71,15 +73,16 @@ impl Kept {
     /// The file when it is whole: its magic, count and length those of this recording.
     fn open(&self) -> Option<std::io::BufReader<std::fs::File>> {
         let f = std::fs::File::open(&self.path).ok()?;
-        let whole = 16 + (self.n * WORDS * 8) as u64;
+        let whole = (HEAD + self.n * WORDS * 8) as u64;
         if f.metadata().ok()?.len() != whole {
             return None;
         }
         let mut r = std::io::BufReader::new(f);
-        let mut head = [0u8; 16];
+        let mut head = [0u8; HEAD];
         r.read_exact(&mut head).ok()?;
-        let count = u64::from_le_bytes(head[8..].try_into().ok()?);
-        (&head[..8] == MAGIC && count == self.n as u64).then_some(r)
+        let (magic, count) = head.split_at(MAGIC.len());
+        let count = u64::from_le_bytes(count.try_into().ok()?);
+        (magic == MAGIC && count == self.n as u64).then_some(r)
     }
 
     /// Begin keeping the signals as they are processed (other builds' files removed).
