@@ -93,18 +93,6 @@ fn replace(p: &Path, text: &str) {
     std::fs::write(p, text).unwrap();
 }
 
-/// Replace a table of the copy, edited.
-fn edit_table(p: &Path, f: impl FnOnce(&mut Table)) {
-    let mut t = Table::read(p).unwrap();
-    f(&mut t);
-    let _ = std::fs::remove_file(p);
-    t.write(
-        p,
-        &nlos_io::provenance::Provenance::now("test", "0", vec![]),
-    )
-    .unwrap();
-}
-
 /// Set one f64 cell of a table column.
 fn set_f64(p: &Path, col: &str, row: usize, v: f64) {
     edit_table(p, |t| {

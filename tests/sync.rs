@@ -170,3 +170,60 @@ fn a_corrupted_tie_is_flagged_and_missing_events_are_handled() {
     let e = run_err("sync", &[dir.to_str().unwrap()]);
     assert!(e.contains("frame order"), "{e}");
 }
+
+/// Set every value of the f64 columns `cols` of the table at `p` to `v`.
+fn flatten(p: &Path, cols: &[&str], v: f64) {
+    edit_table(p, |t| {
+        for (name, c) in t.names.iter().zip(t.columns.iter_mut()) {
+            if let (true, nlos_io::Column::F64(c)) = (cols.contains(&name.as_str()), c) {
+                c.fill(v);
+            }
+        }
+    });
+}
+
+#[test]
+fn a_stream_that_cannot_be_tied_stops_the_run_and_the_mobile_streams_error_comes_first() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = simulate(d.path(), "t1");
+    let c = dir.to_str().unwrap();
+    let (mobile, reference) = (
+        dir.join("raw/imu_mobile.parquet"),
+        dir.join("raw/imu_ref.parquet"),
+    );
+    let ref_copy = d.path().join("imu_ref.parquet");
+    std::fs::copy(&reference, &ref_copy).unwrap();
+    // the reference's field flat: no coil flip to tie it by (the mobile stream is tied beside it)
+    flatten(&reference, &["mag_x", "mag_y", "mag_z"], 1.0);
+    let err = run_err("sync", &[c, "-q"]);
+    assert!(
+        err.contains("imu_ref.parquet") && err.contains("no coil flips"),
+        "{err}"
+    );
+    let entries = || -> Vec<String> {
+        let names = std::fs::read_dir(&dir).unwrap();
+        let mut v: Vec<String> = (names.map(|e| e.unwrap().file_name()))
+            .map(|n| n.to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    let before = entries();
+    let staged = before.iter().any(|n| n.starts_with("synced"));
+    assert!(!staged, "a failed run leaves nothing staged: {before:?}");
+    // the mobile stream at rest throughout as well: its error is the one told
+    flatten(
+        &mobile,
+        &["acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"],
+        0.0,
+    );
+    let both = run_err("sync", &[c, "-q"]);
+    assert!(
+        both.contains("imu_mobile.parquet") && !both.contains("imu_ref"),
+        "{both}"
+    );
+    // the reference whole again: the same error
+    std::fs::copy(&ref_copy, &reference).unwrap();
+    assert_eq!(run_err("sync", &[c, "-q"]), both);
+    assert_eq!(entries(), before);
+}

@@ -156,3 +156,16 @@ pub fn files_with_ext(dir: &Path, ext: &str) -> Vec<PathBuf> {
         Err(_) => Vec::new(),
     }
 }
+
+/// Replace the table at `p`, edited (the file removed first: a copy made by hard link keeps its
+/// original).
+pub fn edit_table(p: &Path, f: impl FnOnce(&mut nlos_io::Table)) {
+    let mut t = nlos_io::Table::read(p).unwrap();
+    f(&mut t);
+    let _ = std::fs::remove_file(p);
+    t.write(
+        p,
+        &nlos_io::provenance::Provenance::now("test", "0", vec![]),
+    )
+    .unwrap();
+}

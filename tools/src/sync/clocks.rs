@@ -120,16 +120,18 @@ pub struct Switching {
     pub half_period: f64,
 }
 
-/// Mobile IMU ↔ camera: start and stop of motion, then the coil flips seen at rest (the stream
-/// at `path` read a row group at a time, [`stream`]).
+/// Mobile IMU ↔ camera: the starts and stops of motion the stream at `path` showed
+/// ([`stream::motion_events`]), then the coil flips seen at rest (the stream read a row group at
+/// a time, [`stream`]).
 pub fn mobile_clock(
     path: &Path,
+    motion: stream::Motion,
     cam: &Camera,
     sw: Switching,
     rule: FitRule,
 ) -> anyhow::Result<Clock> {
     let mut warnings = Vec::new();
-    let (starts, stops) = stream::motion_events(path)?;
+    let stream::Motion { starts, stops } = motion;
     use crate::camera::EventKind;
     let at = |k: EventKind| -> Vec<f64> {
         cam.of_kind(k)

@@ -123,6 +123,19 @@ fn copy_synced(
     })?)
 }
 
+/// The reference IMU's clock, and its stream copied to `dst` with it.
+fn tie_reference(
+    raw: &std::path::Path,
+    dst: &std::path::Path,
+    prov: &nlos_io::provenance::Provenance,
+    sw: Switching,
+    rule: FitRule,
+) -> anyhow::Result<Clock> {
+    let c = clocks::reference_clock(raw, sw, rule)?;
+    copy_synced(raw, dst, prov, &c)?;
+    Ok(c)
+}
+
 /// Run one request: read, fit every clock, write the staged folder (the caller commits it).
 pub fn run(req: &Request) -> anyhow::Result<Finished> {
     let dir = &req.campaign;
@@ -165,14 +178,29 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
     let imu_path = dir.join("raw/imu_mobile.parquet");
     let prov = provenance("sync", vec![dir.join("raw").display().to_string()]);
     // each IMU stream tied from the columns the fit reads, then copied with its clock mapped,
-    // both a row group at a time: no whole IMU column in memory (the outputs are staged either way)
-    let mobile = clocks::mobile_clock(&imu_path, &cam, sw, rule)?;
-    copy_synced(&imu_path, &out.path("imu_mobile.parquet")?, &prov, &mobile)?;
-    clocks.push(mobile);
-    if ref_path.exists() {
-        let reference = clocks::reference_clock(&ref_path, sw, rule)?;
-        copy_synced(&ref_path, &out.path("imu_ref.parquet")?, &prov, &reference)?;
-        clocks.push(reference);
+    // both a row group at a time: no whole IMU column in memory (the outputs are staged either
+    // way). The mobile stream's motion first and alone: its running sums are the run's largest
+    // memory. Then the two streams side by side, each on a thread (they share nothing).
+    let motion = stream::motion_events(&imu_path)?;
+    let mobile_out = out.path("imu_mobile.parquet")?;
+    let ref_out = match ref_path.exists() {
+        true => Some(out.path("imu_ref.parquet")?),
+        false => None,
+    };
+    let (mobile, reference) = std::thread::scope(|s| {
+        let reference = ref_out
+            .as_ref()
+            .map(|dst| s.spawn(|| tie_reference(&ref_path, dst, &prov, sw, rule)));
+        let mobile = clocks::mobile_clock(&imu_path, motion, &cam, sw, rule)
+            .and_then(|c| copy_synced(&imu_path, &mobile_out, &prov, &c).map(|()| c));
+        let reference =
+            reference.map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
+        (mobile, reference)
+    });
+    // the mobile stream's error first, as when the two ran in turn
+    clocks.push(mobile?);
+    if let Some(reference) = reference {
+        clocks.push(reference?);
     }
     let model = |n: ClockName| {
         clocks

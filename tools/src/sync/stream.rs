@@ -19,9 +19,18 @@ fn names(cols: &[&str]) -> Vec<String> {
     cols.iter().map(|c| c.to_string()).collect()
 }
 
-/// The starts and stops of motion (sensor clock) of the stream at `path`, whose times must
-/// increase strictly ([`nlos_core::sync::motion_events`] with the default detector).
-pub fn motion_events(path: &Path) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
+/// A stream's starts and stops of motion, s (sensor clock).
+pub struct Motion {
+    /// the starts
+    pub starts: Vec<f64>,
+    /// the stops
+    pub stops: Vec<f64>,
+}
+
+/// The starts and stops of motion of the stream at `path`, whose times must increase strictly
+/// ([`nlos_core::sync::motion_events`] with the default detector). Its running sums and times
+/// are the largest memory `sync` holds (five numbers a sample).
+pub fn motion_events(path: &Path) -> anyhow::Result<Motion> {
     let n = row_count(path)?.unwrap_or(0);
     let mut t = Vec::with_capacity(n);
     let mut sums = RestSums::with_capacity(n);
@@ -34,7 +43,8 @@ pub fn motion_events(path: &Path) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
         Ok(())
     })?;
     let dt0 = nlos_core::dr::median_dt(&t);
-    Ok(motion_events_of_sums(&t, &sums, dt0, &Default::default()))
+    let (starts, stops) = motion_events_of_sums(&t, &sums, dt0, &Default::default());
+    Ok(Motion { starts, stops })
 }
 
 /// The switching edges of the stream at `path` (sensor clock) and its first time: the threshold
