@@ -23,7 +23,7 @@ mod stream;
 mod track_rows;
 
 pub use config::{BaroConfig, ConfigError, CurveSelect, DrConfig};
-pub use predictor::{add_heading_variance, Predictor};
+pub use predictor::{add_heading_variance, Predictor, Stepped};
 pub use row::{SignalRow, SignalRows};
 pub use run::{nees_diag, run, strapdown};
 pub use signals::{median_dt, process, samples_in, ImuSlices, Signals};

@@ -114,6 +114,8 @@ pub struct Predictor {
     pub last_bias_jacobian: motion::StateVec,
     /// the samples whose covariance is still to be propagated ([`Predictor::step_spanned`])
     span: Span,
+    /// the transition the covariance last moved with ([`Predictor::transition`])
+    transition: Cov,
     /// the last sample's level flag
     was_level: bool,
 }
@@ -136,6 +138,15 @@ struct StepView {
     in_peak: bool,
 }
 
+/// What a step did ([`Predictor::step_spanned`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Stepped {
+    /// the modifications' flags
+    pub flags: Flags,
+    /// the covariance moved at this sample
+    pub moved: bool,
+}
+
 impl Predictor {
     /// A predictor starting at `speed`.
     pub fn new(cfg: &DrConfig, speed: f64) -> Self {
@@ -152,13 +163,14 @@ impl Predictor {
             gyro_z_bias: None,
             last_bias_jacobian: motion::StateVec::zeros(),
             span: Span::default(),
+            transition: Cov::identity(),
             was_level: false,
         }
     }
 
     /// Propagate state `x` and covariance `q` from sample k−1 to sample k.
     pub fn step(&mut self, s: &SignalRow, x: &mut State, q: &mut Cov) -> Flags {
-        self.step_with_transition(s, x, q).0
+        self.step_spanned(s, x, q, true, 1).flags
     }
 
     /// Set the speed as the modifications do (along the body axis with `dr.speed_along_body`).
@@ -203,14 +215,22 @@ impl Predictor {
         x: &mut State,
         q: &mut Cov,
     ) -> (Flags, Cov) {
-        let (fl, f) = self.step_spanned(s, x, q, true, 1);
-        (fl, f.expect("a span of one sample is propagated at once"))
+        let st = self.step_spanned(s, x, q, true, 1);
+        assert!(st.moved, "a span of one sample is propagated at once");
+        (st.flags, self.transition)
+    }
+
+    /// The transition the covariance moved with at the last step that moved it (of two spans,
+    /// where a change of the level flag ended one before that sample).
+    pub fn transition(&self) -> &Cov {
+        &self.transition
     }
 
     /// One step of the state; the covariance `q` follows once per span ([`super::span`]): when
     /// `close` asks for it, when the span holds `max` samples, or at a modification it must take
-    /// at once. Returns the flags and, where `q` moved, the transition it moved with (of two
-    /// spans, where a change of the level flag ended one before this sample).
+    /// at once. Returns the flags and whether `q` moved ([`Predictor::transition`] then holds
+    /// the transition). The transition stays in the predictor: most samples move no covariance,
+    /// and a 10×10 matrix handed back by value would be copied at every one.
     pub fn step_spanned(
         &mut self,
         s: &SignalRow,
@@ -218,28 +238,36 @@ impl Predictor {
         q: &mut Cov,
         close: bool,
         max: usize,
-    ) -> (Flags, Option<Cov>) {
-        let before = self
-            .span
-            .level_differs(s.level)
-            .then(|| self.span.propagate(&self.cfg, x, q).f);
+    ) -> Stepped {
+        let mut moved = false;
+        if self.span.level_differs(s.level) {
+            self.span.propagate(&self.cfg, x, q, &mut self.transition);
+            moved = true;
+        }
         let (fl, sample) = self.step_state(s, x);
         let must = self.span.push(sample, self.cfg.full_jacobian);
-        let after =
-            (close || must || self.span.len() >= max).then(|| self.span.propagate(&self.cfg, x, q));
         let mut gb = self.last_bias_jacobian;
-        if let Some(a) = after.as_ref().and_then(|p| p.relay_rows.as_ref()) {
-            apply_velocity_rows(a, &mut gb);
+        if close || must || self.span.len() >= max {
+            let relay_rows = match moved {
+                // the two spans' transitions, the later one's leftmost
+                true => {
+                    let mut after = Cov::zeros();
+                    let rows = self.span.propagate(&self.cfg, x, q, &mut after);
+                    self.transition = motion::f_times(&after, &self.transition);
+                    rows
+                }
+                false => self.span.propagate(&self.cfg, x, q, &mut self.transition),
+            };
+            if let Some(a) = &relay_rows {
+                apply_velocity_rows(a, &mut gb);
+            }
+            moved = true;
         }
         if fl.zupt {
             gb.fixed_rows_mut::<3>(3).fill(0.0);
         }
         self.last_bias_jacobian = gb;
-        let f = match (before, after) {
-            (Some(b), Some(a)) => Some(motion::f_times(&a.f, &b)),
-            (b, a) => a.map(|a| a.f).or(b),
-        };
-        (fl, f)
+        Stepped { flags: fl, moved }
     }
 
     /// The state's half of a step (5.22) with the modifications of 5.3.2; what the covariance

@@ -79,13 +79,6 @@ struct Sums {
     moving_t: f64,
 }
 
-/// A span's propagation: its transition (the smoother's F) and the re-lay's velocity rows of its
-/// last sample, if it was re-laid with its covariance.
-pub(super) struct Propagated {
-    pub f: Cov,
-    pub relay_rows: Option<SMatrix<f64, 3, 10>>,
-}
-
 impl Span {
     /// Take the span's sums and leave it empty (its first sample sets the rest again), in place:
     /// the span holds a transition and a sample (over a kilobyte), propagated every few samples.
@@ -141,15 +134,23 @@ impl Span {
         s.ends_span()
     }
 
-    /// Propagate `q` over the span, which ends at state `x` (5.52), and empty it. The transition
-    /// is the product of the samples' Jacobians of (5.22); the input noise the samples' variances
-    /// summed at their mean Δt.
-    pub fn propagate(&mut self, cfg: &DrConfig, x: &State, q: &mut Cov) -> Propagated {
+    /// Propagate `q` over the span, which ends at state `x` (5.52), and empty it; its transition
+    /// (the smoother's F) is written to `f`. The transition is the product of the samples'
+    /// Jacobians of (5.22); the input noise the samples' variances summed at their mean Δt.
+    /// Returns the re-lay's velocity rows of the last sample, if it was re-laid with its
+    /// covariance (they are in `f`).
+    pub fn propagate(
+        &mut self,
+        cfg: &DrConfig,
+        x: &State,
+        q: &mut Cov,
+        f: &mut Cov,
+    ) -> Option<SMatrix<f64, 3, 10>> {
         let last = self.last.take().expect("a span of at least one sample");
         let sp = self.empty();
-        let mut f = self.phi;
+        *f = self.phi;
         let dt_mean = sp.t / sp.n as f64;
-        *q = motion::propagate_cov_with(q, &f, &self.x0, dt_mean, &sp.var_u, &sp.var_w);
+        *q = motion::propagate_cov_with(q, f, &self.x0, dt_mean, &sp.var_u, &sp.var_w);
         let mut relay_rows = None;
         if let Some(xr) = &last.relay_x {
             // the velocity random walk of the earlier samples went through their re-lays
@@ -157,7 +158,7 @@ impl Span {
                 add_velocity_walk(cfg, q, sp.t - last.dt);
             }
             let a = level_state_cov(xr, q);
-            apply_velocity_rows(&a, &mut f);
+            apply_velocity_rows(&a, f);
             relay_rows = Some(a);
         }
         let walk_t = if last.relay_x.is_some() {
@@ -169,7 +170,7 @@ impl Span {
         if last.zupt {
             zero_velocity_cov(q, cfg.sigma_zupt_mps);
         }
-        Propagated { f, relay_rows }
+        relay_rows
     }
 }
 

@@ -126,7 +126,7 @@ pub fn run_rows(
             // a fix, and the covariance returned at the end, need the covariance at their sample
             let close = k + 1 == t.len() || fixes.peek().is_some_and(|f| f.t <= tk);
             pred.step_spanned(&sig.row(k), &mut x, &mut qxx, close, span_max)
-                .0
+                .flags
         } else {
             Flags::default()
         };

@@ -116,17 +116,16 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
     fn predict(&mut self, k: usize, close: bool, span_max: usize) {
         self.pred.gyro_z_bias = self.bias.as_ref().map(|b| b.bz);
         let s = self.sig.row(k);
-        let (fl, f) = self
-            .pred
-            .step_spanned(&s, &mut self.x, &mut self.p, close, span_max);
-        let Some(mut f) = f else {
+        let st = (self.pred).step_spanned(&s, &mut self.x, &mut self.p, close, span_max);
+        if !st.moved {
             return;
-        };
+        }
         if let Some(b) = &mut self.bias {
             let g = self.pred.last_bias_jacobian;
-            b.propagate(&mut self.p, &f, fl.zupt, &g, s.dt);
+            b.propagate(&mut self.p, self.pred.transition(), st.flags.zupt, &g, s.dt);
         }
         if self.inp.smooth {
+            let mut f = *self.pred.transition();
             if motion::vel(&self.x).norm() == 0.0 {
                 f.fixed_rows_mut::<3>(3).fill(0.0);
             }
@@ -531,7 +530,10 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
                 engine.predict(*k, node_due || due(*ev), self.span_max);
             }
             // the prior of a node (one is due, or an update may make one): only the smoother's
-            let mut prior = (inp.smooth && (node_due || due(*ev))).then_some((engine.x, engine.p));
+            let mut prior = match inp.smooth && (node_due || due(*ev)) {
+                true => Some((engine.x, engine.p)),
+                false => None,
+            };
             let (mut updated, mut anchored) = (false, false);
             let mut rerun = None;
             while due(*ev) {
