@@ -116,7 +116,9 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
     fn predict(&mut self, k: usize, close: bool, span_max: usize) {
         self.pred.gyro_z_bias = self.bias.as_ref().map(|b| b.bz);
         let s = self.sig.row(k);
-        let st = (self.pred).step_spanned(&s, &mut self.x, &mut self.p, close, span_max);
+        let st = self
+            .pred
+            .step_spanned(&s, &mut self.x, &mut self.p, close, span_max);
         if !st.moved {
             return;
         }
