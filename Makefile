@@ -6,7 +6,7 @@ BIN := target/release
 CAMPAIGNS := t1 t2 t1r t2r t3 t3r
 DEMO := out/demo
 
-.PHONY: all build test lint fmt demo recorded generalize bench crosscheck clean
+.PHONY: all build test lint fmt demo recorded generalize bench bench-instructions crosscheck clean
 
 all: build
 
@@ -62,6 +62,11 @@ bench: build
 	pipelines/bench-fuse.sh $(DEMO)/t2
 	pipelines/bench-allan.sh
 	LONG_RUNS=3 pipelines/bench-long.sh 10 out/bench-long
+
+## instructions per tool of make demo's pipeline under valgrind (about 10 minutes); with
+## BEFORE=<folder of an earlier build's tools>, both builds side by side and their ratios
+bench-instructions: build
+	BEFORE="$(BEFORE)" pipelines/bench-instructions.sh out/bench-instructions
 
 ## agreement with Python peers, installed into virtual environments under out/ (not part of make test)
 crosscheck: build
