@@ -112,16 +112,7 @@ pub fn jacobian_state(x: &State, w: &Vector3<f64>, u: &Vector3<f64>, dt: f64) ->
     let r = rot_matrix(&q);
     let dr = delta_r(w, dt);
     let mut f = phi_of(&r, &dr, w, dt);
-    // C v = R ΔR Rᵀ v: d/dq = dR(b)/dq |_{b = ΔR Rᵀ v} + R ΔR · d(Rᵀ v)/dq, Rᵀ = R(q*)
-    let b = dr * (r.transpose() * v);
-    let qc = Vector4::new(q[0], -q[1], -q[2], -q[3]);
-    let mut drt = d_rot_times(&qc, &v);
-    for c in 1..4 {
-        for i in 0..3 {
-            drt[(i, c)] = -drt[(i, c)];
-        }
-    }
-    let dcv = d_rot_times(&q, &b) + r * dr * drt;
+    let dcv = rotated_velocity_jacobian(&q, &r, &dr, &v);
     // R(q)·u's dependence on q: none without an acceleration (outside its peaks, most samples)
     let (fp, fv) = if *u == Vector3::zeros() {
         (SMatrix::<f64, 3, 4>::zeros(), dcv)
@@ -132,6 +123,28 @@ pub fn jacobian_state(x: &State, w: &Vector3<f64>, u: &Vector3<f64>, dt: f64) ->
     f.fixed_view_mut::<3, 4>(0, 6).copy_from(&fp);
     f.fixed_view_mut::<3, 4>(3, 6).copy_from(&fv);
     f
+}
+
+/// ∂(C v)/∂q for C = R ΔR Rᵀ: dR(b)/dq |_{b = ΔR Rᵀ v} + R ΔR · d(Rᵀ v)/dq, Rᵀ = R(q*). Zero at
+/// rest (v = 0, most of a start search's first seconds): every term is a product with v.
+fn rotated_velocity_jacobian(
+    q: &Vector4<f64>,
+    r: &Matrix3<f64>,
+    dr: &Matrix3<f64>,
+    v: &Vector3<f64>,
+) -> SMatrix<f64, 3, 4> {
+    if *v == Vector3::zeros() {
+        return SMatrix::zeros();
+    }
+    let b = dr * (r.transpose() * v);
+    let qc = Vector4::new(q[0], -q[1], -q[2], -q[3]);
+    let mut drt = d_rot_times(&qc, v);
+    for c in 1..4 {
+        for i in 0..3 {
+            drt[(i, c)] = -drt[(i, c)];
+        }
+    }
+    d_rot_times(q, &b) + r * dr * drt
 }
 
 /// Eq. (5.62): `A = ∂f/∂φ̇` (10 × 3): zero for the position, ∂f_ṗ/∂φ̇ (5.58)–(5.61) for the
@@ -271,7 +284,13 @@ pub fn f_q_ft(f: &Cov, q: &Cov) -> Cov {
         None => fp * q,
     };
     let tv = fv * q.fixed_view::<7, 7>(3, 3);
-    let tq = fq * q.fixed_view::<4, 4>(6, 6);
+    // without a rate the quaternion rows are the identity's: its products are what they
+    // multiply (their unit terms exact, their zero ones adding nothing)
+    let still = is_identity(&fq);
+    let tq = match still {
+        true => q.fixed_view::<4, 4>(6, 6).into_owned(),
+        false => fq * q.fixed_view::<4, 4>(6, 6),
+    };
     let mut r = Cov::zeros();
     // R_pp = T_p F_pᵀ = (F_p T_pᵀ)ᵀ, each entry summed in the same order
     let rpp = match dt {
@@ -281,14 +300,22 @@ pub fn f_q_ft(f: &Cov, q: &Cov) -> Cov {
     r.fixed_view_mut::<3, 3>(0, 0).copy_from(&rpp);
     r.fixed_view_mut::<3, 3>(0, 3)
         .copy_from(&(tp.fixed_columns::<7>(3) * fv.transpose()));
-    r.fixed_view_mut::<3, 4>(0, 6)
-        .copy_from(&(tp.fixed_columns::<4>(6) * fq.transpose()));
     r.fixed_view_mut::<3, 3>(3, 3)
         .copy_from(&(tv * fv.transpose()));
-    r.fixed_view_mut::<3, 4>(3, 6)
-        .copy_from(&(tv.fixed_columns::<4>(3) * fq.transpose()));
-    r.fixed_view_mut::<4, 4>(6, 6)
-        .copy_from(&(tq * fq.transpose()));
+    if still {
+        r.fixed_view_mut::<3, 4>(0, 6)
+            .copy_from(&tp.fixed_columns::<4>(6));
+        r.fixed_view_mut::<3, 4>(3, 6)
+            .copy_from(&tv.fixed_columns::<4>(3));
+        r.fixed_view_mut::<4, 4>(6, 6).copy_from(&tq);
+    } else {
+        r.fixed_view_mut::<3, 4>(0, 6)
+            .copy_from(&(tp.fixed_columns::<4>(6) * fq.transpose()));
+        r.fixed_view_mut::<3, 4>(3, 6)
+            .copy_from(&(tv.fixed_columns::<4>(3) * fq.transpose()));
+        r.fixed_view_mut::<4, 4>(6, 6)
+            .copy_from(&(tq * fq.transpose()));
+    }
     // the lower blocks mirror the upper ones; the diagonal blocks made symmetric
     for i in 0..10 {
         for j in 0..i {
@@ -303,6 +330,11 @@ pub fn f_q_ft(f: &Cov, q: &Cov) -> Cov {
         }
     }
     r
+}
+
+/// Whether a block is exactly the identity (the quaternion rows of a step without rate).
+fn is_identity<S: Storage<f64, U4, U4>>(b: &Matrix<f64, U4, U4, S>) -> bool {
+    (0..4).all(|i| (0..4).all(|j| b[(i, j)] == if i == j { 1.0 } else { 0.0 }))
 }
 
 /// Δt where F's position rows are `[I, Δt·I, X]` (every transition of (5.22): ṗ = v, the
@@ -563,6 +595,40 @@ mod tests {
         let mut other = transition(&x, &Vector3::zeros(), &Vector3::zeros(), 0.005, true);
         other[(1, 4)] = 0.01;
         assert_eq!(position_rows_dt(&other), None);
+    }
+
+    /// Without a rate the quaternion rows are the identity's, and the product skips them: the
+    /// full product's bits all the same (moving, accelerating, and at rest).
+    #[test]
+    fn a_step_without_rate_gives_the_full_products_bits() {
+        let m = Cov::from_fn(|i, j| ((i * 7 + j * 3) % 11) as f64 * 0.01 - 0.04);
+        let q = m * m.transpose() + Cov::identity() * 1e-3;
+        let moving = state(quat_normalize(&Vector4::new(0.9, 0.1, -0.2, 0.3)));
+        let mut at_rest = moving;
+        at_rest.fixed_rows_mut::<3>(3).fill(0.0);
+        let (zero, u) = (Vector3::zeros(), Vector3::new(0.3, 0.1, -0.05));
+        for (x, acc) in [(moving, u), (moving, zero), (at_rest, zero)] {
+            for full in [true, false] {
+                let f = transition(&x, &zero, &acc, 0.005, full);
+                assert!(is_identity(&f.fixed_view::<4, 4>(6, 6)) && motion_pattern(&f));
+                let (got, want) = (f_q_ft(&f, &q), f * q * f.transpose());
+                assert_eq!(got, got.transpose());
+                for a in 0..10 {
+                    for b in a..10 {
+                        let (g, w) = (got[(a, b)], want[(a, b)]);
+                        if block_of(a) != block_of(b) {
+                            assert_eq!(g.to_bits(), w.to_bits(), "({a}, {b})");
+                        } else {
+                            // the diagonal blocks are averaged with their mirror
+                            let m = 0.5 * (w + want[(b, a)]);
+                            assert!((g - m).abs() <= 1e-15 * m.abs(), "({a}, {b})");
+                        }
+                    }
+                }
+            }
+        }
+        let turning = transition(&moving, &Vector3::new(0.0, 0.0, 0.4), &u, 0.005, true);
+        assert!(!is_identity(&turning.fixed_view::<4, 4>(6, 6)));
     }
 
     /// (5.52)'s noise as (5.34) and (5.62) write its factors, every pair summed over all ten rows.
