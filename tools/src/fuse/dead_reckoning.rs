@@ -69,6 +69,7 @@ pub(super) fn streamed(
         .collect();
     let run = DrRun {
         t: &imu.t,
+        dt: imu.dt0,
         start: &start,
         cfg: &ctx.cfg.dr,
         fixes: &fixes,

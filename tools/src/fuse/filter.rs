@@ -2,7 +2,7 @@
 //! the diagnostics.
 
 use anyhow::bail;
-use nlos_core::dr::{self, Start};
+use nlos_core::dr::Start;
 use nlos_core::fusion::{self, Diag, Event, EventKind, FuseConfig, Geometry};
 use std::path::{Path, PathBuf};
 
@@ -48,8 +48,7 @@ pub fn method_events(
     if req.method.fuses(Obs::Milps) {
         let path = cycles_path(req);
         need(&path, "milps-extract")?;
-        let dt = dr::median_dt(&imu.t);
-        crate::events::milps(&path, cfg, campaign, dt, geo, &mut loaded)?;
+        crate::events::milps(&path, cfg, campaign, imu.dt0, geo, &mut loaded)?;
     }
     if req.method.fuses(Obs::Baseline) {
         let default = dir.join("baselines/baselines.parquet");
@@ -128,6 +127,8 @@ pub struct FilterRun<'a> {
     pub geo: &'a Geometry,
     /// the IMU's times, s
     pub t: &'a [f64],
+    /// their median interval, s
+    pub dt: f64,
     /// the start pose
     pub start: &'a Start,
     /// the outputs
@@ -151,6 +152,7 @@ pub fn run_filter(
     let pb = progress(r.t.len() as u64, run_name, req.quiet);
     let run_inputs = fusion::Inputs {
         t: r.t,
+        dt: r.dt,
         start: r.start,
         cfg: r.cfg,
         geo: r.geo,

@@ -8,6 +8,8 @@ use std::path::Path;
 pub struct Imu {
     /// times (s)
     pub t: Vec<f64>,
+    /// their median interval ([`dr::median_dt`]), s: selected once for every step that counts in it
+    pub dt0: f64,
     /// specific force (m/s²)
     pub acc: [Vec<f64>; 3],
     /// rates (rad/s)
@@ -99,6 +101,8 @@ impl Checks<'_> {
 pub struct Scanned {
     /// times (s)
     pub t: Vec<f64>,
+    /// their median interval ([`dr::median_dt`]), s
+    pub dt0: f64,
     /// intervals longer than 1.5 median intervals
     pub bridged: usize,
 }
@@ -129,6 +133,7 @@ pub fn scan_imu(
     };
     let mut out = Scanned {
         t: Vec::with_capacity(rows),
+        dt0: 0.0,
         bridged: 0,
     };
     let mut checks = Checks {
@@ -150,7 +155,8 @@ pub fn scan_imu(
             cfg.window
         );
     }
-    let dt0 = dr::median_dt(&out.t);
+    out.dt0 = dr::median_dt(&out.t);
+    let dt0 = out.dt0;
     out.bridged = out.t.windows(2).filter(|w| w[1] - w[0] > 1.5 * dt0).count();
     Ok(out)
 }
@@ -217,6 +223,7 @@ pub fn read_imu(path: &Path, cfg: &dr::DrConfig, baro: bool) -> anyhow::Result<(
     })?;
     let imu = Imu {
         t: s.t,
+        dt0: s.dt0,
         acc,
         gyr,
         pressure,

@@ -299,6 +299,7 @@ fn run_kalman(
         cfg: ctx.cfg,
         geo: ctx.geo,
         t: &imu.t,
+        dt: imu.dt0,
         start: &start,
         plan,
     };

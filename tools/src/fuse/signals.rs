@@ -5,7 +5,7 @@
 //! reads are kept whole.
 
 use anyhow::bail;
-use nlos_core::dr::{self, DrConfig, ImuSlices, SignalRow, SignalRows, SignalStream, Signals};
+use nlos_core::dr::{DrConfig, ImuSlices, SignalRow, SignalRows, SignalStream, Signals};
 use nlos_core::store::{Record, Store};
 use nlos_core::sync::RestSums;
 use nlos_io::spill::Spill;
@@ -90,7 +90,7 @@ pub fn read_and_process(
         }
         Ok(())
     })?;
-    let dt0 = dr::median_dt(&first.t);
+    let dt0 = first.dt0;
     let motion_start = searches.then(|| super::start::motion_start_of(&first.t, &sums, dt0));
     drop(sums);
     let head = motion_start.map_or(0, |s| {
@@ -118,6 +118,7 @@ pub fn read_and_process(
     let whole = rows.take_head()?;
     let imu = Imu {
         t: first.t,
+        dt0,
         acc: Default::default(),
         gyr: Default::default(),
         pressure: None,
@@ -472,7 +473,7 @@ mod tests {
         let c = imu_columns();
         write_imu(&path, &c);
         let cfg = DrConfig::default();
-        let whole = dr::process(
+        let whole = nlos_core::dr::process(
             &ImuSlices {
                 t: &c[0],
                 acc: [&c[1], &c[2], &c[3]],

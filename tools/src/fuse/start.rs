@@ -2,7 +2,7 @@
 //! in the data ([`nlos_core::start`]); truth/ is never read.
 
 use nalgebra::Vector3;
-use nlos_core::dr::{self, Start};
+use nlos_core::dr::Start;
 use nlos_core::fusion::{Event, FilterKind, FuseConfig, Geometry};
 use nlos_core::sync::RestSums;
 
@@ -29,8 +29,7 @@ pub fn search_events(
     if uwb.exists() {
         crate::events::uwb(&uwb, campaign, &mut loaded)?;
     } else if cycles.exists() {
-        let dt = dr::median_dt(&imu.t);
-        crate::events::milps(&cycles, cfg, campaign, dt, geo, &mut loaded)?;
+        crate::events::milps(&cycles, cfg, campaign, imu.dt0, geo, &mut loaded)?;
     }
     Ok(loaded)
 }
@@ -54,7 +53,7 @@ pub fn motion_start_of(t: &[f64], sums: &RestSums, dt0: f64) -> f64 {
 pub fn motion_start(imu: &Imu) -> f64 {
     let mut sums = RestSums::with_capacity(imu.t.len());
     sums.push_batch(&imu.acc[0], imu.slices().gyr);
-    motion_start_of(&imu.t, &sums, dr::median_dt(&imu.t))
+    motion_start_of(&imu.t, &sums, imu.dt0)
 }
 
 /// `--start X,Y,Z,YAW_DEG` (a clap value parser).

@@ -51,6 +51,7 @@ pub fn run(
     }
     let r = DrRun {
         t,
+        dt: super::median_dt(t),
         start,
         cfg,
         fixes: &fixes,

@@ -92,6 +92,9 @@ impl BaroPicker {
 pub struct DrRun<'a> {
     /// the sample times, s
     pub t: &'a [f64],
+    /// their median interval ([`super::median_dt`] of `t`), s: the covariance's spans are
+    /// counted in it
+    pub dt: f64,
     /// the start pose
     pub start: &'a Start,
     /// the configuration
@@ -119,7 +122,7 @@ pub fn run_rows(
     let mut qxx = initial_cov(cfg);
     let mut pred = Predictor::new(cfg, start.vel.norm());
     // a span of the covariance's propagation at most: `dr.cov_span_s` at the median Δt
-    let span_max = super::samples_in(cfg.cov_span_s, super::median_dt(t).max(1e-9));
+    let span_max = super::samples_in(cfg.cov_span_s, r.dt.max(1e-9));
     let mut fixes = r.fixes.iter().peekable();
     for (k, &tk) in t.iter().enumerate() {
         let flags = if k > 0 {

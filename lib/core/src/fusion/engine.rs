@@ -23,6 +23,9 @@ use crate::store::{Node10, Store};
 pub struct Inputs<'a> {
     /// the IMU's sample times, s
     pub t: &'a [f64],
+    /// their median interval ([`crate::dr::median_dt`] of `t`), s: the smoother's nodes and the
+    /// covariance's spans are counted in it (a caller that has it selects it once)
+    pub dt: f64,
     /// the start pose
     pub start: &'a Start,
     /// the configuration
@@ -467,19 +470,6 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
         nodes: &'s mut S,
         rows: R,
     ) -> Self {
-        let dt = crate::dr::median_dt(inp.t);
-        Self::with_interval(inp, sig, nodes, rows, dt)
-    }
-
-    /// [`Run::new`] given the median interval `dt` of `inp.t` ([`crate::dr::median_dt`]): runs
-    /// over the same samples (the start search's bank) select it once.
-    pub fn with_interval(
-        inp: &'a Inputs<'a>,
-        sig: &'s mut (dyn SignalRows + Send),
-        nodes: &'s mut S,
-        rows: R,
-        dt: f64,
-    ) -> Self {
         let t = inp.t;
         assert!(!t.is_empty(), "fusion::Run: no sample");
         assert!(
@@ -490,7 +480,7 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
         let cfg = inp.cfg;
         let events = with_nhc(inp.events, t, cfg);
         let ev = events.iter().take_while(|e| e.t() < t[0]).count();
-        let dt = dt.max(1e-9);
+        let dt = inp.dt.max(1e-9);
         let node_every = crate::dr::samples_in(cfg.smoother.node_interval_s, dt);
         let span_max = match cfg.filter.gyro_z_bias {
             true => 1,

@@ -120,6 +120,7 @@ impl Bank<'_> {
                 geo: self.geo,
                 events: self.events,
                 smooth: false,
+                dt: self.dt,
             })
             .collect();
         let mut sigs = vec![self.sig; yaws.len()];
@@ -129,7 +130,7 @@ impl Bank<'_> {
             .map(|((&yaw, inp), (sig, nodes))| Scoring {
                 yaw,
                 // the misfit is read from the updates' diagnostics: no track is kept
-                run: fusion::Run::with_interval(inp, sig, nodes, Discard::default(), self.dt),
+                run: fusion::Run::new(inp, sig, nodes, Discard::default()),
                 cost: 0.0,
                 readings: 0,
                 stopped: false,

@@ -459,6 +459,7 @@ mod tests {
             let start = Start::at_rest(p.pos, yaw);
             let inputs = fusion::Inputs {
                 t: &p.t,
+                dt: crate::dr::median_dt(&p.t),
                 start: &start,
                 cfg: &cfg,
                 geo: &p.geo,
@@ -545,6 +546,7 @@ mod tests {
         let start = Start::at_rest(p.pos, p.yaw);
         let inputs = fusion::Inputs {
             t: &t,
+            dt: crate::dr::median_dt(&t),
             start: &start,
             cfg: &FuseConfig::default(),
             geo: &p.geo,
@@ -594,6 +596,7 @@ mod tests {
         ];
         let inputs = fusion::Inputs {
             t: &t,
+            dt: crate::dr::median_dt(&t),
             start: &start,
             cfg: &FuseConfig::default(),
             geo: &Geometry::default(),
