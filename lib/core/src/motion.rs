@@ -126,7 +126,7 @@ pub fn jacobian_state(x: &State, w: &Vector3<f64>, u: &Vector3<f64>, dt: f64) ->
 }
 
 /// ∂(C v)/∂q for C = R ΔR Rᵀ: dR(b)/dq |_{b = ΔR Rᵀ v} + R ΔR · d(Rᵀ v)/dq, Rᵀ = R(q*). Zero at
-/// rest (v = 0, most of a start search's first seconds): every term is a product with v.
+/// rest (v = 0, as the ZUPT leaves it): every term is a product with v.
 fn rotated_velocity_jacobian(
     q: &Vector4<f64>,
     r: &Matrix3<f64>,
@@ -453,6 +453,15 @@ mod tests {
                 .abs()
                 .max();
             assert!(err0 < 1e-8, "u = 0, w = {w0:?}: max |F − FD| = {err0}");
+        }
+        // at rest (the branch that skips ∂(C v)/∂q, a product with v)
+        let mut rest = x;
+        rest.fixed_rows_mut::<3>(3).fill(0.0);
+        for (w0, u0) in [(w, u), (Vector3::zeros(), Vector3::zeros())] {
+            let err0 = (jacobian_state(&rest, &w0, &u0, dt) - fd_state(&rest, &w0, &u0, dt))
+                .abs()
+                .max();
+            assert!(err0 < 1e-8, "v = 0, w = {w0:?}: max |F − FD| = {err0}");
         }
         // the seed's Φ is F without the q-columns of rows 1–6
         let p = phi(&q, &w, dt);
