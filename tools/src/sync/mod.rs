@@ -110,30 +110,17 @@ fn read_uwb(
     Ok(Some((tab, bad)))
 }
 
-/// An IMU stream copied into synced/ with its t on the reference clock, a row group at a time.
+/// An IMU stream copied into synced/ with its t on the reference clock, a row group at a time;
+/// the clock is handed back for the tables.
 fn copy_synced(
     raw: &std::path::Path,
     staged: &std::path::Path,
     prov: &nlos_io::provenance::Provenance,
-    clock: &Clock,
-) -> anyhow::Result<()> {
-    let fit = clock.fit;
-    Ok(rewrite_parquet(raw, staged, prov, |t| {
-        tables::map_t(t, fit)
-    })?)
-}
-
-/// The reference IMU's clock, and its stream copied to `dst` with it.
-fn tie_reference(
-    raw: &std::path::Path,
-    dst: &std::path::Path,
-    prov: &nlos_io::provenance::Provenance,
-    sw: Switching,
-    rule: FitRule,
+    clock: Clock,
 ) -> anyhow::Result<Clock> {
-    let c = clocks::reference_clock(raw, sw, rule)?;
-    copy_synced(raw, dst, prov, &c)?;
-    Ok(c)
+    let fit = clock.fit;
+    rewrite_parquet(raw, staged, prov, |t| tables::map_t(t, fit))?;
+    Ok(clock)
 }
 
 /// Run one request: read, fit every clock, write the staged folder (the caller commits it).
@@ -188,11 +175,14 @@ pub fn run(req: &Request) -> anyhow::Result<Finished> {
         false => None,
     };
     let (mobile, reference) = std::thread::scope(|s| {
-        let reference = ref_out
-            .as_ref()
-            .map(|dst| s.spawn(|| tie_reference(&ref_path, dst, &prov, sw, rule)));
+        let reference = ref_out.as_ref().map(|dst| {
+            s.spawn(|| {
+                clocks::reference_clock(&ref_path, sw, rule)
+                    .and_then(|c| copy_synced(&ref_path, dst, &prov, c))
+            })
+        });
         let mobile = clocks::mobile_clock(&imu_path, motion, &cam, sw, rule)
-            .and_then(|c| copy_synced(&imu_path, &mobile_out, &prov, &c).map(|()| c));
+            .and_then(|c| copy_synced(&imu_path, &mobile_out, &prov, c));
         let reference =
             reference.map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)));
         (mobile, reference)
