@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Time one `fuse` call on a campaign (issue 21's case: t2, --method uwb+milps --baro --smooth), the
-# start searched and the signals processed (nothing kept, as in a fresh folder) against both kept
-# by an earlier run of the campaign, and check that both give the same MQA (evaluate on each).
+# start searched, the signals processed and the barometric heights made (nothing kept, as in a
+# fresh folder) against all three kept by an earlier run of the campaign, and check that both give the same MQA (evaluate on each).
 #   pipelines/bench-fuse.sh [CAMPAIGN_DIR] [RUNS]   (default out/demo/t2, 5; make demo first)
 # With BEFORE=<folder of an earlier build's fuse and evaluate>, the same for that build too, the
 # two builds' runs alternating, and the ratios this build / BEFORE of the median times and of the
@@ -35,7 +35,7 @@ done
 for k in $(seq "$runs"); do
   for i in "${!builds[@]}"; do
     b=${builds[$i]} c="$work/c-$i"
-    rm -rf "$c/fuse/.start-search" "$c/fuse/.signals"
+    rm -rf "$c/fuse/.start-search" "$c/fuse/.signals" "$c/fuse/.baro"
     cold[$b]+="$(wall "$b/fuse" "$c" "${flags[@]}" --quiet) "
     [ "$k" = 1 ] && mqa_cold[$b]=$(mqa "$b" "$c")
     warm[$b]+="$(wall "$b/fuse" "$c" "${flags[@]}" --quiet) "

@@ -29,8 +29,9 @@ step() {
   [ "$c" = short ] && runs=$SHORT_RUNS
   for ((i = 0; i < runs; i++)); do
     # the long recording's processed signals are more than --memory and never kept
-    # (docs/fuse.md, "One processing per campaign"): the short one's are processed in each run too
-    [[ $name == fuse* ]] && rm -rf "$OUT/$c/fuse/.signals"
+    # (docs/fuse.md, "One processing per campaign"): the short one's are processed in each run too;
+    # the barometric heights are kept for both, and made in each run of both
+    [[ $name == fuse* ]] && rm -rf "$OUT/$c/fuse/.signals" "$OUT/$c/fuse/.baro"
     t0=$EPOCHREALTIME
     if ! /usr/bin/time -f '%M' -o "$OUT/$c-$name.rss" "$@" > /dev/null 2> "$OUT/$c-$name.log"; then
       echo "bench-long: $name on $c failed (see $OUT/$c-$name.log)" >&2; tail -1 "$OUT/$c-$name.log" >&2

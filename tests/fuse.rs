@@ -1032,6 +1032,56 @@ fn the_adaptive_filters_stay_within_twice_the_ikf_on_t1r() {
     assert!(xy["akf-xx-all"] > 2.0 * ikf, "the seed's scaling: {xy:?}");
 }
 
+/// The barometric heights a campaign's runs keep (`fuse/.baro/*.bin`).
+fn kept_heights(fuse: &Path) -> Vec<PathBuf> {
+    files_with_ext(&fuse.join(".baro"), "bin")
+}
+
+#[test]
+fn a_campaigns_runs_share_its_barometric_heights_and_get_the_same_tracks() {
+    let d = tempfile::tempdir().unwrap();
+    let dir = simulate(d.path(), "t1");
+    let c = dir.to_str().unwrap();
+    run_ok("sync", &[c, "-q"]);
+    let fuse = dir.join("fuse");
+    let track = || Table::read(&fuse.join("uwb+baro.parquet")).unwrap().columns;
+    let uwb_baro = [c, "--method", "uwb", "--baro", "-q"];
+    run_ok("fuse", &uwb_baro);
+    let kept = kept_heights(&fuse);
+    assert_eq!(kept.len(), 1, "{kept:?}");
+    let first = track();
+    // made afresh: the same heights under the same name, the same track
+    std::fs::remove_dir_all(fuse.join(".baro")).unwrap();
+    run_ok("fuse", &uwb_baro);
+    assert_eq!(kept_heights(&fuse), kept);
+    assert_eq!(track(), first);
+    // the kept file is what a run reads: every height a metre up changes the track
+    let bytes = std::fs::read(&kept[0]).unwrap();
+    let mut changed = bytes.clone();
+    for k in 0..(bytes.len() - 16) / 16 {
+        let at = 16 + 16 * k + 8;
+        let z = f64::from_le_bytes(changed[at..at + 8].try_into().unwrap());
+        changed[at..at + 8].copy_from_slice(&(z + 1.0).to_le_bytes());
+    }
+    std::fs::write(&kept[0], &changed).unwrap();
+    run_ok("fuse", &uwb_baro);
+    assert_ne!(track(), first);
+    // a spoilt file is no cache: the heights are made again and kept whole again
+    std::fs::write(&kept[0], &bytes[..bytes.len() - 8]).unwrap();
+    run_ok("fuse", &uwb_baro);
+    assert_eq!(track(), first);
+    assert_eq!(std::fs::read(&kept[0]).unwrap(), bytes);
+    // another reference pressure, other heights: a second file
+    edit_table(&dir.join("synced/imu_ref.parquet"), |t| {
+        let k = t.names.iter().position(|n| n == "pressure").unwrap();
+        if let Column::F64(p) = &mut t.columns[k] {
+            p.iter_mut().for_each(|v| *v += 0.01);
+        }
+    });
+    run_ok("fuse", &uwb_baro);
+    assert_eq!(kept_heights(&fuse).len(), 2);
+}
+
 /// The processed signals a campaign's runs keep (`fuse/.signals/*.bin`).
 fn kept_signals(fuse: &Path) -> Vec<PathBuf> {
     files_with_ext(&fuse.join(".signals"), "bin")

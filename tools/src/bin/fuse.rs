@@ -28,9 +28,10 @@ Example:
 The start pose: --start X,Y,Z,YAW_DEG, else [platform.start] of campaign.toml (point or xyz, and
 yaw_deg), else the route's first control point with the heading found from the first minute of
 UWB (or MILPS) readings; truth/ is never read.
-Kept for the campaign's other runs, beside the track: the start search in fuse/.start-search/, and
-the processed IMU signals in fuse/.signals/ (224 bytes a sample, for recordings whose columns fit
---memory); a run with the same inputs reads them, bit for bit what it would compute.
+Kept for the campaign's other runs, beside the track: the start search in fuse/.start-search/, the
+processed IMU signals in fuse/.signals/ (224 bytes a sample, for recordings whose columns fit
+--memory) and the barometric heights in fuse/.baro/; a run with the same inputs reads them, bit for
+bit what it would compute.
 Parameters: --config FILE ([dr] table with the seed's values as defaults;
 `fuse --print-config` prints them all, docs/fuse.md explains each).";
 

@@ -14,6 +14,7 @@ use std::borrow::Cow;
 use std::path::PathBuf;
 
 use super::imu::Imu;
+use super::kept_baro::BaroKey;
 use super::Request;
 
 /// The reference sensor's pressure file and where it stands.
@@ -49,6 +50,21 @@ impl BaroRef {
         };
         r.pressure()?;
         Ok(r)
+    }
+
+    /// What the heights of the mobile IMU at `imu` with `cfg`, one kept every `interval` s,
+    /// depend on ([`KeptBaro`](super::kept_baro::KeptBaro)).
+    pub fn key<'a>(
+        &'a self,
+        imu: &'a std::path::Path,
+        cfg: &nlos_core::dr::BaroConfig,
+        interval: f64,
+    ) -> BaroKey<'a> {
+        BaroKey {
+            imu,
+            reference: &self.path,
+            settings: format!("{cfg:?}|{interval:?}|{:?}|{:?}", self.z_ref, self.temp_c),
+        }
     }
 
     /// A cursor over the reference pressure, read a row group at a time.

@@ -41,7 +41,7 @@ impl Imu {
 /// The mobile IMU's columns dead reckoning reads (the magnetometer's stay on disk).
 const IMU_COLUMNS: [&str; 7] = ["t", "acc_x", "acc_y", "acc_z", "gyr_x", "gyr_y", "gyr_z"];
 /// … and the barometer's, read with `baro` only.
-const BARO_COLUMNS: [&str; 2] = ["pressure", "temperature"];
+pub(super) const BARO_COLUMNS: [&str; 2] = ["pressure", "temperature"];
 
 /// The checks of the mobile IMU's rows, carried from batch to batch.
 struct Checks<'a> {

@@ -1,5 +1,5 @@
 //! A folder of results one run keeps beside the track for a campaign's other runs
-//! (`.start-search/`, `.signals/`). Each file is named `<build>-<fingerprint>.<ext>`: the `fuse`
+//! (`.start-search/`, `.signals/`, `.baro/`). Each file is named `<build>-<fingerprint>.<ext>`: the `fuse`
 //! binary's identity (a rebuilt binary computes afresh, and removes what other builds kept) and
 //! the fingerprint of everything the result depends on. The folder carries fuse's output marker,
 //! so that `simulate --force` and the other tools replace it with the campaign instead of

@@ -6,6 +6,7 @@ mod dead_reckoning;
 mod filter;
 mod imu;
 mod kept;
+mod kept_baro;
 mod kept_folder;
 mod kept_signals;
 pub mod method;
@@ -26,6 +27,7 @@ use nlos_core::fusion::{FilterKind, FuseConfig};
 use nlos_io::config::{load_campaign, load_toml};
 use std::path::{Path, PathBuf};
 
+use kept_baro::KeptBaro;
 use method::{Method, MethodKind, Obs};
 use plan::Plan;
 
@@ -266,13 +268,26 @@ fn read_input(
     } else {
         b.interval_s
     };
-    let feed = baro_ref
-        .map(|r| baro::BaroFeed::new(r, b, interval))
-        .transpose()?;
-    let mem = req.memory_bytes();
-    // the signals are kept beside the track for the campaign's other runs, as the start search is
+    // the signals and heights are kept beside the track for the campaign's other runs, as the
+    // start search is: heights a run with the same inputs kept are read, not made again
     let kept = plan.out.parent();
-    let s = signals::read_and_process(imu_path, &cfg.dr, feed, searches, spill_dir, mem, kept)?;
+    let kept_baro = baro_ref
+        .zip(kept)
+        .and_then(|(r, dir)| KeptBaro::of(dir, &r.key(imu_path, b, interval)));
+    let heights = kept_baro.as_ref().and_then(KeptBaro::read);
+    let feed = match heights {
+        Some(_) => None,
+        None => baro_ref
+            .map(|r| baro::BaroFeed::new(r, b, interval))
+            .transpose()?,
+    };
+    let mem = req.memory_bytes();
+    let mut s = signals::read_and_process(imu_path, &cfg.dr, feed, searches, spill_dir, mem, kept)?;
+    match (heights, &kept_baro, &s.baro_events) {
+        (Some(h), _, _) => s.baro_events = Some(h),
+        (None, Some(k), Some(made)) => k.keep(made),
+        _ => {}
+    }
     Ok(Input::Streamed(s))
 }
 
