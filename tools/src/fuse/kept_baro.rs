@@ -68,7 +68,8 @@ impl KeptBaro {
         if magic != MAGIC || body.len() != n.checked_mul(16)? {
             return None;
         }
-        let word = |i: usize| f64::from_le_bytes(body[8 * i..8 * i + 8].try_into().expect("8"));
+        let word =
+            |i: usize| f64::from_le_bytes(body[8 * i..8 * i + 8].try_into().expect("eight bytes"));
         Some(
             (0..n)
                 .map(|k| Event::Baro {
