@@ -1040,9 +1040,8 @@ fn kept_heights(fuse: &Path) -> Vec<PathBuf> {
 #[test]
 fn a_campaigns_runs_share_its_barometric_heights_and_get_the_same_tracks() {
     let d = tempfile::tempdir().unwrap();
-    let dir = simulate(d.path(), "t1");
+    let dir = simulate_synced(d.path(), "t1");
     let c = dir.to_str().unwrap();
-    run_ok("sync", &[c, "-q"]);
     let fuse = dir.join("fuse");
     let track = || Table::read(&fuse.join("uwb+baro.parquet")).unwrap().columns;
     let uwb_baro = [c, "--method", "uwb", "--baro", "-q"];
@@ -1090,9 +1089,8 @@ fn kept_signals(fuse: &Path) -> Vec<PathBuf> {
 #[test]
 fn a_campaigns_runs_share_its_processed_signals_and_get_the_same_tracks() {
     let d = tempfile::tempdir().unwrap();
-    let dir = simulate(d.path(), "t1");
+    let dir = simulate_synced(d.path(), "t1");
     let c = dir.to_str().unwrap();
-    run_ok("sync", &[c, "-q"]);
     let fuse = dir.join("fuse");
     let columns = |name: &str| Table::read(&fuse.join(name)).unwrap().columns;
     run_ok("fuse", &[c, "--method", "dr", "-q"]);

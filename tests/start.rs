@@ -435,9 +435,8 @@ fn start_line(o: &std::process::Output) -> String {
 #[test]
 fn a_campaigns_runs_share_one_start_search_and_get_the_same_tracks() {
     let d = tempfile::tempdir().unwrap();
-    let dir = simulate(d.path(), "t1");
+    let dir = simulate_synced(d.path(), "t1");
     let c = dir.to_str().unwrap();
-    run_ok("sync", &[c, "-q"]);
     let fuse = dir.join("fuse");
     let first = run_ok("fuse", &[c, "--method", "dr"]);
     let kept = kept_searches(&fuse);

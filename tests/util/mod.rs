@@ -86,10 +86,16 @@ pub fn simulate(dir: &Path, name: &str) -> PathBuf {
     out
 }
 
-/// Simulate a campaign, `sync` it and run `milps-extract` on it (into `milps/cycles.parquet`).
-pub fn simulate_synced_milps(dir: &Path, name: &str) -> PathBuf {
+/// Simulate a campaign and `sync` it.
+pub fn simulate_synced(dir: &Path, name: &str) -> PathBuf {
     let out = simulate(dir, name);
     run_ok("sync", &[out.to_str().unwrap(), "-q"]);
+    out
+}
+
+/// Simulate a campaign, `sync` it and run `milps-extract` on it (into `milps/cycles.parquet`).
+pub fn simulate_synced_milps(dir: &Path, name: &str) -> PathBuf {
+    let out = simulate_synced(dir, name);
     milps_extract(&out);
     out
 }
