@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Time one `fuse` call on a campaign (issue 21's case: t2, --method uwb+milps --baro --smooth), the
 # start searched, the signals processed and the barometric heights made (nothing kept, as in a
-# fresh folder) against all three kept by an earlier run of the campaign, and check that both give the same MQA (evaluate on each).
+# fresh folder) against all three kept by an earlier run of the campaign, and check that both
+# give the same MQA (evaluate on each).
 #   pipelines/bench-fuse.sh [CAMPAIGN_DIR] [RUNS]   (default out/demo/t2, 5; make demo first)
 # With BEFORE=<folder of an earlier build's fuse and evaluate>, the same for that build too, the
 # two builds' runs alternating, and the ratios this build / BEFORE of the median times and of the

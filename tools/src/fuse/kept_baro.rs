@@ -68,16 +68,12 @@ impl KeptBaro {
         if magic != MAGIC || body.len() != n.checked_mul(16)? {
             return None;
         }
-        let word =
-            |i: usize| f64::from_le_bytes(body[8 * i..8 * i + 8].try_into().expect("eight bytes"));
-        Some(
-            (0..n)
-                .map(|k| Event::Baro {
-                    t: word(2 * k),
-                    z: word(2 * k + 1),
-                })
-                .collect(),
-        )
+        let word = |b: &[u8]| f64::from_le_bytes(b.try_into().expect("eight bytes"));
+        let height = |b: &[u8]| Event::Baro {
+            t: word(&b[..8]),
+            z: word(&b[8..]),
+        };
+        Some(body.chunks_exact(16).map(height).collect())
     }
 
     /// Keep `events` (the heights; other builds' files removed); nothing where the file cannot
@@ -135,7 +131,7 @@ mod tests {
         std::fs::write(path, s).unwrap();
     }
 
-    /// A campaign folder's mobile and reference IMU (CSV) and the key of their heights.
+    /// A mobile and a reference IMU (CSV) in `d`, four samples each.
     fn files(d: &Path, p_mobile: f64) -> (PathBuf, PathBuf) {
         let imu = d.join("imu.csv");
         let reference = d.join("imu_ref.csv");
@@ -146,13 +142,16 @@ mod tests {
         (imu, reference)
     }
 
-    fn kept(dir: &Path, imu: &Path, reference: &Path, settings: &str) -> KeptBaro {
-        let key = BaroKey {
+    fn key<'a>(imu: &'a Path, reference: &'a Path, settings: &str) -> BaroKey<'a> {
+        BaroKey {
             imu,
             reference,
             settings: settings.into(),
-        };
-        KeptBaro::of(dir, &key).expect("the files read")
+        }
+    }
+
+    fn kept(dir: &Path, imu: &Path, reference: &Path, settings: &str) -> KeptBaro {
+        KeptBaro::of(dir, &key(imu, reference, settings)).expect("the files read")
     }
 
     #[test]
@@ -186,20 +185,10 @@ mod tests {
     #[test]
     fn a_file_that_cannot_be_read_has_no_kept_heights() {
         let d = tempfile::tempdir().unwrap();
-        let (imu, _) = files(d.path(), 1000.0);
-        let key = BaroKey {
-            imu: &imu,
-            reference: &d.path().join("no-such.csv"),
-            settings: String::new(),
-        };
-        assert!(KeptBaro::of(d.path(), &key).is_none());
+        let (imu, reference) = files(d.path(), 1000.0);
+        let missing = d.path().join("no-such.csv");
+        assert!(KeptBaro::of(d.path(), &key(&imu, &missing, "")).is_none());
         std::fs::write(&imu, "t,pressure\n0,x\n").unwrap();
-        let (_, reference) = (imu.clone(), d.path().join("imu_ref.csv"));
-        let key = BaroKey {
-            imu: &imu,
-            reference: &reference,
-            settings: String::new(),
-        };
-        assert!(KeptBaro::of(d.path(), &key).is_none());
+        assert!(KeptBaro::of(d.path(), &key(&imu, &reference, "")).is_none());
     }
 }
