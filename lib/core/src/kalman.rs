@@ -84,12 +84,12 @@ pub fn ikf_update(
         eps_x,
         damped,
     } = *opt;
-    let h0 = model.jacobian(x);
-    let s0 = &h0 * p * h0.transpose() + r;
+    // the first iteration linearises at x⁻: its H, Q_vv and residual are the prior's
+    let mut h = model.jacobian(x);
+    let s0 = &h * p * h.transpose() + r;
     let innov = model.residual(l, x);
     let mut xj = x.clone();
     let mut k = DMatrix::<f64>::zeros(x.len(), l.len());
-    let mut h = h0.clone();
     let mut it = 0;
     // the MAP cost the iterations minimise, for the step control (not for the EKF case)
     let inv = |m: &DMatrix<f64>| m.clone().cholesky().map(|c| c.inverse());
@@ -109,11 +109,16 @@ pub fn ikf_update(
     let mut c_xj = cost(x);
     for j in 0..max_iter.max(1) {
         it = j + 1;
-        h = model.jacobian(&xj);
-        let s = &h * p * h.transpose() + r;
-        let si = s.clone().cholesky()?.inverse();
+        let (s, res) = match j {
+            0 => (s0.clone(), innov.clone()),
+            _ => {
+                h = model.jacobian(&xj);
+                (&h * p * h.transpose() + r, model.residual(l, &xj))
+            }
+        };
+        let si = s.cholesky()?.inverse();
         k = p * h.transpose() * si;
-        let v = model.residual(l, &xj) - &h * (x - &xj);
+        let v = res - &h * (x - &xj);
         let mut xn = x + &k * v;
         // step control: the Gauss–Newton step may overshoot where f is far from linear (a coil's
         // 1/r³ field); halve it until the MAP cost (x − x⁻)ᵀQ⁻⁻¹(x − x⁻) + vᵀQ_ll⁻¹v decreases

@@ -50,8 +50,9 @@ struct Engine<'a, 's, S: Store<Node10>, R: Store<TrackRow>> {
     akf: AkfWindow,
     /// the smoother's nodes
     nodes: &'s mut S,
-    /// the transition since the last node
-    f_acc: Cov,
+    /// the transition since the last node; `None` for the identity (no span since then), so
+    /// that a node's first span is taken as it is instead of multiplied into the identity
+    f_acc: Option<Cov>,
     out: FusedTrack<R>,
     /// runs of rejected updates
     monitor: Monitor,
@@ -106,7 +107,7 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
             bias: cfg.filter.gyro_z_bias.then(|| BiasState::new(&cfg.filter)),
             akf: AkfWindow::new(),
             nodes,
-            f_acc: Cov::identity(),
+            f_acc: None,
             out: FusedTrack::with_rows(rows),
             monitor: Monitor::default(),
             checkpoints: Checkpoints::default(),
@@ -136,7 +137,10 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
             }
             // a speed set by a model (Flags::speed_set) is left in F: projecting the
             // along-track rows out made the smoothed IMU/MILPS tracks worse on t2 and t1r
-            self.f_acc = motion::f_times(&f, &self.f_acc);
+            self.f_acc = Some(match &self.f_acc {
+                Some(acc) => motion::f_times(&f, acc),
+                None => f,
+            });
         }
     }
 
@@ -244,7 +248,7 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
     /// the sample's prior `(xp, pp)` (kept where a node may be due).
     fn record(&mut self, k: usize, prior: Option<(State, Cov)>, node: bool) {
         if let (Some((xp, pp)), true) = (prior, node) {
-            let f = std::mem::replace(&mut self.f_acc, Cov::identity());
+            let f = self.f_acc.take().unwrap_or_else(Cov::identity);
             self.nodes.push(RtsNode {
                 xf: self.x,
                 pf: self.p,

@@ -166,7 +166,7 @@ pub(super) struct Checkpoint {
     pub pred: Predictor,
     pub bias: Option<BiasState>,
     pub akf: AkfWindow,
-    pub f_acc: Cov,
+    pub f_acc: Option<Cov>,
     pub lengths: Lengths,
 }
 
@@ -298,7 +298,7 @@ mod tests {
             pred: Predictor::new(&crate::dr::DrConfig::default(), 0.0),
             bias: None,
             akf: AkfWindow::new(),
-            f_acc: Cov::identity(),
+            f_acc: None,
             lengths: Lengths {
                 track: 0,
                 diag: 0,
