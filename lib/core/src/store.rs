@@ -23,6 +23,10 @@ pub trait Store<T> {
     /// Take the last entry; `None` when empty (or when it cannot be read back: the store then
     /// says why, see `nlos_io::spill::Spill::error`).
     fn pop(&mut self) -> Option<T>;
+    /// The entries before `n` are final: no `truncate` cuts into them any more, so a store may
+    /// hand them on (the `fuse` tool writes the filtered track as its rows settle). Nothing by
+    /// default.
+    fn settle(&mut self, _n: usize) {}
 }
 
 impl<T> Store<T> for Vec<T> {

@@ -31,6 +31,23 @@ pub fn write_in_parts(
     })
 }
 
+/// Write the tables `parts` yields at `path`, one after another as they come (for Parquet a
+/// row group each): for rows that are made while the file is written. The file is complete or
+/// absent: a part's error, or the writing's, removes it.
+pub fn write_streamed(
+    path: &Path,
+    prov: &Provenance,
+    parts: impl IntoIterator<Item = Result<Table>>,
+) -> Result<()> {
+    write_atomic(path, |tmp| {
+        let mut sink = Sink::open(path, tmp, prov)?;
+        for t in parts {
+            sink.push_owned(t?)?;
+        }
+        sink.finish()
+    })
+}
+
 /// Rows of each of two tables, or none where that table has no more row groups.
 pub type TwoRanges = [Option<Range<usize>>; 2];
 

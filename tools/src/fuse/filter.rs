@@ -12,11 +12,11 @@ use super::method::Obs;
 use super::plan::Plan;
 use super::signals::{SpilledRows, READ_TWICE};
 use super::tables::{diag_table, write_track, TrackPart};
+use super::track_stream::{TrackFile, TrackStream};
 use super::{Ctx, Request};
 use crate::events::Loaded;
 use crate::{progress, provenance};
-use nlos_core::fusion::TrackRow;
-use nlos_core::store::{PackedNodes, Store};
+use nlos_core::store::PackedNodes;
 use nlos_io::spill::Spill;
 
 /// The observations the method fuses (uwb, milps, baseline) from their files, in time order; a
@@ -69,15 +69,15 @@ pub fn cycles_path(req: &Request) -> PathBuf {
 
 /// What the filter leaves for the tables and the log line.
 pub struct Filtered {
-    /// the tracks and diagnostics (the filtered rows beyond --memory in a temporary file)
-    fused: fusion::FusedTrack<Spill<TrackRow>>,
+    /// the tracks and diagnostics (the filtered rows were written as they settled)
+    fused: fusion::FusedTrack<TrackStream>,
     /// the files read (the provenance)
     inputs: Vec<String>,
     /// what was fused, for the log line
     sources: Vec<String>,
     /// IMU samples
     samples: usize,
-    /// the most track rows and smoother nodes that waited in temporary files at once
+    /// the most track rows, smoother nodes and signal rows that waited in temporary files at once
     spilled: usize,
     /// whether the IMU's file was read twice (its columns more than --memory)
     read_twice: bool,
@@ -161,27 +161,28 @@ pub fn run_filter(
     };
     let spill_dir = plan.out_tmp.parent().unwrap_or(Path::new("."));
     let mut nodes = PackedNodes(Spill::new(spill_dir, req.memory_bytes()));
-    let rows = Spill::new(spill_dir, req.memory_bytes());
-    // the filtered track is written while the smoother's pass runs
-    let prov = provenance("fuse", inputs.clone()).with("nlos.method", run_name);
-    let write = |rows: &mut Spill<TrackRow>, _: &[Diag]| {
-        write_track(rows.len(), req.every, &plan.out_tmp, &prov, |idx| {
-            TrackPart::of_rows(rows, idx).map_err(|e| nlos_io::IoError::content(&plan.out, e))
-        })
+    // the filtered track is written as its rows settle, the rest while the smoother's pass runs
+    let file = TrackFile {
+        tmp: plan.out_tmp.clone(),
+        target: plan.out.clone(),
+        prov: provenance("fuse", inputs.clone()).with("nlos.method", run_name),
+        every: req.every,
     };
+    let rows = TrackStream::start(file, spill_dir, req.memory_bytes())?;
+    let write = |rows: &mut TrackStream, _: &[Diag]| rows.finish(&plan.out);
     let progress = |k: usize| pb.set_position(k as u64);
     let (fused, written) =
         fusion::run_with_beside(&run_inputs, sig, &mut nodes, rows, progress, write);
     pb.finish_and_clear();
     written?;
+    if let Some(w) = fused.rows.warning() {
+        eprintln!("fuse: warning: {run_name}: the track: {w}");
+    }
     if let Some(w) = sig
         .check()
         .map_err(|e| anyhow::anyhow!("{run_name}: {e}"))?
     {
         eprintln!("fuse: warning: {run_name}: the processed signals: {w}");
-    }
-    if let Some(w) = fused.rows.warning() {
-        eprintln!("fuse: warning: {run_name}: the track: {w}");
     }
     if let Some(e) = nodes.0.error() {
         bail!("{run_name}: the smoother's nodes: {e}");

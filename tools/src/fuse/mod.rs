@@ -17,6 +17,7 @@ mod signals;
 mod start;
 mod start_cache;
 mod tables;
+mod track_stream;
 
 pub use phase::Phase;
 pub use start::parse_start;

@@ -1,7 +1,7 @@
 //! The tables fuse writes: the track, the extracted signals, the diagnostics per update.
 
 use nlos_core::dr::{DrRow, DrTrack, Signals};
-use nlos_core::fusion::{Diag, TrackRow};
+use nlos_core::fusion::Diag;
 use nlos_core::motion::State;
 use nlos_core::rotation::yaw_of;
 use nlos_core::store::Record;
@@ -86,15 +86,13 @@ impl TrackPart {
         p
     }
 
-    /// Samples `idx` of the Kalman filter's rows in its store (its `zupt` column all false).
-    pub fn of_rows(rows: &mut Spill<TrackRow>, idx: &[usize]) -> Result<Self, String> {
-        let mut p = Self::with_capacity(idx.len(), true);
-        each_stored_row(rows, idx, |r| p.push(r.t, &r.x, &r.sd, false))?;
-        Ok(p)
+    /// Rows in the part.
+    pub fn len(&self) -> usize {
+        self.t.len()
     }
 
     /// The rows as the track's table (the columns moved into it).
-    fn into_table(self) -> Table {
+    pub fn into_table(self) -> Table {
         let mut t = Table::new().with("t", Column::F64(self.t));
         for (n, c) in STATE_COLUMNS.iter().zip(self.x) {
             t.push(n, Column::F64(c));

@@ -560,6 +560,9 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Run<'a, 's, S, R> {
                 // a re-run goes back to a kept checkpoint at the earliest
                 let oldest = engine.checkpoints.oldest_sample().unwrap_or(*k);
                 engine.sig.forget_before(oldest);
+                let settled = engine.checkpoints.oldest_track_len();
+                let rows = &mut engine.out.rows;
+                rows.settle(settled.unwrap_or(rows.len()));
                 progress(*k);
             }
             *k += 1;

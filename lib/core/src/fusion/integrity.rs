@@ -200,6 +200,11 @@ impl Checkpoints {
         self.kept.front().map(|c| c.k)
     }
 
+    /// The track's length at the oldest checkpoint kept: no re-run cuts the track shorter.
+    pub(super) fn oldest_track_len(&self) -> Option<usize> {
+        self.kept.front().map(|c| c.lengths.track)
+    }
+
     /// The latest checkpoint before `t` that is later than `after`; the later ones are dropped.
     pub(super) fn before(&mut self, t: f64, after: f64) -> Option<Checkpoint> {
         while self.kept.back().is_some_and(|c| c.t >= t) {
