@@ -573,7 +573,7 @@ pub(crate) fn write_csv_rows(
 /// Rows of a Parquet row group (polars' own default): the file is written one row group at a
 /// time, so only one group's copy of the columns exists beside the table (a 10-hour track held a
 /// second full copy, about 1.5 GB).
-const ROW_GROUP: usize = 512 * 512;
+pub const ROW_GROUP: usize = 512 * 512;
 
 /// Rows `r` of column `c` as a polars column.
 fn to_polars(name: &str, c: &Column, r: std::ops::Range<usize>) -> pl::Column {

@@ -167,6 +167,8 @@ pub fn run_filter(
         target: plan.out.clone(),
         prov: provenance("fuse", inputs.clone()).with("nlos.method", run_name),
         every: req.every,
+        rows: r.t.len(),
+        group: nlos_io::table::ROW_GROUP,
     };
     let rows = TrackStream::start(file, spill_dir, req.memory_bytes())?;
     let write = |rows: &mut TrackStream, _: &[Diag]| rows.finish(&plan.out);

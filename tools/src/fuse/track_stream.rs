@@ -17,8 +17,6 @@ use std::thread::JoinHandle;
 
 use super::tables::TrackPart;
 
-/// Rows of the file in a row group (of the rows written, every `--every`-th sample).
-const GROUP: usize = 32_768;
 /// Batches of settled rows waiting for the writer at most.
 const WAITING: usize = 4;
 
@@ -51,6 +49,11 @@ pub struct TrackFile {
     pub prov: Provenance,
     /// every how many samples a row is written
     pub every: usize,
+    /// the rows the run will make (its IMU samples): what a row group holds at most is
+    /// allocated only for as many as will come
+    pub rows: usize,
+    /// rows of the file in a row group (`nlos_io::table::ROW_GROUP`, as every file's)
+    pub group: usize,
 }
 
 impl TrackStream {
@@ -159,7 +162,7 @@ impl Store<TrackRow> for TrackStream {
     }
 }
 
-/// The writer's side: the batches as row groups of [`GROUP`] rows, into the file.
+/// The writer's side: the batches as row groups of `file.group` rows, into the file.
 fn write(rx: Receiver<Batch>, file: &TrackFile) -> nlos_io::Result<()> {
     let mut groups = Groups {
         rx,
@@ -171,6 +174,13 @@ fn write(rx: Receiver<Batch>, file: &TrackFile) -> nlos_io::Result<()> {
         done: false,
     };
     write_streamed(&file.tmp, &file.prov, std::iter::from_fn(|| groups.next()))
+}
+
+/// The rows of a group that starts at row `i`: a whole group, or the written rows still to come.
+fn capacity(file: &TrackFile, i: usize) -> usize {
+    let every = file.every.max(1);
+    let to_come = file.rows.div_ceil(every).saturating_sub(i.div_ceil(every));
+    file.group.min(to_come).max(1)
 }
 
 /// Row groups made from the batches as they come.
@@ -194,18 +204,19 @@ impl Groups<'_> {
         if self.done {
             return None;
         }
+        let file = self.file;
         loop {
             for r in self.pending.by_ref() {
                 let i = self.next;
                 self.next += 1;
-                if !i.is_multiple_of(self.file.every.max(1)) {
+                if !i.is_multiple_of(file.every.max(1)) {
                     continue;
                 }
                 let part = self
                     .part
-                    .get_or_insert_with(|| TrackPart::with_capacity(GROUP, true));
+                    .get_or_insert_with(|| TrackPart::with_capacity(capacity(file, i), true));
                 part.push(r.t, &r.x, &r.sd, false);
-                if part.len() == GROUP {
+                if part.len() == file.group {
                     return Some(Ok(self.take_part()));
                 }
             }
@@ -248,6 +259,9 @@ mod tests {
     use nlos_core::motion::State;
     use nlos_io::table::Table as ReadTable;
 
+    /// Row groups this small, so that the tests span several.
+    const GROUP: usize = 1000;
+
     fn row(i: usize) -> TrackRow {
         TrackRow {
             t: i as f64 * 0.005,
@@ -262,6 +276,8 @@ mod tests {
             target: dir.join("track.parquet"),
             prov: Provenance::now("t", "0", vec![]),
             every,
+            rows: 3 * GROUP,
+            group: GROUP,
         }
     }
 
@@ -323,6 +339,21 @@ mod tests {
         drop(s);
         let left: Vec<_> = std::fs::read_dir(d.path()).unwrap().collect();
         assert!(left.is_empty(), "{left:?}");
+    }
+
+    #[test]
+    fn a_group_is_allocated_for_the_written_rows_still_to_come() {
+        let d = tempfile::tempdir().unwrap();
+        let mut f = file(d.path(), 1);
+        f.rows = 2500;
+        assert_eq!(capacity(&f, 0), GROUP);
+        assert_eq!(capacity(&f, 2000), 500);
+        // every third sample of 2500: rows 0, 3, …, 2499 (834), those from 2001 on 167
+        f.every = 3;
+        assert_eq!(capacity(&f, 0), 834);
+        assert_eq!(capacity(&f, 2001), 167);
+        // a run longer than its hint still gets room for one row at a time
+        assert_eq!(capacity(&f, 9000), 1);
     }
 
     #[test]
