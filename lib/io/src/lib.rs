@@ -28,6 +28,7 @@ pub mod config;
 pub mod guard;
 mod mapped;
 pub mod outputs;
+mod parquet_pages;
 pub mod parts;
 pub mod provenance;
 pub mod row_groups;

@@ -4,12 +4,12 @@
 //! [`Table::write`] writes for the whole table.
 
 use crate::atomic::write_atomic;
+use crate::parquet_pages::ParquetFile;
 use crate::provenance::Provenance;
 use crate::table::{
     csv_writer, frame, frame_owned, no_csv_gz, row_groups, write_csv_rows, Format, Table,
 };
 use crate::{IoError, Result};
-use polars::prelude as pl;
 use std::fs::File;
 use std::ops::Range;
 use std::path::Path;
@@ -109,8 +109,8 @@ enum SinkKind {
         w: Box<csv::Writer<File>>,
         header: bool,
     },
-    /// the writer, made with the first group's schema (both boxed: a sink is moved about)
-    Parquet(Option<Box<pl::BatchedWriter<File>>>),
+    /// the writer, made with the first group's schema (boxed: a sink is moved about)
+    Parquet(Option<Box<ParquetFile>>),
 }
 
 impl<'p> Sink<'p> {
@@ -148,8 +148,8 @@ impl<'p> Sink<'p> {
             SinkKind::Parquet(w) => {
                 let df = frame_owned(t, self.tmp)?;
                 match w {
-                    None => *w = Some(Box::new(batched_writer(self.tmp, self.prov, &df)?)),
-                    Some(w) => w.write_batch(&df).map_err(|e| parquet_error(self.tmp, e))?,
+                    None => *w = Some(Box::new(ParquetFile::create(self.tmp, self.prov, &df)?)),
+                    Some(w) => w.write(&df)?,
                 }
                 Ok(())
             }
@@ -168,8 +168,8 @@ impl<'p> Sink<'p> {
             SinkKind::Parquet(w) => {
                 let df = frame(t, r, tmp)?;
                 match w {
-                    None => *w = Some(Box::new(batched_writer(tmp, self.prov, &df)?)),
-                    Some(w) => w.write_batch(&df).map_err(|e| parquet_error(tmp, e))?,
+                    None => *w = Some(Box::new(ParquetFile::create(tmp, self.prov, &df)?)),
+                    Some(w) => w.write(&df)?,
                 }
                 Ok(())
             }
@@ -180,44 +180,16 @@ impl<'p> Sink<'p> {
     pub(crate) fn finish(self) -> Result<()> {
         match self.kind {
             SinkKind::Csv { mut w, .. } => w.flush().map_err(|e| IoError::os(self.tmp, e)),
-            SinkKind::Parquet(Some(w)) => {
-                w.finish().map_err(|e| parquet_error(self.tmp, e))?;
-                Ok(())
-            }
+            SinkKind::Parquet(Some(w)) => w.finish(),
             SinkKind::Parquet(None) => Err(IoError::content(self.tmp, "no row group to write")),
         }
     }
 }
 
-/// The codec of every Parquet file written: Snappy, which every Parquet reader has, and which
-/// writes and reads our float tables several times faster than zstd for about 15 % more bytes
-/// (docs/benchmarks.md, "Parquet's codec").
-const CODEC: pl::ParquetCompression = pl::ParquetCompression::Snappy;
-
-/// A Parquet writer at `path` with the provenance, its schema and first row group from `first`.
-fn batched_writer(
-    path: &Path,
-    prov: &Provenance,
-    first: &pl::DataFrame,
-) -> Result<pl::BatchedWriter<File>> {
-    let bad = |e: pl::PolarsError| parquet_error(path, e);
-    let file = File::create(path).map_err(|e| IoError::os(path, e))?;
-    let mut w = pl::ParquetWriter::new(file)
-        .with_compression(CODEC)
-        .with_key_value_metadata(Some(pl::KeyValueMetadata::from_static(prov.pairs())))
-        .batched(first.schema())
-        .map_err(bad)?;
-    w.write_batch(first).map_err(bad)?;
-    Ok(w)
-}
-
-fn parquet_error(path: &Path, e: pl::PolarsError) -> IoError {
-    IoError::content(path, e.to_string())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::parquet_pages::CODEC;
     use crate::table::Column;
 
     fn table(n: usize, offset: f64) -> Table {
