@@ -12,9 +12,8 @@ use polars::prelude as pl;
 use polars::prelude::{CompatLevel, PolarsError};
 use polars_parquet::parquet::error::ParquetError;
 use polars_parquet::write::{
-    array_to_columns, get_dtype_encoding, CompressionOptions, Compressor, DynIter,
-    DynStreamingIterator, Encoding, FallibleStreamingIterator, ParquetType, StatisticsOptions,
-    Version, WriteOptions,
+    array_to_columns, get_dtype_encoding, Compressor, DynIter, DynStreamingIterator, Encoding,
+    FallibleStreamingIterator, ParquetType, StatisticsOptions, Version, WriteOptions,
 };
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -28,9 +27,16 @@ pub(crate) const CODEC: pl::ParquetCompression = pl::ParquetCompression::Snappy;
 pub(crate) struct ParquetFile {
     path: PathBuf,
     w: pl::BatchedWriter<File>,
-    /// each column's Parquet type and encodings, in the schema's order
-    columns: Vec<(ParquetType, Vec<Encoding>)>,
+    /// the columns in the schema's order
+    columns: Vec<ColumnPages>,
     options: WriteOptions,
+}
+
+/// How one column's pages are made.
+struct ColumnPages {
+    /// its type in the file
+    parquet: ParquetType,
+    encodings: Vec<Encoding>,
 }
 
 impl ParquetFile {
@@ -47,7 +53,10 @@ impl ParquetFile {
         let columns = types
             .into_iter()
             .zip(first.schema().iter_values())
-            .map(|(t, d)| (t, encodings(d)))
+            .map(|(parquet, d)| ColumnPages {
+                parquet,
+                encodings: encodings(d),
+            })
             .collect();
         let mut file = Self {
             path: path.to_path_buf(),
@@ -56,7 +65,7 @@ impl ParquetFile {
             // ParquetWriter's own, with the codec above
             options: WriteOptions {
                 statistics: StatisticsOptions::default(),
-                compression: CompressionOptions::Snappy,
+                compression: CODEC.into(),
                 version: Version::V1,
                 data_page_size: None,
             },
@@ -73,8 +82,9 @@ impl ParquetFile {
                 continue;
             }
             let mut pages = Vec::with_capacity(self.columns.len());
-            for (array, (t, enc)) in batch.columns().iter().zip(&self.columns) {
-                let encoded = array_to_columns(array, t.clone(), self.options, enc).map_err(bad)?;
+            for (array, c) in batch.columns().iter().zip(&self.columns) {
+                let (t, enc) = (c.parquet.clone(), &c.encodings);
+                let encoded = array_to_columns(array, t, self.options, enc).map_err(bad)?;
                 pages.extend(encoded.into_iter().map(|p| Ok(compressed(p, self.options))));
             }
             self.w
@@ -131,7 +141,8 @@ mod tests {
         let t = Table::new()
             .with("x", Column::F64(x.clone()))
             .with("k", Column::I64(k.clone()));
-        t.write(&path, &Provenance::now("test", "0", vec![])).unwrap();
+        t.write(&path, &Provenance::now("test", "0", vec![]))
+            .unwrap();
         let meta =
             polars_parquet::read::read_metadata(&mut std::fs::File::open(&path).unwrap()).unwrap();
         // 300 000 rows: two row groups, each with the same encodings
