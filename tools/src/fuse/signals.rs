@@ -326,6 +326,23 @@ impl SpilledRows {
         Ok(None)
     }
 
+    /// Row `k`: where it lies while the store holds it in memory (no copy into `buf`), else
+    /// read back from the file into `buf` with the rows after it.
+    fn fetch(&mut self, k: usize) -> Result<SignalRow, String> {
+        self.take_to(k + 1)?;
+        if let Some(r) = self.store.in_memory(k..k + 1) {
+            return Ok(r[0]);
+        }
+        let end = (k + READ).min(self.store.len());
+        if let Err(e) = self.store.read_range_into(k..end, &mut self.buf) {
+            // nothing half-read is served later
+            self.buf.clear();
+            return Err(e);
+        }
+        self.from = k;
+        Ok(self.buf[0])
+    }
+
     /// Take the rows handed over until the first samples' signals come.
     fn take_head(&mut self) -> anyhow::Result<Signals> {
         loop {
@@ -380,21 +397,17 @@ impl SignalRows for SpilledRows {
     }
 
     fn row(&mut self, k: usize) -> SignalRow {
-        if !(self.from..self.from + self.buf.len()).contains(&k) {
-            let got = self.take_to(k + 1).and_then(|()| {
-                let end = (k + READ).min(self.store.len());
-                self.store.read_range_into(k..end, &mut self.buf)
-            });
-            match got {
-                Ok(()) => self.from = k,
-                Err(e) => {
-                    // the run goes on with NaN; its outputs are refused by `check`
-                    self.error.get_or_insert(e);
-                    return SignalRow::read(&[f64::NAN; SignalRow::LEN]);
-                }
+        if (self.from..self.from + self.buf.len()).contains(&k) {
+            return self.buf[k - self.from];
+        }
+        match self.fetch(k) {
+            Ok(r) => r,
+            Err(e) => {
+                // the run goes on with NaN; its outputs are refused by `check`
+                self.error.get_or_insert(e);
+                SignalRow::read(&[f64::NAN; SignalRow::LEN])
             }
         }
-        self.buf[k - self.from]
     }
 
     fn forget_before(&mut self, k: usize) {

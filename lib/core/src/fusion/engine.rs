@@ -131,15 +131,21 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
             b.propagate(&mut self.p, self.pred.transition(), st.flags.zupt, &g, s.dt);
         }
         if self.inp.smooth {
-            let mut f = *self.pred.transition();
+            // at rest the transition's velocity rows are zeroed in a copy; moving, it is read
+            // where it lies (an 800-byte copy less per sample)
+            let still;
+            let mut f = self.pred.transition();
             if motion::vel(&self.x).norm() == 0.0 {
-                f.fixed_rows_mut::<3>(3).fill(0.0);
+                let mut z = *f;
+                z.fixed_rows_mut::<3>(3).fill(0.0);
+                still = z;
+                f = &still;
             }
             // a speed set by a model (Flags::speed_set) is left in F: projecting the
             // along-track rows out made the smoothed IMU/MILPS tracks worse on t2 and t1r
             self.f_acc = Some(match &self.f_acc {
-                Some(acc) => motion::f_times(&f, acc),
-                None => f,
+                Some(acc) => motion::f_times(f, acc),
+                None => *f,
             });
         }
     }
