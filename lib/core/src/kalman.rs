@@ -9,6 +9,7 @@
 use nalgebra::allocator::Allocator;
 use nalgebra::{DMatrix, DVector, DefaultAllocator, Dim, DimMin, OMatrix, OVector};
 
+use crate::solve::{cholesky_inverse, cholesky_solve_transposed};
 use crate::store::Store;
 
 /// A measurement model: value f(x) and Jacobian H(x) (rows: observations), and the residual
@@ -92,7 +93,7 @@ pub fn ikf_update(
     let mut k = DMatrix::<f64>::zeros(x.len(), l.len());
     let mut it = 0;
     // the MAP cost the iterations minimise, for the step control (not for the EKF case)
-    let inv = |m: &DMatrix<f64>| m.clone().cholesky().map(|c| c.inverse());
+    let inv = |m: &DMatrix<f64>| m.clone().cholesky().map(|c| cholesky_inverse(&c));
     let weights = if damped && max_iter > 1 {
         inv(p).zip(inv(r))
     } else {
@@ -116,7 +117,7 @@ pub fn ikf_update(
                 (&h * p * h.transpose() + r, model.residual(l, &xj))
             }
         };
-        let si = s.cholesky()?.inverse();
+        let si = cholesky_inverse(&s.cholesky()?);
         k = p * h.transpose() * si;
         let v = res - &h * (x - &xj);
         let mut xn = x + &k * v;
@@ -373,11 +374,12 @@ where
         let (r, c) = next.pp.shape_generic();
         let ppj = &next.pp + OMatrix::<f64, D, D>::identity_generic(r, c) * 1e-12;
         let rhs = &next.f * &node.pf;
+        // C = (P⁻_{k+1}⁻¹ F P_k)ᵀ, the Cholesky solve's columns as lanes (the same bits)
         let solved = match ppj.clone().cholesky() {
-            Some(ch) => Some(ch.solve(&rhs)),
-            None => ppj.lu().solve(&rhs),
+            Some(ch) => Some(cholesky_solve_transposed(&ch, &rhs)),
+            None => ppj.lu().solve(&rhs).map(|ct| ct.transpose()),
         };
-        let Some(ct) = solved else {
+        let Some(c) = solved else {
             failed.push(i);
             p_next = node.pf.clone();
             each(i, &p_next);
@@ -385,7 +387,6 @@ where
             next = node;
             continue;
         };
-        let c = ct.transpose();
         let dx = xs.last().expect("the last node's mean") - &next.xp;
         let mut xi = &node.xf + &c * dx;
         let pn = &node.pf + &c * (&p_next - &next.pp) * c.transpose();

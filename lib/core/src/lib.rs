@@ -40,6 +40,7 @@ pub mod readings;
 pub mod rng;
 pub mod rotation;
 pub mod select;
+pub mod solve;
 pub mod start;
 pub mod stats;
 pub mod store;

@@ -9,6 +9,7 @@ use super::events::{EventKind, Geometry};
 use super::model::{tag_pos, Obs, Row};
 use super::track::Diag;
 use crate::kalman::{chi2_snooping, ikf_update, ukf_update, IkfOptions, Model, Update};
+use crate::solve::cholesky_inverse;
 
 /// What one update needs besides its prior.
 pub(super) struct UpdateCtx<'a> {
@@ -292,7 +293,7 @@ pub(super) fn fill_diag(d: &mut Diag, a: &Attempt) {
     };
     if let Some(ch) = u.s.clone().cholesky() {
         d.nis = u.innov.dot(&ch.solve(&u.innov));
-        let si = ch.inverse();
+        let si = cholesky_inverse(&ch);
         let share: f64 = (0..a.keep.len()).map(|i| a.rk[(i, i)] * si[(i, i)]).sum();
         d.obs_share = share / a.keep.len() as f64;
     }
