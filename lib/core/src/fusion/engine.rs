@@ -84,6 +84,12 @@ fn with_nhc<'e>(events: &'e [Event], t: &[f64], cfg: &FuseConfig) -> Cow<'e, [Ev
     Cow::Owned(merged)
 }
 
+/// A transition whose velocity rows are zero (the smoother's span at rest: a ZUPT).
+fn without_velocity_rows(mut f: Cov) -> Cov {
+    f.fixed_rows_mut::<3>(3).fill(0.0);
+    f
+}
+
 impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
     fn new(
         inp: &'a Inputs<'a>,
@@ -133,14 +139,14 @@ impl<'a, 's, S: Store<Node10>, R: Store<TrackRow>> Engine<'a, 's, S, R> {
         if self.inp.smooth {
             // at rest the transition's velocity rows are zeroed in a copy; moving, it is read
             // where it lies (an 800-byte copy less per sample)
-            let still;
-            let mut f = self.pred.transition();
-            if motion::vel(&self.x).norm() == 0.0 {
-                let mut z = *f;
-                z.fixed_rows_mut::<3>(3).fill(0.0);
-                still = z;
-                f = &still;
-            }
+            let at_rest;
+            let f = match motion::vel(&self.x).norm() == 0.0 {
+                true => {
+                    at_rest = without_velocity_rows(*self.pred.transition());
+                    &at_rest
+                }
+                false => self.pred.transition(),
+            };
             // a speed set by a model (Flags::speed_set) is left in F: projecting the
             // along-track rows out made the smoothed IMU/MILPS tracks worse on t2 and t1r
             self.f_acc = Some(match &self.f_acc {
