@@ -147,11 +147,7 @@ impl<'p> Sink<'p> {
             SinkKind::Csv { .. } => self.push(&t),
             SinkKind::Parquet(w) => {
                 let df = frame_owned(t, self.tmp)?;
-                match w {
-                    None => *w = Some(Box::new(ParquetFile::create(self.tmp, self.prov, &df)?)),
-                    Some(w) => w.write(&df)?,
-                }
-                Ok(())
+                parquet_rows(w, self.tmp, self.prov, &df)
             }
         }
     }
@@ -167,11 +163,7 @@ impl<'p> Sink<'p> {
             }
             SinkKind::Parquet(w) => {
                 let df = frame(t, r, tmp)?;
-                match w {
-                    None => *w = Some(Box::new(ParquetFile::create(tmp, self.prov, &df)?)),
-                    Some(w) => w.write(&df)?,
-                }
-                Ok(())
+                parquet_rows(w, tmp, self.prov, &df)
             }
         }
     }
@@ -184,6 +176,20 @@ impl<'p> Sink<'p> {
             SinkKind::Parquet(None) => Err(IoError::content(self.tmp, "no row group to write")),
         }
     }
+}
+
+/// The rows of `df` into the Parquet file at `path`, which the first frame makes (its schema).
+fn parquet_rows(
+    w: &mut Option<Box<ParquetFile>>,
+    path: &Path,
+    prov: &Provenance,
+    df: &polars::prelude::DataFrame,
+) -> Result<()> {
+    match w {
+        None => *w = Some(Box::new(ParquetFile::create(path, prov, df)?)),
+        Some(w) => w.write(df)?,
+    }
+    Ok(())
 }
 
 #[cfg(test)]
